@@ -1,0 +1,72 @@
+//! `Goal`: the instruction in force, as text and (optionally) as an
+//! assignment of object categories to containers.
+
+use std::collections::BTreeMap;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::ids::ContainerId;
+use crate::validate::{Invalid, Path, Validate, text};
+use crate::version::V1;
+
+/// The longest instruction accepted, in bytes.
+pub const MAX_GOAL_TEXT: usize = 4096;
+
+/// The catch-all key of `assign`: every category not named explicitly.
+pub const ANY_CATEGORY: &str = "*";
+
+/// A task objective. `text` is what a VLM reads; `assign` is the same goal
+/// in machine form (category → container), which the builtin planner and the
+/// success check use. A goal without `assign` can only be planned by a VLM.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    pub v: V1,
+    /// The natural-language instruction.
+    #[schemars(length(min = 1, max = 4096))]
+    pub text: String,
+    /// Category (e.g. `"shape"`, `"food"`) or `"*"` → container ID.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assign: Option<BTreeMap<String, ContainerId>>,
+}
+
+impl Goal {
+    pub fn new(text: impl Into<String>) -> Self {
+        Self {
+            v: V1,
+            text: text.into(),
+            assign: None,
+        }
+    }
+
+    /// The container that objects of `category` belong in under this goal:
+    /// the category's own entry, else the `"*"` entry.
+    pub fn target_for(&self, category: &str) -> Option<&ContainerId> {
+        let assign = self.assign.as_ref()?;
+        assign.get(category).or_else(|| assign.get(ANY_CATEGORY))
+    }
+}
+
+impl Validate for Goal {
+    fn validate_at(&self, at: Path<'_>) -> Result<(), Invalid> {
+        text(at.field("text"), &self.text, MAX_GOAL_TEXT, false)?;
+        if let Some(assign) = &self.assign {
+            let at = at.field("assign");
+            for key in assign.keys() {
+                let ok = key == ANY_CATEGORY
+                    || (!key.is_empty()
+                        && key.len() <= 64
+                        && key
+                            .chars()
+                            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'));
+                if !ok {
+                    return Err(at.key(key).invalid(
+                        "a category must be \"*\" or 1 to 64 characters of [A-Za-z0-9_-]",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,69 @@
+//! `Stats`: the planner's counters, served by the `{prefix}/planner/stats`
+//! queryable.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::ids::InstanceId;
+use crate::validate::{Invalid, Path, Validate, finite, text};
+use crate::version::V1;
+
+/// Latency percentiles in milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Latency {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// Counters since the planner instance started.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Stats {
+    pub v: V1,
+    pub instance: InstanceId,
+    /// The configured backend (`builtin`, `openai`, ...).
+    pub backend: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    pub uptime_s: f64,
+    /// Requests received, parsed or not.
+    pub requests: u64,
+    pub replies_ok: u64,
+    pub replies_error: u64,
+    /// Requests answered `superseded` because a newer one of the robot came.
+    pub superseded: u64,
+    /// Requests answered from the dedup cache without a backend call.
+    pub deduplicated: u64,
+    /// Requests refused with `overloaded`.
+    pub overloaded: u64,
+    /// Requests refused with `bad_request`.
+    pub bad_requests: u64,
+    /// Backend calls made (including asking again after invalid plans).
+    pub backend_calls: u64,
+    /// Batches dispatched.
+    pub batches: u64,
+    /// Requests waiting to be dispatched now.
+    pub queued: u32,
+    /// Backend calls in flight now.
+    pub in_flight: u32,
+    /// Distinct robots seen.
+    pub robots: u32,
+    /// Request-to-reply latency of `ok` replies; null before the first.
+    pub latency_ms: Option<Latency>,
+}
+
+impl Validate for Stats {
+    fn validate_at(&self, at: Path<'_>) -> Result<(), Invalid> {
+        text(at.field("backend"), &self.backend, 64, false)?;
+        finite(at.field("uptime_s"), self.uptime_s)?;
+        if let Some(l) = &self.latency_ms {
+            let at = at.field("latency_ms");
+            finite(at.field("p50"), l.p50)?;
+            finite(at.field("p99"), l.p99)?;
+            finite(at.field("max"), l.max)?;
+        }
+        Ok(())
+    }
+}
