@@ -1,1 +1,123 @@
-fn main() {}
+//! `proact`: the command line that joins ProAct's crates.
+#![allow(clippy::print_stdout)]
+
+mod config;
+mod goal;
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use proact_protocol::RobotId;
+use proact_runtime::ConfigArgs;
+
+use crate::config::ProactConfig;
+
+/// ProAct: pre-failure robot task replanning with vision-language models.
+#[derive(Debug, Parser)]
+#[command(version, propagate_version = true)]
+struct Cli {
+    #[command(flatten)]
+    config: ConfigArgs,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Send a new instruction to a running robot (a goal change).
+    Goal {
+        /// The robot to instruct.
+        #[arg(long, value_name = "ID")]
+        robot: String,
+        /// Machine-readable form of the goal for the builtin planner and the
+        /// success check: CATEGORY=CONTAINER, repeatable; "*" is every other
+        /// category (e.g. --assign '*=white_basket').
+        #[arg(long, value_name = "CATEGORY=CONTAINER")]
+        assign: Vec<String>,
+        /// Seconds to wait for the robot's liveliness token.
+        #[arg(long, default_value_t = 5.0, value_name = "S")]
+        wait: f64,
+        /// The instruction, e.g. "Put everything in the white_basket."
+        text: String,
+    },
+    /// Validate the configuration and print the merged config document.
+    Config,
+}
+
+/// Exit code 2: bad usage or bad input.
+const BAD_INPUT: u8 = 2;
+
+fn main() -> ExitCode {
+    proact_runtime::logging::init("warn");
+    let cli = Cli::parse();
+    let doc = match cli.config.load() {
+        Ok(d) => d,
+        Err(e) => return fail(BAD_INPUT, &e),
+    };
+    let config = match ProactConfig::load(&doc) {
+        Ok(c) => c,
+        Err(e) => return fail(BAD_INPUT, &e),
+    };
+    match cli.command {
+        Command::Config => {
+            print!("{}", doc.to_toml());
+            eprintln!(
+                "proact: config valid (prefix {}, robot {}, monitor {}, planner backend {})",
+                config.edge.keys,
+                config.edge.robot,
+                config.edge.edge.monitor,
+                config.planner.backend
+            );
+            ExitCode::SUCCESS
+        }
+        Command::Goal {
+            robot,
+            assign,
+            wait,
+            text,
+        } => {
+            let robot = match RobotId::new(robot.as_str()) {
+                Ok(r) => r,
+                Err(e) => return fail(BAD_INPUT, &format!("--robot {robot:?}: robot ID {e}")),
+            };
+            let goal = match goal::build_goal(&text, &assign) {
+                Ok(g) => g,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            if !(wait.is_finite() && wait >= 0.0) {
+                return fail(BAD_INPUT, &format!("--wait {wait}: expected seconds >= 0"));
+            }
+            let mut zenoh = config.edge.zenoh.clone();
+            if zenoh.connect.is_none() && zenoh.config_file.is_none() {
+                zenoh.connect = goal::DEFAULT_CONNECT.parse().ok().map(|ep| vec![ep]);
+                zenoh.listen = Some(Vec::new());
+            }
+            let runtime = match tokio::runtime::Runtime::new() {
+                Ok(r) => r,
+                Err(e) => return fail(1, &format!("cannot start the async runtime: {e}")),
+            };
+            let keys = config.edge.keys.clone();
+            let sent = runtime.block_on(goal::send(
+                &zenoh,
+                &keys,
+                &robot,
+                &goal,
+                Duration::from_secs_f64(wait),
+            ));
+            match sent {
+                Ok(()) => {
+                    println!("goal sent to {robot} on {}", keys.goal(&robot));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(1, &e),
+            }
+        }
+    }
+}
+
+fn fail(code: u8, e: &dyn std::fmt::Display) -> ExitCode {
+    eprintln!("proact: {e:#}");
+    ExitCode::from(code)
+}

@@ -1,1 +1,15 @@
+//! # proact-edge
+//!
+//! The edge agent that runs next to the robot: the environment state
+//! estimator E, the plan monitor Φ, motion planning M and interruptible
+//! execution, and the Zenoh link to the planner.
+//!
+//! Built so far:
+//! - [`config`]: the `[edge]`, `[perception]` and `[sim]` sections;
+//! - [`monitor`]: Φ's modes.
 
+pub mod config;
+pub mod monitor;
+
+pub use config::EdgeConfig;
+pub use monitor::MonitorMode;

@@ -56,6 +56,7 @@ fn baskets() -> Vec<Container> {
 }
 
 #[test]
+#[allow(clippy::approx_constant)] // 0.7071068 is the literal in the golden file
 fn env_state() {
     let s: EnvState = golden("env_state.json");
     assert_eq!(

@@ -68,7 +68,8 @@ fn schemas_accept_the_contract_examples() {
 
 #[test]
 fn schemas_refuse_malformed_messages() {
-    let cases: Vec<(&str, &str, Box<dyn Fn(&mut Value)>)> = vec![
+    type Breaker = Box<dyn Fn(&mut Value)>;
+    let cases: Vec<(&str, &str, Breaker)> = vec![
         ("Goal", "goal.json", Box::new(|m| m["v"] = json!(2))),
         ("Goal", "goal.json", Box::new(|m| m["text"] = json!(""))),
         (

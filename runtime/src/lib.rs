@@ -14,12 +14,17 @@
 //! proact-edge, `[planner]` in proact-cloud) and validates them in its own
 //! second stage; this crate holds only the machinery and the shared keys.
 
+pub mod check;
+pub mod cli;
 pub mod error;
 pub mod layers;
 pub mod logging;
 pub mod secrets;
 pub mod zenoh_section;
 
+pub use check::Checker;
+pub use cli::ConfigArgs;
 pub use error::{ConfigError, Origin};
 pub use layers::ConfigDoc;
+pub use secrets::Secret;
 pub use zenoh_section::{ZenohMode, ZenohRaw, ZenohSettings, key_space};

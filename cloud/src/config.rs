@@ -1,0 +1,426 @@
+//! The planner service's configuration: `[planner]` and its subsections,
+//! beside the shared `prefix` and `[zenoh]`. `config/cloud.toml` documents
+//! every key; `docs/config.md` lists them all.
+//!
+//! Secrets are never config values: a backend's key is read from the
+//! environment variable that `api_key_env` names, when the backend starts.
+
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use proact_protocol::{InstanceId, KeySpace, Strategy};
+use proact_runtime::secrets::check_env_var_name;
+use proact_runtime::{Checker, ConfigDoc, ConfigError, ZenohRaw, ZenohSettings, key_space};
+use serde::Deserialize;
+
+/// Which planner answers requests.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BackendKind {
+    /// The optimal symbolic planner (an oracle, not a VLM); needs no key.
+    Builtin,
+    /// Any OpenAI-compatible chat-completions endpoint.
+    OpenAi,
+    Gemini,
+    Anthropic,
+    /// Answers from an MCAP recording, matched by request hash.
+    Replay(PathBuf),
+}
+
+impl BackendKind {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "builtin" => Ok(Self::Builtin),
+            "openai" => Ok(Self::OpenAi),
+            "gemini" => Ok(Self::Gemini),
+            "anthropic" => Ok(Self::Anthropic),
+            other => match other.strip_prefix("replay:") {
+                Some("") => Err("replay needs a file: replay:FILE.mcap".into()),
+                Some(path) => Ok(Self::Replay(PathBuf::from(path))),
+                None => Err(format!(
+                    "unknown backend {other:?} (expected builtin, openai, gemini, anthropic or replay:FILE.mcap)"
+                )),
+            },
+        }
+    }
+
+    /// The name replies carry in `backend`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Builtin => "builtin",
+            Self::OpenAi => "openai",
+            Self::Gemini => "gemini",
+            Self::Anthropic => "anthropic",
+            Self::Replay(_) => "replay",
+        }
+    }
+}
+
+impl fmt::Display for BackendKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Replay(p) => write!(f, "replay:{}", p.display()),
+            other => f.write_str(other.name()),
+        }
+    }
+}
+
+/// `[planner]`, stage one.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerRaw {
+    pub instance: String,
+    pub backend: String,
+    pub strategy: Strategy,
+    pub max_attempts: u32,
+    pub record: String,
+    pub metrics_listen: String,
+    pub scheduler: SchedulerRaw,
+    pub http: HttpRaw,
+    pub openai: ProviderRaw,
+    pub gemini: ProviderRaw,
+    pub anthropic: ProviderRaw,
+}
+
+impl Default for PlannerRaw {
+    fn default() -> Self {
+        Self {
+            instance: String::new(),
+            backend: "builtin".into(),
+            strategy: Strategy::Proact,
+            max_attempts: 3,
+            record: String::new(),
+            metrics_listen: String::new(),
+            scheduler: SchedulerRaw::default(),
+            http: HttpRaw::default(),
+            openai: ProviderRaw::openai(),
+            gemini: ProviderRaw::gemini(),
+            anthropic: ProviderRaw::anthropic(),
+        }
+    }
+}
+
+/// `[planner.scheduler]`, stage one.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SchedulerRaw {
+    pub batch_window_ms: u64,
+    pub max_batch: usize,
+    pub max_queue: usize,
+    pub max_concurrency: usize,
+    pub dedup_ttl_ms: u64,
+}
+
+impl Default for SchedulerRaw {
+    fn default() -> Self {
+        Self {
+            batch_window_ms: 20,
+            max_batch: 32,
+            max_queue: 1024,
+            max_concurrency: 64,
+            dedup_ttl_ms: 2000,
+        }
+    }
+}
+
+/// `[planner.http]`, stage one: how the HTTP backends call their APIs.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HttpRaw {
+    pub connect_timeout_ms: u64,
+    pub request_timeout_ms: u64,
+    pub max_retries: u32,
+    pub backoff_initial_ms: u64,
+    pub backoff_max_ms: u64,
+    pub max_concurrency: usize,
+}
+
+impl Default for HttpRaw {
+    fn default() -> Self {
+        Self {
+            connect_timeout_ms: 5_000,
+            request_timeout_ms: 60_000,
+            max_retries: 4,
+            backoff_initial_ms: 500,
+            backoff_max_ms: 8_000,
+            max_concurrency: 8,
+        }
+    }
+}
+
+/// `[planner.openai]`, `[planner.gemini]`, `[planner.anthropic]`, stage one.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProviderRaw {
+    pub base_url: String,
+    pub model: String,
+    pub api_key_env: String,
+    pub temperature: f64,
+    pub max_tokens: u32,
+    pub json_mode: bool,
+}
+
+impl ProviderRaw {
+    fn with(base_url: &str, model: &str, api_key_env: &str) -> Self {
+        Self {
+            base_url: base_url.into(),
+            model: model.into(),
+            api_key_env: api_key_env.into(),
+            temperature: 0.0,
+            max_tokens: 1024,
+            json_mode: true,
+        }
+    }
+
+    pub fn openai() -> Self {
+        Self::with("https://api.openai.com/v1", "gpt-4o", "OPENAI_API_KEY")
+    }
+
+    pub fn gemini() -> Self {
+        Self::with(
+            "https://generativelanguage.googleapis.com/v1beta",
+            "gemini-2.5-pro",
+            "GEMINI_API_KEY",
+        )
+    }
+
+    pub fn anthropic() -> Self {
+        Self {
+            // The messages API has no JSON response format.
+            json_mode: false,
+            ..Self::with(
+                "https://api.anthropic.com/v1",
+                "claude-opus-4-20250514",
+                "ANTHROPIC_API_KEY",
+            )
+        }
+    }
+}
+
+impl Default for ProviderRaw {
+    fn default() -> Self {
+        Self::openai()
+    }
+}
+
+/// A whole `proact-cloud` config file, stage one.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CloudFile {
+    pub prefix: Option<String>,
+    pub zenoh: ZenohRaw,
+    pub planner: PlannerRaw,
+}
+
+/// The validated planner configuration.
+#[derive(Debug, Clone)]
+pub struct PlannerConfig {
+    pub keys: KeySpace,
+    pub zenoh: ZenohSettings,
+    pub instance: InstanceId,
+    pub backend: BackendKind,
+    pub record: Option<PathBuf>,
+    pub metrics_listen: Option<SocketAddr>,
+    pub raw: PlannerRaw,
+}
+
+impl PlannerConfig {
+    /// Both stages on a `proact-cloud` config document.
+    pub fn load(doc: &ConfigDoc) -> Result<Self, ConfigError> {
+        let file: CloudFile = doc.deserialize()?;
+        Self::from_parts(doc, file.prefix, file.zenoh, file.planner)
+    }
+
+    /// Stage two, from sections that may sit in a larger file (`proact`'s).
+    pub fn from_parts(
+        doc: &ConfigDoc,
+        prefix: Option<String>,
+        zenoh: ZenohRaw,
+        raw: PlannerRaw,
+    ) -> Result<Self, ConfigError> {
+        let c = Checker::new(doc);
+        let instance = if raw.instance.is_empty() {
+            default_instance()
+        } else {
+            c.parse("planner.instance", &raw.instance, |s| {
+                InstanceId::new(s).map_err(|e| format!("expected an instance ID; {s:?} {e}"))
+            })?
+        };
+        let backend = c.parse("planner.backend", &raw.backend, BackendKind::parse)?;
+        let backend = match backend {
+            BackendKind::Replay(p) => BackendKind::Replay(doc.base_dir("planner.backend").join(p)),
+            other => other,
+        };
+        c.range("planner.max_attempts", raw.max_attempts, 1, 20)?;
+        let record =
+            (!raw.record.is_empty()).then(|| doc.base_dir("planner.record").join(&raw.record));
+        let metrics_listen = if raw.metrics_listen.is_empty() {
+            None
+        } else {
+            Some(c.parse("planner.metrics_listen", &raw.metrics_listen, |s| {
+                s.parse::<SocketAddr>()
+                    .map_err(|e| format!("expected HOST:PORT like 127.0.0.1:9464; {s:?}: {e}"))
+            })?)
+        };
+
+        let s = &raw.scheduler;
+        c.range(
+            "planner.scheduler.batch_window_ms",
+            s.batch_window_ms,
+            0,
+            10_000,
+        )?;
+        c.at_least_one("planner.scheduler.max_batch", s.max_batch)?;
+        c.at_least_one("planner.scheduler.max_queue", s.max_queue)?;
+        c.at_least_one("planner.scheduler.max_concurrency", s.max_concurrency)?;
+
+        let h = &raw.http;
+        c.at_least_one("planner.http.connect_timeout_ms", h.connect_timeout_ms)?;
+        c.at_least_one("planner.http.request_timeout_ms", h.request_timeout_ms)?;
+        c.range("planner.http.max_retries", h.max_retries, 0, 20)?;
+        c.at_least_one("planner.http.backoff_initial_ms", h.backoff_initial_ms)?;
+        c.range(
+            "planner.http.backoff_max_ms",
+            h.backoff_max_ms,
+            h.backoff_initial_ms,
+            u64::MAX,
+        )?;
+        c.at_least_one("planner.http.max_concurrency", h.max_concurrency)?;
+
+        for (name, p) in [
+            ("openai", &raw.openai),
+            ("gemini", &raw.gemini),
+            ("anthropic", &raw.anthropic),
+        ] {
+            let key = |k: &str| format!("planner.{name}.{k}");
+            if !(p.base_url.starts_with("http://") || p.base_url.starts_with("https://")) {
+                return Err(c.fail(
+                    &key("base_url"),
+                    format!(
+                        "expected an http:// or https:// URL, found {:?}",
+                        p.base_url
+                    ),
+                ));
+            }
+            if p.model.trim().is_empty() {
+                return Err(c.fail(&key("model"), "expected a model name"));
+            }
+            let k = key("api_key_env");
+            check_env_var_name(doc.origin(&k), &k, &p.api_key_env)?;
+            c.range(&key("temperature"), p.temperature, 0.0, 2.0)?;
+            c.at_least_one(&key("max_tokens"), p.max_tokens)?;
+        }
+
+        Ok(Self {
+            keys: key_space(doc, prefix)?,
+            zenoh: zenoh.validate(doc)?,
+            instance,
+            backend,
+            record,
+            metrics_listen,
+            raw,
+        })
+    }
+}
+
+/// `planner-<pid>`: unique per process on a host, stable for its lifetime.
+fn default_instance() -> InstanceId {
+    InstanceId::new(format!("planner-{}", std::process::id()))
+        .expect("\"planner-\" and digits form a valid instance ID")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(sets: &[&str]) -> Result<PlannerConfig, ConfigError> {
+        let mut doc = ConfigDoc::default();
+        for s in sets {
+            doc.apply_set(s)?;
+        }
+        PlannerConfig::load(&doc)
+    }
+
+    #[test]
+    fn defaults_validate() {
+        let c = load(&[]).expect("defaults are valid");
+        assert_eq!(c.backend, BackendKind::Builtin);
+        assert!(c.instance.as_str().starts_with("planner-"));
+        assert_eq!(c.raw.strategy, Strategy::Proact);
+        assert_eq!(c.metrics_listen, None);
+    }
+
+    #[test]
+    fn contract_keys_can_be_set() {
+        let c = load(&[
+            "planner.backend=openai",
+            "planner.strategy=llm3-image",
+            "planner.openai.base_url=http://127.0.0.1:4000/v1",
+            "planner.openai.model=qwen2.5-vl",
+            "planner.openai.api_key_env=LOCAL_KEY",
+        ])
+        .expect("valid");
+        assert_eq!(c.backend, BackendKind::OpenAi);
+        assert_eq!(c.raw.strategy, Strategy::Llm3Image);
+        assert_eq!(c.raw.openai.base_url, "http://127.0.0.1:4000/v1");
+        let r = load(&["planner.backend=replay:runs/a.mcap"]).expect("valid");
+        assert_eq!(r.backend, BackendKind::Replay("runs/a.mcap".into()));
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let cases = [
+            (
+                "planner.backend=gpt5",
+                "key `planner.backend`: unknown backend \"gpt5\"",
+            ),
+            ("planner.backend=replay:", "replay needs a file"),
+            ("planner.strategy=best", "key `planner.strategy`"),
+            ("planner.max_attempts=0", "key `planner.max_attempts`"),
+            (
+                "planner.openai.base_url=localhost:4000",
+                "key `planner.openai.base_url`",
+            ),
+            (
+                "planner.openai.api_key_env=sk-live-123",
+                "never goes in a config file",
+            ),
+            (
+                "planner.openai.api_key=sk-123",
+                "key `planner.openai.api_key`: unknown key",
+            ),
+            (
+                "planner.metrics_listen=9464",
+                "key `planner.metrics_listen`",
+            ),
+            ("edge.robot=r1", "key `edge`: unknown key"),
+        ];
+        for (set, expected) in cases {
+            let e = load(&[set]).expect_err(set).to_string();
+            assert!(e.contains(expected), "{set}: {e}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod shipped {
+    use std::path::Path;
+
+    use super::*;
+
+    #[test]
+    fn config_cloud_toml_validates_and_states_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/cloud.toml");
+        let doc = ConfigDoc::from_file(&path).expect("readable");
+        let c = PlannerConfig::load(&doc).expect("config/cloud.toml is valid");
+        let d = PlannerConfig::load(&ConfigDoc::default()).expect("defaults");
+        // Everything but metrics_listen (off by default, on in the file).
+        let mut raw = c.raw.clone();
+        raw.metrics_listen = String::new();
+        assert_eq!(format!("{raw:?}"), format!("{:?}", d.raw));
+        assert_eq!(
+            c.metrics_listen,
+            Some("127.0.0.1:9464".parse().expect("addr"))
+        );
+    }
+}

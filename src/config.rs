@@ -1,0 +1,46 @@
+//! The `proact` CLI's configuration: every section, since its commands run
+//! the planner and edge agents together (`demo`, `eval`, `fleet`) or talk to
+//! them (`goal`).
+
+use proact_cloud::PlannerConfig;
+use proact_cloud::config::PlannerRaw;
+use proact_edge::EdgeConfig;
+use proact_edge::config::{EdgeRaw, PerceptionRaw, SimRaw};
+use proact_runtime::{ConfigDoc, ConfigError, ZenohRaw};
+use serde::Deserialize;
+
+/// A whole `proact` config file, stage one.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ProactFile {
+    prefix: Option<String>,
+    zenoh: ZenohRaw,
+    edge: EdgeRaw,
+    perception: PerceptionRaw,
+    sim: SimRaw,
+    planner: PlannerRaw,
+}
+
+/// Validated configuration of both sides.
+#[derive(Debug, Clone)]
+pub struct ProactConfig {
+    pub edge: EdgeConfig,
+    pub planner: PlannerConfig,
+}
+
+impl ProactConfig {
+    pub fn load(doc: &ConfigDoc) -> Result<Self, ConfigError> {
+        let f: ProactFile = doc.deserialize()?;
+        Ok(Self {
+            edge: EdgeConfig::from_parts(
+                doc,
+                f.prefix.clone(),
+                f.zenoh.clone(),
+                f.edge,
+                f.perception,
+                f.sim,
+            )?,
+            planner: PlannerConfig::from_parts(doc, f.prefix, f.zenoh, f.planner)?,
+        })
+    }
+}

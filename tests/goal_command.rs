@@ -1,0 +1,141 @@
+//! `proact goal` against a stand-in robot on a real Zenoh session on
+//! loopback: the robot's liveliness token and a subscriber on its goal key.
+
+use std::process::Command;
+use std::time::Duration;
+
+use proact_protocol::{Goal, decode};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+fn proact() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_proact"));
+    c.env_remove("RUST_LOG");
+    c
+}
+
+async fn robot_session(port: u16) -> zenoh::Session {
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"").expect("mode");
+    cfg.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+        .expect("listen");
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    tokio::time::timeout(Duration::from_secs(10), zenoh::open(cfg))
+        .await
+        .expect("open in time")
+        .expect("session")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goal_reaches_a_live_robot() {
+    let port = free_port();
+    let robot = robot_session(port).await;
+    let _token = robot
+        .liveliness()
+        .declare_token("proact/robots/r7/alive")
+        .await
+        .expect("token");
+    let sub = robot
+        .declare_subscriber("proact/robots/r7/goal")
+        .await
+        .expect("subscriber");
+
+    let out = tokio::task::spawn_blocking(move || {
+        proact()
+            .args(["goal", "--robot", "r7", "--assign", "*=white_basket"])
+            .args([
+                "--set",
+                &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
+            ])
+            .arg("Put everything in the white_basket.")
+            .output()
+            .expect("runs")
+    })
+    .await
+    .expect("joined");
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let sample = tokio::time::timeout(Duration::from_secs(10), sub.recv_async())
+        .await
+        .expect("goal arrives in time")
+        .expect("sample");
+    let goal: Goal = decode(&sample.payload().to_bytes()).expect("a valid Goal");
+    assert_eq!(goal.text, "Put everything in the white_basket.");
+    assert_eq!(
+        goal.target_for("food").map(|c| c.as_str()),
+        Some("white_basket")
+    );
+    robot.close().await.expect("close");
+}
+
+#[test]
+fn goal_to_an_absent_robot_fails_with_exit_1() {
+    let port = free_port();
+    let out = proact()
+        .args(["goal", "--robot", "ghost", "--wait", "0.5"])
+        .args([
+            "--set",
+            &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
+        ])
+        .arg("anything")
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("robot ghost is not alive"), "{err}");
+}
+
+#[test]
+fn bad_input_exits_2_with_the_reason() {
+    for (args, expected) in [
+        (vec!["goal", "--robot", "r/1", "x"], "--robot \"r/1\""),
+        (
+            vec!["goal", "--robot", "r1", "--assign", "food", "x"],
+            "expected CATEGORY=CONTAINER",
+        ),
+        (
+            vec!["goal", "--robot", "r1", "--assign", "food=table", "x"],
+            "reserved",
+        ),
+        (vec!["goal", "--robot", "r1", ""], "Goal.text: is empty"),
+        (
+            vec!["--set", "edge.monitor=always", "config"],
+            "key `edge.monitor`",
+        ),
+        (
+            vec!["--config", "/nonexistent.toml", "config"],
+            "cannot read config file",
+        ),
+    ] {
+        let out = proact().args(&args).output().expect("runs");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn shipped_configs_validate() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    for file in ["config/edge.toml", "config/cloud.toml"] {
+        let out = proact()
+            .args(["--config", &format!("{root}/{file}"), "config"])
+            .output()
+            .expect("runs");
+        assert!(
+            out.status.success(),
+            "{file}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
