@@ -4,9 +4,15 @@
 //! Zenoh. It builds the paper's prompts, calls VLM backends, parses and
 //! validates plans, and batches and supersedes requests across robots.
 //!
-//! Built so far:
-//! - [`config`]: the `[planner]` section and its subsections.
+//! Layout:
+//! - [`config`]: the `[planner]` section and its subsections;
+//! - [`builtin`]: the optimal symbolic planner (an oracle; `min_steps`);
+//! - [`prompt`]: the paper's prompt template and its four strategies;
+//! - [`parse`]: VLM answer → steps → grounded actions → validated plan.
 
+pub mod builtin;
 pub mod config;
+pub mod parse;
+pub mod prompt;
 
 pub use config::{BackendKind, PlannerConfig};

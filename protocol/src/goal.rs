@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::catalog::category_of;
 use crate::ids::ContainerId;
 use crate::validate::{Invalid, Path, Validate, text};
 use crate::version::V1;
@@ -26,7 +27,8 @@ pub struct Goal {
     /// The natural-language instruction.
     #[schemars(length(min = 1, max = 4096))]
     pub text: String,
-    /// Category (e.g. `"shape"`, `"food"`) or `"*"` → container ID.
+    /// Category (e.g. `"shape"`, `"food"`), object label, or `"*"` →
+    /// container ID. A label entry wins over its category's, which wins over `"*"`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub assign: Option<BTreeMap<String, ContainerId>>,
 }
@@ -45,6 +47,17 @@ impl Goal {
     pub fn target_for(&self, category: &str) -> Option<&ContainerId> {
         let assign = self.assign.as_ref()?;
         assign.get(category).or_else(|| assign.get(ANY_CATEGORY))
+    }
+
+    /// The container an object with `label` belongs in: an entry for the
+    /// label itself, else for its catalog category, else `"*"`. `None`: the
+    /// goal does not constrain the object.
+    pub fn target_for_label(&self, label: &str) -> Option<&ContainerId> {
+        let assign = self.assign.as_ref()?;
+        assign
+            .get(label)
+            .or_else(|| category_of(label).and_then(|c| assign.get(c)))
+            .or_else(|| assign.get(ANY_CATEGORY))
     }
 }
 

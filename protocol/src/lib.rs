@@ -5,6 +5,7 @@
 //! Zenoh sessions, no backend traits.
 //!
 //! Layout, one concept per file:
+//! - [`catalog`]: object labels and their categories.
 //! - [`ids`]: validated `RobotId`, `InstanceId`, `ContainerId`.
 //! - [`keys`]: every key expression, built and parsed by named functions.
 //! - [`geometry`], [`state`], [`goal`], [`plan`], [`planner`], [`event`],
@@ -24,6 +25,7 @@
 //! assert!(encode(&goal).is_ok());
 //! ```
 
+pub mod catalog;
 pub mod codec;
 pub mod event;
 pub mod geometry;

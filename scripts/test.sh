@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The test command: every test of the workspace, as CI runs it.
+#   scripts/test.sh            # all tests
+#   scripts/test.sh -E 'package(proact-protocol)'   # extra args go to nextest
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if cargo nextest --version >/dev/null 2>&1; then
+    cargo nextest run --workspace --all-targets --no-fail-fast "$@"
+else
+    echo "cargo-nextest not found (cargo install cargo-nextest --locked); using cargo test" >&2
+    cargo test --workspace --all-targets --no-fail-fast
+fi
+# nextest does not run doctests.
+cargo test --workspace --doc --quiet
