@@ -10,9 +10,12 @@
 //! - [`prompt`]: the paper's prompt template and its four strategies;
 //! - [`parse`]: VLM answer → steps → grounded actions → validated plan.
 
+pub mod backend;
 pub mod builtin;
 pub mod config;
 pub mod parse;
+pub mod planner;
 pub mod prompt;
+pub mod scheduler;
 
 pub use config::{BackendKind, PlannerConfig};

@@ -1,0 +1,30 @@
+//! The builtin planner as a backend. It ignores the prompt: it reads the
+//! request's state and `goal.assign` and answers the optimal plan at once.
+
+use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::builtin;
+
+/// The optimal symbolic planner. An oracle, not a VLM.
+#[derive(Debug, Clone, Default)]
+pub struct BuiltinBackend;
+
+impl VlmBackend for BuiltinBackend {
+    fn name(&self) -> &'static str {
+        "builtin"
+    }
+
+    fn model(&self) -> Option<&str> {
+        None
+    }
+
+    fn max_concurrency(&self) -> usize {
+        usize::MAX
+    }
+
+    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+        let result = builtin::plan(&c.request.state, &c.request.goal)
+            .map(Answer::Actions)
+            .map_err(|e| BackendError::Unsupported(e.to_string()));
+        Box::pin(std::future::ready(result))
+    }
+}

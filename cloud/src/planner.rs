@@ -1,0 +1,173 @@
+//! One request, planned: prompt → backend → parse → ground → validate, and
+//! asking again with the error fed back, at most K times.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use proact_protocol::{Action, ErrorCode, PlanRequest, Strategy};
+
+use crate::backend::{Answer, BackendError, Conversation, Turn, VlmBackend};
+use crate::parse::{self, PlanError};
+use crate::prompt::{self, Prompt};
+
+/// One backend call and what came of it, for recordings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Exchange {
+    /// The model's raw text (or the symbolic plan, rendered).
+    pub answer: Option<String>,
+    /// Why the answer was not used, if it was not.
+    pub error: Option<String>,
+    pub elapsed_ms: f64,
+}
+
+/// The result of planning one request.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub strategy: Strategy,
+    pub prompt: Prompt,
+    pub exchanges: Vec<Exchange>,
+    pub result: Result<Vec<Action>, (ErrorCode, String)>,
+}
+
+impl Outcome {
+    /// Backend calls made.
+    pub fn attempts(&self) -> u32 {
+        u32::try_from(self.exchanges.len()).unwrap_or(u32::MAX)
+    }
+}
+
+/// Plans requests with one backend.
+#[derive(Clone)]
+pub struct Planner {
+    backend: Arc<dyn VlmBackend>,
+    max_attempts: u32,
+    default_strategy: Strategy,
+}
+
+impl std::fmt::Debug for Planner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Planner")
+            .field("backend", &self.backend.name())
+            .field("max_attempts", &self.max_attempts)
+            .field("default_strategy", &self.default_strategy)
+            .finish()
+    }
+}
+
+impl Planner {
+    pub fn new(
+        backend: Arc<dyn VlmBackend>,
+        max_attempts: u32,
+        default_strategy: Strategy,
+    ) -> Self {
+        Self {
+            backend,
+            max_attempts: max_attempts.max(1),
+            default_strategy,
+        }
+    }
+
+    pub fn backend(&self) -> &Arc<dyn VlmBackend> {
+        &self.backend
+    }
+
+    /// Plans `req`. Never panics on a bad answer: a backend failure is
+    /// `backend_error`, a goal it cannot plan is `unsupported`, K invalid
+    /// answers are `invalid_plan`.
+    pub async fn plan(&self, req: &PlanRequest) -> Outcome {
+        let strategy = req.strategy.unwrap_or(self.default_strategy);
+        let prompt = prompt::build(req, strategy);
+        let mut turns: Vec<Turn> = Vec::new();
+        let mut exchanges = Vec::new();
+        let mut last_error = String::new();
+        for _ in 0..self.max_attempts {
+            let started = Instant::now();
+            let answer = self
+                .backend
+                .complete(Conversation {
+                    request: req,
+                    strategy,
+                    prompt: &prompt,
+                    turns: &turns,
+                })
+                .await;
+            let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+            let (text, checked) = match answer {
+                Err(e) => {
+                    exchanges.push(Exchange {
+                        answer: None,
+                        error: Some(e.to_string()),
+                        elapsed_ms,
+                    });
+                    let code = match e {
+                        BackendError::Unsupported(_) => ErrorCode::Unsupported,
+                        BackendError::Failed(_) => ErrorCode::BackendError,
+                    };
+                    return Outcome {
+                        strategy,
+                        prompt,
+                        exchanges,
+                        result: Err((code, e.to_string())),
+                    };
+                }
+                Ok(Answer::Actions(actions)) => {
+                    let text = actions
+                        .iter()
+                        .map(ToString::to_string)
+                        .collect::<Vec<_>>()
+                        .join(", ");
+                    let checked = parse::validate(&actions, &req.state).map(|()| actions);
+                    (text, checked)
+                }
+                Ok(Answer::Text(text)) => {
+                    let checked = check_text(&text, req, strategy);
+                    (text, checked)
+                }
+            };
+            match checked {
+                Ok(actions) => {
+                    exchanges.push(Exchange {
+                        answer: Some(text),
+                        error: None,
+                        elapsed_ms,
+                    });
+                    return Outcome {
+                        strategy,
+                        prompt,
+                        exchanges,
+                        result: Ok(actions),
+                    };
+                }
+                Err(e) => {
+                    last_error = e.to_string();
+                    exchanges.push(Exchange {
+                        answer: Some(text.clone()),
+                        error: Some(last_error.clone()),
+                        elapsed_ms,
+                    });
+                    turns.push(Turn {
+                        answer: text,
+                        feedback: prompt::feedback(&e),
+                    });
+                }
+            }
+        }
+        let n = exchanges.len();
+        Outcome {
+            strategy,
+            prompt,
+            exchanges,
+            result: Err((
+                ErrorCode::InvalidPlan,
+                format!("no valid plan after {n} attempt(s); last: {last_error}"),
+            )),
+        }
+    }
+}
+
+fn check_text(text: &str, req: &PlanRequest, strategy: Strategy) -> Result<Vec<Action>, PlanError> {
+    let steps = parse::parse_answer(text)?;
+    let actions = parse::ground(&steps, &req.state, strategy)?;
+    parse::validate(&actions, &req.state)?;
+    Ok(actions)
+}
