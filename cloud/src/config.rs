@@ -323,6 +323,24 @@ impl PlannerConfig {
     }
 }
 
+impl PlannerConfig {
+    /// The scheduler's limits and the service settings.
+    pub fn service_config(&self) -> crate::service::ServiceConfig {
+        let s = &self.raw.scheduler;
+        crate::service::ServiceConfig {
+            keys: self.keys.clone(),
+            instance: self.instance.clone(),
+            limits: crate::scheduler::Limits {
+                batch_window: std::time::Duration::from_millis(s.batch_window_ms),
+                max_batch: s.max_batch,
+                max_queue: s.max_queue,
+                max_concurrency: s.max_concurrency,
+            },
+            dedup_ttl: std::time::Duration::from_millis(s.dedup_ttl_ms),
+        }
+    }
+}
+
 /// `planner-<pid>`: unique per process on a host, stable for its lifetime.
 fn default_instance() -> InstanceId {
     InstanceId::new(format!("planner-{}", std::process::id()))

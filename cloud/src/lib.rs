@@ -13,9 +13,11 @@
 pub mod backend;
 pub mod builtin;
 pub mod config;
+pub mod metrics;
 pub mod parse;
 pub mod planner;
 pub mod prompt;
 pub mod scheduler;
+pub mod service;
 
 pub use config::{BackendKind, PlannerConfig};

@@ -4,7 +4,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use proact_cloud::PlannerConfig;
+use proact_cloud::planner::Planner;
+use proact_cloud::{PlannerConfig, backend, service};
 use proact_runtime::ConfigArgs;
 
 /// ProAct planner service: prompts, VLM backends, plan validation and fleet
@@ -34,9 +35,41 @@ fn main() -> ExitCode {
         println!("{config:#?}");
         return ExitCode::SUCCESS;
     }
-    eprintln!(
-        "proact-cloud: this build can only check its configuration (--check-config); \
-         the planner service is not built yet"
-    );
-    ExitCode::from(2)
+    let backend = match backend::from_config(&config) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("proact-cloud: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("proact-cloud: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let result: anyhow::Result<()> = runtime.block_on(async {
+        let session = config
+            .zenoh
+            .open()
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
+        let planner = Planner::new(backend, config.raw.max_attempts, config.raw.strategy);
+        let handle = service::serve(&session, config.service_config(), planner)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot declare the planner's queryables: {e}"))?;
+        tokio::signal::ctrl_c().await?;
+        tracing::info!("shutting down");
+        handle.shutdown().await;
+        let _ = session.close().await;
+        Ok(())
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("proact-cloud: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -11,9 +11,11 @@ pub mod scripted;
 
 use std::future::Future;
 use std::pin::Pin;
+use std::sync::Arc;
 
 use proact_protocol::{Action, PlanRequest, Strategy};
 
+use crate::config::{BackendKind, PlannerConfig};
 use crate::prompt::Prompt;
 
 /// A boxed future, so that backends can be trait objects.
@@ -76,4 +78,15 @@ pub trait VlmBackend: Send + Sync {
         &'a self,
         conversation: Conversation<'a>,
     ) -> BoxFuture<'a, Result<Answer, BackendError>>;
+}
+
+/// The backend the config names.
+pub fn from_config(config: &PlannerConfig) -> Result<Arc<dyn VlmBackend>, String> {
+    match &config.backend {
+        BackendKind::Builtin => Ok(Arc::new(builtin::BuiltinBackend)),
+        other => Err(format!(
+            "planner.backend {other}: this backend is not available in this build yet \
+             (available: builtin)"
+        )),
+    }
 }

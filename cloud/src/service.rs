@@ -1,0 +1,644 @@
+//! The planner service on Zenoh: a queryable on `{prefix}/planner/*/plan`, a
+//! `stats` queryable, a liveliness token, and the task that drives the
+//! [`Scheduler`] and runs the planning jobs it dispatches.
+//!
+//! ```text
+//! query ──► handle_query (decode, check) ──Submit──► driver ──Dispatch──► plan task
+//!   ▲                                                  │  ▲                    │
+//!   └──────────────── reply (oneshot) ◄────────────────┘  └───── Done ─────────┘
+//! ```
+//!
+//! A malformed query is answered `bad_request` by its own task and never
+//! reaches the driver; nothing a client sends can stop the service.
+//!
+//! Identical requests (same state, goal, strategy, history and image; any
+//! robot) share one backend call while it runs, and its `ok` answer for
+//! `dedup_ttl` afterwards.
+
+use std::collections::HashMap;
+use std::hash::{DefaultHasher, Hash, Hasher};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use proact_protocol::{
+    Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyError, ReplyStatus,
+    RobotId, V1, decode, encode,
+};
+use serde::Serialize;
+use tokio::sync::{mpsc, oneshot};
+use tokio::task::{AbortHandle, JoinHandle};
+use zenoh::bytes::Encoding;
+use zenoh::query::Query;
+
+use crate::metrics::Metrics;
+use crate::planner::{Outcome, Planner};
+use crate::scheduler::{Decision, JobId, Limits, Scheduler, Ticket};
+
+/// How many decoded requests may wait to reach the driver before new ones
+/// are refused `overloaded`.
+const SUBMIT_CAPACITY: usize = 4096;
+
+/// The robot name used in replies to queries that name no valid robot.
+const UNKNOWN_ROBOT: &str = "unknown";
+
+/// What the service needs besides the planner.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    pub keys: KeySpace,
+    pub instance: InstanceId,
+    pub limits: Limits,
+    /// How long an `ok` answer is reused for identical requests; zero turns
+    /// deduplication off.
+    pub dedup_ttl: Duration,
+}
+
+/// A running service. Dropping it does not stop it; call [`shutdown`](Self::shutdown).
+#[derive(Debug)]
+pub struct ServiceHandle {
+    tasks: Vec<JoinHandle<()>>,
+    token: zenoh::liveliness::LivelinessToken,
+    metrics: Arc<Metrics>,
+}
+
+impl ServiceHandle {
+    pub fn metrics(&self) -> &Arc<Metrics> {
+        &self.metrics
+    }
+
+    /// Stops serving: queryables undeclared, token withdrawn, jobs aborted.
+    pub async fn shutdown(self) {
+        for t in &self.tasks {
+            t.abort();
+        }
+        let _ = self.token.undeclare().await;
+    }
+}
+
+struct Shared {
+    keys: KeySpace,
+    instance: InstanceId,
+    planner: Planner,
+    metrics: Arc<Metrics>,
+}
+
+struct Submit {
+    req: PlanRequest,
+    received: Instant,
+    reply: oneshot::Sender<PlanReply>,
+}
+
+/// Starts the service on `session`.
+pub async fn serve(
+    session: &zenoh::Session,
+    cfg: ServiceConfig,
+    planner: Planner,
+) -> Result<ServiceHandle, zenoh::Error> {
+    let metrics = Arc::new(Metrics::default());
+    let shared = Arc::new(Shared {
+        keys: cfg.keys.clone(),
+        instance: cfg.instance.clone(),
+        planner,
+        metrics: metrics.clone(),
+    });
+    let plans = session
+        .declare_queryable(cfg.keys.planner_plan_queryable())
+        .await?;
+    let stats = session.declare_queryable(cfg.keys.planner_stats()).await?;
+    let token = session
+        .liveliness()
+        .declare_token(cfg.keys.planner_alive(&cfg.instance))
+        .await?;
+
+    let (submit_tx, submit_rx) = mpsc::channel(SUBMIT_CAPACITY);
+    let limits = Limits {
+        max_concurrency: cfg
+            .limits
+            .max_concurrency
+            .min(shared.planner.backend().max_concurrency()),
+        ..cfg.limits
+    };
+    let driver = Driver::new(shared.clone(), limits, cfg.dedup_ttl);
+    let mut tasks = vec![tokio::spawn(driver.run(submit_rx))];
+
+    let s = shared.clone();
+    tasks.push(tokio::spawn(async move {
+        while let Ok(query) = plans.recv_async().await {
+            tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
+        }
+    }));
+    let s = shared.clone();
+    tasks.push(tokio::spawn(async move {
+        while let Ok(query) = stats.recv_async().await {
+            let p = s.planner.backend();
+            let snapshot = s.metrics.snapshot(&s.instance, p.name(), p.model());
+            match encode(&snapshot) {
+                Ok(bytes) => {
+                    let sent = query
+                        .reply(s.keys.planner_stats(), bytes)
+                        .encoding(Encoding::APPLICATION_JSON)
+                        .await;
+                    if let Err(e) = sent {
+                        tracing::warn!("stats reply failed: {e}");
+                    }
+                }
+                Err(e) => tracing::error!("stats do not encode: {e}"),
+            }
+        }
+    }));
+    tracing::info!(
+        instance = %cfg.instance,
+        backend = shared.planner.backend().name(),
+        "planner serving {}",
+        cfg.keys.planner_plan_queryable()
+    );
+    Ok(ServiceHandle {
+        tasks,
+        token,
+        metrics,
+    })
+}
+
+/// Decodes and checks one query, hands it to the driver, and sends the reply.
+async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>) {
+    let received = Instant::now();
+    s.metrics.requests.inc();
+    let key_robot = s.keys.parse_planner_plan(query.key_expr().as_str());
+    let reply = match check(&query, key_robot.as_ref()) {
+        Err((robot, message)) => {
+            s.metrics.bad_requests.inc();
+            tracing::debug!("bad request on {}: {message}", query.key_expr());
+            error_reply(&s, robot, "", 0, received, ErrorCode::BadRequest, message)
+        }
+        Ok(req) => {
+            s.metrics.saw_robot(&req.robot);
+            let (tx, rx) = oneshot::channel();
+            let (robot, id, seq) = (req.robot.clone(), req.request_id.clone(), req.seq);
+            match submit.try_send(Submit {
+                req,
+                received,
+                reply: tx,
+            }) {
+                Ok(()) => match rx.await {
+                    Ok(reply) => reply,
+                    Err(_) => error_reply(
+                        &s,
+                        robot,
+                        &id,
+                        seq,
+                        received,
+                        ErrorCode::Internal,
+                        "the planner stopped before answering".into(),
+                    ),
+                },
+                Err(_) => {
+                    s.metrics.overloaded.inc();
+                    error_reply(
+                        &s,
+                        robot,
+                        &id,
+                        seq,
+                        received,
+                        ErrorCode::Overloaded,
+                        "the planner's intake is full; try again later".into(),
+                    )
+                }
+            }
+        }
+    };
+    let key = s.keys.planner_plan(&reply.robot);
+    match encode(&reply) {
+        Ok(bytes) => {
+            if let Err(e) = query
+                .reply(key, bytes)
+                .encoding(Encoding::APPLICATION_JSON)
+                .await
+            {
+                tracing::warn!("reply to {} failed: {e}", reply.robot);
+            }
+        }
+        Err(e) => tracing::error!("a reply does not encode: {e}"),
+    }
+}
+
+fn unknown_robot() -> RobotId {
+    RobotId::new(UNKNOWN_ROBOT).expect("UNKNOWN_ROBOT is a valid robot ID")
+}
+
+/// The request in the query, or the robot to answer and why it is refused.
+fn check(query: &Query, key_robot: Option<&RobotId>) -> Result<PlanRequest, (RobotId, String)> {
+    let robot = key_robot.cloned().unwrap_or_else(unknown_robot);
+    let Some(key_robot) = key_robot else {
+        return Err((
+            robot,
+            format!(
+                "query key {} is not {{prefix}}/planner/{{robot}}/plan with a valid robot ID",
+                query.key_expr()
+            ),
+        ));
+    };
+    let Some(payload) = query.payload() else {
+        return Err((robot, "the query carries no PlanRequest payload".into()));
+    };
+    let req: PlanRequest =
+        decode(&payload.to_bytes()).map_err(|e| (robot.clone(), e.to_string()))?;
+    if req.robot != *key_robot {
+        return Err((
+            robot,
+            format!(
+                "PlanRequest.robot is {:?} but the query key names robot {:?}",
+                req.robot.as_str(),
+                key_robot.as_str()
+            ),
+        ));
+    }
+    Ok(req)
+}
+
+fn base_reply(
+    s: &Shared,
+    robot: RobotId,
+    request_id: &str,
+    seq: u64,
+    received: Instant,
+) -> PlanReply {
+    let backend = s.planner.backend();
+    PlanReply {
+        v: V1,
+        robot,
+        request_id: request_id.to_owned(),
+        seq,
+        status: ReplyStatus::Ok,
+        plan: vec![],
+        backend: backend.name().to_owned(),
+        model: backend.model().map(str::to_owned),
+        latency_ms: received.elapsed().as_secs_f64() * 1e3,
+        attempts: 0,
+        error: None,
+    }
+}
+
+fn error_reply(
+    s: &Shared,
+    robot: RobotId,
+    request_id: &str,
+    seq: u64,
+    received: Instant,
+    code: ErrorCode,
+    message: String,
+) -> PlanReply {
+    PlanReply {
+        status: ReplyStatus::Error,
+        error: Some(ReplyError { code, message }),
+        ..base_reply(s, robot, request_id, seq, received)
+    }
+}
+
+/// A job the driver knows about: queued, running, or waiting on a flight.
+struct Job {
+    req: PlanRequest,
+    received: Instant,
+    reply: oneshot::Sender<PlanReply>,
+    hash: u64,
+    /// The flight this job waits on, once dispatched.
+    flight: Option<u64>,
+}
+
+/// One backend call in progress and the jobs waiting for it.
+struct Flight {
+    abort: AbortHandle,
+    waiters: Vec<JobId>,
+}
+
+struct Done {
+    hash: u64,
+    outcome: Outcome,
+}
+
+struct Driver {
+    s: Arc<Shared>,
+    sched: Scheduler,
+    jobs: HashMap<JobId, Job>,
+    flights: HashMap<u64, Flight>,
+    cache: HashMap<u64, (Vec<Action>, Instant)>,
+    dedup_ttl: Duration,
+    next_id: JobId,
+    done_tx: mpsc::UnboundedSender<Done>,
+    done_rx: mpsc::UnboundedReceiver<Done>,
+}
+
+impl Driver {
+    fn new(s: Arc<Shared>, limits: Limits, dedup_ttl: Duration) -> Self {
+        let (done_tx, done_rx) = mpsc::unbounded_channel();
+        Self {
+            s,
+            sched: Scheduler::new(limits),
+            jobs: HashMap::new(),
+            flights: HashMap::new(),
+            cache: HashMap::new(),
+            dedup_ttl,
+            next_id: 0,
+            done_tx,
+            done_rx,
+        }
+    }
+
+    async fn run(mut self, mut submit: mpsc::Receiver<Submit>) {
+        loop {
+            let wake = self.sched.next_wake();
+            let decisions = tokio::select! {
+                msg = submit.recv() => match msg {
+                    Some(m) => self.submit(m),
+                    None => break,
+                },
+                Some(done) = self.done_rx.recv() => self.done(done),
+                () = sleep_until(wake) => self.sched.poll(Instant::now()),
+            };
+            self.apply(decisions);
+            self.s.metrics.queued.set(self.sched.queued() as u64);
+            self.s.metrics.in_flight.set(self.flights.len() as u64);
+        }
+    }
+
+    fn submit(&mut self, m: Submit) -> Vec<Decision> {
+        let id = self.next_id;
+        self.next_id += 1;
+        let deadline = m
+            .req
+            .deadline_ms
+            .map(|ms| m.received + Duration::from_millis(ms));
+        let ticket = Ticket {
+            id,
+            robot: m.req.robot.clone(),
+            seq: m.req.seq,
+            deadline,
+        };
+        let hash = request_hash(&m.req);
+        self.jobs.insert(
+            id,
+            Job {
+                req: m.req,
+                received: m.received,
+                reply: m.reply,
+                hash,
+                flight: None,
+            },
+        );
+        self.sched.submit(ticket, Instant::now())
+    }
+
+    fn apply(&mut self, decisions: Vec<Decision>) {
+        let mut pending = decisions;
+        while !pending.is_empty() {
+            let mut next = Vec::new();
+            for d in pending {
+                match d {
+                    Decision::Superseded(id) => self.answer_status(id, ReplyStatus::Superseded),
+                    Decision::Cancel(id) => {
+                        self.leave_flight(id);
+                        self.answer_status(id, ReplyStatus::Superseded);
+                    }
+                    Decision::Overloaded(id) => {
+                        self.s.metrics.overloaded.inc();
+                        self.answer_error(
+                            id,
+                            ErrorCode::Overloaded,
+                            "the planner's queue is full; try again later".into(),
+                        );
+                    }
+                    Decision::DeadlineExceeded(id) => self.answer_error(
+                        id,
+                        ErrorCode::DeadlineExceeded,
+                        "the request's deadline passed while it was queued".into(),
+                    ),
+                    Decision::Dispatch(ids) => {
+                        self.s.metrics.batches.inc();
+                        self.s.metrics.batched_jobs.add(ids.len() as u64);
+                        for id in ids {
+                            next.extend(self.start(id));
+                        }
+                    }
+                }
+            }
+            pending = next;
+        }
+    }
+
+    /// Starts (or joins, or answers from cache) one dispatched job.
+    fn start(&mut self, id: JobId) -> Vec<Decision> {
+        let Some(job) = self.jobs.get(&id) else {
+            return vec![];
+        };
+        let hash = job.hash;
+        let dedup = !self.dedup_ttl.is_zero();
+        if dedup {
+            let now = Instant::now();
+            self.cache.retain(|_, (_, expires)| *expires > now);
+            if let Some((plan, _)) = self.cache.get(&hash) {
+                let plan = plan.clone();
+                self.s.metrics.deduplicated.inc();
+                return self.finish_job(id, Ok(plan), 0);
+            }
+            if let Some(f) = self.flights.get_mut(&hash) {
+                self.s.metrics.deduplicated.inc();
+                f.waiters.push(id);
+                if let Some(job) = self.jobs.get_mut(&id) {
+                    job.flight = Some(hash);
+                }
+                return vec![];
+            }
+        }
+        // Not deduplicating: make the flight key unique to this job.
+        let key = if dedup {
+            hash
+        } else {
+            hash ^ id.rotate_left(17)
+        };
+        let req = job.req.clone();
+        let remaining = job
+            .req
+            .deadline_ms
+            .map(|ms| Duration::from_millis(ms).saturating_sub(job.received.elapsed()));
+        let planner = self.s.planner.clone();
+        let done = self.done_tx.clone();
+        let task = tokio::spawn(async move {
+            let outcome = match remaining {
+                None => planner.plan(&req).await,
+                Some(left) => match tokio::time::timeout(left, planner.plan(&req)).await {
+                    Ok(o) => o,
+                    Err(_) => deadline_outcome(&planner, &req),
+                },
+            };
+            let _ = done.send(Done { hash: key, outcome });
+        });
+        self.flights.insert(
+            key,
+            Flight {
+                abort: task.abort_handle(),
+                waiters: vec![id],
+            },
+        );
+        if let Some(job) = self.jobs.get_mut(&id) {
+            job.flight = Some(key);
+        }
+        vec![]
+    }
+
+    fn done(&mut self, d: Done) -> Vec<Decision> {
+        let Some(flight) = self.flights.remove(&d.hash) else {
+            return vec![];
+        };
+        let attempts = d.outcome.attempts();
+        self.s.metrics.backend_calls.add(u64::from(attempts));
+        if let (Ok(plan), false) = (&d.outcome.result, self.dedup_ttl.is_zero()) {
+            self.cache
+                .insert(d.hash, (plan.clone(), Instant::now() + self.dedup_ttl));
+        }
+        let mut out = Vec::new();
+        for id in flight.waiters {
+            out.extend(self.finish_job(id, d.outcome.result.clone(), attempts));
+        }
+        out
+    }
+
+    /// Answers a job that ran (or was answered from the cache) and frees its slot.
+    fn finish_job(
+        &mut self,
+        id: JobId,
+        result: Result<Vec<Action>, (ErrorCode, String)>,
+        attempts: u32,
+    ) -> Vec<Decision> {
+        let Some(job) = self.jobs.remove(&id) else {
+            return vec![];
+        };
+        let robot = job.req.robot.clone();
+        let mut reply = base_reply(
+            &self.s,
+            robot.clone(),
+            &job.req.request_id,
+            job.req.seq,
+            job.received,
+        );
+        reply.attempts = attempts;
+        match result {
+            Ok(plan) => {
+                self.s.metrics.replies_ok.inc();
+                self.s.metrics.ok_latency(reply.latency_ms);
+                reply.plan = plan;
+            }
+            Err((code, message)) => {
+                self.s.metrics.replies_error.inc();
+                reply.status = ReplyStatus::Error;
+                reply.error = Some(ReplyError { code, message });
+            }
+        }
+        let _ = job.reply.send(reply);
+        self.sched.finished(&robot, id, Instant::now())
+    }
+
+    /// A cancelled job stops waiting; a flight nobody waits for is aborted.
+    fn leave_flight(&mut self, id: JobId) {
+        let Some(key) = self.jobs.get(&id).and_then(|j| j.flight) else {
+            return;
+        };
+        if let Some(f) = self.flights.get_mut(&key) {
+            f.waiters.retain(|w| *w != id);
+            if f.waiters.is_empty() {
+                f.abort.abort();
+                self.flights.remove(&key);
+            }
+        }
+    }
+
+    fn answer_status(&mut self, id: JobId, status: ReplyStatus) {
+        if let Some(job) = self.jobs.remove(&id) {
+            if status == ReplyStatus::Superseded {
+                self.s.metrics.superseded.inc();
+            }
+            let mut reply = base_reply(
+                &self.s,
+                job.req.robot.clone(),
+                &job.req.request_id,
+                job.req.seq,
+                job.received,
+            );
+            reply.status = status;
+            let _ = job.reply.send(reply);
+        }
+    }
+
+    fn answer_error(&mut self, id: JobId, code: ErrorCode, message: String) {
+        if let Some(job) = self.jobs.remove(&id) {
+            self.s.metrics.replies_error.inc();
+            let reply = error_reply(
+                &self.s,
+                job.req.robot.clone(),
+                &job.req.request_id,
+                job.req.seq,
+                job.received,
+                code,
+                message,
+            );
+            let _ = job.reply.send(reply);
+        }
+    }
+}
+
+fn deadline_outcome(planner: &Planner, req: &PlanRequest) -> Outcome {
+    let strategy = req.strategy.unwrap_or_default();
+    Outcome {
+        strategy,
+        prompt: crate::prompt::build(req, strategy),
+        exchanges: vec![],
+        result: Err((
+            ErrorCode::DeadlineExceeded,
+            format!(
+                "the {} backend did not answer within the request's deadline of {} ms",
+                planner.backend().name(),
+                req.deadline_ms.unwrap_or_default()
+            ),
+        )),
+    }
+}
+
+async fn sleep_until(t: Option<Instant>) {
+    match t {
+        Some(t) => tokio::time::sleep_until(tokio::time::Instant::from_std(t)).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// What makes two requests identical for deduplication: everything that can
+/// change the plan, nothing that names the robot or the moment.
+fn request_hash(req: &PlanRequest) -> u64 {
+    #[derive(Serialize)]
+    struct Key<'a> {
+        objects: &'a [proact_protocol::Object],
+        containers: &'a [proact_protocol::Container],
+        holding: Option<u32>,
+        goal: &'a proact_protocol::Goal,
+        reason: proact_protocol::Reason,
+        disturbances: &'a [proact_protocol::Disturbance],
+        done: &'a [Action],
+        strategy: Option<proact_protocol::Strategy>,
+        failure: &'a Option<proact_protocol::ActionFailure>,
+    }
+    let key = Key {
+        objects: &req.state.objects,
+        containers: &req.state.containers,
+        holding: req.state.gripper.holding,
+        goal: &req.goal,
+        reason: req.reason,
+        disturbances: &req.disturbances,
+        done: &req.done,
+        strategy: req.strategy,
+        failure: &req.failure,
+    };
+    let mut h = DefaultHasher::new();
+    if let Ok(bytes) = serde_json::to_vec(&key) {
+        bytes.hash(&mut h);
+    }
+    if let Some(img) = &req.image {
+        img.data.0.hash(&mut h);
+    }
+    h.finish()
+}

@@ -1,0 +1,380 @@
+//! The planner service over real Zenoh sessions on loopback (multicast
+//! scouting off, every await under a timeout).
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use common::{request, s2_replan, state};
+use proact_cloud::backend::builtin::BuiltinBackend;
+use proact_cloud::backend::scripted::ScriptedBackend;
+use proact_cloud::backend::{Answer, VlmBackend};
+use proact_cloud::builtin;
+use proact_cloud::planner::Planner;
+use proact_cloud::scheduler::Limits;
+use proact_cloud::service::{ServiceConfig, ServiceHandle, serve};
+use proact_protocol::{
+    ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Stats,
+    Strategy, decode, encode,
+};
+
+const T: Duration = Duration::from_secs(20);
+
+async fn within<F: IntoFuture>(f: F) -> F::Output {
+    tokio::time::timeout(T, f.into_future())
+        .await
+        .expect("timed out")
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+async fn session(listen: Option<u16>, connect: Option<u16>) -> zenoh::Session {
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"").expect("mode");
+    let listen = listen
+        .map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
+        .unwrap_or("[]".into());
+    let connect = connect
+        .map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
+        .unwrap_or("[]".into());
+    cfg.insert_json5("listen/endpoints", &listen)
+        .expect("listen");
+    cfg.insert_json5("connect/endpoints", &connect)
+        .expect("connect");
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    within(zenoh::open(cfg)).await.expect("session opens")
+}
+
+struct Rig {
+    client: zenoh::Session,
+    planner: zenoh::Session,
+    handle: ServiceHandle,
+    keys: KeySpace,
+}
+
+impl Rig {
+    async fn start(backend: Arc<dyn VlmBackend>, limits: Limits, dedup_ttl: Duration) -> Self {
+        let port = free_port();
+        let planner = session(Some(port), None).await;
+        let client = session(None, Some(port)).await;
+        let keys = KeySpace::default();
+        let cfg = ServiceConfig {
+            keys: keys.clone(),
+            instance: InstanceId::new("test-planner").expect("valid"),
+            limits,
+            dedup_ttl,
+        };
+        let handle = within(serve(
+            &planner,
+            cfg,
+            Planner::new(backend, 3, Strategy::Proact),
+        ))
+        .await
+        .expect("serves");
+        // Wait until the client sees the planner's liveliness token.
+        within(async {
+            loop {
+                let replies = client
+                    .liveliness()
+                    .get(keys.planner_alive_any())
+                    .await
+                    .expect("liveliness get");
+                if let Ok(r) = replies.recv_async().await
+                    && r.result().is_ok()
+                {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        })
+        .await;
+        Self {
+            client,
+            planner,
+            handle,
+            keys,
+        }
+    }
+
+    async fn ask_raw(&self, key: &str, payload: Option<Vec<u8>>) -> PlanReply {
+        let get = self.client.get(key).timeout(T);
+        let replies = match payload {
+            Some(p) => within(get.payload(p)).await,
+            None => within(get).await,
+        }
+        .expect("get");
+        let reply = within(replies.recv_async()).await.expect("a reply");
+        let sample = reply.result().expect("an ok reply");
+        decode(&sample.payload().to_bytes()).expect("a valid PlanReply")
+    }
+
+    async fn ask(&self, req: &PlanRequest) -> PlanReply {
+        let key = self.keys.planner_plan(&req.robot);
+        self.ask_raw(&key, Some(encode(req).expect("encodes")))
+            .await
+    }
+
+    async fn stats(&self) -> Stats {
+        let replies = within(self.client.get(self.keys.planner_stats()).timeout(T))
+            .await
+            .expect("get");
+        let reply = within(replies.recv_async()).await.expect("a reply");
+        decode(&reply.result().expect("ok").payload().to_bytes()).expect("valid Stats")
+    }
+
+    async fn stop(self) {
+        self.handle.shutdown().await;
+        let _ = self.client.close().await;
+        let _ = self.planner.close().await;
+    }
+}
+
+fn limits() -> Limits {
+    Limits {
+        batch_window: Duration::from_millis(20),
+        max_batch: 32,
+        max_queue: 1024,
+        max_concurrency: 64,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_gets_the_optimal_plan() {
+    let rig = Rig::start(Arc::new(BuiltinBackend), limits(), Duration::ZERO).await;
+    let req = s2_replan(Strategy::Proact);
+    let reply = rig.ask(&req).await;
+    assert_eq!(reply.status, ReplyStatus::Ok, "{reply:?}");
+    assert_eq!(
+        (reply.robot.as_str(), reply.seq, reply.request_id.as_str()),
+        ("r1", 2, "r1-0002")
+    );
+    assert_eq!(
+        reply.plan,
+        builtin::plan(&req.state, &req.goal).expect("plans")
+    );
+    assert_eq!(reply.plan.len(), 8);
+    assert_eq!((reply.backend.as_str(), reply.attempts), ("builtin", 1));
+    rig.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn malformed_queries_get_bad_request_and_the_service_keeps_serving() {
+    let rig = Rig::start(Arc::new(BuiltinBackend), limits(), Duration::ZERO).await;
+    let good = encode(&s2_replan(Strategy::Proact)).expect("encodes");
+    let mut wrong_version: serde_json::Value = serde_json::from_slice(&good).expect("json");
+    wrong_version["v"] = 2.into();
+    let mut unknown_object = s2_replan(Strategy::Proact);
+    unknown_object.disturbances[0].object = Some(42);
+    let unknown_object = serde_json::to_vec(&unknown_object).expect("serializes");
+    let cases: Vec<(&str, Option<Vec<u8>>, &str)> = vec![
+        (
+            "proact/planner/r1/plan",
+            None,
+            "carries no PlanRequest payload",
+        ),
+        (
+            "proact/planner/r1/plan",
+            Some(b"not json".to_vec()),
+            "not valid JSON",
+        ),
+        (
+            "proact/planner/r1/plan",
+            Some(b"{}".to_vec()),
+            "missing field `v`",
+        ),
+        (
+            "proact/planner/r1/plan",
+            Some(wrong_version.to_string().into_bytes()),
+            "unsupported protocol version 2",
+        ),
+        (
+            "proact/planner/r1/plan",
+            Some(unknown_object),
+            "object 42 was added but is not in state.objects",
+        ),
+        (
+            "proact/planner/r2/plan",
+            Some(good.clone()),
+            "the query key names robot \"r2\"",
+        ),
+    ];
+    for (key, payload, expected) in cases {
+        let reply = rig.ask_raw(key, payload).await;
+        assert_eq!(reply.status, ReplyStatus::Error, "{key}: {reply:?}");
+        let error = reply.error.expect("error");
+        assert_eq!(error.code, ErrorCode::BadRequest);
+        assert!(error.message.contains(expected), "{}", error.message);
+    }
+    let reply = rig.ask_raw("proact/planner/r1/plan", Some(good)).await;
+    assert_eq!(reply.status, ReplyStatus::Ok, "still serving: {reply:?}");
+    let stats = rig.stats().await;
+    assert_eq!(
+        (stats.requests, stats.bad_requests, stats.replies_ok),
+        (7, 6, 1)
+    );
+    rig.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fifty_robots_each_get_their_newest_seq_answered() {
+    // A slow scripted backend so that a robot's requests overlap.
+    let backend = Arc::new(ScriptedBackend::new(
+        Duration::from_millis(150),
+        64,
+        |c, _| {
+            builtin::plan(&c.request.state, &c.request.goal)
+                .map(Answer::Actions)
+                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
+        },
+    ));
+    let rig = Arc::new(Rig::start(backend.clone(), limits(), Duration::ZERO).await);
+    let mut tasks = Vec::new();
+    for r in 0..50 {
+        let rig = rig.clone();
+        tasks.push(tokio::spawn(async move {
+            let robot = RobotId::new(format!("robot-{r}")).expect("valid");
+            let mut s = state(&[(1, "cube", "table"), (2, "banana", "table")]);
+            s.robot = robot.clone();
+            let mut gets = Vec::new();
+            for seq in 1..=3u64 {
+                let mut req = request(s.clone(), Reason::Initial, Strategy::Proact);
+                req.robot = robot.clone();
+                req.seq = seq;
+                req.request_id = format!("{robot}-{seq}");
+                let rig = rig.clone();
+                gets.push(tokio::spawn(async move { rig.ask(&req).await }));
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            let mut replies = Vec::new();
+            for g in gets {
+                replies.push(g.await.expect("joined"));
+            }
+            replies
+        }));
+    }
+    for t in tasks {
+        let replies = within(t).await.expect("joined");
+        for (i, reply) in replies.iter().enumerate() {
+            let seq = i as u64 + 1;
+            assert_eq!(reply.seq, seq, "{reply:?}");
+            if seq == 3 {
+                assert_eq!(reply.status, ReplyStatus::Ok, "{reply:?}");
+                assert_eq!(reply.plan.len(), 4);
+            } else {
+                assert_eq!(reply.status, ReplyStatus::Superseded, "{reply:?}");
+                assert!(reply.plan.is_empty());
+            }
+        }
+    }
+    let stats = rig.stats().await;
+    assert_eq!(
+        (stats.requests, stats.replies_ok, stats.superseded),
+        (150, 50, 100)
+    );
+    assert_eq!(stats.robots, 50);
+    // Cancelled calls may have started; at most one completed call per robot.
+    assert!(
+        backend.calls() >= 50 && backend.calls() <= 150,
+        "{}",
+        backend.calls()
+    );
+    assert_eq!(
+        stats.backend_calls, 50,
+        "only the newest requests' calls complete"
+    );
+    match Arc::try_unwrap(rig) {
+        Ok(rig) => rig.stop().await,
+        Err(_) => panic!("rig still shared"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn identical_requests_share_one_backend_call() {
+    let backend = Arc::new(ScriptedBackend::new(
+        Duration::from_millis(200),
+        64,
+        |c, _| {
+            builtin::plan(&c.request.state, &c.request.goal)
+                .map(Answer::Actions)
+                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
+        },
+    ));
+    let rig = Arc::new(Rig::start(backend.clone(), limits(), Duration::from_secs(5)).await);
+    let mut tasks = Vec::new();
+    for r in 0..10 {
+        let rig = rig.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut req = s2_replan(Strategy::Proact);
+            req.robot = RobotId::new(format!("twin-{r}")).expect("valid");
+            req.state.robot = req.robot.clone();
+            rig.ask(&req).await
+        }));
+    }
+    for t in tasks {
+        let reply = within(t).await.expect("joined");
+        assert_eq!(reply.status, ReplyStatus::Ok, "{reply:?}");
+        assert_eq!(reply.plan.len(), 8);
+    }
+    assert_eq!(backend.calls(), 1, "ten identical requests, one call");
+    // And afterwards, from the cache.
+    let again = rig.ask(&s2_replan(Strategy::Proact)).await;
+    assert_eq!((again.status, again.attempts), (ReplyStatus::Ok, 0));
+    assert_eq!(backend.calls(), 1);
+    assert_eq!(rig.stats().await.deduplicated, 10);
+    match Arc::try_unwrap(rig) {
+        Ok(rig) => rig.stop().await,
+        Err(_) => panic!("rig still shared"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_queue_answers_overloaded_and_deadlines_are_honoured() {
+    let backend = Arc::new(ScriptedBackend::new(
+        Duration::from_millis(300),
+        1,
+        |c, _| {
+            builtin::plan(&c.request.state, &c.request.goal)
+                .map(Answer::Actions)
+                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
+        },
+    ));
+    let small = Limits {
+        max_queue: 2,
+        max_concurrency: 1,
+        ..limits()
+    };
+    let rig = Arc::new(Rig::start(backend, small, Duration::ZERO).await);
+    let mut tasks = Vec::new();
+    for r in 0..6 {
+        let rig = rig.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut req = s2_replan(Strategy::Proact);
+            req.robot = RobotId::new(format!("q-{r}")).expect("valid");
+            req.state.robot = req.robot.clone();
+            req.deadline_ms = Some(if r == 5 { 100 } else { 10_000 });
+            tokio::time::sleep(Duration::from_millis(10 * r)).await;
+            rig.ask(&req).await
+        }));
+    }
+    let mut codes = Vec::new();
+    for t in tasks {
+        let reply = within(t).await.expect("joined");
+        codes.push(reply.error.map(|e| e.code));
+    }
+    assert!(codes.contains(&Some(ErrorCode::Overloaded)), "{codes:?}");
+    assert!(
+        codes.iter().filter(|c| c.is_none()).count() >= 2,
+        "{codes:?}"
+    );
+    match Arc::try_unwrap(rig) {
+        Ok(rig) => rig.stop().await,
+        Err(_) => panic!("rig still shared"),
+    }
+}
