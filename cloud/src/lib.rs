@@ -19,5 +19,6 @@ pub mod planner;
 pub mod prompt;
 pub mod scheduler;
 pub mod service;
+pub mod testkit;
 
 pub use config::{BackendKind, PlannerConfig};

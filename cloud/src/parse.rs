@@ -77,21 +77,34 @@ const MAX_JSON_CANDIDATES: usize = 64;
 
 /// Parses a model's answer into steps.
 pub fn parse_answer(text: &str) -> Result<Vec<Step>, PlanError> {
+    let mut json_error = None;
     for (n, (i, _)) in text.match_indices(['{', '[']).enumerate() {
         if n >= MAX_JSON_CANDIDATES {
             break;
         }
         let mut values = serde_json::Deserializer::from_str(&text[i..]).into_iter::<Value>();
-        let Some(Ok(value)) = values.next() else {
-            continue;
-        };
-        if let Some(items) = plan_array(&value) {
-            return items
-                .iter()
-                .enumerate()
-                .map(|(k, item)| step_from_json(item).map_err(|m| PlanError::at(k, m)))
-                .collect();
+        match values.next() {
+            Some(Ok(value)) => {
+                if let Some(items) = plan_array(&value) {
+                    return items
+                        .iter()
+                        .enumerate()
+                        .map(|(k, item)| step_from_json(item).map_err(|m| PlanError::at(k, m)))
+                        .collect();
+                }
+            }
+            Some(Err(e)) if json_error.is_none() => json_error = Some(e.to_string()),
+            _ => {}
         }
+    }
+    // JSON that names a plan but does not parse (cut short, unbalanced) is
+    // an error, not prose to scavenge steps from.
+    if let Some(e) = json_error
+        && text.to_ascii_lowercase().contains("full plan")
+    {
+        return Err(PlanError::whole(format!(
+            "the JSON plan does not parse: {e}"
+        )));
     }
     let steps = scan_calls(text)?;
     if steps.is_empty() {
@@ -259,7 +272,13 @@ fn scan_calls(text: &str) -> Result<Vec<Step>, PlanError> {
         }
         let open = i + (rest.len() - after.len());
         let Some(close) = matching_paren(&text[open..]).map(|c| open + c) else {
-            continue;
+            return Err(PlanError::at(
+                steps.len(),
+                format!(
+                    "{:?} is never closed: the answer looks cut short",
+                    text[i..].chars().take(40).collect::<String>()
+                ),
+            ));
         };
         let call = &text[i..=close];
         let step = parse_call(call).map_err(|m| PlanError::at(steps.len(), m))?;
@@ -339,8 +358,8 @@ pub fn ground(
 }
 
 /// Checks a plan against the state: every object exists, every target is a
-/// known container, picks and places alternate, and each place puts down the
-/// object in the gripper.
+/// known container, picks and places alternate, each place puts down the
+/// object in the gripper, and no pick is left without its place.
 pub fn validate(actions: &[Action], state: &EnvState) -> Result<(), PlanError> {
     let known = || {
         let ids: Vec<String> = state.objects.iter().map(|o| o.id.to_string()).collect();
@@ -397,6 +416,15 @@ pub fn validate(actions: &[Action], state: &EnvState) -> Result<(), PlanError> {
                 holding = None;
             }
         }
+    }
+    if let Some(h) = holding
+        && holding != state.gripper.holding
+    {
+        let last = actions.len().saturating_sub(1);
+        return Err(PlanError::at(
+            last,
+            format!("the plan ends holding object {h}: every pick needs its place"),
+        ));
     }
     Ok(())
 }

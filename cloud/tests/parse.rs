@@ -196,3 +196,34 @@ fn validator_rules() {
         assert!(e.message.contains(msg), "{e}");
     }
 }
+
+#[test]
+fn cut_short_answers_are_refused_not_scavenged() {
+    let e = parse_answer(r#"{"Full Plan": ["pick(['2'], {})", "place(['2'], {'white_basket'"#)
+        .expect_err("truncated JSON");
+    assert!(e.message.contains("does not parse"), "{e}");
+    let e = parse_answer("pick(2), then place(2, white_bas").expect_err("truncated call");
+    assert_eq!(e.step, Some(1));
+    assert!(e.message.contains("cut short"), "{e}");
+}
+
+#[test]
+fn a_dangling_pick_is_invalid() {
+    let s = state(&[(1, "cube", "table"), (2, "banana", "gripper")]);
+    let e = validate(
+        &[
+            Action::Place {
+                object: 2,
+                target: cid("white_basket"),
+            },
+            Action::Pick { object: 1 },
+        ],
+        &s,
+    )
+    .expect_err("dangling");
+    assert_eq!(e.step, Some(1));
+    assert!(e.message.contains("ends holding object 1"), "{e}");
+    // Not placing an object that was already held is allowed (the goal may
+    // not constrain it); the success check judges the goal.
+    assert_eq!(validate(&[], &s), Ok(()));
+}

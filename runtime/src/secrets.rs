@@ -27,6 +27,15 @@ impl Secret {
             })
     }
 
+    /// A secret obtained some other way (a vault, a test), labelled with the
+    /// name it is known by.
+    pub fn from_value(var: impl Into<String>, value: impl Into<String>) -> Self {
+        Self {
+            var: var.into(),
+            value: value.into(),
+        }
+    }
+
     /// Reads `var`, or says which variable to set for what.
     pub fn require(var: &str, key: &str, what: &str) -> Result<Self, ConfigError> {
         Self::from_env(var).ok_or_else(|| {

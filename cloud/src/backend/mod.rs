@@ -6,7 +6,11 @@
 //! - HTTP backends (OpenAI-compatible, Gemini, Anthropic) and replay from a
 //!   recording build on the same trait.
 
+pub mod anthropic;
 pub mod builtin;
+pub mod gemini;
+pub mod http;
+pub mod openai;
 pub mod scripted;
 
 use std::future::Future;
@@ -80,13 +84,50 @@ pub trait VlmBackend: Send + Sync {
     ) -> BoxFuture<'a, Result<Answer, BackendError>>;
 }
 
-/// The backend the config names.
+/// The backend the config names. API keys are read here, from the
+/// environment variables the config names.
 pub fn from_config(config: &PlannerConfig) -> Result<Arc<dyn VlmBackend>, String> {
-    match &config.backend {
-        BackendKind::Builtin => Ok(Arc::new(builtin::BuiltinBackend)),
-        other => Err(format!(
-            "planner.backend {other}: this backend is not available in this build yet \
-             (available: builtin)"
-        )),
-    }
+    let raw = &config.raw;
+    let key = |p: &crate::config::ProviderRaw, name: &str| {
+        proact_runtime::Secret::require(
+            &p.api_key_env,
+            &format!("planner.{name}.api_key_env"),
+            name,
+        )
+        .map_err(|e| e.to_string())
+    };
+    Ok(match &config.backend {
+        BackendKind::Builtin => Arc::new(builtin::BuiltinBackend),
+        BackendKind::OpenAi => {
+            let p = &raw.openai;
+            let secret = proact_runtime::Secret::from_env(&p.api_key_env);
+            if secret.is_none() && p.base_url.contains("api.openai.com") {
+                key(p, "openai")?;
+            }
+            if secret.is_none() {
+                tracing::warn!(
+                    "{} is not set; calling {} without an API key",
+                    p.api_key_env,
+                    p.base_url
+                );
+            }
+            Arc::new(openai::OpenAiBackend::new(p, &raw.http, secret)?)
+        }
+        BackendKind::Gemini => Arc::new(gemini::GeminiBackend::new(
+            &raw.gemini,
+            &raw.http,
+            key(&raw.gemini, "gemini")?,
+        )?),
+        BackendKind::Anthropic => Arc::new(anthropic::AnthropicBackend::new(
+            &raw.anthropic,
+            &raw.http,
+            key(&raw.anthropic, "anthropic")?,
+        )?),
+        BackendKind::Replay(path) => {
+            return Err(format!(
+                "planner.backend replay:{}: replaying recordings is not available in this build yet",
+                path.display()
+            ));
+        }
+    })
 }

@@ -1,0 +1,267 @@
+//! The HTTP backends against the in-process fake VLM server: request shapes,
+//! retries on 429 / 500 / timeouts with Retry-After honoured, malformed
+//! answers and hallucinated IDs asked again, and no key in any error.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::s2_replan;
+use proact_cloud::backend::VlmBackend;
+use proact_cloud::backend::anthropic::AnthropicBackend;
+use proact_cloud::backend::gemini::GeminiBackend;
+use proact_cloud::backend::openai::OpenAiBackend;
+use proact_cloud::config::{HttpRaw, ProviderRaw};
+use proact_cloud::planner::{Outcome, Planner};
+use proact_cloud::testkit::{FakeVlm, Scripted};
+use proact_protocol::{ErrorCode, Strategy};
+use proact_runtime::Secret;
+
+const KEY: &str = "sk-test-never-shown-0123456789";
+const GOOD: &str = r#"{"Full Plan": ["pick(['2'], {})", "place(['2'], {'white_basket'})", "pick(['3'], {})", "place(['3'], {'red_basket'})", "pick(['4'], {})", "place(['4'], {'white_basket'})", "pick(['5'], {})", "place(['5'], {'red_basket'})"]}"#;
+
+fn http() -> HttpRaw {
+    HttpRaw {
+        connect_timeout_ms: 1000,
+        request_timeout_ms: 400,
+        max_retries: 3,
+        backoff_initial_ms: 10,
+        backoff_max_ms: 1000,
+        max_concurrency: 4,
+    }
+}
+
+fn openai(fake: &FakeVlm) -> Arc<dyn VlmBackend> {
+    let p = ProviderRaw {
+        base_url: fake.base_url(),
+        model: "fake-vl".into(),
+        ..ProviderRaw::openai()
+    };
+    Arc::new(
+        OpenAiBackend::new(&p, &http(), Some(Secret::from_value("TEST_KEY", KEY))).expect("client"),
+    )
+}
+
+async fn plan(backend: Arc<dyn VlmBackend>) -> Outcome {
+    let planner = Planner::new(backend, 3, Strategy::Proact);
+    tokio::time::timeout(
+        Duration::from_secs(20),
+        planner.plan(&s2_replan(Strategy::Proact)),
+    )
+    .await
+    .expect("in time")
+}
+
+fn assert_no_key(o: &Outcome) {
+    let text = format!("{:?}", o.result) + &format!("{:?}", o.exchanges);
+    assert!(!text.contains(KEY), "the key leaked: {text}");
+}
+
+#[tokio::test]
+async fn openai_request_shape_and_a_good_answer() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::chat(GOOD));
+    let o = plan(openai(&fake)).await;
+    assert_eq!(o.result.as_ref().map(Vec::len), Ok(8), "{:?}", o.result);
+    assert_eq!(o.attempts(), 1);
+    let r = &fake.received()[0];
+    assert_eq!(r.path, "/v1/chat/completions");
+    assert_eq!(
+        r.header("authorization"),
+        Some(format!("Bearer {KEY}").as_str())
+    );
+    assert_eq!(r.body["model"], "fake-vl");
+    assert_eq!(r.body["response_format"]["type"], "json_object");
+    assert_eq!(r.body["messages"][0]["role"], "system");
+    let user = &r.body["messages"][1]["content"];
+    assert!(
+        user[0]["text"]
+            .as_str()
+            .expect("text")
+            .contains("Env_state(t)")
+    );
+    let url = user[1]["image_url"]["url"].as_str().expect("image part");
+    assert!(url.starts_with("data:image/jpeg;base64,"), "{url}");
+}
+
+#[tokio::test]
+async fn retries_429_with_retry_after_and_500s() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::status(429, "slow down").with_header("retry-after", "0.3"));
+    fake.push(Scripted::status(500, "oops"));
+    fake.push(Scripted::status(503, "busy"));
+    fake.push(Scripted::chat(GOOD));
+    let started = Instant::now();
+    let o = plan(openai(&fake)).await;
+    assert!(o.result.is_ok(), "{:?}", o.result);
+    assert_eq!(fake.received().len(), 4, "three retries, one answer");
+    assert_eq!(
+        o.attempts(),
+        1,
+        "retries are HTTP-level, not new model turns"
+    );
+    assert!(
+        started.elapsed() >= Duration::from_millis(300),
+        "Retry-After was honoured"
+    );
+}
+
+#[tokio::test]
+async fn gives_up_after_max_retries_with_backend_error() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.fallback(|_| Scripted::status(500, "always broken"));
+    let o = plan(openai(&fake)).await;
+    let (code, message) = o.result.clone().expect_err("fails");
+    assert_eq!(code, ErrorCode::BackendError);
+    assert!(
+        message.contains("HTTP 500") && message.contains("gave up after 3 retries"),
+        "{message}"
+    );
+    assert_eq!(fake.received().len(), 4);
+    assert_no_key(&o);
+}
+
+#[tokio::test]
+async fn a_slow_answer_times_out_and_is_retried() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::chat(GOOD).after(Duration::from_millis(1500)));
+    fake.push(Scripted::chat(GOOD));
+    let o = plan(openai(&fake)).await;
+    assert!(o.result.is_ok(), "{:?}", o.result);
+    assert_eq!(fake.received().len(), 2);
+}
+
+#[tokio::test]
+async fn a_malformed_http_body_is_a_backend_error_not_a_crash() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::status(200, "<html>proxy error</html>"));
+    let o = plan(openai(&fake)).await;
+    let (code, message) = o.result.clone().expect_err("fails");
+    assert_eq!(code, ErrorCode::BackendError);
+    assert!(message.contains("not JSON"), "{message}");
+}
+
+#[tokio::test]
+async fn malformed_and_hallucinated_plans_are_asked_again_with_the_error() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::chat(
+        r#"{"Full Plan": ["pick(['2'], {})", "place(['2'], {'white_basket'"#,
+    ));
+    fake.push(Scripted::chat(
+        r#"{"Full Plan": ["pick(['9'], {})", "place(['9'], {'red_basket'})"]}"#,
+    ));
+    fake.push(Scripted::chat(GOOD));
+    let o = plan(openai(&fake)).await;
+    assert!(o.result.is_ok(), "{:?}", o.result);
+    assert_eq!(o.attempts(), 3);
+    let third = &fake.received()[2].body["messages"];
+    let turns = third.as_array().expect("messages");
+    assert_eq!(
+        turns.len(),
+        6,
+        "system, user, and two assistant/feedback pairs"
+    );
+    assert_eq!(turns[4]["role"], "assistant");
+    let feedback = turns[5]["content"].as_str().expect("feedback");
+    assert!(
+        feedback.contains("object 9 is not in the environment"),
+        "{feedback}"
+    );
+}
+
+#[tokio::test]
+async fn k_invalid_answers_end_in_invalid_plan() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.fallback(|_| Scripted::chat(r#"{"Full Plan": ["pick(['9'], {})"]}"#));
+    let o = plan(openai(&fake)).await;
+    let (code, message) = o.result.clone().expect_err("fails");
+    assert_eq!(code, ErrorCode::InvalidPlan);
+    assert!(message.contains("after 3 attempt(s)"), "{message}");
+    assert_eq!(fake.received().len(), 3);
+}
+
+#[tokio::test]
+async fn servers_without_json_mode_are_asked_without_it() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::status(
+        400,
+        r#"{"error": "response_format is not supported by this model"}"#,
+    ));
+    fake.push(Scripted::chat(GOOD));
+    fake.push(Scripted::chat(GOOD));
+    let backend = openai(&fake);
+    assert!(plan(backend.clone()).await.result.is_ok());
+    assert!(plan(backend).await.result.is_ok());
+    let r = fake.received();
+    assert!(r[0].body.get("response_format").is_some());
+    assert!(r[1].body.get("response_format").is_none());
+    assert!(r[2].body.get("response_format").is_none(), "remembered");
+}
+
+#[tokio::test]
+async fn an_auth_failure_is_not_retried_and_does_not_show_the_key() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::status(401, r#"{"error": "invalid api key"}"#));
+    let o = plan(openai(&fake)).await;
+    let (code, message) = o.result.clone().expect_err("fails");
+    assert_eq!(code, ErrorCode::BackendError);
+    assert!(message.contains("HTTP 401"), "{message}");
+    assert_eq!(fake.received().len(), 1);
+    assert_no_key(&o);
+}
+
+#[tokio::test]
+async fn gemini_request_shape() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::gemini(GOOD));
+    let p = ProviderRaw {
+        base_url: fake.base_url(),
+        model: "gemini-fake".into(),
+        ..ProviderRaw::gemini()
+    };
+    let b = GeminiBackend::new(&p, &http(), Secret::from_value("G", KEY)).expect("client");
+    let o = plan(Arc::new(b)).await;
+    assert!(o.result.is_ok(), "{:?}", o.result);
+    let r = &fake.received()[0];
+    assert_eq!(r.path, "/v1/models/gemini-fake:generateContent");
+    assert_eq!(r.header("x-goog-api-key"), Some(KEY));
+    assert_eq!(
+        r.body["contents"][0]["parts"][1]["inlineData"]["mimeType"],
+        "image/jpeg"
+    );
+    assert_eq!(
+        r.body["generationConfig"]["responseMimeType"],
+        "application/json"
+    );
+    assert!(
+        r.body["systemInstruction"]["parts"][0]["text"]
+            .as_str()
+            .is_some()
+    );
+}
+
+#[tokio::test]
+async fn anthropic_request_shape() {
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.push(Scripted::anthropic(&format!(
+        "Here is the plan:\n```json\n{GOOD}\n```"
+    )));
+    let p = ProviderRaw {
+        base_url: fake.base_url(),
+        model: "claude-fake".into(),
+        ..ProviderRaw::anthropic()
+    };
+    let b = AnthropicBackend::new(&p, &http(), Secret::from_value("A", KEY)).expect("client");
+    let o = plan(Arc::new(b)).await;
+    assert!(o.result.is_ok(), "{:?}", o.result);
+    let r = &fake.received()[0];
+    assert_eq!(r.path, "/v1/messages");
+    assert_eq!(r.header("x-api-key"), Some(KEY));
+    assert_eq!(r.header("anthropic-version"), Some("2023-06-01"));
+    assert_eq!(r.body["messages"][0]["content"][0]["type"], "image");
+    assert_eq!(
+        r.body["messages"][0]["content"][0]["source"]["media_type"],
+        "image/jpeg"
+    );
+}
