@@ -337,6 +337,7 @@ impl PlannerConfig {
                 max_concurrency: s.max_concurrency,
             },
             dedup_ttl: std::time::Duration::from_millis(s.dedup_ttl_ms),
+            recorder: None,
         }
     }
 }

@@ -13,10 +13,13 @@
 pub mod backend;
 pub mod builtin;
 pub mod config;
+pub mod fingerprint;
 pub mod metrics;
+pub mod metrics_http;
 pub mod parse;
 pub mod planner;
 pub mod prompt;
+pub mod record;
 pub mod scheduler;
 pub mod service;
 pub mod testkit;

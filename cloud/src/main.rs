@@ -4,8 +4,11 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use std::sync::Arc;
+
 use proact_cloud::planner::Planner;
-use proact_cloud::{PlannerConfig, backend, service};
+use proact_cloud::record::PlannerRecorder;
+use proact_cloud::{PlannerConfig, backend, metrics_http, service};
 use proact_runtime::ConfigArgs;
 
 /// ProAct planner service: prompts, VLM backends, plan validation and fleet
@@ -19,6 +22,15 @@ struct Cli {
     /// Validate the configuration, print it with defaults filled in, exit.
     #[arg(long)]
     check_config: bool,
+}
+
+/// Ctrl-C, or SIGTERM (what `docker stop` and systemd send).
+async fn shutdown_signal() -> std::io::Result<()> {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r,
+        _ = term.recv() => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {
@@ -50,18 +62,45 @@ fn main() -> ExitCode {
         }
     };
     let result: anyhow::Result<()> = runtime.block_on(async {
+        let mut service_config = config.service_config();
+        if let Some(path) = &config.record {
+            service_config.recorder = Some(Arc::new(PlannerRecorder::create(path)?));
+            tracing::info!("recording planner traffic to {}", path.display());
+        }
         let session = config
             .zenoh
             .open()
             .await
             .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
+        let backend_name = backend.name();
         let planner = Planner::new(backend, config.raw.max_attempts, config.raw.strategy);
-        let handle = service::serve(&session, config.service_config(), planner)
+        let recorder = service_config.recorder.clone();
+        let handle = service::serve(&session, service_config, planner)
             .await
             .map_err(|e| anyhow::anyhow!("cannot declare the planner's queryables: {e}"))?;
-        tokio::signal::ctrl_c().await?;
+        let metrics = match config.metrics_listen {
+            Some(addr) => Some(
+                metrics_http::serve(
+                    addr,
+                    handle.metrics().clone(),
+                    config.instance.clone(),
+                    backend_name,
+                )
+                .await
+                .map_err(|e| anyhow::anyhow!("planner.metrics_listen {addr}: {e}"))?
+                .1,
+            ),
+            None => None,
+        };
+        shutdown_signal().await?;
         tracing::info!("shutting down");
         handle.shutdown().await;
+        if let Some(m) = metrics {
+            m.abort();
+        }
+        if let Some(rec) = recorder {
+            rec.flush();
+        }
         let _ = session.close().await;
         Ok(())
     });

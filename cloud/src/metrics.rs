@@ -2,12 +2,13 @@
 //! (later) as Prometheus text on `/metrics`. Shared between tasks: atomics
 //! for counters, a small mutex-guarded window for latency percentiles.
 
-use std::collections::{HashSet, VecDeque};
+use std::collections::{BTreeMap, HashSet, VecDeque};
+use std::fmt::Write as _;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use proact_protocol::{InstanceId, Latency, RobotId, Stats, V1};
+use proact_protocol::{ErrorCode, InstanceId, Latency, RobotId, Stats, V1};
 
 /// How many recent latencies the percentiles are computed over.
 const LATENCY_WINDOW: usize = 4096;
@@ -33,6 +34,56 @@ impl Counter {
     }
 }
 
+/// A Prometheus histogram with fixed upper bounds.
+#[derive(Debug)]
+pub struct Histogram {
+    bounds: &'static [f64],
+    counts: Vec<AtomicU64>,
+    /// Sum in micro-units, so that it fits an atomic integer.
+    sum_micros: AtomicU64,
+    count: AtomicU64,
+}
+
+impl Histogram {
+    pub fn new(bounds: &'static [f64]) -> Self {
+        Self {
+            bounds,
+            counts: bounds.iter().map(|_| AtomicU64::new(0)).collect(),
+            sum_micros: AtomicU64::new(0),
+            count: AtomicU64::new(0),
+        }
+    }
+
+    pub fn observe(&self, v: f64) {
+        if let Some(i) = self.bounds.iter().position(|b| v <= *b) {
+            self.counts[i].fetch_add(1, Ordering::Relaxed);
+        }
+        self.count.fetch_add(1, Ordering::Relaxed);
+        self.sum_micros
+            .fetch_add((v.max(0.0) * 1e6) as u64, Ordering::Relaxed);
+    }
+
+    fn render(&self, out: &mut String, name: &str, labels: &str) {
+        use std::fmt::Write as _;
+        let mut cumulative = 0;
+        for (b, c) in self.bounds.iter().zip(&self.counts) {
+            cumulative += c.load(Ordering::Relaxed);
+            let _ = writeln!(out, "{name}_bucket{{{labels},le=\"{b}\"}} {cumulative}");
+        }
+        let count = self.count.load(Ordering::Relaxed);
+        let _ = writeln!(out, "{name}_bucket{{{labels},le=\"+Inf\"}} {count}");
+        let sum = self.sum_micros.load(Ordering::Relaxed) as f64 / 1e6;
+        let _ = writeln!(out, "{name}_sum{{{labels}}} {sum}");
+        let _ = writeln!(out, "{name}_count{{{labels}}} {count}");
+    }
+}
+
+const BATCH_BOUNDS: &[f64] = &[1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0];
+const LATENCY_BOUNDS: &[f64] = &[
+    0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
+    60.0,
+];
+
 /// Everything the service counts.
 #[derive(Debug)]
 pub struct Metrics {
@@ -50,6 +101,12 @@ pub struct Metrics {
     /// Gauges, set by the scheduler task.
     pub queued: Counter,
     pub in_flight: Counter,
+    /// Batch sizes dispatched.
+    pub batch_size: Histogram,
+    /// Request-to-reply latency of every reply, seconds.
+    pub reply_latency: Histogram,
+    /// Error replies by code.
+    errors: Mutex<BTreeMap<&'static str, u64>>,
     latencies: Mutex<VecDeque<f64>>,
     robots: Mutex<HashSet<RobotId>>,
 }
@@ -70,6 +127,9 @@ impl Default for Metrics {
             batched_jobs: Counter::default(),
             queued: Counter::default(),
             in_flight: Counter::default(),
+            batch_size: Histogram::new(BATCH_BOUNDS),
+            reply_latency: Histogram::new(LATENCY_BOUNDS),
+            errors: Mutex::new(BTreeMap::new()),
             latencies: Mutex::new(VecDeque::with_capacity(LATENCY_WINDOW)),
             robots: Mutex::new(HashSet::new()),
         }
@@ -83,6 +143,97 @@ impl Metrics {
         {
             r.insert(robot.clone());
         }
+    }
+
+    /// Counts an error reply by its code.
+    pub fn error(&self, code: ErrorCode) {
+        if let Ok(mut e) = self.errors.lock() {
+            *e.entry(code.as_str()).or_default() += 1;
+        }
+    }
+
+    /// Prometheus text exposition of every metric, labelled with the backend.
+    pub fn prometheus(&self, instance: &InstanceId, backend: &str) -> String {
+        let labels = format!("instance=\"{instance}\",backend=\"{backend}\"");
+        let mut out = String::new();
+        let mut counter = |name: &str, help: &str, v: u64| {
+            let _ = writeln!(
+                out,
+                "# HELP {name} {help}\n# TYPE {name} counter\n{name}{{{labels}}} {v}"
+            );
+        };
+        counter(
+            "proact_planner_requests_total",
+            "Plan queries received, parsed or not.",
+            self.requests.get(),
+        );
+        counter(
+            "proact_planner_replies_ok_total",
+            "Replies with status ok.",
+            self.replies_ok.get(),
+        );
+        counter(
+            "proact_planner_superseded_total",
+            "Requests answered superseded.",
+            self.superseded.get(),
+        );
+        counter(
+            "proact_planner_deduplicated_total",
+            "Requests answered without their own backend call.",
+            self.deduplicated.get(),
+        );
+        counter(
+            "proact_planner_backend_calls_total",
+            "Completed backend calls.",
+            self.backend_calls.get(),
+        );
+        counter(
+            "proact_planner_batches_total",
+            "Batches dispatched.",
+            self.batches.get(),
+        );
+        let _ = writeln!(
+            out,
+            "# HELP proact_planner_errors_total Error replies by code.\n# TYPE proact_planner_errors_total counter"
+        );
+        if let Ok(errors) = self.errors.lock() {
+            for (code, n) in errors.iter() {
+                let _ = writeln!(
+                    out,
+                    "proact_planner_errors_total{{{labels},code=\"{code}\"}} {n}"
+                );
+            }
+        }
+        for (name, help, v) in [
+            (
+                "proact_planner_queued",
+                "Requests waiting for dispatch.",
+                self.queued.get(),
+            ),
+            (
+                "proact_planner_in_flight",
+                "Backend calls in flight.",
+                self.in_flight.get(),
+            ),
+        ] {
+            let _ = writeln!(
+                out,
+                "# HELP {name} {help}\n# TYPE {name} gauge\n{name}{{{labels}}} {v}"
+            );
+        }
+        let _ = writeln!(
+            out,
+            "# HELP proact_planner_batch_size Jobs per dispatched batch.\n# TYPE proact_planner_batch_size histogram"
+        );
+        self.batch_size
+            .render(&mut out, "proact_planner_batch_size", &labels);
+        let _ = writeln!(
+            out,
+            "# HELP proact_planner_reply_latency_seconds Query-to-reply latency.\n# TYPE proact_planner_reply_latency_seconds histogram"
+        );
+        self.reply_latency
+            .render(&mut out, "proact_planner_reply_latency_seconds", &labels);
+        out
     }
 
     /// Records the latency of an `ok` reply.
@@ -137,6 +288,31 @@ impl Metrics {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn prometheus_text() {
+        let m = Metrics::default();
+        m.requests.add(3);
+        m.error(ErrorCode::BadRequest);
+        m.error(ErrorCode::BadRequest);
+        m.batch_size.observe(3.0);
+        m.reply_latency.observe(0.002);
+        let text = m.prometheus(&InstanceId::new("p1").expect("id"), "builtin");
+        let l = "instance=\"p1\",backend=\"builtin\"";
+        for line in [
+            format!("proact_planner_requests_total{{{l}}} 3"),
+            format!("proact_planner_errors_total{{{l},code=\"bad_request\"}} 2"),
+            format!("proact_planner_batch_size_bucket{{{l},le=\"2\"}} 0"),
+            format!("proact_planner_batch_size_bucket{{{l},le=\"4\"}} 1"),
+            format!("proact_planner_reply_latency_seconds_bucket{{{l},le=\"0.0025\"}} 1"),
+            format!("proact_planner_reply_latency_seconds_count{{{l}}} 1"),
+        ] {
+            assert!(
+                text.lines().any(|x| x == line),
+                "missing {line:?} in\n{text}"
+            );
+        }
+    }
 
     #[test]
     fn percentiles_over_the_window() {

@@ -16,7 +16,6 @@
 //! `dedup_ttl` afterwards.
 
 use std::collections::HashMap;
-use std::hash::{DefaultHasher, Hash, Hasher};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -24,7 +23,6 @@ use proact_protocol::{
     Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyError, ReplyStatus,
     RobotId, V1, decode, encode,
 };
-use serde::Serialize;
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::{AbortHandle, JoinHandle};
 use zenoh::bytes::Encoding;
@@ -32,6 +30,7 @@ use zenoh::query::Query;
 
 use crate::metrics::Metrics;
 use crate::planner::{Outcome, Planner};
+use crate::record::PlannerRecorder;
 use crate::scheduler::{Decision, JobId, Limits, Scheduler, Ticket};
 
 /// How many decoded requests may wait to reach the driver before new ones
@@ -50,6 +49,8 @@ pub struct ServiceConfig {
     /// How long an `ok` answer is reused for identical requests; zero turns
     /// deduplication off.
     pub dedup_ttl: Duration,
+    /// Where requests, replies and exchanges are recorded, if anywhere.
+    pub recorder: Option<Arc<PlannerRecorder>>,
 }
 
 /// A running service. Dropping it does not stop it; call [`shutdown`](Self::shutdown).
@@ -79,7 +80,11 @@ struct Shared {
     instance: InstanceId,
     planner: Planner,
     metrics: Arc<Metrics>,
+    recorder: Option<Arc<PlannerRecorder>>,
 }
+
+/// How often the recording's current chunk is flushed at most.
+const RECORD_FLUSH: Duration = Duration::from_secs(1);
 
 struct Submit {
     req: PlanRequest,
@@ -99,6 +104,7 @@ pub async fn serve(
         instance: cfg.instance.clone(),
         planner,
         metrics: metrics.clone(),
+        recorder: cfg.recorder.clone(),
     });
     let plans = session
         .declare_queryable(cfg.keys.planner_plan_queryable())
@@ -167,10 +173,20 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
         Err((robot, message)) => {
             s.metrics.bad_requests.inc();
             tracing::debug!("bad request on {}: {message}", query.key_expr());
+            if let Some(rec) = &s.recorder {
+                let payload = query
+                    .payload()
+                    .map(|p| p.to_bytes().into_owned())
+                    .unwrap_or_default();
+                rec.rejected(query.key_expr().as_str(), &message, &payload);
+            }
             error_reply(&s, robot, "", 0, received, ErrorCode::BadRequest, message)
         }
         Ok(req) => {
             s.metrics.saw_robot(&req.robot);
+            if let Some(rec) = &s.recorder {
+                rec.request(&req);
+            }
             let (tx, rx) = oneshot::channel();
             let (robot, id, seq) = (req.robot.clone(), req.request_id.clone(), req.seq);
             match submit.try_send(Submit {
@@ -205,6 +221,13 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
             }
         }
     };
+    if let Some(rec) = &s.recorder {
+        rec.reply(&reply);
+    }
+    s.metrics.reply_latency.observe(reply.latency_ms / 1e3);
+    if let Some(e) = &reply.error {
+        s.metrics.error(e.code);
+    }
     let key = s.keys.planner_plan(&reply.robot);
     match encode(&reply) {
         Ok(bytes) => {
@@ -307,6 +330,9 @@ struct Job {
 struct Flight {
     abort: AbortHandle,
     waiters: Vec<JobId>,
+    /// The request being planned, for the recording.
+    req: PlanRequest,
+    fingerprint: u64,
 }
 
 struct Done {
@@ -322,6 +348,7 @@ struct Driver {
     cache: HashMap<u64, (Vec<Action>, Instant)>,
     dedup_ttl: Duration,
     next_id: JobId,
+    last_flush: Instant,
     done_tx: mpsc::UnboundedSender<Done>,
     done_rx: mpsc::UnboundedReceiver<Done>,
 }
@@ -337,6 +364,7 @@ impl Driver {
             cache: HashMap::new(),
             dedup_ttl,
             next_id: 0,
+            last_flush: Instant::now(),
             done_tx,
             done_rx,
         }
@@ -372,7 +400,7 @@ impl Driver {
             seq: m.req.seq,
             deadline,
         };
-        let hash = request_hash(&m.req);
+        let hash = crate::fingerprint::fingerprint(&m.req);
         self.jobs.insert(
             id,
             Job {
@@ -413,6 +441,7 @@ impl Driver {
                     Decision::Dispatch(ids) => {
                         self.s.metrics.batches.inc();
                         self.s.metrics.batched_jobs.add(ids.len() as u64);
+                        self.s.metrics.batch_size.observe(ids.len() as f64);
                         for id in ids {
                             next.extend(self.start(id));
                         }
@@ -460,6 +489,7 @@ impl Driver {
             .map(|ms| Duration::from_millis(ms).saturating_sub(job.received.elapsed()));
         let planner = self.s.planner.clone();
         let done = self.done_tx.clone();
+        let recorded = req.clone();
         let task = tokio::spawn(async move {
             let outcome = match remaining {
                 None => planner.plan(&req).await,
@@ -475,6 +505,8 @@ impl Driver {
             Flight {
                 abort: task.abort_handle(),
                 waiters: vec![id],
+                req: recorded,
+                fingerprint: hash,
             },
         );
         if let Some(job) = self.jobs.get_mut(&id) {
@@ -489,6 +521,20 @@ impl Driver {
         };
         let attempts = d.outcome.attempts();
         self.s.metrics.backend_calls.add(u64::from(attempts));
+        if let Some(rec) = &self.s.recorder {
+            let b = self.s.planner.backend();
+            rec.exchange(
+                &flight.req,
+                flight.fingerprint,
+                b.name(),
+                b.model(),
+                &d.outcome,
+            );
+            if self.last_flush.elapsed() >= RECORD_FLUSH {
+                rec.flush();
+                self.last_flush = Instant::now();
+            }
+        }
         if let (Ok(plan), false) = (&d.outcome.result, self.dedup_ttl.is_zero()) {
             self.cache
                 .insert(d.hash, (plan.clone(), Instant::now() + self.dedup_ttl));
@@ -605,40 +651,4 @@ async fn sleep_until(t: Option<Instant>) {
         Some(t) => tokio::time::sleep_until(tokio::time::Instant::from_std(t)).await,
         None => std::future::pending().await,
     }
-}
-
-/// What makes two requests identical for deduplication: everything that can
-/// change the plan, nothing that names the robot or the moment.
-fn request_hash(req: &PlanRequest) -> u64 {
-    #[derive(Serialize)]
-    struct Key<'a> {
-        objects: &'a [proact_protocol::Object],
-        containers: &'a [proact_protocol::Container],
-        holding: Option<u32>,
-        goal: &'a proact_protocol::Goal,
-        reason: proact_protocol::Reason,
-        disturbances: &'a [proact_protocol::Disturbance],
-        done: &'a [Action],
-        strategy: Option<proact_protocol::Strategy>,
-        failure: &'a Option<proact_protocol::ActionFailure>,
-    }
-    let key = Key {
-        objects: &req.state.objects,
-        containers: &req.state.containers,
-        holding: req.state.gripper.holding,
-        goal: &req.goal,
-        reason: req.reason,
-        disturbances: &req.disturbances,
-        done: &req.done,
-        strategy: req.strategy,
-        failure: &req.failure,
-    };
-    let mut h = DefaultHasher::new();
-    if let Ok(bytes) = serde_json::to_vec(&key) {
-        bytes.hash(&mut h);
-    }
-    if let Some(img) = &req.image {
-        img.data.0.hash(&mut h);
-    }
-    h.finish()
 }

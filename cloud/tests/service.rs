@@ -8,10 +8,12 @@ use std::time::Duration;
 
 use common::{request, s2_replan, state};
 use proact_cloud::backend::builtin::BuiltinBackend;
+use proact_cloud::backend::replay::ReplayBackend;
 use proact_cloud::backend::scripted::ScriptedBackend;
 use proact_cloud::backend::{Answer, VlmBackend};
 use proact_cloud::builtin;
 use proact_cloud::planner::Planner;
+use proact_cloud::record::PlannerRecorder;
 use proact_cloud::scheduler::Limits;
 use proact_cloud::service::{ServiceConfig, ServiceHandle, serve};
 use proact_protocol::{
@@ -61,6 +63,15 @@ struct Rig {
 
 impl Rig {
     async fn start(backend: Arc<dyn VlmBackend>, limits: Limits, dedup_ttl: Duration) -> Self {
+        Self::start_recording(backend, limits, dedup_ttl, None).await
+    }
+
+    async fn start_recording(
+        backend: Arc<dyn VlmBackend>,
+        limits: Limits,
+        dedup_ttl: Duration,
+        recorder: Option<Arc<PlannerRecorder>>,
+    ) -> Self {
         let port = free_port();
         let planner = session(Some(port), None).await;
         let client = session(None, Some(port)).await;
@@ -70,6 +81,7 @@ impl Rig {
             instance: InstanceId::new("test-planner").expect("valid"),
             limits,
             dedup_ttl,
+            recorder,
         };
         let handle = within(serve(
             &planner,
@@ -377,4 +389,76 @@ async fn a_full_queue_answers_overloaded_and_deadlines_are_honoured() {
         Ok(rig) => rig.stop().await,
         Err(_) => panic!("rig still shared"),
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn traffic_is_recorded_and_replays() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("planner.mcap");
+    let recorder = Arc::new(PlannerRecorder::create(&path).expect("recorder"));
+    // A "VLM" that first hallucinates, then answers in the paper's format.
+    let backend = Arc::new(ScriptedBackend::new(Duration::ZERO, 8, |c, _| {
+        if c.turns.is_empty() {
+            return Ok(Answer::Text(
+                r#"{"Full Plan": ["pick(['77'], {})"]}"#.into(),
+            ));
+        }
+        let plan = builtin::plan(&c.request.state, &c.request.goal).expect("plans");
+        let steps: Vec<String> = plan.iter().map(ToString::to_string).collect();
+        Ok(Answer::Text(
+            serde_json::json!({ "Full Plan": steps }).to_string(),
+        ))
+    }));
+    let rig = Rig::start_recording(backend, limits(), Duration::ZERO, Some(recorder.clone())).await;
+    let req = s2_replan(Strategy::Proact);
+    let live = rig.ask(&req).await;
+    assert_eq!(
+        (live.status, live.attempts),
+        (ReplyStatus::Ok, 2),
+        "{live:?}"
+    );
+    let bad = rig
+        .ask_raw("proact/planner/r1/plan", Some(b"{oops".to_vec()))
+        .await;
+    assert_eq!(bad.status, ReplyStatus::Error);
+    rig.stop().await;
+    drop(recorder);
+
+    let bytes = std::fs::read(&path).expect("recording");
+    let mut topics = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m.channel.schema.as_ref().expect("schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        *topics.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(
+        topics,
+        [
+            ("/planner/exchanges", 1),
+            ("/planner/rejected", 1),
+            ("/planner/replies", 2),
+            ("/planner/requests", 1)
+        ]
+        .into_iter()
+        .map(|(t, n)| (t.to_owned(), n))
+        .collect()
+    );
+
+    let replay = Arc::new(ReplayBackend::load(&path).expect("loads"));
+    let planner = Planner::new(replay, 3, Strategy::Proact);
+    let again = within(planner.plan(&req)).await;
+    assert_eq!(
+        again.result,
+        Ok(live.plan.clone()),
+        "the same two turns replayed"
+    );
+    assert_eq!(again.attempts(), 2);
+    let mut other = req.clone();
+    other.done.pop();
+    let missing = within(planner.plan(&other)).await;
+    let (code, msg) = missing.result.expect_err("not recorded");
+    assert_eq!(code, ErrorCode::BackendError);
+    assert!(msg.contains("no recorded answer"), "{msg}");
 }

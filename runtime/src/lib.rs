@@ -19,6 +19,7 @@ pub mod cli;
 pub mod error;
 pub mod layers;
 pub mod logging;
+pub mod record;
 pub mod secrets;
 pub mod zenoh_section;
 
@@ -26,5 +27,6 @@ pub use check::Checker;
 pub use cli::ConfigArgs;
 pub use error::{ConfigError, Origin};
 pub use layers::ConfigDoc;
+pub use record::Recorder;
 pub use secrets::Secret;
 pub use zenoh_section::{ZenohMode, ZenohRaw, ZenohSettings, key_space};

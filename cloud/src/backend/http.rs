@@ -59,15 +59,19 @@ pub struct HttpClient {
     policy: RetryPolicy,
 }
 
+/// Installs rustls' crypto provider for this process; reqwest is built
+/// without a default one, and building a client without it panics. Ring is
+/// ours because it builds with a plain C compiler (aws-lc-rs needs cmake);
+/// rustls marks it deprecated for lacking post-quantum key exchange, which
+/// VLM APIs do not require. Calling it again is harmless.
+pub fn install_crypto() {
+    #[allow(deprecated)]
+    let _ = rustls::crypto::ring::default_provider().install_default();
+}
+
 impl HttpClient {
     pub fn new(cfg: &HttpRaw) -> Result<Self, String> {
-        // reqwest is built without a default crypto provider; ring is ours
-        // because it builds with a plain C compiler (aws-lc-rs needs cmake).
-        // rustls marks it deprecated for lacking post-quantum key exchange,
-        // which VLM APIs do not require. An error only means a provider is
-        // installed already.
-        #[allow(deprecated)]
-        let _ = rustls::crypto::ring::default_provider().install_default();
+        install_crypto();
         let client = reqwest::Client::builder()
             .connect_timeout(Duration::from_millis(cfg.connect_timeout_ms))
             .timeout(Duration::from_millis(cfg.request_timeout_ms))

@@ -11,6 +11,7 @@ pub mod builtin;
 pub mod gemini;
 pub mod http;
 pub mod openai;
+pub mod replay;
 pub mod scripted;
 
 use std::future::Future;
@@ -123,11 +124,9 @@ pub fn from_config(config: &PlannerConfig) -> Result<Arc<dyn VlmBackend>, String
             &raw.http,
             key(&raw.anthropic, "anthropic")?,
         )?),
-        BackendKind::Replay(path) => {
-            return Err(format!(
-                "planner.backend replay:{}: replaying recordings is not available in this build yet",
-                path.display()
-            ));
-        }
+        BackendKind::Replay(path) => Arc::new(
+            replay::ReplayBackend::load(path)
+                .map_err(|e| format!("planner.backend replay: {e}"))?,
+        ),
     })
 }
