@@ -6,10 +6,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if cargo nextest --version >/dev/null 2>&1; then
-    cargo nextest run --workspace --all-targets --no-fail-fast "$@"
+    cargo nextest run --workspace --no-fail-fast "$@"
 else
     echo "cargo-nextest not found (cargo install cargo-nextest --locked); using cargo test" >&2
-    cargo test --workspace --all-targets --no-fail-fast
+    cargo test --workspace --no-fail-fast
 fi
 # nextest does not run doctests.
 cargo test --workspace --doc --quiet

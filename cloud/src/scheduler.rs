@@ -7,9 +7,12 @@
 //!   A newer `seq` replaces its queued job (answered `superseded`) and cancels
 //!   its running one (answered `superseded`); a job whose `seq` is not newer
 //!   than the robot's queued or running one is itself `superseded`.
-//! - **Batching.** Queued jobs are dispatched together when the batching
-//!   window since the first of them has passed, or at once when `max_batch`
-//!   are waiting.
+//! - **Batching, adaptively.** An idle planner (nothing running) dispatches
+//!   at once, so a lone replan costs no more than the network round trip.
+//!   A busy one lets jobs gather and dispatches them together when the
+//!   batching window since the first of them has passed, or as soon as
+//!   `max_batch` are waiting; within the window a robot's newer request
+//!   replaces its older one before any backend call is spent on it.
 //! - **Caps.** At most `max_concurrency` jobs run at once (the smaller of the
 //!   global and the backend's cap); the rest wait.
 //! - **Fairness.** Robots are served in the order their jobs arrived; a robot
@@ -169,8 +172,9 @@ impl Scheduler {
 
     fn dispatch(&mut self, now: Instant) -> Option<Decision> {
         let start = self.window_start?;
-        let due =
-            self.queued.len() >= self.limits.max_batch || now >= start + self.limits.batch_window;
+        let due = self.running.is_empty()
+            || self.queued.len() >= self.limits.max_batch
+            || now >= start + self.limits.batch_window;
         let room = self
             .limits
             .max_concurrency
@@ -223,10 +227,30 @@ mod tests {
         RobotId::new(s).expect("valid")
     }
 
+    /// Puts one job of robot "busy" in flight so that later jobs batch.
+    fn busy(s: &mut Scheduler, now: Instant) {
+        assert_eq!(
+            s.submit(t(100, "busy", 1), now),
+            vec![Decision::Dispatch(vec![100])]
+        );
+    }
+
     #[test]
-    fn a_batch_waits_for_its_window() {
+    fn an_idle_planner_dispatches_at_once() {
         let mut s = Scheduler::new(limits());
         let t0 = Instant::now();
+        assert_eq!(
+            s.submit(t(1, "a", 1), t0),
+            vec![Decision::Dispatch(vec![1])]
+        );
+        assert_eq!(s.next_wake(), None);
+    }
+
+    #[test]
+    fn a_busy_planner_batches_within_the_window() {
+        let mut s = Scheduler::new(limits());
+        let t0 = Instant::now();
+        busy(&mut s, t0);
         assert_eq!(s.submit(t(1, "a", 1), t0), vec![]);
         assert_eq!(
             s.submit(t(2, "b", 1), t0 + Duration::from_millis(5)),
@@ -235,7 +259,7 @@ mod tests {
         assert_eq!(s.next_wake(), Some(t0 + WINDOW));
         assert_eq!(s.poll(t0 + Duration::from_millis(19)), vec![]);
         assert_eq!(s.poll(t0 + WINDOW), vec![Decision::Dispatch(vec![1, 2])]);
-        assert_eq!((s.queued(), s.running()), (0, 2));
+        assert_eq!((s.queued(), s.running()), (0, 3));
         assert_eq!(s.next_wake(), None);
     }
 
@@ -243,22 +267,23 @@ mod tests {
     fn a_full_batch_goes_at_once_within_the_cap() {
         let mut s = Scheduler::new(limits());
         let t0 = Instant::now();
+        busy(&mut s, t0);
         for (i, robot) in ["a", "b", "c"].iter().enumerate() {
             assert_eq!(s.submit(t(i as u64, robot, 1), t0), vec![]);
         }
-        // The fourth fills the batch; the cap of 3 lets three run.
+        // The fourth fills the batch; the cap of 3 leaves room for two.
         assert_eq!(
             s.submit(t(3, "d", 1), t0),
-            vec![Decision::Dispatch(vec![0, 1, 2])]
+            vec![Decision::Dispatch(vec![0, 1])]
         );
-        assert_eq!((s.queued(), s.running()), (1, 3));
+        assert_eq!((s.queued(), s.running()), (2, 3));
         // The window passed, but there is no room.
         assert_eq!(s.poll(t0 + WINDOW), vec![]);
         assert_eq!(s.next_wake(), None);
-        // Room frees up: d goes, no new window needed.
+        // Room frees up: the window has passed, so c goes at once.
         assert_eq!(
             s.finished(&r("b"), 1, t0 + WINDOW),
-            vec![Decision::Dispatch(vec![3])]
+            vec![Decision::Dispatch(vec![2])]
         );
     }
 
@@ -266,6 +291,7 @@ mod tests {
     fn a_newer_seq_supersedes_the_queued_job_and_keeps_the_robots_place() {
         let mut s = Scheduler::new(limits());
         let t0 = Instant::now();
+        busy(&mut s, t0);
         s.submit(t(1, "a", 1), t0);
         s.submit(t(2, "b", 1), t0);
         assert_eq!(s.submit(t(3, "a", 2), t0), vec![Decision::Superseded(1)]);
@@ -276,11 +302,16 @@ mod tests {
     fn a_newer_seq_cancels_the_running_job() {
         let mut s = Scheduler::new(limits());
         let t0 = Instant::now();
-        s.submit(t(1, "a", 1), t0);
-        assert_eq!(s.poll(t0 + WINDOW), vec![Decision::Dispatch(vec![1])]);
+        assert_eq!(
+            s.submit(t(1, "a", 1), t0),
+            vec![Decision::Dispatch(vec![1])]
+        );
         let t1 = t0 + 2 * WINDOW;
-        assert_eq!(s.submit(t(2, "a", 2), t1), vec![Decision::Cancel(1)]);
-        assert_eq!(s.poll(t1 + WINDOW), vec![Decision::Dispatch(vec![2])]);
+        // Cancelling leaves the planner idle, so the newer job goes at once.
+        assert_eq!(
+            s.submit(t(2, "a", 2), t1),
+            vec![Decision::Cancel(1), Decision::Dispatch(vec![2])]
+        );
         // The cancelled job reporting back changes nothing.
         assert_eq!(s.finished(&r("a"), 1, t1 + WINDOW), vec![]);
         assert_eq!(s.running(), 1);
@@ -290,6 +321,7 @@ mod tests {
     fn stale_and_repeated_seqs_are_superseded() {
         let mut s = Scheduler::new(limits());
         let t0 = Instant::now();
+        busy(&mut s, t0);
         s.submit(t(1, "a", 5), t0);
         assert_eq!(s.submit(t(2, "a", 4), t0), vec![Decision::Superseded(2)]);
         assert_eq!(s.submit(t(3, "a", 5), t0), vec![Decision::Superseded(3)]);
@@ -308,6 +340,7 @@ mod tests {
             ..limits()
         });
         let t0 = Instant::now();
+        busy(&mut s, t0);
         assert_eq!(s.submit(t(1, "a", 1), t0), vec![]);
         assert_eq!(s.submit(t(2, "b", 1), t0), vec![]);
         assert_eq!(s.submit(t(3, "c", 1), t0), vec![Decision::Overloaded(3)]);
@@ -322,11 +355,13 @@ mod tests {
             ..limits()
         });
         let t0 = Instant::now();
-        s.submit(t(1, "a", 1), t0);
+        assert_eq!(
+            s.submit(t(1, "a", 1), t0),
+            vec![Decision::Dispatch(vec![1])]
+        );
         let mut late = t(2, "b", 1);
         late.deadline = Some(t0 + Duration::from_millis(50));
         s.submit(late, t0);
-        assert_eq!(s.poll(t0 + WINDOW), vec![Decision::Dispatch(vec![1])]);
         // b cannot run (cap 1); its deadline is the next wake.
         assert_eq!(s.next_wake(), Some(t0 + Duration::from_millis(50)));
         assert_eq!(
@@ -344,11 +379,12 @@ mod tests {
             ..limits()
         });
         let t0 = Instant::now();
+        let mut first = Vec::new();
         for (i, robot) in ["a", "b", "c"].iter().enumerate() {
-            s.submit(t(i as u64, robot, 1), t0);
+            first.extend(s.submit(t(i as u64, robot, 1), t0));
         }
         let now = t0 + WINDOW;
-        assert_eq!(s.poll(now), vec![Decision::Dispatch(vec![0])]);
+        assert_eq!(first, vec![Decision::Dispatch(vec![0])]);
         assert_eq!(
             s.finished(&r("a"), 0, now),
             vec![Decision::Dispatch(vec![1])]

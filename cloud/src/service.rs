@@ -106,8 +106,11 @@ pub async fn serve(
         metrics: metrics.clone(),
         recorder: cfg.recorder.clone(),
     });
+    // Complete: this instance answers every robot, so a `get` with the
+    // default target (BestMatching) goes to one planner, not to all of them.
     let plans = session
         .declare_queryable(cfg.keys.planner_plan_queryable())
+        .complete(true)
         .await?;
     let stats = session.declare_queryable(cfg.keys.planner_stats()).await?;
     let token = session

@@ -462,3 +462,68 @@ async fn traffic_is_recorded_and_replays() {
     assert_eq!(code, ErrorCode::BackendError);
     assert!(msg.contains("no recorded answer"), "{msg}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_two_instances_each_request_is_planned_once() {
+    let (pa, pb) = (free_port(), free_port());
+    let a = session(Some(pa), None).await;
+    let b = session(Some(pb), Some(pa)).await;
+    let client = session(None, Some(pa)).await;
+    let keys = KeySpace::default();
+    let mut handles = Vec::new();
+    for (s, name) in [(&a, "planner-a"), (&b, "planner-b")] {
+        let cfg = ServiceConfig {
+            keys: keys.clone(),
+            instance: InstanceId::new(name).expect("valid"),
+            limits: limits(),
+            dedup_ttl: Duration::ZERO,
+            recorder: None,
+        };
+        let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
+        handles.push(within(serve(s, cfg, planner)).await.expect("serves"));
+    }
+    // Both tokens visible to the client.
+    within(async {
+        loop {
+            let replies = client
+                .liveliness()
+                .get(keys.planner_alive_any())
+                .await
+                .expect("get");
+            let mut n = 0;
+            while let Ok(r) = replies.recv_async().await {
+                n += usize::from(r.result().is_ok());
+            }
+            if n == 2 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    for seq in 1..=20u64 {
+        let mut req = s2_replan(Strategy::Proact);
+        req.seq = seq;
+        let replies = within(
+            client
+                .get(keys.planner_plan(&req.robot))
+                .payload(encode(&req).expect("encodes"))
+                .timeout(T),
+        )
+        .await
+        .expect("get");
+        let mut got = Vec::new();
+        while let Ok(r) = within(replies.recv_async()).await {
+            got.push(r);
+        }
+        assert_eq!(got.len(), 1, "seq {seq}: one reply, from one instance");
+    }
+    let served: u64 = handles.iter().map(|h| h.metrics().requests.get()).sum();
+    assert_eq!(served, 20, "no instance planned a request another one did");
+    for h in handles {
+        h.shutdown().await;
+    }
+    for s in [client, a, b] {
+        let _ = s.close().await;
+    }
+}

@@ -1,0 +1,333 @@
+//! The planner service under load over Zenoh on loopback:
+//!   cargo bench -p proact-cloud --bench fleet
+//!
+//! 1. A bare Zenoh get/queryable round trip (an echo of the same payload)
+//!    and the replan round trip through the planner, sequentially, same run.
+//! 2. The builtin backend with 1, 100 and 1000 concurrent robots, each in a
+//!    closed loop: requests per second, p50 and p99 latency.
+//! 3. A scripted backend of 1 s latency with a cap of C calls: throughput,
+//!    and the backend calls that supersession and dedup save under bursts.
+//!
+//! Prints a Markdown table. Bounded in time; loopback only.
+#![allow(clippy::print_stdout)]
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use proact_cloud::backend::builtin::BuiltinBackend;
+use proact_cloud::backend::scripted::ScriptedBackend;
+use proact_cloud::backend::{Answer, BackendError, VlmBackend};
+use proact_cloud::builtin;
+use proact_cloud::planner::Planner;
+use proact_cloud::scheduler::Limits;
+use proact_cloud::service::{ServiceConfig, serve};
+use proact_cloud::testkit::fixtures::{request, s2_replan, state};
+use proact_protocol::{
+    InstanceId, KeySpace, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Strategy, decode,
+    encode,
+};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+async fn session(listen: Option<u16>, connect: Option<u16>) -> zenoh::Session {
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"").expect("mode");
+    let ep = |p: Option<u16>| {
+        p.map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
+            .unwrap_or("[]".into())
+    };
+    cfg.insert_json5("listen/endpoints", &ep(listen))
+        .expect("listen");
+    cfg.insert_json5("connect/endpoints", &ep(connect))
+        .expect("connect");
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    zenoh::open(cfg).await.expect("session")
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+async fn get(client: &zenoh::Session, key: &str, payload: Vec<u8>) -> Vec<u8> {
+    let replies = client
+        .get(key)
+        .payload(payload)
+        .timeout(Duration::from_secs(30))
+        .await
+        .expect("get");
+    let reply = replies.recv_async().await.expect("a reply");
+    reply
+        .result()
+        .expect("ok")
+        .payload()
+        .to_bytes()
+        .into_owned()
+}
+
+fn cfg(keys: &KeySpace, limits: Limits, dedup: Duration) -> ServiceConfig {
+    ServiceConfig {
+        keys: keys.clone(),
+        instance: InstanceId::new("bench").expect("valid"),
+        limits,
+        dedup_ttl: dedup,
+        recorder: None,
+    }
+}
+
+fn limits(cap: usize) -> Limits {
+    Limits {
+        batch_window: Duration::from_millis(20),
+        max_batch: 32,
+        max_queue: 4096,
+        max_concurrency: cap,
+    }
+}
+
+/// A request of robot `r` whose state differs from every other robot's, so
+/// nothing is deduplicated.
+fn robot_request(r: usize, seq: u64) -> PlanRequest {
+    let robot = RobotId::new(format!("robot-{r}")).expect("valid");
+    let mut s = state(&[
+        (1, "cube", "table"),
+        (2, "banana", "table"),
+        (3, "apple", "red_basket"),
+    ]);
+    s.robot = robot.clone();
+    s.objects[0].pose.p[0] += r as f64 * 1e-4;
+    let mut req = request(s, Reason::Replan, Strategy::Proact);
+    req.robot = robot;
+    req.seq = seq;
+    req.request_id = format!("robot-{r}-{seq}");
+    req
+}
+
+async fn wait_for_planner(client: &zenoh::Session, keys: &KeySpace) {
+    loop {
+        let replies = client
+            .liveliness()
+            .get(keys.planner_alive_any())
+            .await
+            .expect("get");
+        if let Ok(r) = replies.recv_async().await
+            && r.result().is_ok()
+        {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() {
+    // Criterion-style flags (e.g. --bench) are accepted and ignored.
+    let quick = std::env::args().any(|a| a == "--quick");
+    let port = free_port();
+    let server = session(Some(port), None).await;
+    let client = session(None, Some(port)).await;
+    let keys = KeySpace::default();
+
+    // The echo queryable: the bare Zenoh round trip.
+    let echo = server.declare_queryable("bench/echo").await.expect("echo");
+    tokio::spawn(async move {
+        while let Ok(q) = echo.recv_async().await {
+            let p = q
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let _ = q.reply("bench/echo", p).await;
+        }
+    });
+    let handle = serve(
+        &server,
+        cfg(&keys, limits(64), Duration::ZERO),
+        Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact),
+    )
+    .await
+    .expect("serves");
+    wait_for_planner(&client, &keys).await;
+
+    let n = if quick { 300 } else { 2000 };
+    let req = s2_replan(Strategy::Proact);
+    let payload = encode(&req).expect("encodes");
+    for _ in 0..100 {
+        get(&client, "bench/echo", payload.clone()).await;
+    }
+    let mut bare = Vec::with_capacity(n);
+    let mut replan = Vec::with_capacity(n);
+    for i in 0..n {
+        // Interleave, so that both see the same machine state.
+        let t = Instant::now();
+        get(&client, "bench/echo", payload.clone()).await;
+        bare.push(t.elapsed().as_secs_f64() * 1e6);
+        let mut r = req.clone();
+        r.seq = i as u64 + 10;
+        let bytes = encode(&r).expect("encodes");
+        let t = Instant::now();
+        let reply: PlanReply =
+            decode(&get(&client, &keys.planner_plan(&r.robot), bytes).await).expect("reply");
+        replan.push(t.elapsed().as_secs_f64() * 1e6);
+        assert_eq!(reply.status, ReplyStatus::Ok);
+    }
+    let (bare50, bare99) = (percentile(&mut bare, 0.5), percentile(&mut bare, 0.99));
+    let (re50, re99) = (percentile(&mut replan, 0.5), percentile(&mut replan, 0.99));
+    println!(
+        "## Round trips over Zenoh on loopback ({n} sequential, payload {} B)\n",
+        payload.len()
+    );
+    println!("| round trip | p50 µs | p99 µs |\n|---|---|---|");
+    println!("| bare get/queryable echo | {bare50:.0} | {bare99:.0} |");
+    println!("| replan through the planner (builtin) | {re50:.0} | {re99:.0} |");
+    println!("\nreplan / bare at p50: {:.2}×\n", re50 / bare50);
+
+    println!("## Builtin backend, robots in closed loops\n");
+    println!("| robots | requests | req/s | p50 ms | p99 ms |\n|---|---|---|---|---|");
+    let duration = Duration::from_secs(if quick { 1 } else { 3 });
+    let client = Arc::new(client);
+    for robots in [1usize, 100, 1000] {
+        let deadline = Instant::now() + duration;
+        let started = Instant::now();
+        let mut tasks = Vec::new();
+        for r in 0..robots {
+            let client = client.clone();
+            let keys = keys.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut lat = Vec::new();
+                let mut seq = 1;
+                while Instant::now() < deadline {
+                    let req = robot_request(r, seq);
+                    let t = Instant::now();
+                    let reply: PlanReply = decode(
+                        &get(
+                            &client,
+                            &keys.planner_plan(&req.robot),
+                            encode(&req).expect("e"),
+                        )
+                        .await,
+                    )
+                    .expect("reply");
+                    if reply.status == ReplyStatus::Ok {
+                        lat.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                    seq += 1;
+                }
+                lat
+            }));
+        }
+        let mut all = Vec::new();
+        for t in tasks {
+            all.extend(t.await.expect("joined"));
+        }
+        let secs = started.elapsed().as_secs_f64();
+        let count = all.len();
+        println!(
+            "| {robots} | {count} | {:.0} | {:.2} | {:.2} |",
+            count as f64 / secs,
+            percentile(&mut all, 0.5),
+            percentile(&mut all, 0.99)
+        );
+    }
+    handle.shutdown().await;
+
+    // A 1 s "VLM" with a cap of C calls in flight.
+    let cap = 8;
+    let backend = Arc::new(ScriptedBackend::new(Duration::from_secs(1), cap, |c, _| {
+        builtin::plan(&c.request.state, &c.request.goal)
+            .map(Answer::Actions)
+            .map_err(|e| BackendError::Unsupported(e.to_string()))
+    }));
+    let handle = serve(
+        &server,
+        cfg(&keys, limits(64), Duration::from_secs(5)),
+        Planner::new(backend.clone() as Arc<dyn VlmBackend>, 3, Strategy::Proact),
+    )
+    .await
+    .expect("serves");
+    wait_for_planner(&client, &keys).await;
+    let jobs = 4 * cap;
+    let started = Instant::now();
+    let mut tasks = Vec::new();
+    for r in 0..jobs {
+        let client = client.clone();
+        let keys = keys.clone();
+        tasks.push(tokio::spawn(async move {
+            let req = robot_request(r, 1);
+            get(
+                &client,
+                &keys.planner_plan(&req.robot),
+                encode(&req).expect("e"),
+            )
+            .await
+        }));
+    }
+    for t in tasks {
+        t.await.expect("joined");
+    }
+    let secs = started.elapsed().as_secs_f64();
+    println!("\n## Scripted backend: 1 s per call, cap C = {cap}\n");
+    println!(
+        "{jobs} distinct requests in {secs:.2} s: {:.2} requests/s (≈ C per second expected)\n",
+        jobs as f64 / secs
+    );
+
+    // Bursts: 20 robots send 5 updates each, 50 ms apart; 10 twin robots
+    // send identical requests.
+    let calls_before = backend.calls();
+    let mut tasks = Vec::new();
+    for r in 100..120 {
+        let client = client.clone();
+        let keys = keys.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut gets = Vec::new();
+            for seq in 1..=5 {
+                let req = robot_request(r, seq);
+                let client = client.clone();
+                let key = keys.planner_plan(&req.robot);
+                gets.push(tokio::spawn(async move {
+                    get(&client, &key, encode(&req).expect("e")).await
+                }));
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            for g in gets {
+                g.await.expect("joined");
+            }
+        }));
+    }
+    for r in 0..10 {
+        let client = client.clone();
+        let keys = keys.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut req = s2_replan(Strategy::Proact);
+            req.robot = RobotId::new(format!("twin-{r}")).expect("valid");
+            req.state.robot = req.robot.clone();
+            get(
+                &client,
+                &keys.planner_plan(&req.robot),
+                encode(&req).expect("e"),
+            )
+            .await;
+        }));
+    }
+    for t in tasks {
+        t.await.expect("joined");
+    }
+    let requests = 20 * 5 + 10;
+    let calls = backend.calls() - calls_before;
+    let stats = handle
+        .metrics()
+        .snapshot(&InstanceId::new("bench").expect("v"), "scripted", None);
+    println!("Bursts: {requests} requests (20 robots × 5 updates 50 ms apart, 10 identical twins)");
+    println!(
+        "→ {calls} backend calls started, {} saved; superseded {}, deduplicated {}\n",
+        requests as u64 - calls,
+        stats.superseded,
+        stats.deduplicated
+    );
+    handle.shutdown().await;
+}
