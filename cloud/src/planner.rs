@@ -76,7 +76,15 @@ impl Planner {
     /// answers are `invalid_plan`.
     pub async fn plan(&self, req: &PlanRequest) -> Outcome {
         let strategy = req.strategy.unwrap_or(self.default_strategy);
-        let prompt = prompt::build(req, strategy);
+        let prompt = if self.backend.reads_prompt() {
+            prompt::build(req, strategy)
+        } else {
+            Prompt {
+                system: String::new(),
+                user: String::new(),
+                image: None,
+            }
+        };
         let mut turns: Vec<Turn> = Vec::new();
         let mut exchanges = Vec::new();
         let mut last_error = String::new();

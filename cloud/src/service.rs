@@ -9,7 +9,10 @@
 //! ```
 //!
 //! A malformed query is answered `bad_request` by its own task and never
-//! reaches the driver; nothing a client sends can stop the service.
+//! reaches the driver; nothing a client sends can stop the service. An
+//! instant backend (the builtin planner: no I/O, ready on the first poll) is
+//! planned in the query's own task too: there is nothing to batch, supersede
+//! or cap when every request completes at once.
 //!
 //! Identical requests (same state, goal, strategy, history and image; any
 //! robot) share one backend call while it runs, and its `ok` answer for
@@ -130,9 +133,15 @@ pub async fn serve(
     let mut tasks = vec![tokio::spawn(driver.run(submit_rx))];
 
     let s = shared.clone();
+    let instant = shared.planner.backend().is_instant();
     tasks.push(tokio::spawn(async move {
         while let Ok(query) = plans.recv_async().await {
-            tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
+            if instant {
+                // Microseconds of CPU, no waiting: answer in this loop.
+                handle_query(query, s.clone(), submit_tx.clone()).await;
+            } else {
+                tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
+            }
         }
     }));
     let s = shared.clone();
@@ -184,6 +193,35 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
                 rec.rejected(query.key_expr().as_str(), &message, &payload);
             }
             error_reply(&s, robot, "", 0, received, ErrorCode::BadRequest, message)
+        }
+        Ok(req) if s.planner.backend().is_instant() => {
+            // An instant backend (the builtin planner) has nothing to
+            // schedule: plan in this task, with no hop through the driver.
+            s.metrics.saw_robot(&req.robot);
+            if let Some(rec) = &s.recorder {
+                rec.request(&req);
+            }
+            match plan_now(&s.planner, &req) {
+                Some(outcome) => {
+                    let attempts = outcome.attempts();
+                    s.metrics.backend_calls.add(u64::from(attempts));
+                    if let Some(rec) = &s.recorder {
+                        let b = s.planner.backend();
+                        let fp = crate::fingerprint::fingerprint(&req);
+                        rec.exchange(&req, fp, b.name(), b.model(), &outcome);
+                    }
+                    planned_reply(&s, &req, received, outcome.result, attempts)
+                }
+                None => error_reply(
+                    &s,
+                    req.robot.clone(),
+                    &req.request_id,
+                    req.seq,
+                    received,
+                    ErrorCode::Internal,
+                    "an instant backend did not answer at once".into(),
+                ),
+            }
         }
         Ok(req) => {
             s.metrics.saw_robot(&req.robot);
@@ -303,6 +341,44 @@ fn base_reply(
     }
 }
 
+/// The reply to a planned request; counts it.
+fn planned_reply(
+    s: &Shared,
+    req: &PlanRequest,
+    received: Instant,
+    result: Result<Vec<Action>, (ErrorCode, String)>,
+    attempts: u32,
+) -> PlanReply {
+    let mut reply = base_reply(s, req.robot.clone(), &req.request_id, req.seq, received);
+    reply.attempts = attempts;
+    match result {
+        Ok(plan) => {
+            s.metrics.replies_ok.inc();
+            s.metrics.ok_latency(reply.latency_ms);
+            reply.plan = plan;
+        }
+        Err((code, message)) => {
+            s.metrics.replies_error.inc();
+            reply.status = ReplyStatus::Error;
+            reply.error = Some(ReplyError { code, message });
+        }
+    }
+    reply
+}
+
+/// Plans `req` at once if the backend is instant (no I/O): its future is
+/// ready on the first poll.
+fn plan_now(planner: &Planner, req: &PlanRequest) -> Option<Outcome> {
+    if !planner.backend().is_instant() {
+        return None;
+    }
+    let mut cx = std::task::Context::from_waker(std::task::Waker::noop());
+    match Future::poll(std::pin::pin!(planner.plan(req)), &mut cx) {
+        std::task::Poll::Ready(o) => Some(o),
+        std::task::Poll::Pending => None,
+    }
+}
+
 fn error_reply(
     s: &Shared,
     robot: RobotId,
@@ -333,8 +409,8 @@ struct Job {
 struct Flight {
     abort: AbortHandle,
     waiters: Vec<JobId>,
-    /// The request being planned, for the recording.
-    req: PlanRequest,
+    /// The request being planned, kept only when recording.
+    req: Option<PlanRequest>,
     fingerprint: u64,
 }
 
@@ -403,7 +479,12 @@ impl Driver {
             seq: m.req.seq,
             deadline,
         };
-        let hash = crate::fingerprint::fingerprint(&m.req);
+        // The fingerprint serves dedup and the recording; skip it otherwise.
+        let hash = if self.dedup_ttl.is_zero() && self.s.recorder.is_none() {
+            id
+        } else {
+            crate::fingerprint::fingerprint(&m.req)
+        };
         self.jobs.insert(
             id,
             Job {
@@ -492,7 +573,7 @@ impl Driver {
             .map(|ms| Duration::from_millis(ms).saturating_sub(job.received.elapsed()));
         let planner = self.s.planner.clone();
         let done = self.done_tx.clone();
-        let recorded = req.clone();
+        let recorded = self.s.recorder.as_ref().map(|_| req.clone());
         let task = tokio::spawn(async move {
             let outcome = match remaining {
                 None => planner.plan(&req).await,
@@ -524,15 +605,9 @@ impl Driver {
         };
         let attempts = d.outcome.attempts();
         self.s.metrics.backend_calls.add(u64::from(attempts));
-        if let Some(rec) = &self.s.recorder {
+        if let (Some(rec), Some(req)) = (&self.s.recorder, &flight.req) {
             let b = self.s.planner.backend();
-            rec.exchange(
-                &flight.req,
-                flight.fingerprint,
-                b.name(),
-                b.model(),
-                &d.outcome,
-            );
+            rec.exchange(req, flight.fingerprint, b.name(), b.model(), &d.outcome);
             if self.last_flush.elapsed() >= RECORD_FLUSH {
                 rec.flush();
                 self.last_flush = Instant::now();
@@ -559,29 +634,9 @@ impl Driver {
         let Some(job) = self.jobs.remove(&id) else {
             return vec![];
         };
-        let robot = job.req.robot.clone();
-        let mut reply = base_reply(
-            &self.s,
-            robot.clone(),
-            &job.req.request_id,
-            job.req.seq,
-            job.received,
-        );
-        reply.attempts = attempts;
-        match result {
-            Ok(plan) => {
-                self.s.metrics.replies_ok.inc();
-                self.s.metrics.ok_latency(reply.latency_ms);
-                reply.plan = plan;
-            }
-            Err((code, message)) => {
-                self.s.metrics.replies_error.inc();
-                reply.status = ReplyStatus::Error;
-                reply.error = Some(ReplyError { code, message });
-            }
-        }
+        let reply = planned_reply(&self.s, &job.req, job.received, result, attempts);
         let _ = job.reply.send(reply);
-        self.sched.finished(&robot, id, Instant::now())
+        self.sched.finished(&job.req.robot, id, Instant::now())
     }
 
     /// A cancelled job stops waiting; a flight nobody waits for is aborted.

@@ -122,28 +122,12 @@ pub struct EncodeError {
 
 /// Decodes one message from `bytes` (UTF-8 JSON).
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let msg: M = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let field = path_string(e.path());
-        let inner = e.into_inner();
-        if inner.is_syntax() || inner.is_eof() || inner.is_io() {
-            DecodeError::Syntax {
-                message: M::NAME,
-                reason: inner.to_string(),
-            }
-        } else {
-            DecodeError::Shape {
-                message: M::NAME,
-                field,
-                reason: inner.to_string(),
-            }
-        }
-    })?;
-    de.end().map_err(|e| DecodeError::Trailing {
-        message: M::NAME,
-        line: e.line(),
-        column: e.column(),
-    })?;
+    // The fast path: plain serde_json. Only a message that fails is decoded
+    // again with path tracking, to name the offending field.
+    let msg: M = match serde_json::from_slice(bytes) {
+        Ok(m) => m,
+        Err(_) => return Err(explain::<M>(bytes)),
+    };
     msg.validate()
         .map_err(|Invalid { field, reason }| DecodeError::Invalid {
             message: M::NAME,
@@ -151,6 +135,40 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
             reason,
         })?;
     Ok(msg)
+}
+
+/// Why `bytes` do not decode as `M`, with the path of the offending field.
+fn explain<M: Message>(bytes: &[u8]) -> DecodeError {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    match serde_path_to_error::deserialize::<_, M>(&mut de) {
+        Err(e) => {
+            let field = path_string(e.path());
+            let inner = e.into_inner();
+            if inner.is_syntax() || inner.is_eof() || inner.is_io() {
+                DecodeError::Syntax {
+                    message: M::NAME,
+                    reason: inner.to_string(),
+                }
+            } else {
+                DecodeError::Shape {
+                    message: M::NAME,
+                    field,
+                    reason: inner.to_string(),
+                }
+            }
+        }
+        Ok(_) => match de.end() {
+            Err(e) => DecodeError::Trailing {
+                message: M::NAME,
+                line: e.line(),
+                column: e.column(),
+            },
+            Ok(()) => DecodeError::Syntax {
+                message: M::NAME,
+                reason: "does not decode".into(),
+            },
+        },
+    }
 }
 
 /// Encodes a message as compact JSON, after validating it.

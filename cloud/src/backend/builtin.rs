@@ -21,6 +21,14 @@ impl VlmBackend for BuiltinBackend {
         usize::MAX
     }
 
+    fn is_instant(&self) -> bool {
+        true
+    }
+
+    fn reads_prompt(&self) -> bool {
+        false
+    }
+
     fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
         let result = builtin::plan(&c.request.state, &c.request.goal)
             .map(Answer::Actions)

@@ -78,6 +78,18 @@ pub trait VlmBackend: Send + Sync {
     /// How many calls to this backend may be in flight at once.
     fn max_concurrency(&self) -> usize;
 
+    /// Whether the backend answers at once, without I/O (the builtin
+    /// planner): the service then plans inline instead of in a task.
+    fn is_instant(&self) -> bool {
+        false
+    }
+
+    /// Whether the backend reads the prompt; a symbolic planner does not,
+    /// so none is built for it.
+    fn reads_prompt(&self) -> bool {
+        true
+    }
+
     /// Answers one turn of the conversation.
     fn complete<'a>(
         &'a self,

@@ -1,0 +1,681 @@
+//! Scenario files (`../shared/CONTRACT.md` §4): parsing and validation.
+//!
+//! A bad file is refused with the file, the line and the field that is
+//! wrong: unknown kinds and containers, objects off the table or overlapping,
+//! a `when` that can never fire, the removal of an object that is not there.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use proact_protocol::{ContainerId, Goal, V1, catalog};
+use serde::Deserialize;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use toml::Spanned;
+
+use crate::objects::{self, ContainerKind, ObjectKind};
+use crate::table;
+
+/// Why a scenario file was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}{}: {field}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
+pub struct ScenarioError {
+    pub file: PathBuf,
+    /// 1-based line of the offending value, when known.
+    pub line: Option<usize>,
+    /// The field, e.g. `object[2].kind`.
+    pub field: String,
+    pub message: String,
+}
+
+/// Where an object starts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Placement {
+    /// On the table at `(x, y)`.
+    Table { x: f64, y: f64 },
+    /// Inside this container.
+    Container(ContainerId),
+    /// In the gripper.
+    Gripper,
+}
+
+/// An object of the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectSpec {
+    pub kind: &'static ObjectKind,
+    pub at: Placement,
+    /// Rotation about z, radians.
+    pub yaw: f64,
+}
+
+/// A container of the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContainerSpec {
+    pub id: ContainerId,
+    pub kind: &'static ContainerKind,
+    pub color: [u8; 3],
+    /// Footprint centre `(x, y)` on the table.
+    pub center: [f64; 2],
+    /// Outer size x, y, z.
+    pub size: [f64; 3],
+}
+
+/// When a disturbance fires.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum When {
+    /// At this simulated time, seconds from the start.
+    Time(f64),
+    /// When executed action `step` (counting from 1) reaches `progress`.
+    Action { step: u32, progress: f64 },
+}
+
+/// Which object a removal takes away.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RemoveTarget {
+    /// 0-based index into the scenario's objects (the file says 1-based).
+    Index(usize),
+    /// The first present object of this kind.
+    Kind(&'static ObjectKind),
+}
+
+/// What a disturbance changes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Change {
+    Add(ObjectSpec),
+    Remove(RemoveTarget),
+    Goal(Goal),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Disturbance {
+    pub when: When,
+    pub change: Change,
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub goal: Goal,
+    pub containers: Vec<ContainerSpec>,
+    pub objects: Vec<ObjectSpec>,
+    pub disturbances: Vec<Disturbance>,
+}
+
+// ---- stage one: the file as written ----
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Spanned<String>,
+    #[serde(default)]
+    description: String,
+    goal: Spanned<RawGoal>,
+    #[serde(default)]
+    container: Vec<Spanned<RawContainer>>,
+    #[serde(default)]
+    object: Vec<Spanned<RawObject>>,
+    #[serde(default)]
+    disturbance: Vec<Spanned<RawDisturbance>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGoal {
+    text: Spanned<String>,
+    #[serde(default)]
+    assign: Option<Spanned<BTreeMap<String, String>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawContainer {
+    id: Spanned<String>,
+    kind: Spanned<String>,
+    #[serde(default)]
+    color: Option<[u8; 3]>,
+    center: Spanned<[f64; 2]>,
+    #[serde(default)]
+    size: Option<Spanned<[f64; 3]>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObject {
+    kind: Spanned<String>,
+    at: Spanned<RawAt>,
+    /// Rotation about z, degrees.
+    #[serde(default)]
+    yaw_deg: f64,
+}
+
+enum RawAt {
+    Name(String),
+    Point([f64; 2]),
+}
+
+impl<'de> Deserialize<'de> for RawAt {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = RawAt;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a container id, \"gripper\", or [x, y] on the table")
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<RawAt, E> {
+                Ok(RawAt::Name(s.to_owned()))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<RawAt, A::Error> {
+                let x: f64 = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(0, &self))?;
+                let y: f64 = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(1, &self))?;
+                if seq.next_element::<f64>()?.is_some() {
+                    return Err(de::Error::invalid_length(3, &self));
+                }
+                Ok(RawAt::Point([x, y]))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDisturbance {
+    when: Spanned<RawWhen>,
+    #[serde(default)]
+    add: Option<Spanned<RawObject>>,
+    #[serde(default)]
+    remove: Option<Spanned<RawRemove>>,
+    #[serde(default)]
+    goal: Option<Spanned<RawGoal>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWhen {
+    #[serde(default)]
+    action: Option<i64>,
+    #[serde(default)]
+    progress: Option<f64>,
+    #[serde(default)]
+    time_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRemove {
+    #[serde(default)]
+    object: Option<i64>,
+    #[serde(default)]
+    kind: Option<String>,
+}
+
+// ---- stage two: validation ----
+
+struct Ctx<'a> {
+    file: &'a Path,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn line(&self, span: Range<usize>) -> usize {
+        self.text[..span.start.min(self.text.len())]
+            .matches('\n')
+            .count()
+            + 1
+    }
+
+    fn err(
+        &self,
+        span: Range<usize>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> ScenarioError {
+        ScenarioError {
+            file: self.file.to_owned(),
+            line: Some(self.line(span)),
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The default basket colours when a scenario gives none.
+fn default_color(id: &str, kind: &ContainerKind) -> [u8; 3] {
+    if id.contains("red") {
+        [200, 40, 40]
+    } else if id.contains("white") {
+        [235, 235, 235]
+    } else if id.contains("blue") {
+        [40, 80, 200]
+    } else {
+        kind.default_color
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: path.to_owned(),
+            line: None,
+            field: "file".into(),
+            message: format!("cannot read it: {e}"),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses `text` as the scenario file `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let cx = Ctx { file: path, text };
+        let raw: RawScenario = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| cx.line(s));
+            ScenarioError {
+                file: path.to_owned(),
+                line,
+                field: "toml".into(),
+                message: e.message().trim().to_owned(),
+            }
+        })?;
+        if raw.name.get_ref().trim().is_empty() {
+            return Err(cx.err(raw.name.span(), "name", "is empty"));
+        }
+
+        // Containers.
+        let mut containers: Vec<ContainerSpec> = Vec::new();
+        for (i, c) in raw.container.iter().enumerate() {
+            let f = |k: &str| format!("container[{}].{k}", i + 1);
+            let c = c.get_ref();
+            let id = ContainerId::new(c.id.get_ref().as_str())
+                .map_err(|e| cx.err(c.id.span(), f("id"), format!("{:?} {e}", c.id.get_ref())))?;
+            if containers.iter().any(|o| o.id == id) {
+                return Err(cx.err(c.id.span(), f("id"), format!("{id} is used twice")));
+            }
+            let kind = objects::container(c.kind.get_ref()).ok_or_else(|| {
+                cx.err(
+                    c.kind.span(),
+                    f("kind"),
+                    format!(
+                        "unknown container kind {:?} (known: {})",
+                        c.kind.get_ref(),
+                        objects::container_kinds().join(", ")
+                    ),
+                )
+            })?;
+            let size = match &c.size {
+                Some(s) => {
+                    let v = *s.get_ref();
+                    if v.iter().any(|d| !(0.05..=1.0).contains(d)) {
+                        return Err(cx.err(
+                            s.span(),
+                            f("size"),
+                            format!("{v:?}: every side must be 0.05 to 1.0 m"),
+                        ));
+                    }
+                    v
+                }
+                None => kind.default_size,
+            };
+            let center = *c.center.get_ref();
+            if !table::holds_rect(center[0], center[1], [size[0], size[1]]) {
+                return Err(cx.err(c.center.span(), f("center"), off_table(center)));
+            }
+            for o in &containers {
+                if rects_overlap(center, [size[0], size[1]], o.center, [o.size[0], o.size[1]]) {
+                    return Err(cx.err(
+                        c.center.span(),
+                        f("center"),
+                        format!("overlaps container {}", o.id),
+                    ));
+                }
+            }
+            containers.push(ContainerSpec {
+                color: c.color.unwrap_or_else(|| default_color(id.as_str(), kind)),
+                id,
+                kind,
+                center,
+                size,
+            });
+        }
+
+        let goal = parse_goal(&cx, &raw.goal, "goal", &containers)?;
+
+        // Objects.
+        let mut objects: Vec<ObjectSpec> = Vec::new();
+        let mut in_gripper = false;
+        for (i, o) in raw.object.iter().enumerate() {
+            let field = format!("object[{}]", i + 1);
+            let spec = parse_object(&cx, o.get_ref(), &field, &containers)?;
+            match &spec.at {
+                Placement::Gripper if in_gripper => {
+                    return Err(cx.err(
+                        o.get_ref().at.span(),
+                        format!("{field}.at"),
+                        "a second object in the gripper",
+                    ));
+                }
+                Placement::Gripper => in_gripper = true,
+                Placement::Table { x, y } => {
+                    let r = spec.kind.footprint_radius();
+                    for (j, other) in objects.iter().enumerate() {
+                        if let Placement::Table { x: ox, y: oy } = other.at
+                            && (x - ox).hypot(y - oy) < r + other.kind.footprint_radius()
+                        {
+                            return Err(cx.err(
+                                o.get_ref().at.span(),
+                                format!("{field}.at"),
+                                format!(
+                                    "overlaps object[{}] ({}) at [{ox}, {oy}]",
+                                    j + 1,
+                                    other.kind.label
+                                ),
+                            ));
+                        }
+                    }
+                }
+                Placement::Container(_) => {}
+            }
+            objects.push(spec);
+        }
+
+        // Disturbances, simulated in file order for what is present.
+        let mut present: Vec<Option<&'static ObjectKind>> =
+            objects.iter().map(|o| Some(o.kind)).collect();
+        let mut adds = 0;
+        let mut disturbances = Vec::new();
+        for (i, d) in raw.disturbance.iter().enumerate() {
+            let field = format!("disturbance[{}]", i + 1);
+            let d = d.get_ref();
+            let changes = [d.add.is_some(), d.remove.is_some(), d.goal.is_some()];
+            if changes.iter().filter(|c| **c).count() != 1 {
+                return Err(cx.err(
+                    d.when.span(),
+                    field,
+                    "needs exactly one of add = {...}, remove = {...}, goal = {...}",
+                ));
+            }
+            let change = if let Some(a) = &d.add {
+                let spec = parse_object(&cx, a.get_ref(), &format!("{field}.add"), &containers)?;
+                if spec.at == Placement::Gripper {
+                    return Err(cx.err(
+                        a.span(),
+                        format!("{field}.add.at"),
+                        "an added object cannot appear in the gripper",
+                    ));
+                }
+                present.push(Some(spec.kind));
+                adds += 1;
+                Change::Add(spec)
+            } else if let Some(r) = &d.remove {
+                let rr = r.get_ref();
+                let target = match (rr.object, &rr.kind) {
+                    (Some(n), None) => {
+                        let n_objects = objects.len();
+                        if n < 1 || n as usize > n_objects {
+                            return Err(cx.err(
+                                r.span(),
+                                format!("{field}.remove.object"),
+                                format!("{n} is not an object of this file (it has {n_objects}; they count from 1)"),
+                            ));
+                        }
+                        let idx = n as usize - 1;
+                        if present[idx].take().is_none() {
+                            return Err(cx.err(
+                                r.span(),
+                                format!("{field}.remove.object"),
+                                format!("object {n} was already removed"),
+                            ));
+                        }
+                        RemoveTarget::Index(idx)
+                    }
+                    (None, Some(kind)) => {
+                        let k = objects::object(kind).ok_or_else(|| {
+                            cx.err(r.span(), format!("{field}.remove.kind"), unknown_kind(kind))
+                        })?;
+                        let slot = present
+                            .iter_mut()
+                            .find(|p| p.is_some_and(|pk| pk.label == k.label));
+                        match slot {
+                            Some(s) => *s = None,
+                            None => {
+                                return Err(cx.err(
+                                    r.span(),
+                                    format!("{field}.remove.kind"),
+                                    format!("no {kind} is there to remove at this point"),
+                                ));
+                            }
+                        }
+                        RemoveTarget::Kind(k)
+                    }
+                    _ => {
+                        return Err(cx.err(
+                            r.span(),
+                            format!("{field}.remove"),
+                            "needs exactly one of object = N or kind = \"...\"",
+                        ));
+                    }
+                };
+                Change::Remove(target)
+            } else if let Some(g) = &d.goal {
+                Change::Goal(parse_goal(&cx, g, &format!("{field}.goal"), &containers)?)
+            } else {
+                unreachable!("exactly one change was checked above")
+            };
+            let when = parse_when(
+                &cx,
+                &d.when,
+                &format!("{field}.when"),
+                2 * (objects.len() + adds),
+            )?;
+            disturbances.push(Disturbance { when, change });
+        }
+
+        Ok(Scenario {
+            name: raw.name.into_inner(),
+            description: raw.description,
+            goal,
+            containers,
+            objects,
+            disturbances,
+        })
+    }
+}
+
+fn off_table(p: [f64; 2]) -> String {
+    format!(
+        "[{}, {}] is off the table (x {}..{}, y {}..{} m, with the whole footprint on it)",
+        p[0],
+        p[1],
+        table::X_RANGE.0,
+        table::X_RANGE.1,
+        table::Y_RANGE.0,
+        table::Y_RANGE.1
+    )
+}
+
+fn unknown_kind(kind: &str) -> String {
+    format!(
+        "unknown object kind {kind:?} (known: {})",
+        objects::object_labels().join(", ")
+    )
+}
+
+fn rects_overlap(a: [f64; 2], sa: [f64; 2], b: [f64; 2], sb: [f64; 2]) -> bool {
+    (a[0] - b[0]).abs() < (sa[0] + sb[0]) / 2.0 && (a[1] - b[1]).abs() < (sa[1] + sb[1]) / 2.0
+}
+
+fn parse_goal(
+    cx: &Ctx<'_>,
+    g: &Spanned<RawGoal>,
+    field: &str,
+    containers: &[ContainerSpec],
+) -> Result<Goal, ScenarioError> {
+    let raw = g.get_ref();
+    if raw.text.get_ref().trim().is_empty() {
+        return Err(cx.err(raw.text.span(), format!("{field}.text"), "is empty"));
+    }
+    let assign = match &raw.assign {
+        None => None,
+        Some(a) => {
+            let mut map = BTreeMap::new();
+            for (key, target) in a.get_ref() {
+                let known_key = key == "*"
+                    || objects::object(key).is_some()
+                    || catalog::LABELS.iter().any(|(_, c)| c == key);
+                if !known_key {
+                    return Err(cx.err(
+                        a.span(),
+                        format!("{field}.assign.{key}"),
+                        format!("{key:?} is not a category (shape, food), an object kind or \"*\""),
+                    ));
+                }
+                let id = containers
+                    .iter()
+                    .find(|c| c.id == target.as_str())
+                    .map(|c| c.id.clone())
+                    .ok_or_else(|| {
+                        cx.err(
+                            a.span(),
+                            format!("{field}.assign.{key}"),
+                            unknown_container(target, containers),
+                        )
+                    })?;
+                map.insert(key.clone(), id);
+            }
+            Some(map)
+        }
+    };
+    Ok(Goal {
+        v: V1,
+        text: raw.text.get_ref().clone(),
+        assign,
+    })
+}
+
+fn unknown_container(name: &str, containers: &[ContainerSpec]) -> String {
+    let ids: Vec<&str> = containers.iter().map(|c| c.id.as_str()).collect();
+    format!(
+        "unknown container {name:?} (this file has: {})",
+        ids.join(", ")
+    )
+}
+
+fn parse_object(
+    cx: &Ctx<'_>,
+    o: &RawObject,
+    field: &str,
+    containers: &[ContainerSpec],
+) -> Result<ObjectSpec, ScenarioError> {
+    let kind = objects::object(o.kind.get_ref()).ok_or_else(|| {
+        cx.err(
+            o.kind.span(),
+            format!("{field}.kind"),
+            unknown_kind(o.kind.get_ref()),
+        )
+    })?;
+    let at = match o.at.get_ref() {
+        RawAt::Name(n) if n == "gripper" => Placement::Gripper,
+        RawAt::Name(n) if n == "table" => {
+            return Err(cx.err(
+                o.at.span(),
+                format!("{field}.at"),
+                "give a position on the table as [x, y]",
+            ));
+        }
+        RawAt::Name(n) => {
+            let c = containers
+                .iter()
+                .find(|c| c.id == n.as_str())
+                .ok_or_else(|| {
+                    cx.err(
+                        o.at.span(),
+                        format!("{field}.at"),
+                        unknown_container(n, containers),
+                    )
+                })?;
+            Placement::Container(c.id.clone())
+        }
+        RawAt::Point([x, y]) => {
+            let r = kind.footprint_radius();
+            if !(x.is_finite() && y.is_finite() && table::holds_circle(*x, *y, r)) {
+                return Err(cx.err(o.at.span(), format!("{field}.at"), off_table([*x, *y])));
+            }
+            for c in containers {
+                if rects_overlap(
+                    [*x, *y],
+                    [2.0 * r, 2.0 * r],
+                    c.center,
+                    [c.size[0], c.size[1]],
+                ) {
+                    return Err(cx.err(
+                        o.at.span(),
+                        format!("{field}.at"),
+                        format!(
+                            "[{x}, {y}] overlaps container {} (to put it inside, write at = {:?})",
+                            c.id,
+                            c.id.as_str()
+                        ),
+                    ));
+                }
+            }
+            Placement::Table { x: *x, y: *y }
+        }
+    };
+    if !o.yaw_deg.is_finite() {
+        return Err(cx.err(o.kind.span(), format!("{field}.yaw_deg"), "is not a number"));
+    }
+    Ok(ObjectSpec {
+        kind,
+        at,
+        yaw: o.yaw_deg.to_radians(),
+    })
+}
+
+fn parse_when(
+    cx: &Ctx<'_>,
+    w: &Spanned<RawWhen>,
+    field: &str,
+    max_steps: usize,
+) -> Result<When, ScenarioError> {
+    let raw = w.get_ref();
+    let err = |m: String| cx.err(w.span(), field, m);
+    match (raw.action, raw.progress, raw.time_s) {
+        (None, None, Some(t)) if t.is_finite() && t >= 0.0 => Ok(When::Time(t)),
+        (None, None, Some(t)) => Err(err(format!(
+            "time_s = {t} can never come; it must be 0 or later"
+        ))),
+        (Some(k), p, None) => {
+            let p = p.unwrap_or(0.0);
+            if !(0.0..=1.0).contains(&p) {
+                return Err(err(format!(
+                    "progress = {p} can never be reached; it is a fraction 0 to 1"
+                )));
+            }
+            if k < 1 {
+                return Err(err(format!(
+                    "action = {k} never runs; actions count from 1"
+                )));
+            }
+            if k as usize > max_steps {
+                return Err(err(format!(
+                    "action = {k} never runs: the scene needs at most {max_steps} actions (two per object)"
+                )));
+            }
+            Ok(When::Action {
+                step: u32::try_from(k).unwrap_or(u32::MAX),
+                progress: p,
+            })
+        }
+        (None, Some(_), _) => Err(err("progress needs action = K".into())),
+        (Some(_), _, Some(_)) => Err(err(
+            "give either action (and progress) or time_s, not both".into()
+        )),
+        (None, None, None) => Err(err("needs action = K (with progress) or time_s = T".into())),
+    }
+}
