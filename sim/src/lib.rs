@@ -9,9 +9,11 @@
 //!   banana, mug, basket) — also the CAD library for pose estimation;
 //! - [`objects`]: the object and container libraries;
 //! - [`panda`]: the Panda's official kinematics and limits;
+//! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`scenario`]: scenario files, validated with file/line/field errors;
 //! - [`table`]: the table top.
 
+pub mod ik;
 pub mod mesh;
 pub mod objects;
 pub mod panda;

@@ -1,0 +1,234 @@
+//! Inverse kinematics of the Panda's tool centre point: damped least
+//! squares on the geometric Jacobian, inside the joint limits, from a seed
+//! (the current configuration), so the solution found is the one nearest it.
+
+use nalgebra::{Isometry3, Matrix6, SMatrix, Vector3, Vector6};
+
+use crate::panda::{self, DOF, Joints, Q_MAX, Q_MIN};
+
+/// Position tolerance of a solution, metres.
+pub const POSITION_TOLERANCE: f64 = 1e-4;
+/// Orientation tolerance of a solution, radians.
+pub const ORIENTATION_TOLERANCE: f64 = 1e-3;
+
+const MAX_ITERATIONS: usize = 200;
+const DAMPING: f64 = 0.05;
+/// The largest joint step per iteration, radians.
+const MAX_STEP: f64 = 0.3;
+
+/// Why no configuration reaches the pose.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "no IK solution within the joint limits: closest {position_error:.4} m and {orientation_error:.4} rad away"
+)]
+pub struct NoSolution {
+    pub position_error: f64,
+    pub orientation_error: f64,
+}
+
+/// The geometric Jacobian of the TCP (rows: linear x y z, angular x y z).
+pub fn jacobian(q: &Joints) -> SMatrix<f64, 6, DOF> {
+    let frames = panda::link_frames(q);
+    let tcp = frames[DOF] * panda::tcp_from_flange();
+    let p = tcp.translation.vector;
+    let mut j = SMatrix::<f64, 6, DOF>::zeros();
+    for i in 0..DOF {
+        let z = frames[i].rotation * Vector3::z();
+        let o = frames[i].translation.vector;
+        let v = z.cross(&(p - o));
+        for r in 0..3 {
+            j[(r, i)] = v[r];
+            j[(r + 3, i)] = z[r];
+        }
+    }
+    j
+}
+
+/// The 6-vector from `current` to `target`: position difference and the
+/// rotation vector of `target · current⁻¹`.
+fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> Vector6<f64> {
+    let dp = target.translation.vector - current.translation.vector;
+    let dr = (target.rotation * current.rotation.inverse()).scaled_axis();
+    Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+/// Restart offsets tried when the search from the seed itself fails (near a
+/// singularity or a limit): deterministic, so solutions are repeatable.
+const RESTARTS: [[f64; DOF]; 4] = [
+    [0.2, -0.2, 0.2, 0.3, -0.3, 0.3, -0.3],
+    [-0.3, 0.3, -0.3, -0.3, 0.4, -0.4, 0.4],
+    [0.5, 0.1, -0.5, 0.4, 0.6, 0.2, -0.6],
+    [-0.6, -0.3, 0.6, -0.5, -0.6, -0.3, 0.6],
+];
+
+/// A configuration whose TCP is at `target`: the one found from `seed` (the
+/// current configuration), else the solution nearest the seed among a few
+/// deterministic restarts around it and the ready pose.
+pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> {
+    let mut closest = match search(target, seed) {
+        Ok(q) => return Ok(q),
+        Err(e) => e,
+    };
+    let mut best: Option<(f64, Joints)> = None;
+    let starts = RESTARTS
+        .iter()
+        .map(|d| {
+            let mut q = *seed;
+            for i in 0..DOF {
+                q[i] += d[i];
+            }
+            q
+        })
+        .chain(std::iter::once(panda::READY));
+    for start in starts {
+        match search(target, &start) {
+            Ok(q) => {
+                let d: f64 = (0..DOF).map(|i| (q[i] - seed[i]).powi(2)).sum();
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, q));
+                }
+            }
+            Err(e)
+                if e.position_error + e.orientation_error
+                    < closest.position_error + closest.orientation_error =>
+            {
+                closest = e;
+            }
+            Err(_) => {}
+        }
+    }
+    best.map(|(_, q)| q).ok_or(closest)
+}
+
+fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> {
+    let mut q = clamp(*seed);
+    let mut best = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..MAX_ITERATIONS {
+        let e = pose_error(target, &panda::tcp(&q));
+        let (ep, eo) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+        if ep + eo < best.0 + best.1 {
+            best = (ep, eo);
+        }
+        if ep < POSITION_TOLERANCE && eo < ORIENTATION_TOLERANCE {
+            return Ok(q);
+        }
+        let mut j = jacobian(&q);
+        // A joint pinned at a limit cannot help: take it out of this step.
+        let g = j.transpose() * e;
+        for i in 0..DOF {
+            let pinned = (q[i] <= Q_MIN[i] && g[i] < 0.0) || (q[i] >= Q_MAX[i] && g[i] > 0.0);
+            if pinned {
+                j.column_mut(i).fill(0.0);
+            }
+        }
+        // Damping fades as the error shrinks: robust far away, fast near.
+        let lambda = DAMPING * (10.0 * (ep + eo)).min(1.0);
+        let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * (lambda * lambda + 1e-9);
+        let Some(x) = jjt.lu().solve(&e) else {
+            break;
+        };
+        let dq = j.transpose() * x;
+        let scale = (MAX_STEP / dq.amax()).min(1.0);
+        for i in 0..DOF {
+            q[i] += dq[i] * scale;
+        }
+        q = clamp(q);
+    }
+    Err(NoSolution {
+        position_error: best.0,
+        orientation_error: best.1,
+    })
+}
+
+fn clamp(mut q: Joints) -> Joints {
+    for i in 0..DOF {
+        q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
+    }
+    q
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion};
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::panda::READY;
+
+    fn within_limits() -> impl Strategy<Value = Joints> {
+        let margin = 0.15;
+        let ranges: Vec<_> = (0..DOF)
+            .map(|i| (Q_MIN[i] + margin)..(Q_MAX[i] - margin))
+            .collect();
+        ranges.prop_map(|v| {
+            let mut q = [0.0; DOF];
+            q.copy_from_slice(&v);
+            q
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+        /// FK ∘ IK: from a seed near a reachable configuration, IK finds a
+        /// configuration with the same TCP pose.
+        #[test]
+        fn fk_of_ik_round_trips(q in within_limits(), noise in prop::array::uniform7(-0.25f64..0.25)) {
+            let target = panda::tcp(&q);
+            let mut seed = q;
+            for i in 0..DOF {
+                seed[i] += noise[i];
+            }
+            let found = solve(&target, &seed).expect("reachable pose");
+            let e = pose_error(&target, &panda::tcp(&found));
+            prop_assert!(e.fixed_rows::<3>(0).norm() < POSITION_TOLERANCE);
+            prop_assert!(e.fixed_rows::<3>(3).norm() < ORIENTATION_TOLERANCE);
+            prop_assert_eq!(panda::limit_violation(&found), None);
+        }
+    }
+
+    #[test]
+    fn a_top_down_grasp_over_the_table_from_ready() {
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        for (x, y, z) in [
+            (0.45, 0.0, 0.10),
+            (0.35, 0.15, 0.05),
+            (0.55, -0.20, 0.20),
+            (0.45, 0.40, 0.20),
+        ] {
+            let target = Isometry3::from_parts(Translation3::new(x, y, z), down);
+            let q = solve(&target, &READY).unwrap_or_else(|e| panic!("({x}, {y}, {z}): {e}"));
+            assert!(
+                (panda::tcp(&q).translation.vector - Vector3::new(x, y, z)).norm()
+                    < POSITION_TOLERANCE
+            );
+        }
+    }
+
+    #[test]
+    fn out_of_reach_is_refused() {
+        let target = Isometry3::translation(1.5, 0.0, 0.3);
+        let e = solve(&target, &READY).expect_err("beyond reach");
+        assert!(e.position_error > 0.4, "{e}");
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences() {
+        let q = [0.3, -0.5, 0.2, -2.0, 0.4, 1.8, 0.6];
+        let j = jacobian(&q);
+        let h = 1e-6;
+        for i in 0..DOF {
+            let mut qp = q;
+            qp[i] += h;
+            let d = pose_error(&panda::tcp(&qp), &panda::tcp(&q)) / h;
+            for r in 0..6 {
+                assert!(
+                    (d[r] - j[(r, i)]).abs() < 1e-4,
+                    "J[{r},{i}] = {} vs {}",
+                    j[(r, i)],
+                    d[r]
+                );
+            }
+        }
+    }
+}
