@@ -22,32 +22,14 @@ use proact_cloud::planner::Planner;
 use proact_cloud::scheduler::Limits;
 use proact_cloud::service::{ServiceConfig, serve};
 use proact_cloud::testkit::fixtures::{request, s2_replan, state};
+use proact_cloud::testkit::{free_port, loopback_session};
 use proact_protocol::{
     InstanceId, KeySpace, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Strategy, decode,
     encode,
 };
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
-
 async fn session(listen: Option<u16>, connect: Option<u16>) -> zenoh::Session {
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("mode", "\"peer\"").expect("mode");
-    let ep = |p: Option<u16>| {
-        p.map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
-            .unwrap_or("[]".into())
-    };
-    cfg.insert_json5("listen/endpoints", &ep(listen))
-        .expect("listen");
-    cfg.insert_json5("connect/endpoints", &ep(connect))
-        .expect("connect");
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    zenoh::open(cfg).await.expect("session")
+    loopback_session(listen, connect).await.expect("session")
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {

@@ -88,62 +88,10 @@ fn place(object: u32, target: ContainerId) -> Action {
 mod tests {
     use std::collections::BTreeMap;
 
-    use proact_protocol::{Container, Gripper, Pose, RobotId, V1};
+    use proact_protocol::V1;
 
     use super::*;
-
-    fn c(id: &str) -> ContainerId {
-        ContainerId::new(id).expect("valid")
-    }
-
-    fn state(objects: &[(u32, &str, &str)]) -> EnvState {
-        let mut holding = None;
-        EnvState {
-            v: V1,
-            robot: RobotId::new("r1").expect("valid"),
-            seq: 0,
-            stamp_ms: 0,
-            objects: objects
-                .iter()
-                .map(|&(id, label, loc)| Object {
-                    id,
-                    label: label.into(),
-                    pose: Pose::at([0.4, 0.0, 0.03]),
-                    location: match loc {
-                        "table" => Location::Table,
-                        "gripper" => {
-                            holding = Some(id);
-                            Location::Gripper
-                        }
-                        other => Location::Container(c(other)),
-                    },
-                    confidence: 1.0,
-                })
-                .collect(),
-            containers: ["red_basket", "white_basket"]
-                .iter()
-                .enumerate()
-                .map(|(i, id)| Container {
-                    id: c(id),
-                    label: "basket".into(),
-                    min: [0.3, i as f64 - 0.5, 0.0],
-                    max: [0.6, i as f64 - 0.3, 0.1],
-                })
-                .collect(),
-            gripper: Gripper { holding },
-        }
-    }
-
-    fn sort_goal() -> Goal {
-        Goal {
-            v: V1,
-            text: "sort".into(),
-            assign: Some(BTreeMap::from([
-                ("shape".into(), c("red_basket")),
-                ("food".into(), c("white_basket")),
-            ])),
-        }
-    }
+    use crate::testkit::fixtures::{cid as c, sort_goal, state};
 
     #[test]
     fn s1_start_sorts_everything_in_two_steps_each() {

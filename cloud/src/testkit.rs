@@ -217,6 +217,32 @@ async fn handle(
     response
 }
 
+/// A Zenoh peer session on loopback with multicast scouting off, listening
+/// on and/or connecting to `127.0.0.1:PORT`.
+pub async fn loopback_session(
+    listen: Option<u16>,
+    connect: Option<u16>,
+) -> zenoh::Result<zenoh::Session> {
+    let ep = |p: Option<u16>| {
+        p.map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
+            .unwrap_or_else(|| "[]".into())
+    };
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"")?;
+    cfg.insert_json5("listen/endpoints", &ep(listen))?;
+    cfg.insert_json5("connect/endpoints", &ep(connect))?;
+    cfg.insert_json5("scouting/multicast/enabled", "false")?;
+    zenoh::open(cfg).await
+}
+
+/// A free TCP port on loopback (bound, then released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or(0)
+}
+
 /// States and requests shaped like the paper's scenarios.
 pub mod fixtures {
     use std::collections::BTreeMap;

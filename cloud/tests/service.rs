@@ -16,6 +16,7 @@ use proact_cloud::planner::Planner;
 use proact_cloud::record::PlannerRecorder;
 use proact_cloud::scheduler::Limits;
 use proact_cloud::service::{ServiceConfig, ServiceHandle, serve};
+use proact_cloud::testkit::{free_port, loopback_session};
 use proact_protocol::{
     ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Stats,
     Strategy, decode, encode,
@@ -29,29 +30,10 @@ async fn within<F: IntoFuture>(f: F) -> F::Output {
         .expect("timed out")
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
-
 async fn session(listen: Option<u16>, connect: Option<u16>) -> zenoh::Session {
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("mode", "\"peer\"").expect("mode");
-    let listen = listen
-        .map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
-        .unwrap_or("[]".into());
-    let connect = connect
-        .map(|p| format!("[\"tcp/127.0.0.1:{p}\"]"))
-        .unwrap_or("[]".into());
-    cfg.insert_json5("listen/endpoints", &listen)
-        .expect("listen");
-    cfg.insert_json5("connect/endpoints", &connect)
-        .expect("connect");
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    within(zenoh::open(cfg)).await.expect("session opens")
+    within(loopback_session(listen, connect))
+        .await
+        .expect("session opens")
 }
 
 struct Rig {
