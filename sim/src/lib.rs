@@ -11,7 +11,8 @@
 //! - [`panda`]: the Panda's official kinematics and limits;
 //! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`scenario`]: scenario files, validated with file/line/field errors;
-//! - [`table`]: the table top.
+//! - [`table`]: the table top;
+//! - [`world`]: the world state, gripper attach/release, settling, disturbances, clock.
 
 pub mod ik;
 pub mod mesh;
@@ -19,3 +20,4 @@ pub mod objects;
 pub mod panda;
 pub mod scenario;
 pub mod table;
+pub mod world;

@@ -1,0 +1,523 @@
+//! The simulated world: objects on the table, in containers or in the
+//! gripper; a kinematic Panda whose gripper attaches the object between its
+//! fingers when it closes and releases it when it opens; released objects
+//! settle into the container below or onto the table; disturbances fire at
+//! a simulated time or at a point of an action; a fixed-tick clock.
+//!
+//! Deterministic: the same scenario gives the same world, tick by tick. The
+//! simulator's object identities (`uid`) are ground truth; perception never
+//! sees them (it sees pixels) and assigns its own IDs.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use proact_protocol::{
+    Container, ContainerId, EnvState, Goal, Gripper, Location, Object, Pose, RobotId, V1,
+};
+
+use crate::objects::ObjectKind;
+use crate::panda::{self, Joints};
+use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget, Scenario, When};
+
+/// How close (metres, horizontally) the TCP must be to an object's centre
+/// for a closing gripper to grasp it.
+pub const GRASP_RADIUS: f64 = 0.03;
+/// Gripper opening (distance between the fingers) below which it is closed.
+pub const CLOSED_WIDTH: f64 = 0.01;
+
+/// Where a simulated object is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Where {
+    Table,
+    /// Inside container number `i` of the scenario.
+    In(usize),
+    Held,
+}
+
+/// One simulated object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimObject {
+    /// Ground-truth identity, 1-based in order of appearance.
+    pub uid: u32,
+    pub kind: &'static ObjectKind,
+    /// Pose of the bounding-box centre in the base frame.
+    pub pose: Isometry3<f64>,
+    pub at: Where,
+}
+
+/// Something a disturbance did, for events and for the evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fired {
+    Added { uid: u32 },
+    Removed { uid: u32 },
+    GoalChanged,
+}
+
+/// The world state.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub containers: Vec<ContainerSpec>,
+    pub objects: Vec<SimObject>,
+    pub goal: Goal,
+    pub q: Joints,
+    /// Distance between the fingers, 0 to 0.08 m.
+    pub gripper_width: f64,
+    /// The held object's uid and its pose in the TCP frame.
+    held: Option<(u32, Isometry3<f64>)>,
+    disturbances: Vec<(When, Change, bool)>,
+    next_uid: u32,
+    /// Simulated time, seconds.
+    pub time: f64,
+    pub tick: u64,
+    pub tick_hz: f64,
+    /// The action being executed (counting from 1) and its progress 0–1.
+    action: Option<(u32, f64)>,
+}
+
+fn yaw(a: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+}
+
+impl World {
+    /// The scenario's initial world, the arm in the ready pose.
+    pub fn new(scenario: &Scenario, tick_hz: f64) -> Self {
+        let mut w = Self {
+            containers: scenario.containers.clone(),
+            objects: Vec::new(),
+            goal: scenario.goal.clone(),
+            q: panda::READY,
+            gripper_width: 2.0 * panda::FINGER_MAX,
+            held: None,
+            disturbances: scenario
+                .disturbances
+                .iter()
+                .map(|d| (d.when, d.change.clone(), false))
+                .collect(),
+            next_uid: 1,
+            time: 0.0,
+            tick: 0,
+            tick_hz,
+            action: None,
+        };
+        for spec in &scenario.objects {
+            w.spawn(spec);
+        }
+        w
+    }
+
+    fn container_index(&self, id: &ContainerId) -> Option<usize> {
+        self.containers.iter().position(|c| c.id == *id)
+    }
+
+    fn spawn(&mut self, spec: &ObjectSpec) -> u32 {
+        let uid = self.next_uid;
+        self.next_uid += 1;
+        let half = spec.kind.size()[2] / 2.0;
+        let (pose, at) = match &spec.at {
+            Placement::Table { x, y } => (
+                Isometry3::from_parts(Translation3::new(*x, *y, half), yaw(spec.yaw)),
+                Where::Table,
+            ),
+            Placement::Container(id) => {
+                let i = self.container_index(id).unwrap_or(0);
+                let slot = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
+                let (x, y) = self.slot(i, slot);
+                let floor = self.containers[i].kind.wall;
+                (
+                    Isometry3::from_parts(Translation3::new(x, y, floor + half), yaw(spec.yaw)),
+                    Where::In(i),
+                )
+            }
+            Placement::Gripper => {
+                let tcp = panda::tcp(&self.q);
+                // Held upright, centred between the fingertips.
+                let pose = Isometry3::from_parts(tcp.translation, yaw(spec.yaw));
+                self.held = Some((uid, tcp.inverse() * pose));
+                self.gripper_width = spec.kind.size()[1].min(2.0 * panda::FINGER_MAX);
+                (pose, Where::Held)
+            }
+        };
+        self.objects.push(SimObject {
+            uid,
+            kind: spec.kind,
+            pose,
+            at,
+        });
+        uid
+    }
+
+    /// Where the n-th object placed into container `i` goes: a 2 × 2 grid
+    /// of the floor, then the centre.
+    fn slot(&self, i: usize, n: usize) -> (f64, f64) {
+        let c = &self.containers[i];
+        let (dx, dy) = (c.size[0] / 4.0, c.size[1] / 4.0);
+        let offsets = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
+        let (ox, oy) = offsets[n % offsets.len()];
+        (c.center[0] + ox, c.center[1] + oy)
+    }
+
+    pub fn object(&self, uid: u32) -> Option<&SimObject> {
+        self.objects.iter().find(|o| o.uid == uid)
+    }
+
+    pub fn held(&self) -> Option<u32> {
+        self.held.map(|(u, _)| u)
+    }
+
+    /// Sets the arm's joints; a held object moves with the TCP.
+    pub fn set_joints(&mut self, q: Joints) {
+        self.q = q;
+        if let Some((uid, offset)) = self.held {
+            let pose = panda::tcp(&q) * offset;
+            if let Some(o) = self.objects.iter_mut().find(|o| o.uid == uid) {
+                o.pose = pose;
+            }
+        }
+    }
+
+    /// Closes the gripper: grasps the object between the fingers, if any.
+    /// Returns its uid.
+    pub fn close_gripper(&mut self) -> Option<u32> {
+        if self.held.is_some() {
+            return self.held();
+        }
+        let tcp = panda::tcp(&self.q);
+        let p = tcp.translation.vector;
+        let grasped = self
+            .objects
+            .iter()
+            .filter(|o| o.at != Where::Held)
+            .filter(|o| {
+                let c = o.pose.translation.vector;
+                let half = o.kind.size()[2] / 2.0;
+                (c.xy() - p.xy()).norm() <= GRASP_RADIUS && (c.z - p.z).abs() <= half + 0.02
+            })
+            .min_by(|a, b| {
+                let da = (a.pose.translation.vector - p).norm();
+                let db = (b.pose.translation.vector - p).norm();
+                da.total_cmp(&db)
+            })
+            .map(|o| (o.uid, o.pose, o.kind.size()[1]));
+        match grasped {
+            Some((uid, pose, width)) => {
+                self.held = Some((uid, tcp.inverse() * pose));
+                self.gripper_width = width.min(2.0 * panda::FINGER_MAX);
+                if let Some(o) = self.objects.iter_mut().find(|o| o.uid == uid) {
+                    o.at = Where::Held;
+                }
+                Some(uid)
+            }
+            None => {
+                self.gripper_width = 0.0;
+                None
+            }
+        }
+    }
+
+    /// Opens the gripper: the held object drops and settles into the
+    /// container below it, or onto the table. Returns its uid and where.
+    pub fn open_gripper(&mut self) -> Option<(u32, Where)> {
+        self.gripper_width = 2.0 * panda::FINGER_MAX;
+        let (uid, _) = self.held.take()?;
+        let idx = self.objects.iter().position(|o| o.uid == uid)?;
+        let (p, kind) = (
+            self.objects[idx].pose.translation.vector,
+            self.objects[idx].kind,
+        );
+        let half = kind.size()[2] / 2.0;
+        let below = self.containers.iter().position(|c| {
+            let inner = [c.size[0] / 2.0 - c.kind.wall, c.size[1] / 2.0 - c.kind.wall];
+            (p.x - c.center[0]).abs() <= inner[0] && (p.y - c.center[1]).abs() <= inner[1]
+        });
+        let (at, z) = match below {
+            Some(i) => (Where::In(i), self.containers[i].kind.wall + half),
+            None => (Where::Table, half),
+        };
+        // Settle upright, keeping the heading about z.
+        let (_, _, heading) = self.objects[idx].pose.rotation.euler_angles();
+        let o = &mut self.objects[idx];
+        o.pose = Isometry3::from_parts(Translation3::new(p.x, p.y, z), yaw(heading));
+        o.at = at;
+        Some((uid, at))
+    }
+
+    /// The executor reports the action it is in (from 1) and its progress,
+    /// for disturbances written as `when = { action, progress }`.
+    pub fn set_action(&mut self, step: u32, progress: f64) {
+        self.action = Some((step, progress.clamp(0.0, 1.0)));
+    }
+
+    /// Advances the clock one tick and fires the disturbances that are due.
+    pub fn tick(&mut self) -> Vec<Fired> {
+        self.tick += 1;
+        self.time = self.tick as f64 / self.tick_hz;
+        self.fire_due()
+    }
+
+    /// Fires every disturbance that is due now.
+    pub fn fire_due(&mut self) -> Vec<Fired> {
+        let mut out = Vec::new();
+        for k in 0..self.disturbances.len() {
+            let (when, _, fired) = &self.disturbances[k];
+            let due = !*fired
+                && match *when {
+                    When::Time(t) => self.time >= t,
+                    When::Action { step, progress } => self
+                        .action
+                        .is_some_and(|(s, p)| s > step || (s == step && p >= progress)),
+                };
+            if !due {
+                continue;
+            }
+            self.disturbances[k].2 = true;
+            let change = self.disturbances[k].1.clone();
+            match change {
+                Change::Add(spec) => {
+                    let uid = self.spawn(&spec);
+                    out.push(Fired::Added { uid });
+                }
+                Change::Remove(target) => {
+                    let uid = match target {
+                        // Index i of the file is the i-th spawned initial object.
+                        RemoveTarget::Index(i) => u32::try_from(i + 1).ok(),
+                        RemoveTarget::Kind(kind) => self
+                            .objects
+                            .iter()
+                            .find(|o| o.kind.label == kind.label)
+                            .map(|o| o.uid),
+                    };
+                    if let Some(uid) = uid.filter(|u| self.object(*u).is_some()) {
+                        if self.held() == Some(uid) {
+                            self.held = None;
+                        }
+                        self.objects.retain(|o| o.uid != uid);
+                        out.push(Fired::Removed { uid });
+                    }
+                }
+                Change::Goal(g) => {
+                    self.goal = g;
+                    out.push(Fired::GoalChanged);
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether every disturbance has fired.
+    pub fn all_fired(&self) -> bool {
+        self.disturbances.iter().all(|d| d.2)
+    }
+
+    /// The goal in force is met: every object is in the container its label
+    /// or category is assigned to (objects the goal does not constrain may
+    /// be anywhere).
+    pub fn goal_reached(&self) -> bool {
+        self.objects
+            .iter()
+            .all(|o| match self.goal.target_for_label(o.kind.label) {
+                None => true,
+                Some(target) => matches!(o.at, Where::In(i) if self.containers[i].id == *target),
+            })
+    }
+
+    /// The ground truth as an `EnvState`, with the simulator's uids as IDs.
+    pub fn truth(&self, robot: &RobotId, seq: u64) -> EnvState {
+        EnvState {
+            v: V1,
+            robot: robot.clone(),
+            seq,
+            stamp_ms: (self.time * 1e3).round() as u64,
+            objects: self
+                .objects
+                .iter()
+                .map(|o| Object {
+                    id: o.uid,
+                    label: o.kind.label.to_owned(),
+                    pose: pose_of(&o.pose),
+                    location: match o.at {
+                        Where::Table => Location::Table,
+                        Where::Held => Location::Gripper,
+                        Where::In(i) => Location::Container(self.containers[i].id.clone()),
+                    },
+                    confidence: 1.0,
+                })
+                .collect(),
+            containers: self
+                .containers
+                .iter()
+                .map(|c| Container {
+                    id: c.id.clone(),
+                    label: c.kind.kind.to_owned(),
+                    min: [
+                        c.center[0] - c.size[0] / 2.0,
+                        c.center[1] - c.size[1] / 2.0,
+                        0.0,
+                    ],
+                    max: [
+                        c.center[0] + c.size[0] / 2.0,
+                        c.center[1] + c.size[1] / 2.0,
+                        c.size[2],
+                    ],
+                })
+                .collect(),
+            gripper: Gripper {
+                holding: self.held(),
+            },
+        }
+    }
+}
+
+/// An isometry as a wire `Pose`.
+pub fn pose_of(p: &Isometry3<f64>) -> Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    Pose {
+        p: [t.x, t.y, t.z],
+        q: [q.i, q.j, q.k, q.w],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use proact_protocol::encode;
+
+    use super::*;
+    use crate::ik;
+
+    fn scenario(name: &str) -> Scenario {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("../config/scenarios/{name}.toml"));
+        Scenario::load(&p).expect("valid scenario")
+    }
+
+    fn down_at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    fn move_tcp(w: &mut World, target: Isometry3<f64>) {
+        let q = ik::solve(&target, &w.q).expect("reachable");
+        w.set_joints(q);
+    }
+
+    #[test]
+    fn the_initial_world_matches_the_scenario() {
+        let w = World::new(&scenario("S5"), 30.0);
+        let truth = w.truth(&RobotId::new("r1").expect("id"), 0);
+        assert!(encode(&truth).is_ok(), "a valid EnvState");
+        assert_eq!(truth.gripper.holding, Some(2), "the banana is held");
+        assert_eq!(
+            truth.objects[0].location,
+            Location::Container(ContainerId::new("red_basket").expect("id"))
+        );
+        let cube = &truth.objects[0];
+        assert!(
+            truth.containers[0].min[0] < cube.pose.p[0]
+                && cube.pose.p[0] < truth.containers[0].max[0]
+        );
+        assert!(!w.goal_reached());
+    }
+
+    #[test]
+    fn pick_and_place_into_a_basket() {
+        let mut w = World::new(&scenario("S1"), 30.0);
+        let cube = w.objects[0].clone();
+        let c = cube.pose.translation.vector;
+        move_tcp(&mut w, down_at(c.x, c.y, c.z + 0.10));
+        assert_eq!(
+            w.close_gripper(),
+            None,
+            "too high: nothing between the fingers"
+        );
+        w.open_gripper();
+        move_tcp(&mut w, down_at(c.x, c.y, c.z));
+        assert_eq!(w.close_gripper(), Some(cube.uid));
+        move_tcp(&mut w, down_at(c.x, c.y, 0.25));
+        let held = w.object(cube.uid).expect("present");
+        assert!(
+            (held.pose.translation.vector.z - (0.25)).abs() < 1e-3,
+            "moves with the TCP"
+        );
+        // Over the red basket, release: it ends inside it.
+        move_tcp(&mut w, down_at(0.45, 0.40, 0.25));
+        let (uid, at) = w.open_gripper().expect("released");
+        assert_eq!((uid, at), (cube.uid, Where::In(0)));
+        let rest = w.object(uid).expect("present").pose.translation.vector;
+        let red = &w.containers[0];
+        assert!((rest.x - red.center[0]).abs() < red.size[0] / 2.0);
+        assert!(
+            (rest.z - (red.kind.wall + 0.025)).abs() < 1e-9,
+            "resting on the floor"
+        );
+        // Released over the table: it lands on the table.
+        let c2 = w.objects[1].pose.translation.vector;
+        move_tcp(&mut w, down_at(c2.x, c2.y, c2.z));
+        assert!(w.close_gripper().is_some());
+        move_tcp(&mut w, down_at(0.60, 0.0, 0.20));
+        assert_eq!(w.open_gripper().map(|r| r.1), Some(Where::Table));
+    }
+
+    #[test]
+    fn disturbances_fire_at_their_moment() {
+        let mut w = World::new(&scenario("S7"), 30.0);
+        assert_eq!(w.objects.len(), 4);
+        w.set_action(1, 0.4);
+        assert!(w.tick().is_empty());
+        w.set_action(1, 0.5);
+        assert_eq!(w.tick(), vec![Fired::Added { uid: 5 }]);
+        assert_eq!(w.objects.len(), 5);
+        w.set_action(3, 0.6);
+        assert_eq!(w.tick(), vec![Fired::GoalChanged]);
+        assert_eq!(
+            w.goal.target_for_label("banana").map(|c| c.as_str()),
+            Some("red_basket")
+        );
+        assert!(w.all_fired());
+        assert!(w.tick().is_empty(), "each fires once");
+
+        let mut s5 = World::new(&scenario("S5"), 30.0);
+        s5.set_action(1, 0.5);
+        assert_eq!(s5.tick(), vec![Fired::Removed { uid: 3 }]);
+        assert!(s5.objects.iter().all(|o| o.kind.label != "tennis_ball"));
+    }
+
+    #[test]
+    fn time_disturbances_follow_the_fixed_clock_and_runs_repeat() {
+        let text = std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+        )
+        .expect("S1")
+            + "\n[[disturbance]]\nwhen = { time_s = 1.0 }\nadd = { kind = \"apple\", at = [0.65, 0.20] }\n";
+        let s = Scenario::parse(&text, std::path::Path::new("S1+.toml")).expect("valid");
+        let run = || {
+            let mut w = World::new(&s, 30.0);
+            let mut fired_at = None;
+            for _ in 0..60 {
+                if !w.tick().is_empty() {
+                    fired_at = Some(w.tick);
+                }
+            }
+            (fired_at, w.truth(&RobotId::new("r").expect("id"), 0))
+        };
+        let (a, ta) = run();
+        let (b, tb) = run();
+        assert_eq!(a, Some(30), "1 s at 30 Hz");
+        assert_eq!((a, ta), (b, tb), "deterministic");
+    }
+
+    #[test]
+    fn the_goal_check_follows_the_goal_in_force() {
+        let mut w = World::new(&scenario("S3"), 30.0);
+        // Only the mustard bottle is out of place.
+        assert!(!w.goal_reached());
+        let m = w
+            .objects
+            .iter()
+            .position(|o| o.kind.label == "mustard_bottle")
+            .expect("mustard");
+        w.objects[m].at = Where::In(1);
+        assert!(w.goal_reached());
+    }
+}
