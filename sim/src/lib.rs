@@ -12,12 +12,15 @@
 //! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`scenario`]: scenario files, validated with file/line/field errors;
 //! - [`table`]: the table top;
+//! - [`camera`], [`render`]: the pinhole RGB-D camera and its software rasterizer;
 //! - [`world`]: the world state, gripper attach/release, settling, disturbances, clock.
 
+pub mod camera;
 pub mod ik;
 pub mod mesh;
 pub mod objects;
 pub mod panda;
+pub mod render;
 pub mod scenario;
 pub mod table;
 pub mod world;

@@ -17,6 +17,11 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// A mesh with no triangles.
+    pub fn empty() -> Self {
+        Self::new()
+    }
+
     fn new() -> Self {
         Self {
             vertices: Vec::new(),
