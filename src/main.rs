@@ -3,6 +3,7 @@
 
 mod config;
 mod goal;
+mod render;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -42,6 +43,18 @@ enum Command {
         /// The instruction, e.g. "Put everything in the white_basket."
         text: String,
     },
+    /// Write what the simulated camera sees: rgb.png, depth.png, ids.png.
+    Render {
+        /// Scenario file (see docs/scenarios.md).
+        #[arg(long, value_name = "FILE")]
+        scenario: std::path::PathBuf,
+        /// Output folder (created if needed).
+        #[arg(long, value_name = "DIR")]
+        out: std::path::PathBuf,
+        /// Simulated seconds to advance first (time-based disturbances fire).
+        #[arg(long, default_value_t = 0.0, value_name = "T")]
+        at_time: f64,
+    },
     /// Validate the configuration and print the merged config document.
     Config,
 }
@@ -61,6 +74,33 @@ fn main() -> ExitCode {
         Err(e) => return fail(BAD_INPUT, &e),
     };
     match cli.command {
+        Command::Render {
+            scenario,
+            out,
+            at_time,
+        } => {
+            if !(at_time.is_finite() && at_time >= 0.0) {
+                return fail(
+                    BAD_INPUT,
+                    &format!("--at-time {at_time}: expected seconds >= 0"),
+                );
+            }
+            let scenario = match proact_sim::scenario::Scenario::load(&scenario) {
+                Ok(s) => s,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            match render::run(&scenario, &out, at_time, &config.edge.sim) {
+                Ok(_) => {
+                    println!(
+                        "wrote {}/rgb.png, depth.png, ids.png ({} at t = {at_time} s)",
+                        out.display(),
+                        scenario.name
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(1, &e),
+            }
+        }
         Command::Config => {
             print!("{}", doc.to_toml());
             eprintln!(

@@ -139,3 +139,106 @@ fn shipped_configs_validate() {
         );
     }
 }
+
+#[test]
+fn render_writes_three_images_and_refuses_bad_scenarios() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = proact()
+        .args([
+            "render",
+            "--scenario",
+            &format!("{root}/config/scenarios/S7.toml"),
+        ])
+        .args([
+            "--out",
+            &dir.path().display().to_string(),
+            "--at-time",
+            "0.5",
+        ])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in ["rgb.png", "depth.png", "ids.png"] {
+        let bytes = std::fs::read(dir.path().join(name)).expect(name);
+        assert!(bytes.starts_with(b"\x89PNG"), "{name} is a PNG");
+    }
+    // The camera comes from config.
+    let small = dir.path().join("small");
+    let out = proact()
+        .args([
+            "render",
+            "--scenario",
+            &format!("{root}/config/scenarios/S1.toml"),
+        ])
+        .args(["--out", &small.display().to_string()])
+        .args([
+            "--set",
+            "sim.camera.width=320",
+            "--set",
+            "sim.camera.height=240",
+        ])
+        .args([
+            "--set",
+            "sim.camera.cx=160",
+            "--set",
+            "sim.camera.cy=120",
+            "--set",
+            "sim.camera.fx=300.0",
+            "--set",
+            "sim.camera.fy=300.0",
+        ])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = std::fs::read(small.join("rgb.png")).expect("rgb.png");
+    let (w, h) = (
+        u32::from_be_bytes([png[16], png[17], png[18], png[19]]),
+        u32::from_be_bytes([png[20], png[21], png[22], png[23]]),
+    );
+    assert_eq!((w, h), (320, 240));
+    let out = proact()
+        .args([
+            "render",
+            "--scenario",
+            &format!("{root}/config/scenarios/S1.toml"),
+            "--out",
+            "/tmp/never",
+        ])
+        .args(["--set", "sim.camera.cx=900"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("key `sim.camera.cx`"));
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "name = \"x\"\ngoal = { text = \"t\" }\n[[object]]\nkind = \"unicorn\"\nat = [0.5, 0.0]\n",
+    )
+    .expect("write");
+    let out = proact()
+        .args([
+            "render",
+            "--scenario",
+            &bad.display().to_string(),
+            "--out",
+            "/tmp/never",
+        ])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml:4: object[1].kind: unknown object kind \"unicorn\""),
+        "{err}"
+    );
+}

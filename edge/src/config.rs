@@ -136,6 +136,7 @@ pub struct SimRaw {
     pub realtime: bool,
     pub seed: u64,
     pub depth_noise_m: f64,
+    pub camera: CameraRaw,
 }
 
 impl Default for SimRaw {
@@ -145,6 +146,39 @@ impl Default for SimRaw {
             realtime: false,
             seed: 0,
             depth_noise_m: 0.0,
+            camera: CameraRaw::default(),
+        }
+    }
+}
+
+/// `[sim.camera]`, stage one: pinhole intrinsics (pixels) and where the
+/// camera is (base frame, metres): at `eye`, looking at `target`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraRaw {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub eye: [f64; 3],
+    pub target: [f64; 3],
+}
+
+impl Default for CameraRaw {
+    /// A RealSense D435 at 640 × 480 in front of the table, looking down at
+    /// it at an angle.
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            fx: 615.0,
+            fy: 615.0,
+            cx: 320.0,
+            cy: 240.0,
+            eye: [1.20, 0.0, 0.95],
+            target: [0.45, 0.0, 0.0],
         }
     }
 }
@@ -241,6 +275,23 @@ impl EdgeConfig {
 
         c.range("sim.tick_hz", sim.tick_hz, 1.0, 1000.0)?;
         c.range("sim.depth_noise_m", sim.depth_noise_m, 0.0, 0.05)?;
+        let cam = &sim.camera;
+        c.range("sim.camera.width", cam.width, 16, 8192)?;
+        c.range("sim.camera.height", cam.height, 16, 8192)?;
+        c.positive("sim.camera.fx", cam.fx)?;
+        c.positive("sim.camera.fy", cam.fy)?;
+        c.range("sim.camera.cx", cam.cx, 0.0, f64::from(cam.width))?;
+        c.range("sim.camera.cy", cam.cy, 0.0, f64::from(cam.height))?;
+        let d: f64 = (0..3)
+            .map(|i| (cam.eye[i] - cam.target[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if !(d.is_finite() && d > 0.01) {
+            return Err(c.fail(
+                "sim.camera.target",
+                "a point at least 1 cm away from sim.camera.eye",
+            ));
+        }
 
         Ok(Self {
             keys: key_space(doc, prefix)?,

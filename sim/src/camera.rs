@@ -33,6 +33,29 @@ impl Camera {
         }
     }
 
+    /// A camera from intrinsics and an eye/target placement.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        width: u32,
+        height: u32,
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        eye: [f64; 3],
+        target: [f64; 3],
+    ) -> Self {
+        Self {
+            width,
+            height,
+            fx,
+            fy,
+            cx,
+            cy,
+            base_from_camera: look_at(Point3::from(eye), Point3::from(target)),
+        }
+    }
+
     /// The default: in front of the table, looking down at it at an angle so
     /// that the whole workspace and both baskets are in view.
     pub fn default_tabletop() -> Self {
