@@ -1,4 +1,4 @@
-//! `proact goal` against a stand-in robot on a real Zenoh session on
+//! The `proact` CLI as a user runs it. `proact goal` against a stand-in robot on a real Zenoh session on
 //! loopback: the robot's liveliness token and a subscriber on its goal key.
 
 use std::process::Command;
