@@ -1,5 +1,6 @@
-//! The `proact` CLI as a user runs it. `proact goal` against a stand-in robot on a real Zenoh session on
-//! loopback: the robot's liveliness token and a subscriber on its goal key.
+//! The `proact` CLI as a user runs it: `proact goal` against a stand-in
+//! robot on a real Zenoh session on loopback (its liveliness token and a
+//! subscriber on its goal key), `proact render`, bad input and configs.
 
 use std::process::Command;
 use std::time::Duration;
