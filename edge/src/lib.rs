@@ -6,10 +6,12 @@
 //!
 //! Built so far:
 //! - [`config`]: the `[edge]`, `[perception]` and `[sim]` sections;
-//! - [`monitor`]: Φ's modes.
+//! - [`monitor`]: Φ's modes;
+//! - [`perception`]: masks, label maps and the paper's CMR new-object test.
 
 pub mod config;
 pub mod monitor;
+pub mod perception;
 
 pub use config::EdgeConfig;
 pub use monitor::MonitorMode;
