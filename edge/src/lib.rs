@@ -7,7 +7,8 @@
 //! Built so far:
 //! - [`config`]: the `[edge]`, `[perception]` and `[sim]` sections;
 //! - [`monitor`]: Φ's modes;
-//! - [`perception`]: masks, label maps and the paper's CMR new-object test.
+//! - [`perception`]: masks, label maps, the paper's CMR new-object test,
+//!   the `Segmenter` trait and its sim backend.
 
 pub mod config;
 pub mod monitor;
