@@ -14,10 +14,9 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use proact_cloud::backend::VlmBackend;
 use proact_cloud::backend::builtin::BuiltinBackend;
 use proact_cloud::backend::scripted::ScriptedBackend;
-use proact_cloud::backend::{Answer, BackendError, VlmBackend};
-use proact_cloud::builtin;
 use proact_cloud::planner::Planner;
 use proact_cloud::scheduler::Limits;
 use proact_cloud::service::{ServiceConfig, serve};
@@ -219,11 +218,7 @@ async fn main() {
 
     // A 1 s "VLM" with a cap of C calls in flight.
     let cap = 8;
-    let backend = Arc::new(ScriptedBackend::new(Duration::from_secs(1), cap, |c, _| {
-        builtin::plan(&c.request.state, &c.request.goal)
-            .map(Answer::Actions)
-            .map_err(|e| BackendError::Unsupported(e.to_string()))
-    }));
+    let backend = Arc::new(ScriptedBackend::optimal(Duration::from_secs(1), cap));
     let handle = serve(
         &server,
         cfg(&keys, limits(64), Duration::from_secs(5)),

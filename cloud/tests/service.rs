@@ -130,6 +130,14 @@ impl Rig {
     }
 }
 
+/// Stops a rig that test tasks shared, once they are done with it.
+async fn stop_shared(rig: Arc<Rig>) {
+    match Arc::try_unwrap(rig) {
+        Ok(rig) => rig.stop().await,
+        Err(_) => panic!("rig still shared"),
+    }
+}
+
 fn limits() -> Limits {
     Limits {
         batch_window: Duration::from_millis(20),
@@ -219,15 +227,7 @@ async fn malformed_queries_get_bad_request_and_the_service_keeps_serving() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_robots_each_get_their_newest_seq_answered() {
     // A slow scripted backend so that a robot's requests overlap.
-    let backend = Arc::new(ScriptedBackend::new(
-        Duration::from_millis(150),
-        64,
-        |c, _| {
-            builtin::plan(&c.request.state, &c.request.goal)
-                .map(Answer::Actions)
-                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
-        },
-    ));
+    let backend = Arc::new(ScriptedBackend::optimal(Duration::from_millis(150), 64));
     let rig = Arc::new(Rig::start(backend.clone(), limits(), Duration::ZERO).await);
     let mut tasks = Vec::new();
     for r in 0..50 {
@@ -283,23 +283,12 @@ async fn fifty_robots_each_get_their_newest_seq_answered() {
         stats.backend_calls, 50,
         "only the newest requests' calls complete"
     );
-    match Arc::try_unwrap(rig) {
-        Ok(rig) => rig.stop().await,
-        Err(_) => panic!("rig still shared"),
-    }
+    stop_shared(rig).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn identical_requests_share_one_backend_call() {
-    let backend = Arc::new(ScriptedBackend::new(
-        Duration::from_millis(200),
-        64,
-        |c, _| {
-            builtin::plan(&c.request.state, &c.request.goal)
-                .map(Answer::Actions)
-                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
-        },
-    ));
+    let backend = Arc::new(ScriptedBackend::optimal(Duration::from_millis(200), 64));
     let rig = Arc::new(Rig::start(backend.clone(), limits(), Duration::from_secs(5)).await);
     let mut tasks = Vec::new();
     for r in 0..10 {
@@ -322,23 +311,12 @@ async fn identical_requests_share_one_backend_call() {
     assert_eq!((again.status, again.attempts), (ReplyStatus::Ok, 0));
     assert_eq!(backend.calls(), 1);
     assert_eq!(rig.stats().await.deduplicated, 10);
-    match Arc::try_unwrap(rig) {
-        Ok(rig) => rig.stop().await,
-        Err(_) => panic!("rig still shared"),
-    }
+    stop_shared(rig).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_queue_answers_overloaded_and_deadlines_are_honoured() {
-    let backend = Arc::new(ScriptedBackend::new(
-        Duration::from_millis(300),
-        1,
-        |c, _| {
-            builtin::plan(&c.request.state, &c.request.goal)
-                .map(Answer::Actions)
-                .map_err(|e| proact_cloud::backend::BackendError::Unsupported(e.to_string()))
-        },
-    ));
+    let backend = Arc::new(ScriptedBackend::optimal(Duration::from_millis(300), 1));
     let small = Limits {
         max_queue: 2,
         max_concurrency: 1,
@@ -367,10 +345,7 @@ async fn a_full_queue_answers_overloaded_and_deadlines_are_honoured() {
         codes.iter().filter(|c| c.is_none()).count() >= 2,
         "{codes:?}"
     );
-    match Arc::try_unwrap(rig) {
-        Ok(rig) => rig.stop().await,
-        Err(_) => panic!("rig still shared"),
-    }
+    stop_shared(rig).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -30,9 +30,13 @@ impl VlmBackend for BuiltinBackend {
     }
 
     fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
-        let result = builtin::plan(&c.request.state, &c.request.goal)
-            .map(Answer::Actions)
-            .map_err(|e| BackendError::Unsupported(e.to_string()));
-        Box::pin(std::future::ready(result))
+        Box::pin(std::future::ready(answer(c)))
     }
+}
+
+/// The optimal plan for the conversation's request, as a backend answer.
+pub fn answer(c: Conversation<'_>) -> Result<Answer, BackendError> {
+    builtin::plan(&c.request.state, &c.request.goal)
+        .map(Answer::Actions)
+        .map_err(|e| BackendError::Unsupported(e.to_string()))
 }

@@ -53,6 +53,14 @@ impl ScriptedBackend {
         })
     }
 
+    /// Answers every call with the optimal plan, after `latency`: a "VLM"
+    /// that is always right and takes its time.
+    pub fn optimal(latency: Duration, max_concurrency: usize) -> Self {
+        Self::new(latency, max_concurrency, |c, _| {
+            crate::backend::builtin::answer(c)
+        })
+    }
+
     /// Calls made so far.
     pub fn calls(&self) -> u64 {
         self.calls.load(Ordering::Relaxed)
