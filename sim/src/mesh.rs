@@ -98,6 +98,15 @@ impl Mesh {
     /// gets points in proportion to its area, placed on a low-discrepancy
     /// pattern inside it.
     pub fn sample_surface(&self, n: usize) -> Vec<Point3<f64>> {
+        self.sample_surface_with_normals(n)
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect()
+    }
+
+    /// As [`Mesh::sample_surface`], each point with the unit normal of the
+    /// triangle it lies on (outward for an outward-oriented mesh).
+    pub fn sample_surface_with_normals(&self, n: usize) -> Vec<(Point3<f64>, Vector3<f64>)> {
         let total = self.area();
         if total <= 0.0 || n == 0 {
             return Vec::new();
@@ -116,7 +125,11 @@ impl Mesh {
                 u = 1.0 - u;
                 v = 1.0 - v;
             }
-            a + (b - a) * u + (c - a) * v
+            let normal = (b - a)
+                .cross(&(c - a))
+                .try_normalize(1e-18)
+                .unwrap_or_else(Vector3::z);
+            (a + (b - a) * u + (c - a) * v, normal)
         };
         for t in &self.triangles {
             carry += self.triangle_area(t) / total * n as f64;

@@ -111,6 +111,11 @@ impl LabelMap {
         }
     }
 
+    /// Back to all background, keeping the allocation.
+    pub fn clear(&mut self) {
+        self.labels.fill(0);
+    }
+
     pub fn get(&self, pixel: u32) -> u32 {
         self.labels.get(pixel as usize).copied().unwrap_or(0)
     }

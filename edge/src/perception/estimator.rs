@@ -1,0 +1,628 @@
+//! The environment state estimator E (paper §III-B, its perception figure):
+//! one synchronous step per camera frame.
+//!
+//! - **Tracking** (DeAOT's role, every frame): the segmenter's masks are
+//!   matched to the tracks by an optimal assignment on mask IoU, the
+//!   distance of their 3-D centroids and label agreement; a matched track
+//!   takes the new mask. Identities persist: an object hidden by the arm is
+//!   kept with its last pose, an object in the gripper follows the gripper
+//!   (its pose from the arm's kinematics), an object is *removed* only after
+//!   its last place has been visible and empty for `removal_timeout_s`.
+//! - **Environment update** (phase (c), every `update_every` frames):
+//!   unmatched detections go through the CMR test against the tracked label
+//!   map (eqs. 5–6, [`crate::perception::cmr`]); those that pass become
+//!   tracks with new IDs (eq. 7) and get a pose from scratch.
+//! - **Poses** (FoundationPose's role): ICP against the label's CAD model
+//!   ([`crate::perception::pose`]), re-run only when a free object's mask
+//!   has moved, so a frame of objects at rest costs no ICP.
+//!
+//! Containers are fixtures of the work cell: their IDs and bounds come from
+//! configuration (the scenario in simulation), not from pixels.
+//!
+//! Output: an `EnvState` (contract §3) and, on request, the augmented image.
+
+use std::collections::HashMap;
+
+use nalgebra::{Isometry3, Point3, Translation3};
+use proact_protocol::{Container, EnvState, Gripper, Location, Object, RobotId, V1};
+use proact_sim::camera::Camera;
+use proact_sim::objects;
+
+use crate::perception::assign::{self, FORBIDDEN};
+use crate::perception::cmr::{self, CmrParams};
+use crate::perception::mask::{LabelMap, Mask};
+use crate::perception::pose::{self, IcpParams, Model};
+use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
+
+/// The estimator's knobs (config section `[perception]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorParams {
+    /// n: frames between environment updates (detection + CMR).
+    pub update_every: u32,
+    pub cmr: CmrParams,
+    /// Seconds an object's last place must be seen empty before it is removed.
+    pub removal_timeout_s: f64,
+    /// Distance (metres) within which a detection's centroid may continue a
+    /// track whose mask it does not overlap.
+    pub gate_m: f64,
+    /// Depth pixels per mask used for poses.
+    pub max_points: usize,
+    pub icp: IcpParams,
+}
+
+impl Default for EstimatorParams {
+    fn default() -> Self {
+        Self {
+            update_every: 10,
+            cmr: CmrParams::default(),
+            removal_timeout_s: 1.0,
+            gate_m: 0.06,
+            max_points: 2000,
+            icp: IcpParams::default(),
+        }
+    }
+}
+
+/// What the robot itself knows, from its joint encoders and gripper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proprioception {
+    /// Tool centre point in the base frame (forward kinematics).
+    pub tcp: Isometry3<f64>,
+    /// The gripper is closed on something (the Franka hand's grasp succeeded).
+    pub grasped: bool,
+}
+
+/// How a track was seen in the latest frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Seen {
+    /// Matched to a detection.
+    Detected,
+    /// Not detected; something is in front of where it should be.
+    Occluded,
+    /// Not detected, but the depth there still shows it (a detector miss).
+    Undetected,
+    /// Not detected and its place is visible and empty: the removal clock runs.
+    Absent,
+    /// In the gripper.
+    Held,
+}
+
+/// One tracked object.
+#[derive(Debug, Clone)]
+pub struct Track {
+    pub id: u32,
+    /// Accumulated detection scores per label; the label is the argmax.
+    votes: Vec<(String, f32)>,
+    detections: u32,
+    score_sum: f32,
+    /// The latest matched mask and its 3-D surface centroid.
+    pub mask: Mask,
+    centroid: Point3<f64>,
+    /// Pose when `centroid` was measured (to predict it for held objects).
+    pose_at_centroid: Isometry3<f64>,
+    pub pose: Isometry3<f64>,
+    /// The mask the pose was estimated from; `None` forces a new estimate.
+    pose_mask: Option<Mask>,
+    /// Object pose in the TCP frame while held.
+    held: Option<Isometry3<f64>>,
+    absent_s: f64,
+    pub seen: Seen,
+}
+
+impl Track {
+    pub fn label(&self) -> &str {
+        self.votes
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or("unknown", |(l, _)| l.as_str())
+    }
+
+    /// Label agreement times mean detection score.
+    pub fn confidence(&self) -> f32 {
+        let total: f32 = self.votes.iter().map(|v| v.1).sum();
+        let top = self.votes.iter().map(|v| v.1).fold(0.0f32, f32::max);
+        if total <= 0.0 || self.detections == 0 {
+            return 0.0;
+        }
+        ((top / total) * (self.score_sum / self.detections as f32)).clamp(0.0, 1.0)
+    }
+
+    pub fn is_held(&self) -> bool {
+        self.held.is_some()
+    }
+
+    fn vote(&mut self, label: &str, score: f32) {
+        match self.votes.iter_mut().find(|v| v.0 == label) {
+            Some(v) => v.1 += score,
+            None => self.votes.push((label.to_owned(), score)),
+        }
+        self.detections += 1;
+        self.score_sum += score;
+    }
+}
+
+/// What one step did, beyond the state.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepReport {
+    /// Whether this frame ran the environment update.
+    pub updated: bool,
+    /// IDs of objects that appeared / were removed in this step.
+    pub added: Vec<u32>,
+    pub removed: Vec<u32>,
+    /// Poses estimated by ICP in this step.
+    pub icp_runs: u32,
+    /// Detections the segmenter returned.
+    pub detections: usize,
+}
+
+/// Why a step failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EstimateError {
+    #[error(transparent)]
+    Segment(#[from] SegmentError),
+    #[error("frame is {got_w}×{got_h}, the camera is {want_w}×{want_h}")]
+    FrameSize {
+        got_w: u32,
+        got_h: u32,
+        want_w: u32,
+        want_h: u32,
+    },
+}
+
+/// A detection with what the tracker derives from it.
+struct Observed {
+    det: Detection,
+    points: Vec<Point3<f64>>,
+    centroid: Option<Point3<f64>>,
+}
+
+/// The estimator: segmenter + tracker + CMR + poses.
+#[derive(Debug)]
+pub struct Estimator<S> {
+    pub params: EstimatorParams,
+    segmenter: S,
+    camera: Camera,
+    eye: Point3<f64>,
+    containers: Vec<Container>,
+    models: HashMap<String, Model>,
+    tracks: Vec<Track>,
+    next_id: u32,
+    frame: u64,
+    last_t: Option<f64>,
+    seq: u64,
+    labels: LabelMap,
+}
+
+impl<S: Segmenter> Estimator<S> {
+    /// An estimator for `camera`, with the work cell's `containers`; models
+    /// for every label of the object library.
+    pub fn new(
+        params: EstimatorParams,
+        segmenter: S,
+        camera: Camera,
+        containers: Vec<Container>,
+    ) -> Self {
+        let models = objects::OBJECTS
+            .iter()
+            .map(|k| (k.label.to_owned(), Model::of(k)))
+            .collect();
+        Self {
+            params,
+            segmenter,
+            eye: Point3::from(camera.base_from_camera.translation.vector),
+            labels: LabelMap::new(camera.width, camera.height),
+            camera,
+            containers,
+            models,
+            tracks: Vec::new(),
+            next_id: 1,
+            frame: 0,
+            last_t: None,
+            seq: 0,
+        }
+    }
+
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    pub fn containers(&self) -> &[Container] {
+        &self.containers
+    }
+
+    /// Replaces the container list (a container added to or taken out of
+    /// the work cell).
+    pub fn set_containers(&mut self, containers: Vec<Container>) {
+        self.containers = containers;
+    }
+
+    /// One frame at time `t` (seconds).
+    pub fn step(
+        &mut self,
+        frame: &FrameView<'_>,
+        robot: &Proprioception,
+        t: f64,
+    ) -> Result<StepReport, EstimateError> {
+        if (frame.width, frame.height) != (self.camera.width, self.camera.height) {
+            return Err(EstimateError::FrameSize {
+                got_w: frame.width,
+                got_h: frame.height,
+                want_w: self.camera.width,
+                want_h: self.camera.height,
+            });
+        }
+        let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
+        self.last_t = Some(t);
+        let update = self
+            .frame
+            .is_multiple_of(u64::from(self.params.update_every.max(1)));
+        self.frame += 1;
+        let mut report = StepReport {
+            updated: update,
+            ..StepReport::default()
+        };
+
+        self.grasp(robot);
+        let observed: Vec<Observed> = self
+            .segmenter
+            .segment(frame)?
+            .into_iter()
+            .map(|det| {
+                let points = pose::back_project(
+                    &det.mask,
+                    frame.depth,
+                    &self.camera,
+                    self.params.max_points,
+                );
+                let centroid = centroid(&points);
+                Observed {
+                    det,
+                    points,
+                    centroid,
+                }
+            })
+            .collect();
+
+        report.detections = observed.len();
+        // Associate.
+        let cost: Vec<Vec<f64>> = self
+            .tracks
+            .iter()
+            .map(|tr| observed.iter().map(|o| self.cost(tr, o)).collect())
+            .collect();
+        let matches = assign::assign(&cost, observed.len());
+        let mut used = vec![false; observed.len()];
+        for (ti, m) in matches.iter().enumerate() {
+            match m {
+                Some(di) => {
+                    used[*di] = true;
+                    let runs = self.continue_track(ti, &observed[*di]);
+                    report.icp_runs += runs;
+                }
+                None => self.unseen(ti, frame.depth, dt),
+            }
+        }
+        let timeout = self.params.removal_timeout_s;
+        self.tracks.retain(|tr| {
+            let gone = tr.held.is_none() && tr.absent_s >= timeout - 1e-9;
+            if gone {
+                report.removed.push(tr.id);
+            }
+            !gone
+        });
+
+        // Environment update: CMR on what no track took.
+        if update {
+            self.labels.clear();
+            for tr in &self.tracks {
+                self.labels.paint(&tr.mask, tr.id);
+            }
+            for (di, o) in observed.iter().enumerate() {
+                if used[di] || !cmr::is_new(&self.labels, &o.det.mask, self.params.cmr) {
+                    continue;
+                }
+                let Some(model) = self.models.get(&o.det.label) else {
+                    continue;
+                };
+                let Some(fit) = pose::estimate(model, &o.points, &self.eye, None, self.params.icp)
+                else {
+                    continue;
+                };
+                report.icp_runs += 1;
+                let id = self.next_id;
+                self.next_id += 1;
+                let mut tr = Track {
+                    id,
+                    votes: Vec::new(),
+                    detections: 0,
+                    score_sum: 0.0,
+                    mask: o.det.mask.clone(),
+                    centroid: o
+                        .centroid
+                        .unwrap_or_else(|| Point3::from(fit.pose.translation.vector)),
+                    pose_at_centroid: fit.pose,
+                    pose: fit.pose,
+                    pose_mask: Some(o.det.mask.clone()),
+                    held: None,
+                    absent_s: 0.0,
+                    seen: Seen::Detected,
+                };
+                tr.vote(&o.det.label, o.det.score);
+                // Eq. (7): Tⁿ = Tⁿ⁻¹ + N.
+                cmr::merge(&mut self.labels, &[(id, &o.det.mask)]);
+                self.tracks.push(tr);
+                report.added.push(id);
+            }
+        }
+        Ok(report)
+    }
+
+    /// Attaches the track between the fingers when the gripper closes on
+    /// something; releases it (to settle below) when it opens.
+    fn grasp(&mut self, robot: &Proprioception) {
+        let held = self.tracks.iter().position(|t| t.held.is_some());
+        match (robot.grasped, held) {
+            (true, None) => {
+                let tcp = robot.tcp.translation.vector;
+                let nearest = self
+                    .tracks
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| (i, (t.pose.translation.vector - tcp).norm()))
+                    .filter(|&(_, d)| d < 0.08)
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((i, _)) = nearest {
+                    let tr = &mut self.tracks[i];
+                    tr.held = Some(robot.tcp.inverse() * tr.pose);
+                    tr.seen = Seen::Held;
+                    tr.absent_s = 0.0;
+                }
+            }
+            (true, Some(i)) => {
+                let tr = &mut self.tracks[i];
+                if let Some(offset) = tr.held {
+                    tr.pose = robot.tcp * offset;
+                }
+            }
+            (false, Some(i)) => {
+                let settled = self.settle(&self.tracks[i]);
+                let tr = &mut self.tracks[i];
+                tr.held = None;
+                tr.pose = settled;
+                tr.pose_mask = None;
+            }
+            (false, None) => {}
+        }
+    }
+
+    /// Where a released object comes to rest: straight down onto a
+    /// container's floor or the table, orientation kept. A prediction until
+    /// the camera sees it again.
+    fn settle(&self, tr: &Track) -> Isometry3<f64> {
+        let p = tr.pose.translation.vector;
+        let half = self.models.get(tr.label()).map_or(0.03, |m| m.half_height);
+        let floor = self
+            .containers
+            .iter()
+            .find(|c| inside_xy(c, p.x, p.y))
+            .map_or(0.0, |c| c.min[2] + 0.008);
+        Isometry3::from_parts(Translation3::new(p.x, p.y, floor + half), tr.pose.rotation)
+    }
+
+    fn cost(&self, tr: &Track, o: &Observed) -> f64 {
+        let predicted =
+            tr.centroid + (tr.pose.translation.vector - tr.pose_at_centroid.translation.vector);
+        let dist = o.centroid.map_or(f64::INFINITY, |c| (c - predicted).norm());
+        let iou = if tr.held.is_some() {
+            0.0
+        } else {
+            tr.mask.iou(&o.det.mask)
+        };
+        if iou < 0.05 && dist > self.params.gate_m {
+            return FORBIDDEN;
+        }
+        let label = if o.det.label == tr.label() { 0.0 } else { 0.5 };
+        (1.0 - iou) + dist.min(self.params.gate_m * 4.0) / self.params.gate_m + label
+    }
+
+    /// A track continues with detection `o`; returns the ICP runs made.
+    fn continue_track(&mut self, ti: usize, o: &Observed) -> u32 {
+        let eye = self.eye;
+        let icp = self.params.icp;
+        let model = self
+            .models
+            .get(self.tracks[ti].label())
+            .or_else(|| self.models.get(&o.det.label));
+        let tr = &mut self.tracks[ti];
+        tr.vote(&o.det.label, o.det.score);
+        tr.absent_s = 0.0;
+        tr.mask = o.det.mask.clone();
+        if let Some(c) = o.centroid {
+            tr.centroid = c;
+            tr.pose_at_centroid = tr.pose;
+        }
+        if tr.held.is_some() {
+            tr.seen = Seen::Held;
+            return 0;
+        }
+        tr.seen = Seen::Detected;
+        // Re-estimate only when the mask has moved or grown beyond the one
+        // the pose came from (a mask that only shrank is an occlusion).
+        let moved = match &tr.pose_mask {
+            None => true,
+            Some(pm) => {
+                let inside =
+                    o.det.mask.intersection_area(pm) as f64 / o.det.mask.area().max(1) as f64;
+                inside < 0.9
+            }
+        };
+        let Some(model) = model else {
+            return 0;
+        };
+        if !moved || o.points.len() < 10 {
+            return 0;
+        }
+        let shift = o
+            .centroid
+            .map_or(f64::INFINITY, |c| (c - tr.centroid).norm());
+        let fit = if tr.pose_mask.is_some() && shift < 0.02 {
+            Some(pose::icp(model, &o.points, tr.pose, icp))
+        } else {
+            pose::estimate(model, &o.points, &eye, Some(tr.pose), icp)
+        };
+        if let Some(fit) = fit {
+            tr.pose = fit.pose;
+            tr.pose_at_centroid = fit.pose;
+            tr.pose_mask = Some(o.det.mask.clone());
+            return 1;
+        }
+        0
+    }
+
+    /// A track no detection continued: occluded, missed, or gone.
+    fn unseen(&mut self, ti: usize, depth: &[f32], dt: f64) {
+        if self.tracks[ti].held.is_some() {
+            self.tracks[ti].seen = Seen::Held;
+            return;
+        }
+        let seen = match self.models.get(self.tracks[ti].label()) {
+            Some(model) => visibility(model, &self.tracks[ti].pose, &self.camera, &self.eye, depth),
+            None => Seen::Occluded,
+        };
+        let tr = &mut self.tracks[ti];
+        // The removal clock counts the time between consecutive observations
+        // of an empty place; an occluded frame pauses it.
+        if seen == Seen::Absent && tr.seen == Seen::Absent {
+            tr.absent_s += dt;
+        }
+        tr.seen = seen;
+    }
+
+    /// The augmented image of `rgb` (this step's frame): every object seen
+    /// in it outlined and numbered with its ID.
+    pub fn augmented(&self, rgb: &[u8]) -> Vec<u8> {
+        let shown: Vec<(u32, &Mask)> = self
+            .tracks
+            .iter()
+            .filter(|t| matches!(t.seen, Seen::Detected | Seen::Held))
+            .map(|t| (t.id, &t.mask))
+            .collect();
+        crate::perception::augment::augment(rgb, self.camera.width, self.camera.height, &shown)
+    }
+
+    /// The perceived state as a contract `EnvState`.
+    pub fn state(&mut self, robot: &RobotId, stamp_ms: u64) -> EnvState {
+        self.seq += 1;
+        let mut objects: Vec<Object> = self
+            .tracks
+            .iter()
+            .map(|tr| Object {
+                id: tr.id,
+                label: tr.label().to_owned(),
+                pose: proact_sim::world::pose_of(&tr.pose),
+                location: self.location(tr),
+                confidence: tr.confidence(),
+            })
+            .collect();
+        objects.sort_by_key(|o| o.id);
+        EnvState {
+            v: V1,
+            robot: robot.clone(),
+            seq: self.seq,
+            stamp_ms,
+            objects,
+            containers: self.containers.clone(),
+            gripper: Gripper {
+                holding: self.tracks.iter().find(|t| t.held.is_some()).map(|t| t.id),
+            },
+        }
+    }
+
+    fn location(&self, tr: &Track) -> Location {
+        if tr.held.is_some() {
+            return Location::Gripper;
+        }
+        let p = tr.pose.translation.vector;
+        self.containers
+            .iter()
+            .find(|c| inside_xy(c, p.x, p.y) && p.z < c.max[2] + 0.03)
+            .map_or(Location::Table, |c| Location::Container(c.id.clone()))
+    }
+}
+
+fn inside_xy(c: &Container, x: f64, y: f64) -> bool {
+    x >= c.min[0] && x <= c.max[0] && y >= c.min[1] && y <= c.max[1]
+}
+
+fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
+    (!points.is_empty()).then(|| {
+        Point3::from(
+            points
+                .iter()
+                .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
+                / points.len() as f64,
+        )
+    })
+}
+
+/// Model points facing the camera used by the visibility test.
+const VISIBILITY_POINTS: usize = 300;
+
+/// Whether an object at `pose` is hidden, still there, or gone, from the
+/// depth where its camera-facing surface should appear.
+fn visibility(
+    model: &Model,
+    pose: &Isometry3<f64>,
+    camera: &Camera,
+    eye: &Point3<f64>,
+    depth: &[f32],
+) -> Seen {
+    let stride = (model.points.len() / VISIBILITY_POINTS).max(1);
+    let (mut front, mut same, mut behind) = (0u32, 0u32, 0u32);
+    for (p, n) in model.points.iter().zip(&model.normals).step_by(stride) {
+        let w = pose * p;
+        if (pose.rotation * n).dot(&(eye - w)) <= 0.0 {
+            continue;
+        }
+        let c = camera.to_camera(&w);
+        let Some((u, v)) = camera.project(&c) else {
+            continue;
+        };
+        if u < 0.0 || v < 0.0 || u >= f64::from(camera.width) || v >= f64::from(camera.height) {
+            continue;
+        }
+        let i = v as usize * camera.width as usize + u as usize;
+        let Some(&d) = depth.get(i) else {
+            continue;
+        };
+        let d = f64::from(d);
+        if d > 0.0 && d < c.z - 0.01 {
+            front += 1;
+        } else if d > 0.0 && (d - c.z).abs() <= 0.01 {
+            same += 1;
+        } else {
+            behind += 1;
+        }
+    }
+    let total = front + same + behind;
+    if total == 0 {
+        // Out of view: nothing says it left.
+        return Seen::Occluded;
+    }
+    let (front, same) = (
+        f64::from(front) / f64::from(total),
+        f64::from(same) / f64::from(total),
+    );
+    if front > 0.3 {
+        Seen::Occluded
+    } else if same > 0.4 {
+        Seen::Undetected
+    } else {
+        Seen::Absent
+    }
+}

@@ -1,0 +1,576 @@
+//! The state estimator on rendered frames of whole simulated episodes: the
+//! arm moves, occludes and carries objects; objects appear and disappear.
+//! Identities are checked against the simulator's ground truth, which the
+//! estimator never sees.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use proact_edge::perception::estimator::{Estimator, EstimatorParams, Proprioception, Seen};
+use proact_edge::perception::pose::{self, Model};
+use proact_edge::perception::segment::{ErrorModel, FrameView, SimSegmenter, SimTruth};
+use proact_protocol::{Location, RobotId};
+use proact_sim::camera::Camera;
+use proact_sim::render::{Frame, Renderer};
+use proact_sim::scenario::Scenario;
+use proact_sim::world::{Fired, World};
+use proact_sim::{ik, objects, panda};
+
+fn scenario(name: &str) -> Scenario {
+    let p =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../config/scenarios/{name}.toml"));
+    Scenario::load(&p).expect("valid scenario")
+}
+
+/// One tick of a scripted arm: joints, or a gripper command.
+#[derive(Debug, Clone, Copy)]
+enum Cmd {
+    Move(panda::Joints),
+    Close,
+    Open,
+}
+
+fn down(p: Vector3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(p),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// Straight TCP lines at 1 cm per tick, IK at every point.
+fn line(q: &mut panda::Joints, from: Vector3<f64>, to: Vector3<f64>, out: &mut Vec<Cmd>) {
+    let n = ((to - from).norm() / 0.01).ceil().max(1.0) as usize;
+    for k in 1..=n {
+        let p = from + (to - from) * (k as f64 / n as f64);
+        *q = ik::solve(&down(p), q).expect("reachable");
+        out.push(Cmd::Move(*q));
+    }
+}
+
+/// Pick the object at `obj` (its centre) and place it above `bin`.
+fn pick_place(q: &mut panda::Joints, obj: Vector3<f64>, bin: Vector3<f64>) -> (Vec<Cmd>, Vec<Cmd>) {
+    let start = panda::tcp(q).translation.vector;
+    let mut pick = Vec::new();
+    let above = Vector3::new(obj.x, obj.y, obj.z + 0.15);
+    line(q, start, above, &mut pick);
+    line(q, above, obj, &mut pick);
+    pick.push(Cmd::Close);
+    let lift = Vector3::new(obj.x, obj.y, 0.32);
+    line(q, obj, lift, &mut pick);
+    let mut place = Vec::new();
+    let over = Vector3::new(bin.x, bin.y, 0.32);
+    line(q, lift, over, &mut place);
+    let low = Vector3::new(bin.x, bin.y, 0.22);
+    line(q, over, low, &mut place);
+    place.push(Cmd::Open);
+    line(q, low, over, &mut place);
+    (pick, place)
+}
+
+fn place_only(q: &mut panda::Joints, bin: Vector3<f64>) -> Vec<Cmd> {
+    let start = panda::tcp(q).translation.vector;
+    let mut place = Vec::new();
+    let over = Vector3::new(bin.x, bin.y, 0.32);
+    line(q, start, over, &mut place);
+    let low = Vector3::new(bin.x, bin.y, 0.22);
+    line(q, over, low, &mut place);
+    place.push(Cmd::Open);
+    line(q, low, over, &mut place);
+    place
+}
+
+struct Rig {
+    world: World,
+    renderer: Renderer,
+    frame: Frame,
+    est: Estimator<SimSegmenter>,
+    robot: RobotId,
+    /// track id → truth uid, once matched.
+    ids: HashMap<u32, u32>,
+    /// Frames run; and (frame, fired) of every disturbance.
+    frames: u64,
+    fired: Vec<(u64, Fired)>,
+    removed_at: HashMap<u32, u64>,
+    occluded_frames: HashMap<u32, u64>,
+    /// The first frame each uid showed at least the CMR minimum area.
+    first_visible: HashMap<u32, u64>,
+}
+
+impl Rig {
+    fn new(s: &Scenario, params: EstimatorParams, errors: ErrorModel) -> Self {
+        let world = World::new(s, 30.0);
+        let camera = Camera::default_tabletop();
+        let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
+        Self {
+            renderer: Renderer::new(camera, 0.0, 1),
+            frame: Frame::new(camera.width, camera.height),
+            est: Estimator::new(params, SimSegmenter::new(errors, 60, 7), camera, containers),
+            world,
+            robot: RobotId::new("r1").expect("id"),
+            ids: HashMap::new(),
+            frames: 0,
+            fired: Vec::new(),
+            removed_at: HashMap::new(),
+            occluded_frames: HashMap::new(),
+            first_visible: HashMap::new(),
+        }
+    }
+
+    /// One tick: apply the command, advance the world, perceive, check.
+    fn tick(&mut self, cmd: Option<Cmd>, action: Option<(u32, f64)>) {
+        match cmd {
+            Some(Cmd::Move(q)) => self.world.set_joints(q),
+            Some(Cmd::Close) => {
+                self.world.close_gripper();
+            }
+            Some(Cmd::Open) => {
+                self.world.open_gripper();
+            }
+            None => {}
+        }
+        if let Some((step, progress)) = action {
+            self.world.set_action(step, progress);
+        }
+        for f in self.world.tick() {
+            self.fired.push((self.frames, f));
+        }
+        self.renderer.render(&self.world, &mut self.frame);
+        let mut pixels: HashMap<u32, usize> = HashMap::new();
+        for &v in &self.frame.instance {
+            if let proact_sim::render::Instance::Object(uid) =
+                proact_sim::render::Instance::decode(v)
+            {
+                *pixels.entry(uid).or_default() += 1;
+            }
+        }
+        for (uid, n) in pixels {
+            if n >= self.est.params.cmr.min_area {
+                self.first_visible.entry(uid).or_insert(self.frames);
+            }
+        }
+        let labels: HashMap<u32, &'static str> = self
+            .world
+            .objects
+            .iter()
+            .map(|o| (o.uid, o.kind.label))
+            .collect();
+        let view = FrameView {
+            width: self.frame.width,
+            height: self.frame.height,
+            rgb: &self.frame.rgb,
+            depth: &self.frame.depth,
+            sim: Some(SimTruth {
+                instance: &self.frame.instance,
+                labels: &labels,
+            }),
+        };
+        let robot = Proprioception {
+            tcp: panda::tcp(&self.world.q),
+            grasped: self.world.held().is_some(),
+        };
+        let report = self
+            .est
+            .step(&view, &robot, self.world.time)
+            .expect("steps");
+        if std::env::var("PERCEPTION_DEBUG").is_ok() {
+            eprintln!(
+                "frame {} {:?} dets? tracks {:?}",
+                self.frames,
+                report,
+                self.est
+                    .tracks()
+                    .iter()
+                    .map(|t| (t.id, t.label().to_owned(), t.seen))
+                    .collect::<Vec<_>>()
+            );
+        }
+        for id in report.removed {
+            self.removed_at.insert(id, self.frames);
+        }
+        for t in self.est.tracks() {
+            if t.seen == Seen::Occluded {
+                *self.occluded_frames.entry(t.id).or_default() += 1;
+            }
+        }
+        self.check_identities();
+        self.frames += 1;
+    }
+
+    /// Every track corresponds to one true object (same label, within 4 cm),
+    /// and the correspondence never changes: no ID switches, no duplicates.
+    fn check_identities(&mut self) {
+        let state = self.est.state(&self.robot, 0);
+        for o in &state.objects {
+            let p = Vector3::from(o.pose.p);
+            let nearest = self
+                .world
+                .objects
+                .iter()
+                .map(|t| (t, (t.pose.translation.vector - p).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((truth, d)) = nearest else {
+                panic!("frame {}: track {} but no object", self.frames, o.id);
+            };
+            let matched = d < 0.04 && truth.kind.label == o.label;
+            let held_ok = o.location == Location::Gripper && self.world.held() == Some(truth.uid);
+            if !(matched || held_ok) {
+                // A track whose object just left keeps its last pose until
+                // the removal timeout; it must still map to its old uid.
+                assert!(
+                    self.ids
+                        .get(&o.id)
+                        .is_some_and(|u| self.world.object(*u).is_none()),
+                    "frame {}: track {} ({} at {:?}) matches nothing (nearest {} at {d:.3} m)",
+                    self.frames,
+                    o.id,
+                    o.label,
+                    o.pose.p,
+                    truth.kind.label
+                );
+                continue;
+            }
+            match self.ids.get(&o.id) {
+                Some(&u) => assert_eq!(
+                    u, truth.uid,
+                    "frame {}: track {} switched objects",
+                    self.frames, o.id
+                ),
+                None => {
+                    assert!(
+                        !self.ids.values().any(|&u| u == truth.uid),
+                        "frame {}: a second track ({}) for object {}",
+                        self.frames,
+                        o.id,
+                        truth.uid
+                    );
+                    self.ids.insert(o.id, truth.uid);
+                }
+            }
+        }
+    }
+
+    fn run(&mut self, cmds: &[Cmd], step: u32) {
+        let n = cmds.len();
+        for (k, c) in cmds.iter().enumerate() {
+            self.tick(Some(*c), Some((step, (k + 1) as f64 / n as f64)));
+        }
+    }
+
+    fn idle(&mut self, ticks: usize) {
+        for _ in 0..ticks {
+            self.tick(None, None);
+        }
+    }
+
+    fn centre_of(&self, label: &str) -> Vector3<f64> {
+        self.world
+            .objects
+            .iter()
+            .find(|o| o.kind.label == label)
+            .map(|o| o.pose.translation.vector)
+            .expect("present")
+    }
+
+    fn bin(&self, id: &str) -> Vector3<f64> {
+        let c = self
+            .world
+            .containers
+            .iter()
+            .find(|c| c.id.as_str() == id)
+            .expect("container");
+        Vector3::new(c.center[0], c.center[1], 0.0)
+    }
+}
+
+#[test]
+fn s2_a_whole_episode_keeps_every_identity_and_finds_the_added_cube() {
+    let params = EstimatorParams::default();
+    let mut rig = Rig::new(&scenario("S2"), params, ErrorModel::default());
+    rig.idle(3);
+    assert_eq!(rig.est.tracks().len(), 4, "every object found at the start");
+    let mut q = rig.world.q;
+    let mut step = 0;
+    // Sort: each object on the table into its basket, the added cube too.
+    for (label, bin) in [
+        ("banana", "white_basket"),
+        ("tennis_ball", "red_basket"),
+        ("mustard_bottle", "white_basket"),
+        ("cube", "red_basket"),
+    ] {
+        let obj = if label == "cube" {
+            // The cube on the table (not the one already in the basket).
+            rig.world
+                .objects
+                .iter()
+                .filter(|o| o.kind.label == "cube")
+                .map(|o| o.pose.translation.vector)
+                .find(|p| p.y < 0.25)
+                .expect("the added cube")
+        } else {
+            rig.centre_of(label)
+        };
+        let (pick, place) = pick_place(&mut q, obj, rig.bin(bin));
+        step += 1;
+        rig.run(&pick, step);
+        assert!(
+            rig.est.state(&rig.robot, 0).gripper.holding.is_some(),
+            "{label}: held after the pick"
+        );
+        step += 1;
+        rig.run(&place, step);
+        rig.idle(5);
+    }
+    // The cube was added during the first pick.
+    let (added_frame, _) = rig
+        .fired
+        .iter()
+        .find(|(_, f)| matches!(f, Fired::Added { .. }))
+        .expect("the cube was added");
+    let Fired::Added { uid } = rig
+        .fired
+        .iter()
+        .find(|(_, f)| matches!(f, Fired::Added { .. }))
+        .expect("added")
+        .1
+    else {
+        unreachable!()
+    };
+    let track = rig
+        .ids
+        .iter()
+        .find(|(_, u)| **u == uid)
+        .map(|(t, _)| *t)
+        .expect("the cube got a track");
+    assert!(track > 4, "a new ID");
+    assert!(
+        rig.removed_at.is_empty(),
+        "nothing was removed: {:?}",
+        rig.removed_at
+    );
+    assert_eq!(rig.ids.len(), 5, "five objects, five IDs");
+    let _ = added_frame;
+    // Final state: everything sorted, as perception sees it.
+    let state = rig.est.state(&rig.robot, 0);
+    for o in &state.objects {
+        let want = if objects::object(&o.label).map(|k| k.category()) == Some("shape") {
+            "red_basket"
+        } else {
+            "white_basket"
+        };
+        assert_eq!(o.location.as_str(), want, "{} ends in its basket", o.label);
+    }
+}
+
+#[test]
+fn s2_the_added_cube_gets_an_id_within_n_frames_of_appearing() {
+    for n in [1u32, 5, 10] {
+        let params = EstimatorParams {
+            update_every: n,
+            ..EstimatorParams::default()
+        };
+        let mut rig = Rig::new(&scenario("S2"), params, ErrorModel::default());
+        let mut q = rig.world.q;
+        let (pick, place) = pick_place(&mut q, rig.centre_of("banana"), rig.bin("white_basket"));
+        let all: Vec<Cmd> = pick.iter().chain(&place).copied().collect();
+        let mut first_tracked = None;
+        for (k, c) in all.iter().enumerate() {
+            rig.tick(Some(*c), Some((1, (k + 1) as f64 / all.len() as f64)));
+            let added = rig.fired.iter().find_map(|(_, e)| match e {
+                Fired::Added { uid } => Some(*uid),
+                _ => None,
+            });
+            if let Some(uid) = added
+                && first_tracked.is_none()
+                && rig.ids.values().any(|&u| u == uid)
+            {
+                first_tracked = Some((uid, rig.frames - 1));
+            }
+        }
+        let (uid, tracked) = first_tracked.expect("the added cube was tracked");
+        // Appearing: the first frame in which enough of it is in view for
+        // the CMR test (its minimum area).
+        let visible = *rig.first_visible.get(&uid).expect("it came into view");
+        assert!(
+            tracked >= visible && tracked - visible < u64::from(n),
+            "n = {n}: in view at frame {visible}, tracked at {tracked}"
+        );
+    }
+}
+
+#[test]
+fn s5_the_removed_ball_is_reported_after_the_timeout_and_occlusion_removes_nothing() {
+    let params = EstimatorParams {
+        removal_timeout_s: 0.5,
+        ..EstimatorParams::default()
+    };
+    let mut rig = Rig::new(&scenario("S5"), params, ErrorModel::default());
+    rig.idle(2);
+    let ball = rig
+        .est
+        .tracks()
+        .iter()
+        .find(|t| t.label() == "tennis_ball")
+        .map(|t| t.id)
+        .expect("ball tracked");
+    let mut q = rig.world.q;
+    let place = place_only(&mut q, rig.bin("white_basket"));
+    rig.run(&place, 1);
+    rig.idle(30);
+    let (gone, _) = *rig
+        .fired
+        .iter()
+        .find(|(_, f)| matches!(f, Fired::Removed { .. }))
+        .expect("the ball was removed");
+    let reported = *rig.removed_at.get(&ball).expect("reported removed");
+    let dt = (reported - gone) as f64 / 30.0;
+    assert!(
+        (0.5 - 1e-9..=0.5 + 2.0 / 30.0).contains(&dt),
+        "removed {dt:.3} s after it went (timeout 0.5 s)"
+    );
+    assert_eq!(rig.removed_at.len(), 1, "only the ball");
+}
+
+#[test]
+fn an_object_hidden_by_the_hand_for_longer_than_the_timeout_is_kept() {
+    let params = EstimatorParams {
+        removal_timeout_s: 0.5,
+        ..EstimatorParams::default()
+    };
+    let mut rig = Rig::new(&scenario("S1"), params, ErrorModel::default());
+    rig.idle(2);
+    let mut q = rig.world.q;
+    // The hand between the camera and the ball, for three times the timeout.
+    let ball = rig.centre_of("tennis_ball");
+    let eye = Vector3::new(1.2, 0.0, 0.95);
+    // The TCP is between the fingertips; the hand body is ~8 cm above it.
+    let shield = ball + (eye - ball).normalize() * 0.18 - Vector3::new(0.0, 0.0, 0.08);
+    let mut cmds = Vec::new();
+    let from = panda::tcp(&q).translation.vector;
+    line(&mut q, from, shield, &mut cmds);
+    rig.run(&cmds, 1);
+    rig.idle(45);
+    let id = rig
+        .est
+        .tracks()
+        .iter()
+        .find(|t| t.label() == "tennis_ball")
+        .expect("kept")
+        .id;
+    assert!(
+        rig.occluded_frames.get(&id).copied().unwrap_or(0) > 30,
+        "the hand hid it for a while: {:?}",
+        rig.occluded_frames
+    );
+    assert!(rig.removed_at.is_empty(), "occlusion removed nothing");
+    // The hand moves away: seen again under the same ID.
+    let mut back = Vec::new();
+    line(&mut q, shield, Vector3::new(0.45, 0.0, 0.45), &mut back);
+    rig.run(&back, 2);
+    rig.idle(3);
+    let t = rig
+        .est
+        .tracks()
+        .iter()
+        .find(|t| t.id == id)
+        .expect("same ID");
+    assert_eq!(t.seen, Seen::Detected);
+}
+
+#[test]
+fn noisy_detections_create_and_swap_no_ids() {
+    let errors = ErrorModel {
+        miss_rate: 0.2,
+        confusion_rate: 0.1,
+        mask_jitter_px: 2,
+    };
+    let params = EstimatorParams {
+        update_every: 3,
+        ..EstimatorParams::default()
+    };
+    let mut rig = Rig::new(&scenario("S1"), params, errors);
+    rig.idle(90);
+    assert_eq!(rig.ids.len(), 4, "four objects, four IDs: {:?}", rig.ids);
+    assert!(rig.removed_at.is_empty(), "misses are not removals");
+    let state = rig.est.state(&rig.robot, 0);
+    for o in &state.objects {
+        let truth = rig.world.object(rig.ids[&o.id]).expect("present");
+        assert_eq!(o.label, truth.kind.label, "the majority label wins");
+        assert!(o.confidence > 0.5 && o.confidence <= 1.0);
+    }
+}
+
+#[test]
+fn poses_on_rendered_frames_are_within_a_centimetre_and_ten_degrees() {
+    let mut worst_p: f64 = 0.0;
+    let mut worst_r: f64 = 0.0;
+    for name in ["S1", "S2", "S3", "S4", "S6", "S7"] {
+        let mut rig = Rig::new(
+            &scenario(name),
+            EstimatorParams::default(),
+            ErrorModel::default(),
+        );
+        rig.idle(2);
+        for t in rig.est.tracks() {
+            let truth = rig.world.object(rig.ids[&t.id]).expect("present");
+            let model = Model::of(truth.kind);
+            let (dp, dr) = pose::pose_error(&model, &t.pose, &truth.pose);
+            let adds = pose::add_s(&model, &t.pose, &truth.pose);
+            assert!(
+                dp <= 0.01,
+                "{name} {}: position off by {dp:.4} m",
+                truth.kind.label
+            );
+            assert!(
+                adds <= 0.01,
+                "{name} {}: ADD-S {adds:.4} m",
+                truth.kind.label
+            );
+            worst_p = worst_p.max(dp);
+            if let Some(dr) = dr
+                && !truth.kind.symmetric
+            {
+                assert!(
+                    dr.to_degrees() <= 10.0,
+                    "{name} {}: rotation off by {:.1}°",
+                    truth.kind.label,
+                    dr.to_degrees()
+                );
+                worst_r = worst_r.max(dr.to_degrees());
+            }
+        }
+    }
+    eprintln!(
+        "worst position error {:.2} mm, worst rotation error {worst_r:.2}°",
+        worst_p * 1e3
+    );
+}
+
+#[test]
+fn the_augmented_image_numbers_every_object() {
+    let mut rig = Rig::new(
+        &scenario("S1"),
+        EstimatorParams::default(),
+        ErrorModel::default(),
+    );
+    rig.idle(1);
+    let img = rig.est.augmented(&rig.frame.rgb);
+    assert_eq!(img.len(), rig.frame.rgb.len());
+    let cam = *rig.est.camera();
+    for t in rig.est.tracks() {
+        // Around the projected centre there is the ID box (black + white).
+        let c = cam.to_camera(&Point3::from(t.pose.translation.vector));
+        let (u, v) = cam.project(&c).expect("in front");
+        let mut white = 0;
+        for dv in -12i64..=12 {
+            for du in -20i64..=20 {
+                let (x, y) = (u as i64 + du, v as i64 + dv);
+                let i = ((y * i64::from(cam.width) + x) * 3) as usize;
+                if img[i..i + 3] == [255, 255, 255] && rig.frame.rgb[i..i + 3] != [255, 255, 255] {
+                    white += 1;
+                }
+            }
+        }
+        assert!(white > 20, "track {}: number drawn ({white} px)", t.id);
+    }
+}
