@@ -3,6 +3,7 @@
 
 mod config;
 mod goal;
+mod perceive;
 mod render;
 
 use std::process::ExitCode;
@@ -55,6 +56,19 @@ enum Command {
         #[arg(long, default_value_t = 0.0, value_name = "T")]
         at_time: f64,
     },
+    /// Run the environment state estimator on the simulated camera: writes
+    /// state.json (perceived), augmented.jpg/.png and truth.json.
+    Perceive {
+        /// Scenario file (see docs/scenarios.md).
+        #[arg(long, value_name = "FILE")]
+        scenario: std::path::PathBuf,
+        /// Output folder (created if needed).
+        #[arg(long, value_name = "DIR")]
+        out: std::path::PathBuf,
+        /// Simulated seconds to run first (time-based disturbances fire).
+        #[arg(long, default_value_t = 0.0, value_name = "T")]
+        at_time: f64,
+    },
     /// Validate the configuration and print the merged config document.
     Config,
 }
@@ -96,6 +110,52 @@ fn main() -> ExitCode {
                         out.display(),
                         scenario.name
                     );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(1, &e),
+            }
+        }
+        Command::Perceive {
+            scenario,
+            out,
+            at_time,
+        } => {
+            if !(at_time.is_finite() && at_time >= 0.0) {
+                return fail(
+                    BAD_INPUT,
+                    &format!("--at-time {at_time}: expected seconds >= 0"),
+                );
+            }
+            let scenario = match proact_sim::scenario::Scenario::load(&scenario) {
+                Ok(s) => s,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            match perceive::run(&scenario, &out, at_time, &config.edge) {
+                Ok(p) => {
+                    println!(
+                        "{} at t = {at_time} s: perceived {} objects (truth {}) in {} frames; wrote {}/state.json, truth.json, {}",
+                        scenario.name,
+                        p.state.objects.len(),
+                        p.truth.objects.len(),
+                        p.frames,
+                        out.display(),
+                        p.image
+                            .file_name()
+                            .map(|n| n.to_string_lossy())
+                            .unwrap_or_default()
+                    );
+                    for o in &p.state.objects {
+                        println!(
+                            "  {:>3} {:<15} {:<13} at [{:.3}, {:.3}, {:.3}]  confidence {:.2}",
+                            o.id,
+                            o.label,
+                            o.location.as_str(),
+                            o.pose.p[0],
+                            o.pose.p[1],
+                            o.pose.p[2],
+                            o.confidence
+                        );
+                    }
                     ExitCode::SUCCESS
                 }
                 Err(e) => fail(1, &e),

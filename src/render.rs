@@ -13,7 +13,7 @@ use proact_sim::world::World;
 
 /// The simulated camera `[sim.camera]` describes.
 pub fn camera(c: &CameraRaw) -> Camera {
-    Camera::new(c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.eye, c.target)
+    c.camera()
 }
 
 /// Renders `scenario` at `at_time` seconds into `out`.

@@ -243,3 +243,76 @@ fn render_writes_three_images_and_refuses_bad_scenarios() {
         "{err}"
     );
 }
+
+#[test]
+fn perceive_writes_the_perceived_state_the_image_and_the_truth() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let root = env!("CARGO_MANIFEST_DIR");
+    // S1 plus an apple that appears at t = 0.5 s.
+    let scenario = dir.path().join("S1-apple.toml");
+    let text = std::fs::read_to_string(format!("{root}/config/scenarios/S1.toml")).expect("S1")
+        + "\n[[disturbance]]\nwhen = { time_s = 0.5 }\nadd = { kind = \"apple\", at = [0.66, 0.18] }\n";
+    std::fs::write(&scenario, text).expect("write");
+    let out_dir = dir.path().join("out");
+    let out = proact()
+        .args(["perceive", "--scenario", &scenario.display().to_string()])
+        .args(["--out", &out_dir.display().to_string(), "--at-time", "1.0"])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |name: &str| {
+        let bytes = std::fs::read(out_dir.join(name)).expect(name);
+        decode::<proact_protocol::EnvState>(&bytes).expect("a valid EnvState")
+    };
+    let (state, truth) = (read("state.json"), read("truth.json"));
+    assert_eq!(state.objects.len(), 5, "four objects and the apple");
+    assert_eq!(truth.objects.len(), 5);
+    assert_eq!(state.containers, truth.containers);
+    for t in &truth.objects {
+        let p = state
+            .objects
+            .iter()
+            .filter(|o| o.label == t.label)
+            .map(|o| {
+                let d: f64 = (0..3).map(|k| (o.pose.p[k] - t.pose.p[k]).powi(2)).sum();
+                d.sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(p < 0.01, "{} perceived {p:.4} m from the truth", t.label);
+    }
+    let jpg = std::fs::read(out_dir.join("augmented.jpg")).expect("augmented.jpg");
+    assert!(jpg.starts_with(&[0xff, 0xd8]), "a JPEG");
+
+    // PNG when the config says so; bad input exits 2.
+    let out = proact()
+        .args([
+            "perceive",
+            "--scenario",
+            &format!("{root}/config/scenarios/S3.toml"),
+        ])
+        .args(["--out", &out_dir.display().to_string()])
+        .args(["--set", "edge.image_format=png"])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = std::fs::read(out_dir.join("augmented.png")).expect("augmented.png");
+    assert!(png.starts_with(b"\x89PNG"));
+    let out = proact()
+        .args([
+            "perceive",
+            "--scenario",
+            &format!("{root}/config/scenarios/S3.toml"),
+        ])
+        .args(["--out", &out_dir.display().to_string(), "--at-time", "-1"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -107,6 +107,33 @@ impl Default for PerceptionRaw {
     }
 }
 
+impl EdgeRaw {
+    /// The wire encoding of images these keys choose.
+    pub fn image_encoding(&self) -> crate::perception::augment::Encoding {
+        match self.image_format {
+            ImageFormat::Jpeg => crate::perception::augment::Encoding::Jpeg {
+                quality: self.jpeg_quality,
+            },
+            ImageFormat::Png => crate::perception::augment::Encoding::Png,
+        }
+    }
+}
+
+impl PerceptionRaw {
+    /// The estimator's parameters these keys set.
+    pub fn estimator_params(&self) -> crate::perception::estimator::EstimatorParams {
+        crate::perception::estimator::EstimatorParams {
+            update_every: self.update_every.max(1),
+            cmr: crate::perception::cmr::CmrParams {
+                threshold: self.cmr_threshold,
+                min_area: self.min_area_px as usize,
+            },
+            removal_timeout_s: self.removal_timeout_s,
+            ..Default::default()
+        }
+    }
+}
+
 /// `[perception.onnx]`, stage one.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -180,6 +207,22 @@ impl Default for CameraRaw {
             eye: [1.20, 0.0, 0.95],
             target: [0.45, 0.0, 0.0],
         }
+    }
+}
+
+impl CameraRaw {
+    /// The camera these keys describe.
+    pub fn camera(&self) -> proact_sim::camera::Camera {
+        proact_sim::camera::Camera::new(
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.eye,
+            self.target,
+        )
     }
 }
 

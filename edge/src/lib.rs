@@ -10,8 +10,10 @@
 //! - [`perception`]: masks, label maps, the paper's CMR new-object test,
 //!   the `Segmenter` trait and its sim backend.
 
+pub mod agent;
 pub mod config;
 pub mod monitor;
+pub mod motion;
 pub mod perception;
 
 pub use config::EdgeConfig;

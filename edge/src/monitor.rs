@@ -56,3 +56,237 @@ impl FromStr for MonitorMode {
         })
     }
 }
+
+/// Where in execution the agent asks Φ to look.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Moment {
+    /// Any tick, including in the middle of an action.
+    Tick,
+    /// Just before an action starts.
+    BeforeAction,
+    /// The whole plan has run.
+    PlanDone,
+    /// An action failed.
+    ActionFailed,
+}
+
+impl MonitorMode {
+    /// Whether this mode compares states at `moment`.
+    pub fn checks_at(self, moment: Moment) -> bool {
+        match self {
+            MonitorMode::Continuous => true,
+            MonitorMode::PreAction => matches!(moment, Moment::BeforeAction | Moment::PlanDone),
+            MonitorMode::PostExecution => moment == Moment::PlanDone,
+            MonitorMode::OnFailure => moment == Moment::ActionFailed,
+        }
+    }
+}
+
+/// Φ (paper eq. 2): compares s(t) with the state at its previous check,
+/// s(t − Δt), and the goal in force with the one then; reports what changed.
+#[derive(Debug, Clone)]
+pub struct Monitor {
+    pub mode: MonitorMode,
+    baseline: Option<(
+        std::collections::BTreeSet<proact_protocol::ObjectId>,
+        proact_protocol::Goal,
+    )>,
+    /// Checks made and checks that found something.
+    pub checks: u64,
+}
+
+impl Monitor {
+    pub fn new(mode: MonitorMode) -> Self {
+        Self {
+            mode,
+            baseline: None,
+            checks: 0,
+        }
+    }
+
+    /// Takes `state` and `goal` as the reference without reporting (the
+    /// state a plan was requested for).
+    pub fn rebase(&mut self, state: &proact_protocol::EnvState, goal: &proact_protocol::Goal) {
+        self.baseline = Some((state.objects.iter().map(|o| o.id).collect(), goal.clone()));
+    }
+
+    /// At `moment`: when the mode looks then, the disturbances since the
+    /// last look (and the reference moves to now); otherwise none.
+    pub fn check(
+        &mut self,
+        moment: Moment,
+        state: &proact_protocol::EnvState,
+        goal: &proact_protocol::Goal,
+    ) -> Vec<proact_protocol::Disturbance> {
+        use proact_protocol::{Disturbance, DisturbanceKind};
+        if !self.mode.checks_at(moment) {
+            return Vec::new();
+        }
+        self.checks += 1;
+        let now: std::collections::BTreeSet<_> = state.objects.iter().map(|o| o.id).collect();
+        let mut out = Vec::new();
+        if let Some((before, old_goal)) = &self.baseline {
+            for id in now.difference(before) {
+                out.push(Disturbance {
+                    kind: DisturbanceKind::ObjectAdded,
+                    object: Some(*id),
+                });
+            }
+            for id in before.difference(&now) {
+                out.push(Disturbance {
+                    kind: DisturbanceKind::ObjectRemoved,
+                    object: Some(*id),
+                });
+            }
+            if old_goal != goal {
+                out.push(Disturbance {
+                    kind: DisturbanceKind::GoalChanged,
+                    object: None,
+                });
+            }
+        }
+        self.baseline = Some((now, goal.clone()));
+        out
+    }
+}
+
+/// The relevance filter: whether a disturbance can affect the rest of the
+/// plan or the goal. An added object matters unless it already sits in the
+/// container the goal assigns it; a removed one matters if the remaining
+/// plan names it or it was not yet where the goal wants it; a goal change
+/// always matters.
+pub fn relevant(
+    d: &proact_protocol::Disturbance,
+    remaining: &[proact_protocol::Action],
+    state: &proact_protocol::EnvState,
+    goal: &proact_protocol::Goal,
+) -> bool {
+    use proact_protocol::DisturbanceKind;
+    match d.kind {
+        DisturbanceKind::GoalChanged => true,
+        DisturbanceKind::ObjectAdded => match d.object.and_then(|id| state.object(id)) {
+            Some(o) => match goal.target_for_label(&o.label) {
+                Some(target) => o.location.container() != Some(target),
+                None => false,
+            },
+            None => true,
+        },
+        DisturbanceKind::ObjectRemoved => match d.object {
+            Some(id) => remaining.iter().any(|a| a.object() == id),
+            None => true,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proact_protocol::{Disturbance, DisturbanceKind, EnvState, Goal};
+
+    use super::*;
+
+    fn state(ids: &[u32]) -> EnvState {
+        let objects = ids
+            .iter()
+            .map(|&id| {
+                format!(
+                    r#"{{"id":{id},"label":"cube","pose":{{"p":[0.4,0.0,0.025],"q":[0,0,0,1]}},"location":"table","confidence":1.0}}"#
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(",");
+        let text = format!(
+            r#"{{"v":1,"robot":"r1","seq":1,"stamp_ms":0,"objects":[{objects}],"containers":[],"gripper":{{"holding":null}}}}"#
+        );
+        proact_protocol::decode(text.as_bytes()).expect("state")
+    }
+
+    #[test]
+    fn each_disturbance_in_each_mode() {
+        let g1 = Goal::new("sort");
+        let g2 = Goal::new("everything white");
+        let cases: [(&[u32], &Goal, Vec<Disturbance>); 3] = [
+            (
+                &[1, 2, 3],
+                &g1,
+                vec![Disturbance {
+                    kind: DisturbanceKind::ObjectAdded,
+                    object: Some(3),
+                }],
+            ),
+            (
+                &[1],
+                &g1,
+                vec![Disturbance {
+                    kind: DisturbanceKind::ObjectRemoved,
+                    object: Some(2),
+                }],
+            ),
+            (
+                &[1, 2],
+                &g2,
+                vec![Disturbance {
+                    kind: DisturbanceKind::GoalChanged,
+                    object: None,
+                }],
+            ),
+        ];
+        let moments = [
+            Moment::Tick,
+            Moment::BeforeAction,
+            Moment::PlanDone,
+            Moment::ActionFailed,
+        ];
+        for mode in MonitorMode::ALL {
+            for (ids, goal, want) in &cases {
+                for moment in moments {
+                    let mut m = Monitor::new(mode);
+                    m.rebase(&state(&[1, 2]), &g1);
+                    let got = m.check(moment, &state(ids), goal);
+                    if mode.checks_at(moment) {
+                        assert_eq!(&got, want, "{mode} at {moment:?}");
+                        assert!(
+                            m.check(moment, &state(ids), goal).is_empty(),
+                            "reported once"
+                        );
+                    } else {
+                        assert!(got.is_empty(), "{mode} does not look at {moment:?}");
+                        // The change is still reported at the mode's next look.
+                        let next = moments
+                            .into_iter()
+                            .find(|&x| mode.checks_at(x))
+                            .expect("some moment");
+                        assert_eq!(&m.check(next, &state(ids), goal), want, "{mode} later");
+                    }
+                }
+            }
+        }
+        assert!(MonitorMode::Continuous.checks_at(Moment::Tick));
+        assert!(!MonitorMode::PreAction.checks_at(Moment::Tick));
+        assert!(!MonitorMode::PostExecution.checks_at(Moment::BeforeAction));
+        assert!(!MonitorMode::OnFailure.checks_at(Moment::PlanDone));
+    }
+
+    #[test]
+    fn the_relevance_filter() {
+        let s = state(&[1, 2]);
+        let removed = Disturbance {
+            kind: DisturbanceKind::ObjectRemoved,
+            object: Some(7),
+        };
+        let pick1 = [proact_protocol::Action::Pick { object: 1 }];
+        assert!(
+            !relevant(&removed, &pick1, &s, &Goal::new("x")),
+            "7 is not in the plan"
+        );
+        let removed1 = Disturbance {
+            kind: DisturbanceKind::ObjectRemoved,
+            object: Some(1),
+        };
+        assert!(relevant(&removed1, &pick1, &s, &Goal::new("x")));
+        let goal = Disturbance {
+            kind: DisturbanceKind::GoalChanged,
+            object: None,
+        };
+        assert!(relevant(&goal, &[], &s, &Goal::new("x")));
+    }
+}

@@ -189,6 +189,7 @@ pub struct Estimator<S> {
     tracks: Vec<Track>,
     next_id: u32,
     frame: u64,
+    force_update: bool,
     last_t: Option<f64>,
     seq: u64,
     labels: LabelMap,
@@ -218,6 +219,7 @@ impl<S: Segmenter> Estimator<S> {
             tracks: Vec::new(),
             next_id: 1,
             frame: 0,
+            force_update: false,
             last_t: None,
             seq: 0,
         }
@@ -241,6 +243,11 @@ impl<S: Segmenter> Estimator<S> {
         self.containers = containers;
     }
 
+    /// Makes the next step an environment update, whatever the frame count.
+    pub fn request_update(&mut self) {
+        self.force_update = true;
+    }
+
     /// One frame at time `t` (seconds).
     pub fn step(
         &mut self,
@@ -258,9 +265,10 @@ impl<S: Segmenter> Estimator<S> {
         }
         let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
         self.last_t = Some(t);
-        let update = self
-            .frame
-            .is_multiple_of(u64::from(self.params.update_every.max(1)));
+        let update = std::mem::take(&mut self.force_update)
+            || self
+                .frame
+                .is_multiple_of(u64::from(self.params.update_every.max(1)));
         self.frame += 1;
         let mut report = StepReport {
             updated: update,

@@ -1,9 +1,11 @@
 //! The environment state estimator E (paper §III-B): frame in, `EnvState`
-//! and augmented image out. Built so far: masks and label maps, the CMR
-//! new-object test of the environment-updating phase, the `Segmenter`
-//! trait with its sim backend (instance buffer → masks and labels, seeded
-//! error model, no identities leaked), and model-based pose estimation
-//! (k-d tree, ICP).
+//! and augmented image out ([`estimator`]). Its parts: the `Segmenter`
+//! trait and its sim backend ([`segment`]: instance buffer → masks and
+//! labels, seeded error model, no identities leaked), masks and label maps
+//! ([`mask`]), optimal assignment ([`assign`]), the paper's CMR new-object
+//! test ([`cmr`]), model-based poses ([`pose`], [`kdtree`]: ICP against CAD
+//! samples), the augmented image ([`augment`]) and the simulated camera as
+//! a sensor ([`sim_sensor`]).
 
 pub mod assign;
 pub mod augment;
@@ -13,3 +15,4 @@ pub mod kdtree;
 pub mod mask;
 pub mod pose;
 pub mod segment;
+pub mod sim_sensor;

@@ -28,10 +28,12 @@ use proact_sim::objects::ObjectKind;
 use crate::perception::kdtree::KdTree;
 use crate::perception::mask::Mask;
 
-/// Target distance between neighbouring model samples (metres): dense
-/// enough that point-to-point ICP's nearest sample lies within a
-/// millimetre or so of the true surface point.
-pub const MODEL_SPACING: f64 = 0.0025;
+/// Target distance between neighbouring model samples (metres).
+/// Point-to-plane residuals do not depend on where on its face the nearest
+/// sample lies, so a coarse sampling keeps the k-d tree small.
+pub const MODEL_SPACING: f64 = 0.005;
+/// Sample spacing used to decide a model's symmetries.
+const SYMMETRY_SPACING: f64 = 0.0025;
 /// Bounds on the number of samples per model.
 pub const MODEL_POINTS: (usize, usize) = (500, 12_000);
 
@@ -68,7 +70,18 @@ impl Model {
         let size = kind.size();
         let rotation_free = matches!(kind.shape, proact_sim::objects::Shape::Sphere { .. });
         let spacing = (area / n as f64).sqrt();
-        Self::new(kind.label, points, normals, size, rotation_free, spacing)
+        let mut model = Self::new(kind.label, points, normals, size, rotation_free, spacing);
+        // Symmetries are decided on a denser sampling than ICP needs.
+        let dense_n = ((area / (SYMMETRY_SPACING * SYMMETRY_SPACING)) as usize)
+            .clamp(MODEL_POINTS.0, 4 * MODEL_POINTS.1);
+        let (dp, dn) = mesh
+            .sample_surface_with_normals(dense_n)
+            .into_iter()
+            .unzip();
+        let dense_spacing = (area / dense_n as f64).sqrt();
+        model.symmetries =
+            Self::new(kind.label, dp, dn, size, rotation_free, dense_spacing).symmetries;
+        model
     }
 
     /// A model from surface points (object frame), its bounding-box size

@@ -1,0 +1,483 @@
+//! Motion planning M (paper §III): pick and place as sequences of straight
+//! tool-centre-point lines, solved by IK at closely spaced waypoints (each
+//! seeded by the previous solution, so the arm takes the configuration
+//! nearest the one it is in), and time-parameterised within the Franka's
+//! published joint velocity and acceleration limits.
+//!
+//! - `pick`: over the object at transit height → descend to the grasp →
+//!   close → lift back to transit height;
+//! - `place`: over the container at transit height → descend until the held
+//!   object is just above the rim → open → retreat up.
+//!
+//! Transit height clears every known object and container with the held
+//! object hanging below the fingers. A line with a waypoint IK cannot reach
+//! fails the action with a reason (`MotionError`), which the next plan
+//! request carries.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use proact_protocol::{Container, EnvState, ObjectId};
+use proact_sim::ik;
+use proact_sim::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
+
+/// Motion knobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionParams {
+    /// Fraction of the published joint velocity and acceleration limits used.
+    pub speed_scale: f64,
+    /// Distance between IK waypoints along a line, metres.
+    pub waypoint_step: f64,
+    /// Lowest transit height of the TCP, metres above the table.
+    pub min_transit: f64,
+    /// Clearance kept above everything in transit, and above the rim when
+    /// releasing, metres.
+    pub clearance: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            speed_scale: 0.5,
+            waypoint_step: 0.02,
+            min_transit: 0.30,
+            clearance: 0.05,
+        }
+    }
+}
+
+/// Why an action cannot be executed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MotionError {
+    #[error("object {0} is not in the current state")]
+    UnknownObject(ObjectId),
+    #[error("container {0} is not in the current state")]
+    UnknownContainer(String),
+    #[error("unreachable: {what} ({source})")]
+    Unreachable {
+        what: String,
+        #[source]
+        source: ik::NoSolution,
+    },
+}
+
+impl MotionError {
+    /// The failure code a plan request carries.
+    pub fn code(&self) -> &'static str {
+        match self {
+            MotionError::UnknownObject(_) | MotionError::UnknownContainer(_) => "unknown_target",
+            MotionError::Unreachable { .. } => "unreachable",
+        }
+    }
+}
+
+/// A trapezoidal speed profile along a path of length `length` (path
+/// units), starting at speed `v0`, cruising at most at `vmax`, with
+/// acceleration and deceleration `a`, ending at rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Profile {
+    pub length: f64,
+    pub v0: f64,
+    pub vmax: f64,
+    pub a: f64,
+}
+
+impl Profile {
+    /// Peak speed, the accelerating / cruising / decelerating durations.
+    fn phases(&self) -> (f64, f64, f64, f64) {
+        let (l, v0, a) = (self.length.max(0.0), self.v0.max(0.0), self.a.max(1e-12));
+        // Peak speed if there were no cruise: v0 → vp → 0 covers L.
+        let vp = ((2.0 * a * l + v0 * v0) / 2.0)
+            .sqrt()
+            .min(self.vmax.max(v0));
+        let t1 = (vp - v0) / a;
+        let d1 = (vp * vp - v0 * v0) / (2.0 * a);
+        let d3 = vp * vp / (2.0 * a);
+        let d2 = (l - d1 - d3).max(0.0);
+        let t2 = if vp > 0.0 { d2 / vp } else { 0.0 };
+        (vp, t1, t2, vp / a)
+    }
+
+    pub fn duration(&self) -> f64 {
+        let (_, t1, t2, t3) = self.phases();
+        t1 + t2 + t3
+    }
+
+    /// Position and speed along the path at time `t`.
+    pub fn at(&self, t: f64) -> (f64, f64) {
+        let (vp, t1, t2, t3) = self.phases();
+        let (v0, a) = (self.v0.max(0.0), self.a.max(1e-12));
+        let t = t.clamp(0.0, t1 + t2 + t3);
+        if t <= t1 {
+            (v0 * t + 0.5 * a * t * t, v0 + a * t)
+        } else if t <= t1 + t2 {
+            let d1 = v0 * t1 + 0.5 * a * t1 * t1;
+            (d1 + vp * (t - t1), vp)
+        } else {
+            let d12 = v0 * t1 + 0.5 * a * t1 * t1 + vp * t2;
+            let u = t - t1 - t2;
+            (
+                (d12 + vp * u - 0.5 * a * u * u).min(self.length),
+                (vp - a * u).max(0.0),
+            )
+        }
+    }
+}
+
+/// A joint path through dense waypoints, linear between them, with its
+/// speed profile in waypoint-index units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointPath {
+    pub points: Vec<Joints>,
+    pub profile: Profile,
+    /// Start of the path's sub-range (for a stop part-way along).
+    pub offset: f64,
+}
+
+impl JointPath {
+    /// A path through `points` at the fastest uniform speed and
+    /// acceleration that keep every joint within `scale` × its limits.
+    pub fn timed(points: Vec<Joints>, scale: f64) -> Self {
+        let (mut vs, mut as_) = (f64::INFINITY, f64::INFINITY);
+        for w in points.windows(2) {
+            for j in 0..DOF {
+                let d = (w[1][j] - w[0][j]).abs();
+                if d > 1e-12 {
+                    vs = vs.min(DQ_MAX[j] * scale / d);
+                    as_ = as_.min(DDQ_MAX[j] * scale / d);
+                }
+            }
+        }
+        let length = points.len().saturating_sub(1) as f64;
+        Self {
+            points,
+            profile: Profile {
+                length,
+                v0: 0.0,
+                vmax: if vs.is_finite() { vs } else { 1.0 },
+                a: if as_.is_finite() { as_ } else { 1.0 },
+            },
+            offset: 0.0,
+        }
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.profile.duration()
+    }
+
+    /// Configuration at path position `s` (waypoint units).
+    pub fn sample_s(&self, s: f64) -> Joints {
+        let n = self.points.len();
+        if n == 0 {
+            return panda::READY;
+        }
+        let s = s.clamp(0.0, (n - 1) as f64);
+        let i = (s.floor() as usize).min(n.saturating_sub(2));
+        let f = s - i as f64;
+        let (a, b) = (self.points[i], self.points[(i + 1).min(n - 1)]);
+        std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f)
+    }
+
+    /// Configuration and path speed at time `t` into the path.
+    pub fn at(&self, t: f64) -> (Joints, f64) {
+        let (s, v) = self.profile.at(t);
+        (self.sample_s(self.offset + s), v)
+    }
+
+    /// The controlled stop from time `t`: the rest of the path decelerating
+    /// at the profile's (limit-respecting) rate until at rest.
+    pub fn stopping_from(&self, t: f64) -> JointPath {
+        let (s, v) = self.profile.at(t);
+        let a = self.profile.a;
+        let remaining = self.profile.length - s;
+        let length = (v * v / (2.0 * a)).min(remaining.max(0.0));
+        JointPath {
+            points: self.points.clone(),
+            profile: Profile {
+                length,
+                v0: v,
+                vmax: v,
+                a,
+            },
+            offset: self.offset + s,
+        }
+    }
+}
+
+/// Gripper commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Grip {
+    Close,
+    Open,
+}
+
+/// One part of an action's motion.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Segment {
+    Move(JointPath),
+    Grip(Grip),
+}
+
+/// The motion of one action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motion {
+    pub segments: Vec<Segment>,
+    /// The configuration it ends in.
+    pub end: Joints,
+}
+
+impl Motion {
+    pub fn duration(&self) -> f64 {
+        self.segments
+            .iter()
+            .map(|s| match s {
+                Segment::Move(p) => p.duration(),
+                Segment::Grip(_) => GRIP_TIME,
+            })
+            .sum()
+    }
+}
+
+/// Seconds a gripper command takes.
+pub const GRIP_TIME: f64 = 0.3;
+
+/// Half heights of library objects by label (0.05 m for unknown labels).
+fn half_height(label: &str) -> f64 {
+    proact_sim::objects::object(label).map_or(0.05, |k| k.size()[2] / 2.0)
+}
+
+/// The TCP pointing down, fingers closing across `yaw`.
+fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(p),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// The planner of pick and place motions.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Planner {
+    pub params: MotionParams,
+}
+
+impl Planner {
+    pub fn new(params: MotionParams) -> Self {
+        Self { params }
+    }
+
+    /// TCP height that clears every object and container top, with
+    /// `hang` metres of held object below the fingers.
+    fn transit(&self, state: &EnvState, hang: f64) -> f64 {
+        let objects = state
+            .objects
+            .iter()
+            .filter(|o| o.location != proact_protocol::Location::Gripper)
+            .map(|o| o.pose.p[2] + half_height(&o.label));
+        let containers = state.containers.iter().map(|c| c.max[2]);
+        let top = objects.chain(containers).fold(0.0f64, f64::max);
+        (top + hang + self.params.clearance).max(self.params.min_transit)
+    }
+
+    fn line(
+        &self,
+        q: &mut Joints,
+        from: Vector3<f64>,
+        to: Vector3<f64>,
+        yaw: f64,
+        what: &str,
+    ) -> Result<Segment, MotionError> {
+        let n = ((to - from).norm() / self.params.waypoint_step)
+            .ceil()
+            .max(1.0) as usize;
+        let mut points = Vec::with_capacity(n + 1);
+        points.push(*q);
+        for k in 1..=n {
+            let p = from + (to - from) * (k as f64 / n as f64);
+            *q = ik::solve(&down(p, yaw), q).map_err(|source| MotionError::Unreachable {
+                what: what.to_owned(),
+                source,
+            })?;
+            points.push(*q);
+        }
+        Ok(Segment::Move(JointPath::timed(
+            points,
+            self.params.speed_scale,
+        )))
+    }
+
+    /// A finger yaw for an object of orientation `q`: across its y side,
+    /// the one of the two equivalent yaws nearest the current wrist's.
+    fn grasp_yaw(object: &UnitQuaternion<f64>, current: f64) -> f64 {
+        let (_, _, yaw) = object.euler_angles();
+        [yaw, yaw + std::f64::consts::PI, yaw - std::f64::consts::PI]
+            .into_iter()
+            .min_by(|a, b| {
+                panda::wrap(a - current)
+                    .abs()
+                    .total_cmp(&panda::wrap(b - current).abs())
+            })
+            .unwrap_or(yaw)
+    }
+
+    fn tcp_yaw(q: &Joints) -> f64 {
+        let t = panda::tcp(q);
+        let x = t.rotation * Vector3::x();
+        x.y.atan2(x.x)
+    }
+
+    /// Pick `object` from where `state` says it is.
+    pub fn pick(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        object: ObjectId,
+    ) -> Result<Motion, MotionError> {
+        let o = state
+            .objects
+            .iter()
+            .find(|o| o.id == object)
+            .ok_or(MotionError::UnknownObject(object))?;
+        let c = Vector3::from(o.pose.p);
+        let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            o.pose.q[3],
+            o.pose.q[0],
+            o.pose.q[1],
+            o.pose.q[2],
+        ));
+        let h = half_height(&o.label);
+        // Fingertips 3 cm below the top (not below the centre).
+        let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
+        let hang = grasp.z - (c.z - h);
+        let transit = self.transit(state, hang);
+        let mut q = *q0;
+        let start = panda::tcp(q0).translation.vector;
+        let yaw = Self::grasp_yaw(&rot, Self::tcp_yaw(q0));
+        let over = Vector3::new(c.x, c.y, transit);
+        let up = Vector3::new(start.x, start.y, transit.max(start.z));
+        let mut segments = Vec::new();
+        if (up - start).norm() > 1e-3 {
+            segments.push(self.line(
+                &mut q,
+                start,
+                up,
+                Self::tcp_yaw(q0),
+                "rise to transit height",
+            )?);
+        }
+        segments.push(self.line(&mut q, up, over, yaw, &format!("over object {object}"))?);
+        segments.push(self.line(
+            &mut q,
+            over,
+            grasp,
+            yaw,
+            &format!("down to object {object}"),
+        )?);
+        segments.push(Segment::Grip(Grip::Close));
+        segments.push(self.line(&mut q, grasp, over, yaw, &format!("lift object {object}"))?);
+        Ok(Motion { segments, end: q })
+    }
+
+    /// Place the held object (`label`, held `hang` metres below the TCP)
+    /// into `target`.
+    pub fn place(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        label: &str,
+        hang: f64,
+        target: &Container,
+    ) -> Result<Motion, MotionError> {
+        let centre = Vector3::new(
+            (target.min[0] + target.max[0]) / 2.0,
+            (target.min[1] + target.max[1]) / 2.0,
+            0.0,
+        );
+        let _ = label;
+        let transit = self.transit(state, hang);
+        let release = target.max[2] + hang + self.params.clearance * 0.5;
+        let mut q = *q0;
+        let start = panda::tcp(q0).translation.vector;
+        let yaw = Self::tcp_yaw(q0);
+        let up = Vector3::new(start.x, start.y, transit.max(start.z));
+        let over = Vector3::new(centre.x, centre.y, transit);
+        let low = Vector3::new(centre.x, centre.y, release.min(transit));
+        let mut segments = Vec::new();
+        if (up - start).norm() > 1e-3 {
+            segments.push(self.line(&mut q, start, up, yaw, "rise to transit height")?);
+        }
+        let name = target.id.as_str();
+        segments.push(self.line(&mut q, up, over, yaw, &format!("over {name}"))?);
+        segments.push(self.line(&mut q, over, low, yaw, &format!("down into {name}"))?);
+        segments.push(Segment::Grip(Grip::Open));
+        segments.push(self.line(&mut q, low, over, yaw, &format!("retreat from {name}"))?);
+        Ok(Motion { segments, end: q })
+    }
+}
+
+/// How far below the TCP a held object of `label` reaches, when grasped by
+/// [`Planner::pick`] (fingertips 3 cm below its top).
+pub fn hang_of(label: &str) -> f64 {
+    let h = half_height(label);
+    (2.0 * h - 0.03).max(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profiles_reach_the_end_at_rest_within_limits() {
+        for p in [
+            Profile {
+                length: 10.0,
+                v0: 0.0,
+                vmax: 2.0,
+                a: 1.0,
+            },
+            Profile {
+                length: 1.0,
+                v0: 0.0,
+                vmax: 5.0,
+                a: 1.0,
+            },
+            Profile {
+                length: 0.5,
+                v0: 1.0,
+                vmax: 1.0,
+                a: 1.0,
+            },
+        ] {
+            let d = p.duration();
+            let (s, v) = p.at(d);
+            assert!((s - p.length).abs() < 1e-9, "{p:?}: ends at {s}");
+            assert!(v.abs() < 1e-9);
+            let dt = d / 1000.0;
+            let mut prev = p.at(0.0);
+            for k in 1..=1000 {
+                let cur = p.at(k as f64 * dt);
+                assert!(cur.1 <= p.vmax.max(p.v0) + 1e-9);
+                assert!(((cur.1 - prev.1) / dt).abs() <= p.a * 1.0001 + 1e-6);
+                prev = cur;
+            }
+        }
+    }
+
+    #[test]
+    fn a_stop_decelerates_within_the_limit() {
+        let q0 = panda::READY;
+        let mut q1 = q0;
+        q1[0] += 1.0;
+        q1[3] += 0.5;
+        let points: Vec<Joints> = (0..=50)
+            .map(|k| std::array::from_fn(|j| q0[j] + (q1[j] - q0[j]) * k as f64 / 50.0))
+            .collect();
+        let path = JointPath::timed(points, 0.5);
+        let t = path.duration() / 2.0;
+        let stop = path.stopping_from(t);
+        assert_eq!(stop.at(0.0).0, path.at(t).0, "starts where the motion was");
+        assert!(stop.duration() > 0.0 && stop.duration() < path.duration() / 2.0);
+        let (end, v) = stop.at(stop.duration());
+        assert!(v.abs() < 1e-9);
+        assert!(end[0] < q1[0], "stops before the end");
+    }
+}
