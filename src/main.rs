@@ -2,6 +2,7 @@
 #![allow(clippy::print_stdout)]
 
 mod config;
+mod demo;
 mod goal;
 mod perceive;
 mod render;
@@ -28,6 +29,20 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The embedded default: planner (builtin) + one simulated edge agent
+    /// over Zenoh in one process; one closed-loop episode with its
+    /// disturbances. Exit 0 when the goal is reached.
+    Demo {
+        /// An embedded scenario name (S1 to S7) or a scenario file.
+        #[arg(long, default_value = "S7", value_name = "NAME_OR_FILE")]
+        scenario: String,
+        /// Seed of the simulator's random choices (overrides sim.seed).
+        #[arg(long, value_name = "N")]
+        seed: Option<u64>,
+        /// Run at wall-clock speed instead of as fast as possible.
+        #[arg(long)]
+        realtime: bool,
+    },
     /// Send a new instruction to a running robot (a goal change).
     Goal {
         /// The robot to instruct.
@@ -88,6 +103,55 @@ fn main() -> ExitCode {
         Err(e) => return fail(BAD_INPUT, &e),
     };
     match cli.command {
+        Command::Demo {
+            scenario,
+            seed,
+            realtime,
+        } => {
+            let scenario = match demo::load_scenario(&scenario) {
+                Ok(s) => s,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            match demo::run(&config, &scenario, seed, realtime) {
+                Ok(s) => {
+                    let o = &s.outcome;
+                    let lat: Vec<f64> = o.detection_latency_s.iter().map(|x| x * 1e3).collect();
+                    let max = lat.iter().copied().fold(0.0, f64::max);
+                    println!();
+                    println!(
+                        "{}: {}",
+                        scenario.name,
+                        if o.success {
+                            "goal reached"
+                        } else {
+                            "goal NOT reached"
+                        }
+                    );
+                    println!(
+                        "  actions executed {}, replans {}, planner calls {}, wasted actions {}, stopped actions {}",
+                        o.steps, o.replans, o.planner_calls, o.wasted_actions, o.aborted_actions
+                    );
+                    if !lat.is_empty() {
+                        println!(
+                            "  disturbance detection latency: max {max:.0} ms over {} disturbances",
+                            lat.len()
+                        );
+                    }
+                    println!(
+                        "  simulated {:.1} s in {:.1} s wall ({:.1}x real time)",
+                        o.time_s,
+                        s.wall.as_secs_f64(),
+                        o.time_s / s.wall.as_secs_f64().max(1e-9)
+                    );
+                    if o.success {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => fail(1, &e),
+            }
+        }
         Command::Render {
             scenario,
             out,

@@ -316,3 +316,29 @@ fn perceive_writes_the_perceived_state_the_image_and_the_truth() {
         .expect("runs");
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn demo_runs_a_closed_loop_episode_over_zenoh_and_exits_0() {
+    let out = proact()
+        .args(["demo", "--scenario", "S3"])
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("S3: goal reached"), "{stdout}");
+    assert!(stdout.contains("plan #1 adopted"), "{stdout}");
+    assert!(
+        stdout.contains("goal_changed"),
+        "S3's disturbance is seen: {stdout}"
+    );
+    let out = proact()
+        .args(["demo", "--scenario", "S99"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("S99"));
+}

@@ -312,6 +312,11 @@ impl Agent {
         self.send_request(link, &state, Reason::Initial, Vec::new());
     }
 
+    /// Waiting for a plan (holding still).
+    pub fn waiting(&self) -> bool {
+        matches!(self.exec, Exec::Waiting { .. })
+    }
+
     pub fn finished(&self) -> bool {
         matches!(self.exec, Exec::Finished)
     }

@@ -12,6 +12,7 @@
 
 pub mod agent;
 pub mod config;
+pub mod link;
 pub mod monitor;
 pub mod motion;
 pub mod perception;

@@ -1,0 +1,181 @@
+//! The Zenoh link: the only edge module that touches zenoh or tokio.
+//!
+//! The synchronous hot loop talks to it through bounded channels and never
+//! blocks: plan requests and publications go out through one bounded
+//! queue (a full queue drops the message and counts it), replies come back
+//! through another. An async task on a tokio runtime does the Zenoh work:
+//! `put`s on the robot's keys (contract §2), a `get` on
+//! `{prefix}/planner/{robot}/plan` per request, the robot's liveliness
+//! token. Which reply to adopt is the loop's decision (newest `seq` only).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc as std_mpsc;
+use std::time::Duration;
+
+use proact_protocol::{KeySpace, PlanReply, PlanRequest, RobotId, decode, encode};
+use tokio::sync::mpsc;
+
+use crate::agent::{Outbound, PlanLink};
+
+/// How long one plan `get` waits for its reply.
+pub const QUERY_TIMEOUT: Duration = Duration::from_secs(30);
+
+#[derive(Debug)]
+enum Out {
+    Request(Vec<u8>),
+    Put {
+        key: String,
+        bytes: Vec<u8>,
+        encoding: &'static str,
+    },
+}
+
+/// Counters of what did not fit.
+#[derive(Debug, Default)]
+pub struct LinkStats {
+    pub dropped_out: AtomicU64,
+    pub dropped_replies: AtomicU64,
+    pub bad_replies: AtomicU64,
+}
+
+/// The hot loop's end of the link.
+#[derive(Debug)]
+pub struct ZenohLink {
+    keys: KeySpace,
+    robot: RobotId,
+    out: mpsc::Sender<Out>,
+    replies: std_mpsc::Receiver<PlanReply>,
+    pub stats: Arc<LinkStats>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl ZenohLink {
+    /// Starts the link's task on `rt` with `session`; declares the robot's
+    /// liveliness token.
+    pub fn spawn(
+        rt: &tokio::runtime::Handle,
+        session: zenoh::Session,
+        keys: KeySpace,
+        robot: RobotId,
+        capacity: usize,
+    ) -> Self {
+        let (out_tx, mut out_rx) = mpsc::channel::<Out>(capacity.max(1));
+        let (reply_tx, reply_rx) = std_mpsc::sync_channel::<PlanReply>(capacity.max(1));
+        let stats = Arc::new(LinkStats::default());
+        let plan_key = keys.planner_plan(&robot);
+        let alive = keys.alive(&robot);
+        let st = stats.clone();
+        let task = rt.spawn(async move {
+            let _token = match session.liveliness().declare_token(alive).await {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    tracing::error!("cannot declare the robot's liveliness token: {e}");
+                    None
+                }
+            };
+            while let Some(msg) = out_rx.recv().await {
+                match msg {
+                    Out::Put {
+                        key,
+                        bytes,
+                        encoding,
+                    } => {
+                        if let Err(e) = session.put(&key, bytes).encoding(encoding).await {
+                            tracing::warn!("put {key}: {e}");
+                        }
+                    }
+                    Out::Request(bytes) => {
+                        let session = session.clone();
+                        let key = plan_key.clone();
+                        let tx = reply_tx.clone();
+                        let st = st.clone();
+                        tokio::spawn(async move {
+                            let replies = match session
+                                .get(&key)
+                                .payload(bytes)
+                                .encoding("application/json")
+                                .timeout(QUERY_TIMEOUT)
+                                .await
+                            {
+                                Ok(r) => r,
+                                Err(e) => {
+                                    tracing::warn!("get {key}: {e}");
+                                    return;
+                                }
+                            };
+                            while let Ok(reply) = replies.recv_async().await {
+                                let Ok(sample) = reply.result() else {
+                                    st.bad_replies.fetch_add(1, Ordering::Relaxed);
+                                    continue;
+                                };
+                                match decode::<PlanReply>(&sample.payload().to_bytes()) {
+                                    Ok(r) => {
+                                        if tx.try_send(r).is_err() {
+                                            st.dropped_replies.fetch_add(1, Ordering::Relaxed);
+                                        }
+                                    }
+                                    Err(e) => {
+                                        st.bad_replies.fetch_add(1, Ordering::Relaxed);
+                                        tracing::warn!("planner reply rejected: {e}");
+                                    }
+                                }
+                            }
+                        });
+                    }
+                }
+            }
+        });
+        Self {
+            keys,
+            robot,
+            out: out_tx,
+            replies: reply_rx,
+            stats,
+            task,
+        }
+    }
+
+    fn send(&self, msg: Out) {
+        if self.out.try_send(msg).is_err() {
+            self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Stops the link's task (queued messages are dropped).
+    pub fn stop(self) {
+        self.task.abort();
+    }
+}
+
+impl PlanLink for ZenohLink {
+    fn request(&mut self, req: &PlanRequest) {
+        match encode(req) {
+            Ok(bytes) => self.send(Out::Request(bytes)),
+            Err(e) => tracing::error!("plan request not sent: {e}"),
+        }
+    }
+
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.replies.try_recv().ok()
+    }
+
+    fn publish(&mut self, out: Outbound<'_>) {
+        let (key, bytes, encoding) = match out {
+            Outbound::State(s) => (self.keys.state(&self.robot), encode(s), "application/json"),
+            Outbound::Event(e) => (self.keys.events(&self.robot), encode(e), "application/json"),
+            Outbound::Plan(p) => (self.keys.plan(&self.robot), encode(p), "application/json"),
+            Outbound::Image { bytes, mime } => {
+                (self.keys.image(&self.robot), Ok(bytes.to_vec()), mime)
+            }
+        };
+        match bytes {
+            Ok(bytes) => self.send(Out::Put {
+                key,
+                bytes,
+                encoding,
+            }),
+            Err(e) => tracing::error!("not published: {e}"),
+        }
+    }
+}
