@@ -332,7 +332,7 @@ fn demo_runs_a_closed_loop_episode_over_zenoh_and_exits_0() {
     assert!(stdout.contains("S3: goal reached"), "{stdout}");
     assert!(stdout.contains("plan #1 adopted"), "{stdout}");
     assert!(
-        stdout.contains("goal_changed"),
+        stdout.contains("Φ: object_added"),
         "S3's disturbance is seen: {stdout}"
     );
     let out = proact()
