@@ -30,6 +30,9 @@ use crate::perception::estimator::{Estimator, EstimatorParams, Proprioception};
 use crate::perception::segment::{ErrorModel, SimSegmenter};
 use crate::perception::sim_sensor::SimSensor;
 
+/// Where the TCP shows a held object to the camera when the hand hides it.
+const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
+
 /// The planner as the loop sees it: never blocks.
 pub trait PlanLink {
     /// Sends a plan request (replacing any older one in flight).
@@ -307,9 +310,53 @@ impl Agent {
                 goal,
             },
         );
-        let state = self.perceive();
+        let mut state = self.perceive();
+        if self.world.held().is_some() && state.gripper.holding.is_none() {
+            state = self.inspect_held();
+        }
         link.publish(Outbound::State(&state));
         self.send_request(link, &state, Reason::Initial, Vec::new());
+    }
+
+    /// The gripper is closed on something the camera cannot see (the hand
+    /// hides it): bring it into view below the hand, as an operator would
+    /// have the robot do, until perception has it.
+    fn inspect_held(&mut self) -> proact_protocol::EnvState {
+        let mut state = self.estimator.state(&self.cfg.robot, self.now_ms());
+        let Ok(m) = self
+            .planner
+            .move_to(&self.world.q, INSPECT_AT.into(), "show the held object")
+        else {
+            return state;
+        };
+        let dt = 1.0 / self.cfg.tick_hz;
+        for seg in &m.segments {
+            if let Segment::Move(path) = seg {
+                let mut t = 0.0;
+                while t < path.duration() {
+                    t += dt;
+                    self.world.set_joints(path.at(t).0);
+                    for f in self.world.tick() {
+                        self.undetected.push((self.world.time, f));
+                    }
+                    state = self.perceive();
+                    if state.gripper.holding.is_some() {
+                        return state;
+                    }
+                }
+            }
+        }
+        for _ in 0..self.cfg.perception.update_every.max(1) * 2 {
+            for f in self.world.tick() {
+                self.undetected.push((self.world.time, f));
+            }
+            self.estimator.request_update();
+            state = self.perceive();
+            if state.gripper.holding.is_some() {
+                break;
+            }
+        }
+        state
     }
 
     /// Waiting for a plan (holding still).
@@ -693,7 +740,9 @@ impl Agent {
         );
         self.failure = Some(ActionFailure { action, reason });
         let found = self.look(link, Moment::ActionFailed, state);
-        if self.cfg.monitor == MonitorMode::OnFailure || !found.is_empty() {
+        // A failed action always calls for a new plan, except in the
+        // post-execution baseline, which by definition looks only at the end.
+        if self.cfg.monitor != MonitorMode::PostExecution || !found.is_empty() {
             let mut all = std::mem::take(&mut self.carry);
             all.extend(found);
             self.send_request(link, state, Reason::Replan, all);

@@ -52,6 +52,8 @@ pub enum MotionError {
     UnknownObject(ObjectId),
     #[error("container {0} is not in the current state")]
     UnknownContainer(String),
+    #[error("no continuous joint path for {what}: IK jumped {jump:.2} rad between waypoints")]
+    Discontinuous { what: String, jump: f64 },
     #[error("unreachable: {what} ({source})")]
     Unreachable {
         what: String,
@@ -65,7 +67,7 @@ impl MotionError {
     pub fn code(&self) -> &'static str {
         match self {
             MotionError::UnknownObject(_) | MotionError::UnknownContainer(_) => "unknown_target",
-            MotionError::Unreachable { .. } => "unreachable",
+            MotionError::Unreachable { .. } | MotionError::Discontinuous { .. } => "unreachable",
         }
     }
 }
@@ -134,30 +136,99 @@ pub struct JointPath {
 }
 
 impl JointPath {
-    /// A path through `points` at the fastest uniform speed and
-    /// acceleration that keep every joint within `scale` × its limits.
+    /// A path through `points` (a C¹ Catmull–Rom spline in the waypoint
+    /// index s) at the fastest uniform speed and acceleration that keep
+    /// every joint within `scale` × its limits: |q'(s)|·ṡ ≤ v, and
+    /// |q'(s)|·s̈ + |q''(s)|·ṡ² ≤ a, half of a for each term.
     pub fn timed(points: Vec<Joints>, scale: f64) -> Self {
-        let (mut vs, mut as_) = (f64::INFINITY, f64::INFINITY);
-        for w in points.windows(2) {
-            for j in 0..DOF {
-                let d = (w[1][j] - w[0][j]).abs();
-                if d > 1e-12 {
-                    vs = vs.min(DQ_MAX[j] * scale / d);
-                    as_ = as_.min(DDQ_MAX[j] * scale / d);
+        let mut path = Self {
+            points,
+            profile: Profile {
+                length: 0.0,
+                v0: 0.0,
+                vmax: 1.0,
+                a: 1.0,
+            },
+            offset: 0.0,
+        };
+        let n = path.points.len();
+        path.profile.length = n.saturating_sub(1) as f64;
+        let (mut d1, mut d2) = ([0.0f64; DOF], [0.0f64; DOF]);
+        for i in 0..n.saturating_sub(1) {
+            for k in 0..=8 {
+                let s = i as f64 + f64::from(k) / 8.0;
+                let (_, v, a) = path.eval(s);
+                for j in 0..DOF {
+                    d1[j] = d1[j].max(v[j].abs());
+                    d2[j] = d2[j].max(a[j].abs());
                 }
             }
         }
-        let length = points.len().saturating_sub(1) as f64;
-        Self {
-            points,
-            profile: Profile {
-                length,
-                v0: 0.0,
-                vmax: if vs.is_finite() { vs } else { 1.0 },
-                a: if as_.is_finite() { as_ } else { 1.0 },
-            },
-            offset: 0.0,
+        let (mut vs, mut as_) = (f64::INFINITY, f64::INFINITY);
+        for j in 0..DOF {
+            let (vmax, amax) = (DQ_MAX[j] * scale, DDQ_MAX[j] * scale);
+            if d1[j] > 1e-12 {
+                vs = vs.min(vmax / d1[j]);
+                as_ = as_.min(0.5 * amax / d1[j]);
+            }
+            if d2[j] > 1e-12 {
+                vs = vs.min((0.5 * amax / d2[j]).sqrt());
+            }
         }
+        path.profile.vmax = if vs.is_finite() { vs } else { 1.0 };
+        path.profile.a = if as_.is_finite() { as_ } else { 1.0 };
+        path
+    }
+
+    /// Position, first and second derivative in s of the spline at `s`.
+    fn eval(&self, s: f64) -> (Joints, Joints, Joints) {
+        let n = self.points.len();
+        if n == 0 {
+            return (panda::READY, [0.0; DOF], [0.0; DOF]);
+        }
+        if n == 1 {
+            return (self.points[0], [0.0; DOF], [0.0; DOF]);
+        }
+        let s = s.clamp(0.0, (n - 1) as f64);
+        let i = (s.floor() as usize).min(n - 2);
+        let f = s - i as f64;
+        let p = |k: usize| self.points[k];
+        // Tangents: central differences inside, one-sided at the ends.
+        let tangent = |k: usize| -> Joints {
+            let (a, b) = if k == 0 {
+                (p(0), p(1))
+            } else if k == n - 1 {
+                (p(n - 2), p(n - 1))
+            } else {
+                (p(k - 1), p(k + 1))
+            };
+            let h = if k == 0 || k == n - 1 { 1.0 } else { 0.5 };
+            std::array::from_fn(|j| (b[j] - a[j]) * h)
+        };
+        let (p0, p1, m0, m1) = (p(i), p(i + 1), tangent(i), tangent(i + 1));
+        let (f2, f3) = (f * f, f * f * f);
+        let h = [
+            2.0 * f3 - 3.0 * f2 + 1.0,
+            f3 - 2.0 * f2 + f,
+            -2.0 * f3 + 3.0 * f2,
+            f3 - f2,
+        ];
+        let dh = [
+            6.0 * f2 - 6.0 * f,
+            3.0 * f2 - 4.0 * f + 1.0,
+            -6.0 * f2 + 6.0 * f,
+            3.0 * f2 - 2.0 * f,
+        ];
+        let ddh = [
+            12.0 * f - 6.0,
+            6.0 * f - 4.0,
+            -12.0 * f + 6.0,
+            6.0 * f - 2.0,
+        ];
+        let mix = |w: [f64; 4]| -> Joints {
+            std::array::from_fn(|j| w[0] * p0[j] + w[1] * m0[j] + w[2] * p1[j] + w[3] * m1[j])
+        };
+        (mix(h), mix(dh), mix(ddh))
     }
 
     pub fn duration(&self) -> f64 {
@@ -166,15 +237,7 @@ impl JointPath {
 
     /// Configuration at path position `s` (waypoint units).
     pub fn sample_s(&self, s: f64) -> Joints {
-        let n = self.points.len();
-        if n == 0 {
-            return panda::READY;
-        }
-        let s = s.clamp(0.0, (n - 1) as f64);
-        let i = (s.floor() as usize).min(n.saturating_sub(2));
-        let f = s - i as f64;
-        let (a, b) = (self.points[i], self.points[(i + 1).min(n - 1)]);
-        std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f)
+        self.eval(s).0
     }
 
     /// Configuration and path speed at time `t` into the path.
@@ -237,6 +300,9 @@ impl Motion {
     }
 }
 
+/// Largest joint change between neighbouring waypoints, radians.
+pub const MAX_JOINT_STEP: f64 = 0.25;
+
 /// Seconds a gripper command takes.
 pub const GRIP_TIME: f64 = 0.3;
 
@@ -278,25 +344,44 @@ impl Planner {
         (top + hang + self.params.clearance).max(self.params.min_transit)
     }
 
+    /// A straight TCP line from `from` to `to`, the finger yaw turning
+    /// evenly from `yaw0` to `yaw1`, solved by IK at waypoints no more than
+    /// `waypoint_step` and 3° apart. A solution that jumps (an IK branch
+    /// change) is refused: the arm would leave the line between waypoints.
+    #[allow(clippy::too_many_arguments)]
     fn line(
         &self,
         q: &mut Joints,
         from: Vector3<f64>,
         to: Vector3<f64>,
-        yaw: f64,
+        yaw0: f64,
+        yaw1: f64,
         what: &str,
     ) -> Result<Segment, MotionError> {
+        let dyaw = panda::wrap(yaw1 - yaw0);
         let n = ((to - from).norm() / self.params.waypoint_step)
+            .max(dyaw.abs() / 3f64.to_radians())
             .ceil()
             .max(1.0) as usize;
         let mut points = Vec::with_capacity(n + 1);
         points.push(*q);
         for k in 1..=n {
-            let p = from + (to - from) * (k as f64 / n as f64);
-            *q = ik::solve(&down(p, yaw), q).map_err(|source| MotionError::Unreachable {
-                what: what.to_owned(),
-                source,
+            let f = k as f64 / n as f64;
+            let p = from + (to - from) * f;
+            let next = ik::solve(&down(p, yaw0 + dyaw * f), q).map_err(|source| {
+                MotionError::Unreachable {
+                    what: what.to_owned(),
+                    source,
+                }
             })?;
+            let jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
+            if jump > MAX_JOINT_STEP {
+                return Err(MotionError::Discontinuous {
+                    what: what.to_owned(),
+                    jump,
+                });
+            }
+            *q = next;
             points.push(*q);
         }
         Ok(Segment::Move(JointPath::timed(
@@ -305,18 +390,22 @@ impl Planner {
         )))
     }
 
-    /// A finger yaw for an object of orientation `q`: across its y side,
-    /// the one of the two equivalent yaws nearest the current wrist's.
-    fn grasp_yaw(object: &UnitQuaternion<f64>, current: f64) -> f64 {
+    /// Finger yaws for an object of orientation `q`, across its y side:
+    /// the two equivalent ones (half a turn apart), the one that turns the
+    /// wrist least from `current` first.
+    fn grasp_yaws(object: &UnitQuaternion<f64>, current: f64) -> [f64; 2] {
         let (_, _, yaw) = object.euler_angles();
-        [yaw, yaw + std::f64::consts::PI, yaw - std::f64::consts::PI]
-            .into_iter()
-            .min_by(|a, b| {
-                panda::wrap(a - current)
-                    .abs()
-                    .total_cmp(&panda::wrap(b - current).abs())
-            })
-            .unwrap_or(yaw)
+        let near = current + panda::wrap(yaw - current);
+        let far = if near > current {
+            near - std::f64::consts::PI
+        } else {
+            near + std::f64::consts::PI
+        };
+        if (near - current).abs() <= (far - current).abs() {
+            [near, far]
+        } else {
+            [far, near]
+        }
     }
 
     fn tcp_yaw(q: &Joints) -> f64 {
@@ -349,32 +438,58 @@ impl Planner {
         let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
         let hang = grasp.z - (c.z - h);
         let transit = self.transit(state, hang);
-        let mut q = *q0;
         let start = panda::tcp(q0).translation.vector;
-        let yaw = Self::grasp_yaw(&rot, Self::tcp_yaw(q0));
         let over = Vector3::new(c.x, c.y, transit);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
-        let mut segments = Vec::new();
-        if (up - start).norm() > 1e-3 {
-            segments.push(self.line(
-                &mut q,
-                start,
-                up,
-                Self::tcp_yaw(q0),
-                "rise to transit height",
-            )?);
+        let yaw0 = Self::tcp_yaw(q0);
+        let o = format!("object {object}");
+        let mut first_error = None;
+        // The wrist may reach one of the two equivalent grasps and not the other.
+        for yaw in Self::grasp_yaws(&rot, yaw0) {
+            let mut q = *q0;
+            let attempt = (|| {
+                let mut segments = Vec::new();
+                if (up - start).norm() > 1e-3 {
+                    segments.push(self.line(
+                        &mut q,
+                        start,
+                        up,
+                        yaw0,
+                        yaw0,
+                        "rise to transit height",
+                    )?);
+                }
+                segments.push(self.line(&mut q, up, over, yaw0, yaw, &format!("over {o}"))?);
+                segments.push(self.line(&mut q, over, grasp, yaw, yaw, &format!("down to {o}"))?);
+                segments.push(Segment::Grip(Grip::Close));
+                segments.push(self.line(&mut q, grasp, over, yaw, yaw, &format!("lift {o}"))?);
+                Ok::<_, MotionError>(segments)
+            })();
+            match attempt {
+                Ok(segments) => return Ok(Motion { segments, end: q }),
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
         }
-        segments.push(self.line(&mut q, up, over, yaw, &format!("over object {object}"))?);
-        segments.push(self.line(
-            &mut q,
-            over,
-            grasp,
-            yaw,
-            &format!("down to object {object}"),
-        )?);
-        segments.push(Segment::Grip(Grip::Close));
-        segments.push(self.line(&mut q, grasp, over, yaw, &format!("lift object {object}"))?);
-        Ok(Motion { segments, end: q })
+        Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
+    }
+
+    /// A straight TCP move to `to`, pointing down, keeping the wrist's yaw.
+    pub fn move_to(
+        &self,
+        q0: &Joints,
+        to: Vector3<f64>,
+        what: &str,
+    ) -> Result<Motion, MotionError> {
+        let mut q = *q0;
+        let start = panda::tcp(q0).translation.vector;
+        let yaw = Self::tcp_yaw(q0);
+        let seg = self.line(&mut q, start, to, yaw, yaw, what)?;
+        Ok(Motion {
+            segments: vec![seg],
+            end: q,
+        })
     }
 
     /// Place the held object (`label`, held `hang` metres below the TCP)
@@ -403,13 +518,13 @@ impl Planner {
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
         let mut segments = Vec::new();
         if (up - start).norm() > 1e-3 {
-            segments.push(self.line(&mut q, start, up, yaw, "rise to transit height")?);
+            segments.push(self.line(&mut q, start, up, yaw, yaw, "rise to transit height")?);
         }
         let name = target.id.as_str();
-        segments.push(self.line(&mut q, up, over, yaw, &format!("over {name}"))?);
-        segments.push(self.line(&mut q, over, low, yaw, &format!("down into {name}"))?);
+        segments.push(self.line(&mut q, up, over, yaw, yaw, &format!("over {name}"))?);
+        segments.push(self.line(&mut q, over, low, yaw, yaw, &format!("down into {name}"))?);
         segments.push(Segment::Grip(Grip::Open));
-        segments.push(self.line(&mut q, low, over, yaw, &format!("retreat from {name}"))?);
+        segments.push(self.line(&mut q, low, over, yaw, yaw, &format!("retreat from {name}"))?);
         Ok(Motion { segments, end: q })
     }
 }
@@ -479,5 +594,77 @@ mod tests {
         let (end, v) = stop.at(stop.duration());
         assert!(v.abs() < 1e-9);
         assert!(end[0] < q1[0], "stops before the end");
+    }
+
+    #[test]
+    fn pick_and_place_motions_stay_within_the_joint_limits() {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        let planner = Planner::default();
+        let scale = planner.params.speed_scale;
+        for o in &state.objects {
+            let pick = planner.pick(&w.q, &state, o.id).expect("pick plans");
+            let bin = &state.containers[0];
+            let place = planner
+                .place(&pick.end, &state, &o.label, hang_of(&o.label), bin)
+                .expect("place plans");
+            for seg in pick.segments.iter().chain(&place.segments) {
+                let Segment::Move(path) = seg else { continue };
+                let dt = 1e-3;
+                let steps = (path.duration() / dt).ceil() as usize;
+                let qs: Vec<Joints> = (0..=steps).map(|k| path.at(k as f64 * dt).0).collect();
+                for k in 1..qs.len() {
+                    for j in 0..DOF {
+                        let v = (qs[k][j] - qs[k - 1][j]) / dt;
+                        assert!(
+                            v.abs() <= DQ_MAX[j] * scale * 1.01 + 1e-6,
+                            "{}: joint {j} at {v}",
+                            o.label
+                        );
+                        if k >= 2 {
+                            let a = (qs[k][j] - 2.0 * qs[k - 1][j] + qs[k - 2][j]) / (dt * dt);
+                            assert!(
+                                a.abs() <= DDQ_MAX[j] * 1.5,
+                                "{}: joint {j} accelerates at {a}",
+                                o.label
+                            );
+                        }
+                    }
+                    assert!(
+                        panda::limit_violation(&qs[k]).is_none(),
+                        "{}: inside the joint limits",
+                        o.label
+                    );
+                }
+            }
+            assert!(
+                pick.duration() < 10.0,
+                "{}: a pick takes {:.1} s",
+                o.label,
+                pick.duration()
+            );
+        }
+    }
+
+    #[test]
+    fn unreachable_targets_fail_with_a_reason() {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let mut state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        state.objects[0].pose.p = [2.5, 0.0, 0.03];
+        let err = Planner::default()
+            .pick(&w.q, &state, state.objects[0].id)
+            .expect_err("too far");
+        assert_eq!(err.code(), "unreachable");
+        assert!(err.to_string().contains("object"), "{err}");
+        assert!(matches!(
+            Planner::default().pick(&w.q, &state, 999),
+            Err(MotionError::UnknownObject(999))
+        ));
     }
 }

@@ -87,9 +87,43 @@ fn continuous_monitoring_sorts_every_scenario_without_waste() {
         assert!(o.success, "{name}: {o:?}\n{kinds:?}");
         assert_eq!(o.wasted_actions, 0, "{name}: {o:?}");
         assert_eq!(kinds.last(), Some(&"episode_finished"));
+        if name == "S5" {
+            // The banana starts in the gripper, hidden by the hand; the
+            // agent shows it to the camera and the first plan places it.
+            let first = link.events.iter().find_map(|e| match &e.body {
+                proact_protocol::EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+                _ => None,
+            });
+            assert!(
+                matches!(
+                    first.as_deref(),
+                    Some([proact_protocol::Action::Place { .. }, ..])
+                ),
+                "S5 starts by placing the held banana: {first:?}"
+            );
+        }
         if !s.disturbances.is_empty() {
             assert!(o.replans >= 1, "{name}: replanned");
             assert!(kinds.contains(&"disturbance"), "{name}");
         }
     }
+}
+
+#[test]
+fn reactive_modes_waste_actions_where_the_paper_says_and_still_finish() {
+    // S5: the tennis ball is taken away while the banana is being placed.
+    // Continuous monitoring sees it go and never picks it; the reactive
+    // baselines go for the ball and find out by failing.
+    let s = scenario("S5");
+    for mode in [MonitorMode::PostExecution, MonitorMode::OnFailure] {
+        let mut agent = Agent::new(config(mode), &s);
+        let mut link = Instant::default();
+        let o = agent.run(&mut link);
+        eprintln!("{mode}: {o:?}");
+        assert!(o.success, "{mode}: {o:?}");
+        assert!(o.wasted_actions >= 1, "{mode} wastes an action: {o:?}");
+    }
+    let mut agent = Agent::new(config(MonitorMode::PreAction), &s);
+    let o = agent.run(&mut Instant::default());
+    assert!(o.success, "pre-action: {o:?}");
 }

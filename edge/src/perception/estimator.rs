@@ -366,6 +366,10 @@ impl<S: Segmenter> Estimator<S> {
                 self.tracks.push(tr);
                 report.added.push(id);
             }
+            // An object already between the fingers when first seen.
+            if robot.grasped && self.tracks.iter().all(|t| t.held.is_none()) {
+                self.grasp(robot);
+            }
         }
         Ok(report)
     }
