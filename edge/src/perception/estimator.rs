@@ -26,7 +26,6 @@ use std::collections::HashMap;
 use nalgebra::{Isometry3, Point3, Translation3};
 use proact_protocol::{Container, EnvState, Gripper, Location, Object, RobotId, V1};
 use proact_sim::camera::Camera;
-use proact_sim::objects;
 
 use crate::perception::assign::{self, FORBIDDEN};
 use crate::perception::cmr::{self, CmrParams};
@@ -185,7 +184,7 @@ pub struct Estimator<S> {
     camera: Camera,
     eye: Point3<f64>,
     containers: Vec<Container>,
-    models: HashMap<String, Model>,
+    models: &'static HashMap<String, Model>,
     tracks: Vec<Track>,
     next_id: u32,
     frame: u64,
@@ -204,10 +203,7 @@ impl<S: Segmenter> Estimator<S> {
         camera: Camera,
         containers: Vec<Container>,
     ) -> Self {
-        let models = objects::OBJECTS
-            .iter()
-            .map(|k| (k.label.to_owned(), Model::of(k)))
-            .collect();
+        let models = pose::library();
         Self {
             params,
             segmenter,

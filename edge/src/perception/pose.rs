@@ -37,6 +37,83 @@ const SYMMETRY_SPACING: f64 = 0.0025;
 /// Bounds on the number of samples per model.
 pub const MODEL_POINTS: (usize, usize) = (500, 12_000);
 
+/// A dense lookup of the nearest model sample, per cubic cell around the
+/// model: correspondence search in O(1) during ICP iterations. The answer
+/// is the sample nearest the cell's centre (at most half a cell diagonal
+/// from exact), which point-to-plane residuals barely notice; exact
+/// queries (the k-d tree) decide the final residual and inliers.
+#[derive(Debug, Clone)]
+struct Grid {
+    origin: Vector3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    nearest: Vec<u32>,
+}
+
+/// Grid cell side and the margin it extends beyond the model, metres.
+const GRID_CELL: f64 = 0.003;
+const GRID_MARGIN: f64 = 0.03;
+
+impl Grid {
+    fn build(points: &[Point3<f64>], tree: &KdTree) -> Option<Self> {
+        if points.is_empty() {
+            return None;
+        }
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in points {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let origin = lo - Vector3::repeat(GRID_MARGIN);
+        let span = hi - lo + Vector3::repeat(2.0 * GRID_MARGIN);
+        let dims = [0, 1, 2].map(|k| ((span[k] / GRID_CELL).ceil() as usize).max(1));
+        let mut nearest = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let c = origin
+                        + Vector3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * GRID_CELL;
+                    let j = tree.nearest(&Point3::from(c)).map_or(0, |r| r.0 as u32);
+                    nearest.push(j);
+                }
+            }
+        }
+        Some(Self {
+            origin,
+            cell: GRID_CELL,
+            dims,
+            nearest,
+        })
+    }
+
+    fn lookup(&self, q: &Point3<f64>) -> Option<usize> {
+        let r = (q.coords - self.origin) / self.cell;
+        if r.x < 0.0 || r.y < 0.0 || r.z < 0.0 {
+            return None;
+        }
+        let (x, y, z) = (r.x as usize, r.y as usize, r.z as usize);
+        if x >= self.dims[0] || y >= self.dims[1] || z >= self.dims[2] {
+            return None;
+        }
+        self.nearest
+            .get((z * self.dims[1] + y) * self.dims[0] + x)
+            .map(|&j| j as usize)
+    }
+}
+
+/// The library's models, built once per process and shared.
+pub fn library() -> &'static std::collections::HashMap<String, Model> {
+    static LIBRARY: std::sync::OnceLock<std::collections::HashMap<String, Model>> =
+        std::sync::OnceLock::new();
+    LIBRARY.get_or_init(|| {
+        proact_sim::objects::OBJECTS
+            .iter()
+            .map(|k| (k.label.to_owned(), Model::of(k)))
+            .collect()
+    })
+}
+
 /// One object model: surface samples in the object frame (origin at the
 /// bounding-box centre, as the simulator's and the contract's poses are)
 /// and a k-d tree over them.
@@ -47,6 +124,7 @@ pub struct Model {
     /// Unit surface normal at each sample.
     pub normals: Vec<Vector3<f64>>,
     tree: KdTree,
+    grid: Option<Grid>,
     /// Half the smallest bounding-box side: how far the surface the camera
     /// sees lies in front of the centre, at least.
     pub min_half_extent: f64,
@@ -95,11 +173,13 @@ impl Model {
         spacing: f64,
     ) -> Self {
         let tree = KdTree::new(&points);
+        let grid = Grid::build(&points, &tree);
         let mut m = Self {
             label: label.to_owned(),
             points,
             normals,
             tree,
+            grid,
             min_half_extent: size.iter().copied().fold(f64::INFINITY, f64::min) / 2.0,
             half_height: size[2] / 2.0,
             rotation_free,
@@ -155,6 +235,18 @@ impl Model {
     /// The nearest model point to `q` (object frame) within `sqrt(bound2)`.
     fn nearest(&self, q: &Point3<f64>, bound2: f64) -> Option<(usize, f64)> {
         self.tree.nearest_within(q, bound2)
+    }
+
+    /// A near model point to `q` within `sqrt(bound2)`: the grid's answer
+    /// inside it, the k-d tree's outside.
+    fn near(&self, q: &Point3<f64>, bound2: f64) -> Option<(usize, f64)> {
+        match self.grid.as_ref().and_then(|g| g.lookup(q)) {
+            Some(j) => {
+                let d2 = (self.points[j] - q).norm_squared();
+                (d2 < bound2).then_some((j, d2))
+            }
+            None => self.nearest(q, bound2),
+        }
     }
 }
 
@@ -215,8 +307,6 @@ pub fn icp(
     let mut reject = params.reject;
     let mut rmse = f64::INFINITY;
     let mut iterations = 0;
-    // The previous correspondence of each point: a tight starting bound.
-    let mut prev: Vec<u32> = vec![u32::MAX; observed.len()];
     if observed.len() < 3 || model.points.is_empty() {
         return Fit {
             pose,
@@ -239,28 +329,32 @@ pub fn icp(
         // Point-to-plane normal equations, in the model frame.
         let mut ata = Matrix6::zeros();
         let mut atb = Vector6::zeros();
-        for (k, p) in observed.iter().enumerate() {
-            let q = inv * p;
-            let mut bound = r2;
-            if let Some(&j) = prev.get(k).filter(|&&j| j != u32::MAX) {
-                let d = (model.points[j as usize] - q).norm_squared();
-                bound = bound.min(d * 1.000_001 + 1e-12);
-            }
-            let Some((j, d2)) = model.nearest(&q, bound) else {
-                prev[k] = u32::MAX;
+        // The inverse pose as a plain matrix and vector: cheaper per point.
+        let rm = inv.rotation.to_rotation_matrix().into_inner();
+        let tv = inv.translation.vector;
+        // Upper triangle of AᵀA, row-major.
+        let mut upper = [0.0f64; 21];
+        for p in observed {
+            let q = Point3::from(rm * p.coords + tv);
+            let Some((j, d2)) = model.near(&q, r2) else {
                 continue;
             };
-            prev[k] = j as u32;
             let m = model.points[j].coords;
             n += 1.0;
             sq += d2;
             if plane {
                 let nm = model.normals[j];
                 let c = q.coords.cross(&nm);
-                let a = Vector6::new(c.x, c.y, c.z, nm.x, nm.y, nm.z);
+                let a = [c.x, c.y, c.z, nm.x, nm.y, nm.z];
                 let b = -(q.coords - m).dot(&nm);
-                ata += a * a.transpose();
-                atb += a * b;
+                let mut k = 0;
+                for r in 0..6 {
+                    for col in r..6 {
+                        upper[k] += a[r] * a[col];
+                        k += 1;
+                    }
+                    atb[r] += a[r] * b;
+                }
             } else {
                 sm += m;
                 sp += p.coords;
@@ -271,6 +365,14 @@ pub fn icp(
             break;
         }
         let next = if plane {
+            let mut k = 0;
+            for r in 0..6 {
+                for col in r..6 {
+                    ata[(r, col)] = upper[k];
+                    ata[(col, r)] = upper[k];
+                    k += 1;
+                }
+            }
             // Damping keeps unobservable directions (a sphere's rotation)
             // where they are.
             for i in 0..6 {
@@ -319,7 +421,7 @@ pub fn icp(
     let r2 = params.min_reject * params.min_reject;
     let (mut n, mut sq) = (0usize, 0.0);
     for p in observed {
-        if let Some((_, d2)) = model.nearest(&(inv * p), r2) {
+        if let Some((_, d2)) = model.near(&(inv * p), r2) {
             n += 1;
             sq += d2;
         }
