@@ -5,6 +5,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# ONNX Runtime (pinned PyPI wheel in .venv) and the tiny test model, so the
+# ONNX segmenter's tests run instead of skipping.
+eval "$(scripts/setup-onnx.sh)"
+export PROACT_REQUIRE_ONNX=1
+
 if cargo nextest --version >/dev/null 2>&1; then
     cargo nextest run --workspace --no-fail-fast "$@"
 else

@@ -195,7 +195,11 @@ pub fn run(
         inner: link,
         plan_len: 0,
     };
-    let mut agent = Agent::new(AgentConfig::from_edge(&edge), scenario);
+    let segmenter = edge
+        .perception
+        .segmenter(edge.sim.seed)
+        .context("cannot start the segmenter")?;
+    let mut agent = Agent::with_segmenter(AgentConfig::from_edge(&edge), scenario, segmenter);
     let started = Instant::now();
     let tick = Duration::from_secs_f64(1.0 / edge.sim.tick_hz);
     agent.start(&mut link);

@@ -12,7 +12,6 @@ use anyhow::Context;
 use proact_edge::EdgeConfig;
 use proact_edge::perception::augment::{self, Encoding};
 use proact_edge::perception::estimator::{Estimator, Proprioception};
-use proact_edge::perception::segment::{ErrorModel, SimSegmenter};
 use proact_edge::perception::sim_sensor::SimSensor;
 use proact_protocol::{EnvState, encode};
 use proact_sim::panda;
@@ -39,9 +38,13 @@ pub fn run(
     let camera = sim.camera.camera();
     let mut sensor = SimSensor::new(camera, sim.depth_noise_m, sim.seed);
     let containers = world.truth(&cfg.robot, 0).containers;
+    let segmenter = cfg
+        .perception
+        .segmenter(sim.seed)
+        .context("cannot start the segmenter")?;
     let mut est = Estimator::new(
         cfg.perception.estimator_params(),
-        SimSegmenter::new(ErrorModel::default(), 60, sim.seed),
+        segmenter,
         camera,
         containers,
     );

@@ -27,7 +27,7 @@ use crate::monitor::{self, Moment, Monitor, MonitorMode};
 use crate::motion::{self, Grip, Motion, MotionParams, Segment};
 use crate::perception::augment::{self, Encoding};
 use crate::perception::estimator::{Estimator, EstimatorParams, Proprioception};
-use crate::perception::segment::{ErrorModel, SimSegmenter};
+use crate::perception::segment::{ErrorModel, Segmenter, SimSegmenter};
 use crate::perception::sim_sensor::SimSensor;
 
 /// Where the TCP shows a held object to the camera when the hand hides it.
@@ -159,7 +159,7 @@ pub struct Agent {
     pub world: World,
     scenario_name: String,
     sensor: SimSensor,
-    pub estimator: Estimator<SimSegmenter>,
+    pub estimator: Estimator<Box<dyn Segmenter>>,
     monitor: Monitor,
     planner: motion::Planner,
     goal: Goal,
@@ -178,15 +178,21 @@ pub struct Agent {
 }
 
 impl Agent {
+    /// An agent on `scenario` with the sim segmenter (a perfect detector).
     pub fn new(cfg: AgentConfig, scenario: &Scenario) -> Self {
+        let seg = Box::new(SimSegmenter::new(ErrorModel::default(), 60, cfg.seed));
+        Self::with_segmenter(cfg, scenario, seg)
+    }
+
+    /// An agent on `scenario` with any segmenter.
+    pub fn with_segmenter(
+        cfg: AgentConfig,
+        scenario: &Scenario,
+        segmenter: Box<dyn Segmenter>,
+    ) -> Self {
         let world = World::new(scenario, cfg.tick_hz);
         let containers = world.truth(&cfg.robot, 0).containers;
-        let estimator = Estimator::new(
-            cfg.perception,
-            SimSegmenter::new(ErrorModel::default(), 60, cfg.seed),
-            cfg.camera,
-            containers,
-        );
+        let estimator = Estimator::new(cfg.perception, segmenter, cfg.camera, containers);
         Self {
             sensor: SimSensor::new(cfg.camera, cfg.depth_noise_m, cfg.seed),
             estimator,

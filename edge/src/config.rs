@@ -134,6 +134,28 @@ impl PerceptionRaw {
     }
 }
 
+impl PerceptionRaw {
+    /// The segmenter these keys choose: the sim backend (perfect detector,
+    /// seeded) or the ONNX model, loaded now (a missing library or a bad
+    /// model file is reported here, naming what to install or set).
+    pub fn segmenter(
+        &self,
+        seed: u64,
+    ) -> Result<Box<dyn crate::perception::segment::Segmenter>, crate::perception::onnx::OnnxError>
+    {
+        use crate::perception::segment::{ErrorModel, SimSegmenter};
+        match self.segmenter {
+            SegmenterKind::Sim => Ok(Box::new(SimSegmenter::new(ErrorModel::default(), 60, seed))),
+            SegmenterKind::Onnx => Ok(Box::new(crate::perception::onnx::OnnxSegmenter::load(
+                std::path::Path::new(&self.onnx.model),
+                &self.onnx.classes,
+                self.onnx.score_threshold,
+                self.onnx.iou_threshold,
+            )?)),
+        }
+    }
+}
+
 /// `[perception.onnx]`, stage one.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -13,6 +13,7 @@ pub mod cmr;
 pub mod estimator;
 pub mod kdtree;
 pub mod mask;
+pub mod onnx;
 pub mod pose;
 pub mod segment;
 pub mod sim_sensor;

@@ -58,8 +58,14 @@ pub enum SegmentError {
 }
 
 /// Frame → detections.
-pub trait Segmenter: Send {
+pub trait Segmenter: Send + std::fmt::Debug {
     fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError>;
+}
+
+impl<S: Segmenter + ?Sized> Segmenter for Box<S> {
+    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
+        (**self).segment(frame)
+    }
 }
 
 /// The sim backend's error model; all zero is a perfect detector.

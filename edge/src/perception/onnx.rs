@@ -1,0 +1,571 @@
+//! The `onnx` segmenter: an Ultralytics YOLO segmentation export
+//! (YOLOv8/11-seg, YOLO-World/YOLOE with a fixed vocabulary) run by ONNX
+//! Runtime through `ort`, loaded dynamically.
+//!
+//! Export layout: input `[1, 3, H, W]` RGB in 0..1, letterboxed (aspect
+//! kept, grey 114 padding, centred); `output0` `[1, 4 + nc + nm, N]` (or
+//! transposed): per anchor box centre/size in input pixels, nc class
+//! scores, nm mask coefficients; `output1` `[1, nm, H/4, W/4]` prototype
+//! masks. A detection's mask is σ(coefficients · prototypes) > 0.5 inside
+//! its box. Class names come from config or the model's `names` metadata
+//! (`{0: 'person', 1: 'bicycle'}`).
+//!
+//! ONNX Runtime is found through `ORT_DYLIB_PATH`, else by asking the
+//! installed Python `onnxruntime` package where its library is.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ort::session::Session;
+use ort::value::Tensor;
+
+use crate::perception::mask::Mask;
+use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
+
+/// Why the ONNX segmenter could not start or run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum OnnxError {
+    #[error(
+        "ONNX Runtime not found: {0}. Install it with `pip install onnxruntime==1.31.1` (or run scripts/setup-onnx.sh) and set ORT_DYLIB_PATH to its libonnxruntime (site-packages/onnxruntime/capi/)"
+    )]
+    Library(String),
+    #[error("ONNX model {path}: {message}")]
+    Model { path: PathBuf, message: String },
+}
+
+/// The library to load: `ORT_DYLIB_PATH`, else the Python package's.
+pub fn find_library() -> Result<PathBuf, OnnxError> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
+        let p = PathBuf::from(p);
+        return if p.is_file() {
+            Ok(p)
+        } else {
+            Err(OnnxError::Library(format!(
+                "ORT_DYLIB_PATH={} is not a file",
+                p.display()
+            )))
+        };
+    }
+    let out = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import os, onnxruntime; print(os.path.join(os.path.dirname(onnxruntime.__file__), 'capi'))",
+        ])
+        .output()
+        .map_err(|e| OnnxError::Library(format!("ORT_DYLIB_PATH is not set and python3 cannot be run ({e})")))?;
+    if !out.status.success() {
+        return Err(OnnxError::Library(
+            "ORT_DYLIB_PATH is not set and python3 has no onnxruntime package".into(),
+        ));
+    }
+    let capi = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+    let found = std::fs::read_dir(&capi)
+        .ok()
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                n.starts_with("libonnxruntime.so")
+                    || n.starts_with("libonnxruntime.") && n.ends_with(".dylib")
+                    || n == "onnxruntime.dll"
+            })
+        })
+        .filter(|p| !p.to_string_lossy().contains("providers"))
+        .min();
+    found.ok_or_else(|| OnnxError::Library(format!("no libonnxruntime in {}", capi.display())))
+}
+
+/// The process's ONNX Runtime environment, loaded once.
+fn environment() -> Result<&'static ort::environment::Environment, OnnxError> {
+    static ENV: OnceLock<Result<ort::environment::Environment, OnnxError>> = OnceLock::new();
+    ENV.get_or_init(|| {
+        let lib = find_library()?;
+        let builder = ort::init_from(&lib)
+            .map_err(|e| OnnxError::Library(format!("{}: {e}", lib.display())))?;
+        builder
+            .with_name("proact")
+            .build()
+            .map_err(|e| OnnxError::Library(format!("{}: {e}", lib.display())))
+    })
+    .as_ref()
+    .map_err(Clone::clone)
+}
+
+/// Parses Ultralytics' `names` metadata, a Python dict literal such as
+/// `{0: 'person', 1: "traffic light"}`, into names by index.
+pub fn parse_names(text: &str) -> Option<Vec<String>> {
+    let inner = text.trim().strip_prefix('{')?.strip_suffix('}')?;
+    let mut out: Vec<(usize, String)> = Vec::new();
+    let mut rest = inner.trim();
+    while !rest.is_empty() {
+        let colon = rest.find(':')?;
+        let idx: usize = rest[..colon].trim().parse().ok()?;
+        let after = rest[colon + 1..].trim_start();
+        let quote = after.chars().next()?;
+        if quote != '\'' && quote != '"' {
+            return None;
+        }
+        let end = after[1..].find(quote)? + 1;
+        out.push((idx, after[1..end].to_owned()));
+        rest = after[end + 1..].trim_start();
+        rest = rest.strip_prefix(',').unwrap_or(rest).trim_start();
+    }
+    out.sort_by_key(|(i, _)| *i);
+    out.iter()
+        .enumerate()
+        .all(|(k, (i, _))| k == *i)
+        .then(|| out.into_iter().map(|(_, n)| n).collect())
+}
+
+/// Letterbox geometry: input = original × scale + pad.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Letterbox {
+    pub scale: f64,
+    pub pad_x: f64,
+    pub pad_y: f64,
+    pub in_w: u32,
+    pub in_h: u32,
+}
+
+impl Letterbox {
+    pub fn new(width: u32, height: u32, in_w: u32, in_h: u32) -> Self {
+        let scale = (f64::from(in_w) / f64::from(width)).min(f64::from(in_h) / f64::from(height));
+        let (nw, nh) = (
+            (f64::from(width) * scale).round(),
+            (f64::from(height) * scale).round(),
+        );
+        Self {
+            scale,
+            pad_x: ((f64::from(in_w) - nw) / 2.0).floor(),
+            pad_y: ((f64::from(in_h) - nh) / 2.0).floor(),
+            in_w,
+            in_h,
+        }
+    }
+
+    /// The model input (NCHW, 0..1) for an RGB8 frame, bilinear resize.
+    pub fn input(&self, rgb: &[u8], width: u32, height: u32) -> Vec<f32> {
+        let (iw, ih) = (self.in_w as usize, self.in_h as usize);
+        let mut out = vec![114.0 / 255.0; 3 * iw * ih];
+        for y in 0..ih {
+            for x in 0..iw {
+                let ox = (x as f64 + 0.5 - self.pad_x) / self.scale - 0.5;
+                let oy = (y as f64 + 0.5 - self.pad_y) / self.scale - 0.5;
+                if ox < -0.5
+                    || oy < -0.5
+                    || ox > f64::from(width) - 0.5
+                    || oy > f64::from(height) - 0.5
+                {
+                    continue;
+                }
+                let (x0, y0) = (ox.floor().max(0.0) as u32, oy.floor().max(0.0) as u32);
+                let (x1, y1) = ((x0 + 1).min(width - 1), (y0 + 1).min(height - 1));
+                let (fx, fy) = (
+                    (ox - f64::from(x0)).clamp(0.0, 1.0),
+                    (oy - f64::from(y0)).clamp(0.0, 1.0),
+                );
+                for c in 0..3 {
+                    let at = |u: u32, v: u32| {
+                        f64::from(
+                            rgb.get(((v * width + u) * 3) as usize + c)
+                                .copied()
+                                .unwrap_or(0),
+                        )
+                    };
+                    let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
+                    let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
+                    out[c * iw * ih + y * iw + x] =
+                        ((top * (1.0 - fy) + bottom * fy) / 255.0) as f32;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// One candidate before NMS, in input pixels.
+#[derive(Debug, Clone, PartialEq)]
+struct Candidate {
+    class: usize,
+    score: f32,
+    bx: [f64; 4],
+    coeffs: Vec<f32>,
+}
+
+fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    let union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
+    if union <= 0.0 { 0.0 } else { inter / union }
+}
+
+/// Per-class non-maximum suppression; highest score first.
+fn nms(mut c: Vec<Candidate>, iou: f64) -> Vec<Candidate> {
+    c.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut keep: Vec<Candidate> = Vec::new();
+    for cand in c {
+        if keep
+            .iter()
+            .all(|k| k.class != cand.class || box_iou(&k.bx, &cand.bx) <= iou)
+        {
+            keep.push(cand);
+        }
+    }
+    keep
+}
+
+/// Decodes raw YOLO-seg outputs into detections on the original frame.
+/// `out0` has shape `[1, c, n]` or `[1, n, c]` with c = 4 + nc + nm;
+/// `protos` `[1, nm, ph, pw]`.
+#[allow(clippy::too_many_arguments)]
+pub fn decode(
+    out0: (&[i64], &[f32]),
+    protos: (&[i64], &[f32]),
+    classes: &[String],
+    lb: &Letterbox,
+    width: u32,
+    height: u32,
+    score_threshold: f32,
+    iou_threshold: f64,
+) -> Result<Vec<Detection>, String> {
+    let (s0, d0) = out0;
+    let (sp, dp) = protos;
+    if sp.len() != 4 || sp[0] != 1 {
+        return Err(format!(
+            "prototype output has shape {sp:?}, expected [1, nm, h, w]"
+        ));
+    }
+    let (nm, ph, pw) = (sp[1] as usize, sp[2] as usize, sp[3] as usize);
+    let nc = classes.len();
+    let c = 4 + nc + nm;
+    if s0.len() != 3 || s0[0] != 1 {
+        return Err(format!(
+            "detection output has shape {s0:?}, expected [1, 4+nc+nm, anchors]"
+        ));
+    }
+    let (channels_first, n) = if s0[1] as usize == c {
+        (true, s0[2] as usize)
+    } else if s0[2] as usize == c {
+        (false, s0[1] as usize)
+    } else {
+        return Err(format!(
+            "detection output has shape {s0:?}: neither dimension is 4 + {nc} classes + {nm} mask coefficients = {c}"
+        ));
+    };
+    if d0.len() != c * n || dp.len() != nm * ph * pw {
+        return Err("output data does not match its shape".into());
+    }
+    let at = |ch: usize, i: usize| {
+        if channels_first {
+            d0[ch * n + i]
+        } else {
+            d0[i * c + ch]
+        }
+    };
+    let mut cands = Vec::new();
+    for i in 0..n {
+        let (class, score) = (0..nc)
+            .map(|k| (k, at(4 + k, i)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        if score < score_threshold {
+            continue;
+        }
+        let (cx, cy, w, h) = (
+            f64::from(at(0, i)),
+            f64::from(at(1, i)),
+            f64::from(at(2, i)),
+            f64::from(at(3, i)),
+        );
+        cands.push(Candidate {
+            class,
+            score,
+            bx: [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0],
+            coeffs: (0..nm).map(|k| at(4 + nc + k, i)).collect(),
+        });
+    }
+    let stride_x = f64::from(lb.in_w) / pw as f64;
+    let stride_y = f64::from(lb.in_h) / ph as f64;
+    let mut out = Vec::new();
+    for cand in nms(cands, iou_threshold) {
+        // The box in frame pixels.
+        let to_frame = |x: f64, pad: f64| (x - pad) / lb.scale;
+        let u0 = to_frame(cand.bx[0], lb.pad_x).floor().max(0.0) as u32;
+        let v0 = to_frame(cand.bx[1], lb.pad_y).floor().max(0.0) as u32;
+        let u1 = (to_frame(cand.bx[2], lb.pad_x).ceil().max(0.0) as u32).min(width);
+        let v1 = (to_frame(cand.bx[3], lb.pad_y).ceil().max(0.0) as u32).min(height);
+        let logit = |px: f64, py: f64| -> f64 {
+            // Bilinear on the prototype grid (cell centres at (i + 0.5) × stride).
+            let gx = (px / stride_x - 0.5).clamp(0.0, (pw - 1) as f64);
+            let gy = (py / stride_y - 0.5).clamp(0.0, (ph - 1) as f64);
+            let (x0, y0) = (gx.floor() as usize, gy.floor() as usize);
+            let (x1, y1) = ((x0 + 1).min(pw - 1), (y0 + 1).min(ph - 1));
+            let (fx, fy) = (gx - x0 as f64, gy - y0 as f64);
+            let mut v = 0.0;
+            for (k, &co) in cand.coeffs.iter().enumerate() {
+                let p = |x: usize, y: usize| f64::from(dp[k * ph * pw + y * pw + x]);
+                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
+                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
+                v += f64::from(co) * (top * (1.0 - fy) + bottom * fy);
+            }
+            v
+        };
+        let mut px = Vec::new();
+        for v in v0..v1 {
+            for u in u0..u1 {
+                let ix = (f64::from(u) + 0.5) * lb.scale + lb.pad_x;
+                let iy = (f64::from(v) + 0.5) * lb.scale + lb.pad_y;
+                if ix < cand.bx[0] || ix > cand.bx[2] || iy < cand.bx[1] || iy > cand.bx[3] {
+                    continue;
+                }
+                // σ(x) > 0.5 ⇔ x > 0.
+                if logit(ix, iy) > 0.0 {
+                    px.push(v * width + u);
+                }
+            }
+        }
+        if px.is_empty() {
+            continue;
+        }
+        out.push(Detection {
+            mask: Mask::from_indices(width, height, px),
+            label: classes[cand.class].clone(),
+            score: cand.score,
+        });
+    }
+    Ok(out)
+}
+
+/// The ONNX segmenter.
+#[derive(Debug)]
+pub struct OnnxSegmenter {
+    session: Session,
+    input: String,
+    in_w: u32,
+    in_h: u32,
+    pub classes: Vec<String>,
+    pub score_threshold: f32,
+    pub iou_threshold: f64,
+}
+
+impl OnnxSegmenter {
+    /// Loads `model`; class names from `classes`, else the model's metadata.
+    pub fn load(
+        model: &Path,
+        classes: &[String],
+        score_threshold: f64,
+        iou_threshold: f64,
+    ) -> Result<Self, OnnxError> {
+        let bad = |message: String| OnnxError::Model {
+            path: model.to_path_buf(),
+            message,
+        };
+        if !model.is_file() {
+            return Err(bad("no such file (set perception.onnx.model)".into()));
+        }
+        let env = environment()?;
+        let session = Session::builder(env)
+            .and_then(|mut b| b.commit_from_file(model))
+            .map_err(|e| bad(format!("ONNX Runtime cannot load it: {e}")))?;
+        let input = session
+            .inputs()
+            .first()
+            .ok_or_else(|| bad("the model has no input".into()))?;
+        let shape = input
+            .dtype()
+            .tensor_shape()
+            .ok_or_else(|| bad("the input is not a tensor".into()))?;
+        let dims: Vec<i64> = shape.iter().copied().collect();
+        if dims.len() != 4 || dims[1] != 3 || dims[2] <= 0 || dims[3] <= 0 {
+            return Err(bad(format!(
+                "input {:?} has shape {dims:?}; expected a fixed [1, 3, H, W] (export with a fixed imgsz)",
+                input.name()
+            )));
+        }
+        if session.outputs().len() < 2 {
+            return Err(bad(
+                "expected two outputs (detections and mask prototypes): is this a -seg export?"
+                    .into(),
+            ));
+        }
+        let classes = if classes.is_empty() {
+            let meta = session
+                .metadata()
+                .map_err(|e| bad(format!("no metadata: {e}")))?;
+            let names = meta
+                .custom("names")
+                .ok_or_else(|| bad("no `names` metadata; set perception.onnx.classes".into()))?;
+            parse_names(&names)
+                .ok_or_else(|| bad(format!("cannot read the `names` metadata {names:?}")))?
+        } else {
+            classes.to_vec()
+        };
+        Ok(Self {
+            input: input.name().to_owned(),
+            in_w: dims[3] as u32,
+            in_h: dims[2] as u32,
+            session,
+            classes,
+            score_threshold: score_threshold as f32,
+            iou_threshold,
+        })
+    }
+}
+
+impl Segmenter for OnnxSegmenter {
+    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
+        let (w, h) = (frame.width, frame.height);
+        if frame.rgb.len() != (w * h * 3) as usize {
+            return Err(SegmentError::BadFrame {
+                width: w,
+                height: h,
+            });
+        }
+        let lb = Letterbox::new(w, h, self.in_w, self.in_h);
+        let data = lb.input(frame.rgb, w, h);
+        let tensor =
+            Tensor::from_array(([1usize, 3, self.in_h as usize, self.in_w as usize], data))
+                .map_err(|e| SegmentError::Backend(format!("input tensor: {e}")))?;
+        let outputs = self
+            .session
+            .run(ort::inputs![self.input.as_str() => tensor])
+            .map_err(|e| SegmentError::Backend(format!("ONNX Runtime: {e}")))?;
+        if outputs.len() < 2 {
+            return Err(SegmentError::Backend(
+                "the model returned fewer than two outputs".into(),
+            ));
+        }
+        let (s0, d0) = outputs[0]
+            .try_extract_tensor::<f32>()
+            .map_err(|e| SegmentError::Backend(format!("output 0: {e}")))?;
+        let (s1, d1) = outputs[1]
+            .try_extract_tensor::<f32>()
+            .map_err(|e| SegmentError::Backend(format!("output 1: {e}")))?;
+        let s0: Vec<i64> = s0.iter().copied().collect();
+        let s1: Vec<i64> = s1.iter().copied().collect();
+        decode(
+            (&s0, d0),
+            (&s1, d1),
+            &self.classes,
+            &lb,
+            w,
+            h,
+            self.score_threshold,
+            self.iou_threshold,
+        )
+        .map_err(SegmentError::Backend)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_metadata() {
+        assert_eq!(
+            parse_names("{0: 'person', 1: \"traffic light\", 2: 'a:b'}"),
+            Some(vec!["person".into(), "traffic light".into(), "a:b".into()])
+        );
+        assert_eq!(parse_names("{}"), Some(vec![]));
+        assert_eq!(parse_names("[0, 1]"), None);
+        assert_eq!(parse_names("{0: 'a', 2: 'b'}"), None, "gaps");
+    }
+
+    #[test]
+    fn letterbox_geometry() {
+        let lb = Letterbox::new(640, 480, 640, 640);
+        assert_eq!((lb.scale, lb.pad_x, lb.pad_y), (1.0, 0.0, 80.0));
+        let lb = Letterbox::new(640, 480, 64, 64);
+        assert!((lb.scale - 0.1).abs() < 1e-12);
+        assert_eq!((lb.pad_x, lb.pad_y), (0.0, 8.0));
+        let rgb = vec![255u8; 640 * 480 * 3];
+        let input = lb.input(&rgb, 640, 480);
+        assert_eq!(input.len(), 3 * 64 * 64);
+        assert!((input[0] - 114.0 / 255.0).abs() < 1e-6, "padding is grey");
+        assert!(
+            (input[20 * 64 + 10] - 1.0).abs() < 1e-6,
+            "the image is white"
+        );
+    }
+
+    #[test]
+    fn decoding_nms_and_masks_without_a_runtime() {
+        // One class, two overlapping boxes and one apart; one prototype.
+        let classes = vec!["cube".to_owned()];
+        let n = 3;
+        let c = 4 + 1 + 1;
+        let mut d0 = vec![0f32; c * n];
+        let set = |d: &mut Vec<f32>, i: usize, v: [f32; 6]| {
+            for (ch, x) in v.iter().enumerate() {
+                d[ch * n + i] = *x;
+            }
+        };
+        set(&mut d0, 0, [16.0, 16.0, 8.0, 8.0, 0.9, 1.0]);
+        set(&mut d0, 1, [17.0, 16.0, 8.0, 8.0, 0.5, 1.0]);
+        set(&mut d0, 2, [48.0, 48.0, 8.0, 8.0, 0.4, 1.0]);
+        let protos = vec![1f32; 16 * 16];
+        let lb = Letterbox::new(64, 64, 64, 64);
+        let dets = decode(
+            (&[1, c as i64, n as i64], &d0),
+            (&[1, 1, 16, 16], &protos),
+            &classes,
+            &lb,
+            64,
+            64,
+            0.25,
+            0.5,
+        )
+        .expect("decodes");
+        assert_eq!(dets.len(), 2, "the overlapping box is suppressed");
+        assert_eq!(dets[0].score, 0.9);
+        assert_eq!(dets[0].mask.area(), 64, "the mask fills the 8 × 8 box");
+        assert_eq!(dets[0].mask.bbox(), Some((12, 12, 19, 19)));
+        // Transposed layout gives the same.
+        let mut t = vec![0f32; c * n];
+        for i in 0..n {
+            for ch in 0..c {
+                t[i * c + ch] = d0[ch * n + i];
+            }
+        }
+        let again = decode(
+            (&[1, n as i64, c as i64], &t),
+            (&[1, 1, 16, 16], &protos),
+            &classes,
+            &lb,
+            64,
+            64,
+            0.25,
+            0.5,
+        )
+        .expect("decodes");
+        assert_eq!(again, dets);
+        let err = decode(
+            (&[1, 7, 3], &[0.0; 21]),
+            (&[1, 1, 16, 16], &protos),
+            &classes,
+            &lb,
+            64,
+            64,
+            0.25,
+            0.5,
+        )
+        .expect_err("wrong channel count");
+        assert!(err.contains("4 + 1 classes + 1 mask coefficients"), "{err}");
+    }
+
+    #[test]
+    fn a_missing_model_file_is_named() {
+        let err = OnnxSegmenter::load(Path::new("/nonexistent/model.onnx"), &[], 0.25, 0.5)
+            .expect_err("missing");
+        let text = err.to_string();
+        assert!(
+            text.contains("/nonexistent/model.onnx") && text.contains("perception.onnx.model"),
+            "{text}"
+        );
+    }
+}

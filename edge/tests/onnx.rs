@@ -1,0 +1,94 @@
+//! The ONNX segmenter end to end through ONNX Runtime, on the tiny
+//! YOLO-seg model `scripts/make_tiny_yoloseg.py` writes (known outputs; see
+//! its docstring). `scripts/test.sh` sets ONNX Runtime up (a project-local
+//! venv with the pinned wheel), generates the model and exports
+//! ORT_DYLIB_PATH, PROACT_TEST_ONNX_MODEL and PROACT_REQUIRE_ONNX=1, so in
+//! CI these tests run rather than skip.
+
+use std::path::PathBuf;
+
+use proact_edge::perception::onnx::OnnxSegmenter;
+use proact_edge::perception::segment::{FrameView, Segmenter};
+
+fn model() -> Option<PathBuf> {
+    match std::env::var_os("PROACT_TEST_ONNX_MODEL") {
+        Some(p) => Some(PathBuf::from(p)),
+        None => {
+            assert!(
+                std::env::var_os("PROACT_REQUIRE_ONNX").is_none(),
+                "PROACT_REQUIRE_ONNX is set but PROACT_TEST_ONNX_MODEL is not: run scripts/setup-onnx.sh"
+            );
+            eprintln!(
+                "skipped: no ONNX test model (eval \"$(scripts/setup-onnx.sh)\" to run this)"
+            );
+            None
+        }
+    }
+}
+
+fn frame() -> (Vec<u8>, Vec<f32>) {
+    (vec![90u8; 640 * 480 * 3], vec![1.0f32; 640 * 480])
+}
+
+#[test]
+fn the_tiny_model_decodes_to_its_known_detections() {
+    let Some(path) = model() else { return };
+    let mut seg = OnnxSegmenter::load(&path, &[], 0.25, 0.5).expect("loads");
+    assert_eq!(
+        seg.classes,
+        vec!["cube".to_owned(), "banana".to_owned()],
+        "names from metadata"
+    );
+    let (rgb, depth) = frame();
+    let view = FrameView {
+        width: 640,
+        height: 480,
+        rgb: &rgb,
+        depth: &depth,
+        sim: None,
+    };
+    let dets = seg.segment(&view).expect("runs");
+    let found: Vec<(&str, f32)> = dets.iter().map(|d| (d.label.as_str(), d.score)).collect();
+    assert_eq!(
+        found,
+        vec![("cube", 0.9), ("banana", 0.7)],
+        "NMS, thresholds and the empty mask"
+    );
+    // Masks: the whole box, in frame pixels (letterbox undone).
+    let (cube, banana) = (&dets[0].mask, &dets[1].mask);
+    let (u0, v0, u1, v1) = cube.bbox().expect("non-empty");
+    for (got, want) in [(u0, 120), (v0, 80), (u1, 279), (v1, 239)] {
+        assert!(got.abs_diff(want) <= 2, "cube box {:?}", cube.bbox());
+    }
+    assert!(
+        cube.area().abs_diff(160 * 160) < 160 * 160 / 20,
+        "{}",
+        cube.area()
+    );
+    let (u0, v0, u1, v1) = banana.bbox().expect("non-empty");
+    for (got, want) in [(u0, 380), (v0, 140), (u1, 499), (v1, 339)] {
+        assert!(got.abs_diff(want) <= 2, "banana box {:?}", banana.bbox());
+    }
+    // Class names from config win over the metadata.
+    let mut named = OnnxSegmenter::load(&path, &["a".into(), "b".into()], 0.8, 0.5).expect("loads");
+    let dets = named.segment(&view).expect("runs");
+    assert_eq!(dets.len(), 1, "only the 0.9 one passes a 0.8 threshold");
+    assert_eq!(dets[0].label, "a");
+    // A frame of the wrong size is refused.
+    let bad = FrameView { width: 10, ..view };
+    assert!(seg.segment(&bad).is_err());
+}
+
+#[test]
+fn a_file_that_is_not_a_model_is_refused_clearly() {
+    let Some(_) = model() else { return };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("garbage.onnx");
+    std::fs::write(&path, b"this is not protobuf").expect("write");
+    let err = OnnxSegmenter::load(&path, &[], 0.25, 0.5).expect_err("refused");
+    let text = err.to_string();
+    assert!(
+        text.contains("garbage.onnx") && text.contains("cannot load"),
+        "{text}"
+    );
+}
