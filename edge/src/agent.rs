@@ -245,8 +245,16 @@ impl Agent {
         self.estimator.state(&self.cfg.robot, self.now_ms())
     }
 
+    /// The image for the planner: augmented (IDs drawn) for the strategies
+    /// that ground by ID, the raw frame for the baselines that do not
+    /// (llm3-image, vila).
     fn image(&self) -> Option<ImageData> {
-        let rgb = self.estimator.augmented(&self.sensor.frame.rgb);
+        let raw = matches!(self.cfg.strategy, Strategy::Llm3Image | Strategy::Vila);
+        let rgb = if raw {
+            self.sensor.frame.rgb.clone()
+        } else {
+            self.estimator.augmented(&self.sensor.frame.rgb)
+        };
         let c = &self.cfg.camera;
         let bytes = augment::encode(&rgb, c.width, c.height, self.cfg.image).ok()?;
         Some(ImageData {
