@@ -30,6 +30,10 @@ use crate::perception::estimator::{Estimator, EstimatorParams, Proprioception};
 use crate::perception::segment::{ErrorModel, Segmenter, SimSegmenter};
 use crate::perception::sim_sensor::SimSensor;
 
+/// Failures of one action in a row after which the episode stops (the
+/// planner keeps proposing what the robot cannot do).
+const MAX_REPEATED_FAILURES: u32 = 3;
+
 /// Where the TCP shows a held object to the camera when the hand hides it.
 const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
 
@@ -175,6 +179,8 @@ pub struct Agent {
     /// Disturbances waiting for the next request.
     carry: Vec<Disturbance>,
     failure: Option<ActionFailure>,
+    /// The same action failing again and again: (action, times).
+    repeated: Option<(Action, u32)>,
 }
 
 impl Agent {
@@ -210,6 +216,7 @@ impl Agent {
             undetected: Vec::new(),
             carry: Vec::new(),
             failure: None,
+            repeated: None,
             world,
             cfg,
         }
@@ -337,10 +344,14 @@ impl Agent {
     /// have the robot do, until perception has it.
     fn inspect_held(&mut self) -> proact_protocol::EnvState {
         let mut state = self.estimator.state(&self.cfg.robot, self.now_ms());
-        let Ok(m) = self
-            .planner
-            .move_to(&self.world.q, INSPECT_AT.into(), "show the held object")
-        else {
+        let scene = crate::collision::Scene::from_state(&state, &[]);
+        let Ok(m) = self.planner.move_to(
+            &self.world.q,
+            INSPECT_AT.into(),
+            "show the held object",
+            &scene,
+            None,
+        ) else {
             return state;
         };
         let dt = 1.0 / self.cfg.tick_hz;
@@ -730,7 +741,21 @@ impl Agent {
                     stopping: None,
                 };
             }
-            Err(e) => self.action_failed(link, index, e.to_string(), state),
+            Err(e) => {
+                if std::env::var_os("PROACT_DEBUG_MOTION").is_some() {
+                    for o in &state.objects {
+                        tracing::warn!(
+                            "{} {} {:?} {:?} {}",
+                            o.id,
+                            o.label,
+                            o.pose.p,
+                            o.pose.q,
+                            o.location.as_str()
+                        );
+                    }
+                }
+                self.action_failed(link, index, e.to_string(), state)
+            }
         }
     }
 
@@ -752,6 +777,16 @@ impl Agent {
                 reason: reason.clone(),
             },
         );
+        let times = match &self.repeated {
+            Some((a, n)) if *a == action => n + 1,
+            _ => 1,
+        };
+        self.repeated = Some((action.clone(), times));
+        if times > MAX_REPEATED_FAILURES {
+            tracing::error!("{action:?} failed {times} times in a row ({reason}); giving up");
+            self.finish(link, false);
+            return;
+        }
         self.failure = Some(ActionFailure { action, reason });
         let found = self.look(link, Moment::ActionFailed, state);
         // A failed action always calls for a new plan, except in the
@@ -891,6 +926,7 @@ impl Agent {
         );
         self.done.push(action);
         self.outcome.steps += 1;
+        self.repeated = None;
         self.exec = Exec::Between { index: index + 1 };
     }
 

@@ -11,6 +11,7 @@
 //!   the `Segmenter` trait and its sim backend.
 
 pub mod agent;
+pub mod collision;
 pub mod config;
 pub mod link;
 pub mod monitor;

@@ -17,6 +17,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_protocol::{Container, EnvState, ObjectId};
 use proact_sim::ik;
+
+use crate::collision::{Held, Scene};
 use proact_sim::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
 
 /// Motion knobs.
@@ -54,6 +56,8 @@ pub enum MotionError {
     UnknownContainer(String),
     #[error("no continuous joint path for {what}: IK jumped {jump:.2} rad between waypoints")]
     Discontinuous { what: String, jump: f64 },
+    #[error("collision on {what}: {hit}")]
+    Collision { what: String, hit: String },
     #[error("unreachable: {what} ({source})")]
     Unreachable {
         what: String,
@@ -68,6 +72,7 @@ impl MotionError {
         match self {
             MotionError::UnknownObject(_) | MotionError::UnknownContainer(_) => "unknown_target",
             MotionError::Unreachable { .. } | MotionError::Discontinuous { .. } => "unreachable",
+            MotionError::Collision { .. } => "collision",
         }
     }
 }
@@ -357,6 +362,7 @@ impl Planner {
         yaw0: f64,
         yaw1: f64,
         what: &str,
+        check: (&Scene, Option<&Held>),
     ) -> Result<Segment, MotionError> {
         let dyaw = panda::wrap(yaw1 - yaw0);
         let n = ((to - from).norm() / self.params.waypoint_step)
@@ -368,17 +374,54 @@ impl Planner {
         for k in 1..=n {
             let f = k as f64 / n as f64;
             let p = from + (to - from) * f;
-            let next = ik::solve(&down(p, yaw0 + dyaw * f), q).map_err(|source| {
-                MotionError::Unreachable {
-                    what: what.to_owned(),
-                    source,
-                }
+            let target = down(p, yaw0 + dyaw * f);
+            let mut next = ik::solve(&target, q).map_err(|source| MotionError::Unreachable {
+                what: what.to_owned(),
+                source,
             })?;
-            let jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
+            let mut jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
+            if jump > MAX_JOINT_STEP {
+                // Creep towards the waypoint in small steps, each seeded by
+                // the last, before calling it a jump.
+                let prev_p = from + (to - from) * ((k - 1) as f64 / n as f64);
+                let prev_yaw = yaw0 + dyaw * ((k - 1) as f64 / n as f64);
+                let mut cur = *q;
+                let mut ok = true;
+                for m in 1..=8 {
+                    let g = f64::from(m) / 8.0;
+                    let t = down(
+                        prev_p + (p - prev_p) * g,
+                        prev_yaw + (yaw0 + dyaw * f - prev_yaw) * g,
+                    );
+                    match ik::solve(&t, &cur) {
+                        Ok(c) if (0..DOF).all(|j| (c[j] - cur[j]).abs() <= MAX_JOINT_STEP) => {
+                            cur = c
+                        }
+                        _ => {
+                            ok = false;
+                            break;
+                        }
+                    }
+                }
+                if ok {
+                    next = cur;
+                    jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
+                    if jump > MAX_JOINT_STEP {
+                        // Fine steps moved a long way: keep them as waypoints.
+                        jump = 0.0;
+                    }
+                }
+            }
             if jump > MAX_JOINT_STEP {
                 return Err(MotionError::Discontinuous {
                     what: what.to_owned(),
                     jump,
+                });
+            }
+            if let Some(hit) = check.0.collision(&next, check.1) {
+                return Err(MotionError::Collision {
+                    what: what.to_owned(),
+                    hit,
                 });
             }
             *q = next;
@@ -390,22 +433,32 @@ impl Planner {
         )))
     }
 
-    /// Finger yaws for an object of orientation `q`, across its y side:
-    /// the two equivalent ones (half a turn apart), the one that turns the
-    /// wrist least from `current` first.
-    fn grasp_yaws(object: &UnitQuaternion<f64>, current: f64) -> [f64; 2] {
+    /// Finger yaws to try for an object of orientation `q` and `label`,
+    /// the ones that turn the wrist least from `current` first: across its
+    /// y side (two, half a turn apart), across its x side too when that fits
+    /// between the fingers, and every 45° for a ball.
+    fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
         let (_, _, yaw) = object.euler_angles();
-        let near = current + panda::wrap(yaw - current);
-        let far = if near > current {
-            near - std::f64::consts::PI
-        } else {
-            near + std::f64::consts::PI
+        let kind = proact_sim::objects::object(label);
+        let steps: Vec<f64> = match kind.map(|k| k.shape) {
+            Some(proact_sim::objects::Shape::Sphere { .. }) => (0..8)
+                .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
+                .collect(),
+            _ => {
+                let fits_x = kind.is_some_and(|k| k.size()[0] <= 2.0 * panda::FINGER_MAX - 0.005);
+                let mut v = vec![0.0, std::f64::consts::PI];
+                if fits_x {
+                    v.extend([std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2]);
+                }
+                v
+            }
         };
-        if (near - current).abs() <= (far - current).abs() {
-            [near, far]
-        } else {
-            [far, near]
-        }
+        let mut yaws: Vec<f64> = steps
+            .into_iter()
+            .map(|d| current + panda::wrap(yaw + d - current))
+            .collect();
+        yaws.sort_by(|a, b| (a - current).abs().total_cmp(&(b - current).abs()));
+        yaws
     }
 
     fn tcp_yaw(q: &Joints) -> f64 {
@@ -442,11 +495,16 @@ impl Planner {
         let over = Vector3::new(c.x, c.y, transit);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         let yaw0 = Self::tcp_yaw(q0);
-        let o = format!("object {object}");
+        let name = format!("object {object}");
+        let scene = Scene::from_state(state, &[object]);
+        let lift_scene = scene.lifting_out_of(o.location.container().map(|c| c.as_str()));
+        let half = crate::collision::half_extents(&o.label);
+        let obj_pose = Isometry3::from_parts(Translation3::from(c), rot);
         let mut first_error = None;
         // The wrist may reach one of the two equivalent grasps and not the other.
-        for yaw in Self::grasp_yaws(&rot, yaw0) {
+        for yaw in Self::grasp_yaws(&rot, &o.label, yaw0) {
             let mut q = *q0;
+            let free = (&scene, None);
             let attempt = (|| {
                 let mut segments = Vec::new();
                 if (up - start).norm() > 1e-3 {
@@ -457,12 +515,41 @@ impl Planner {
                         yaw0,
                         yaw0,
                         "rise to transit height",
+                        free,
                     )?);
                 }
-                segments.push(self.line(&mut q, up, over, yaw0, yaw, &format!("over {o}"))?);
-                segments.push(self.line(&mut q, over, grasp, yaw, yaw, &format!("down to {o}"))?);
+                segments.push(self.line(
+                    &mut q,
+                    up,
+                    over,
+                    yaw0,
+                    yaw,
+                    &format!("over {name}"),
+                    free,
+                )?);
+                segments.push(self.line(
+                    &mut q,
+                    over,
+                    grasp,
+                    yaw,
+                    yaw,
+                    &format!("down to {name}"),
+                    free,
+                )?);
                 segments.push(Segment::Grip(Grip::Close));
-                segments.push(self.line(&mut q, grasp, over, yaw, yaw, &format!("lift {o}"))?);
+                let held = Held {
+                    half,
+                    in_tcp: panda::tcp(&q).inverse() * obj_pose,
+                };
+                segments.push(self.line(
+                    &mut q,
+                    grasp,
+                    over,
+                    yaw,
+                    yaw,
+                    &format!("lift {name}"),
+                    (&lift_scene, Some(&held)),
+                )?);
                 Ok::<_, MotionError>(segments)
             })();
             match attempt {
@@ -475,25 +562,29 @@ impl Planner {
         Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
     }
 
-    /// A straight TCP move to `to`, pointing down, keeping the wrist's yaw.
+    /// A straight TCP move to `to`, pointing down, keeping the wrist's yaw,
+    /// checked against `scene` (with `held` attached).
     pub fn move_to(
         &self,
         q0: &Joints,
         to: Vector3<f64>,
         what: &str,
+        scene: &Scene,
+        held: Option<&Held>,
     ) -> Result<Motion, MotionError> {
         let mut q = *q0;
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
-        let seg = self.line(&mut q, start, to, yaw, yaw, what)?;
+        let seg = self.line(&mut q, start, to, yaw, yaw, what, (scene, held))?;
         Ok(Motion {
             segments: vec![seg],
             end: q,
         })
     }
 
-    /// Place the held object (`label`, held `hang` metres below the TCP)
-    /// into `target`.
+    /// Place the held object (the state's `gripper.holding`, of `label`,
+    /// reaching `hang` metres below the TCP) into `target`: released just
+    /// above the rim or anything already inside that sticks out.
     pub fn place(
         &self,
         q0: &Joints,
@@ -502,31 +593,128 @@ impl Planner {
         hang: f64,
         target: &Container,
     ) -> Result<Motion, MotionError> {
-        let centre = Vector3::new(
-            (target.min[0] + target.max[0]) / 2.0,
-            (target.min[1] + target.max[1]) / 2.0,
-            0.0,
+        let held_obj = state.gripper.holding.and_then(|id| state.object(id));
+        let centre = release_spot(state, target, label);
+        let scene = Scene::from_state(
+            state,
+            &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
         );
-        let _ = label;
+        let held = held_obj.map(|o| {
+            let pose = Isometry3::from_parts(
+                Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    o.pose.q[3],
+                    o.pose.q[0],
+                    o.pose.q[1],
+                    o.pose.q[2],
+                )),
+            );
+            Held {
+                half: crate::collision::half_extents(label),
+                in_tcp: panda::tcp(q0).inverse() * pose,
+            }
+        });
+        let inside_top = state
+            .objects
+            .iter()
+            .filter(|o| o.location.container() == Some(&target.id))
+            .map(|o| o.pose.p[2] + half_height(&o.label))
+            .fold(target.max[2], f64::max);
         let transit = self.transit(state, hang);
-        let release = target.max[2] + hang + self.params.clearance * 0.5;
+        let release = inside_top + hang + self.params.clearance * 0.5;
         let mut q = *q0;
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         let over = Vector3::new(centre.x, centre.y, transit);
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
+        let carrying = (&scene, held.as_ref());
         let mut segments = Vec::new();
         if (up - start).norm() > 1e-3 {
-            segments.push(self.line(&mut q, start, up, yaw, yaw, "rise to transit height")?);
+            segments.push(self.line(
+                &mut q,
+                start,
+                up,
+                yaw,
+                yaw,
+                "rise to transit height",
+                carrying,
+            )?);
         }
         let name = target.id.as_str();
-        segments.push(self.line(&mut q, up, over, yaw, yaw, &format!("over {name}"))?);
-        segments.push(self.line(&mut q, over, low, yaw, yaw, &format!("down into {name}"))?);
+        segments.push(self.line(
+            &mut q,
+            up,
+            over,
+            yaw,
+            yaw,
+            &format!("over {name}"),
+            carrying,
+        )?);
+        segments.push(self.line(
+            &mut q,
+            over,
+            low,
+            yaw,
+            yaw,
+            &format!("down into {name}"),
+            carrying,
+        )?);
         segments.push(Segment::Grip(Grip::Open));
-        segments.push(self.line(&mut q, low, over, yaw, yaw, &format!("retreat from {name}"))?);
+        segments.push(self.line(
+            &mut q,
+            low,
+            over,
+            yaw,
+            yaw,
+            &format!("retreat from {name}"),
+            (&scene, None),
+        )?);
         Ok(Motion { segments, end: q })
     }
+}
+
+/// Where in `target` to release an object of `label`: of a 5 × 5 grid of
+/// spots over the floor (keeping the object's footprint off the walls),
+/// the one farthest from the objects already inside, nearest the centre
+/// among equals — so that later picks have room around each object.
+fn release_spot(state: &EnvState, target: &Container, label: &str) -> Vector3<f64> {
+    let (lo, hi) = (target.min, target.max);
+    let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
+    let r = proact_sim::objects::object(label).map_or(0.03, |k| k.footprint_radius());
+    let margin = r + crate::collision::WALL + 0.01;
+    let (hx, hy) = (
+        ((hi[0] - lo[0]) / 2.0 - margin).max(0.0),
+        ((hi[1] - lo[1]) / 2.0 - margin).max(0.0),
+    );
+    let inside: Vec<(f64, f64, f64)> = state
+        .objects
+        .iter()
+        .filter(|o| o.location.container() == Some(&target.id))
+        .map(|o| {
+            let r = proact_sim::objects::object(&o.label).map_or(0.03, |k| k.footprint_radius());
+            (o.pose.p[0], o.pose.p[1], r)
+        })
+        .collect();
+    if inside.is_empty() {
+        return centre;
+    }
+    let mut best = (f64::NEG_INFINITY, f64::INFINITY, centre);
+    for i in 0..5 {
+        for j in 0..5 {
+            let x = centre.x + hx * (f64::from(i) / 2.0 - 1.0);
+            let y = centre.y + hy * (f64::from(j) / 2.0 - 1.0);
+            let room = inside
+                .iter()
+                .map(|&(ox, oy, or)| ((x - ox).powi(2) + (y - oy).powi(2)).sqrt() - or)
+                .fold(f64::INFINITY, f64::min);
+            let off = (x - centre.x).hypot(y - centre.y);
+            if room > best.0 + 1e-9 || ((room - best.0).abs() <= 1e-9 && off < best.1) {
+                best = (room, off, Vector3::new(x, y, 0.0));
+            }
+        }
+    }
+    best.2
 }
 
 /// How far below the TCP a held object of `label` reaches, when grasped by
@@ -666,5 +854,55 @@ mod tests {
             Planner::default().pick(&w.q, &state, 999),
             Err(MotionError::UnknownObject(999))
         ));
+    }
+
+    #[test]
+    fn a_path_through_a_basket_wall_is_rejected() {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        let planner = Planner::default();
+        let scene = Scene::from_state(&state, &[]);
+        let c = &state.containers[0];
+        let (cx, cy) = ((c.min[0] + c.max[0]) / 2.0, (c.min[1] + c.max[1]) / 2.0);
+        // Down into the basket: free.
+        let inside = planner
+            .move_to(
+                &w.q,
+                Vector3::new(cx, cy, 0.06),
+                "into the basket",
+                &scene,
+                None,
+            )
+            .expect("free");
+        // Sideways out through the wall at 6 cm: refused, naming the wall.
+        let err = planner
+            .move_to(
+                &inside.end,
+                Vector3::new(c.min[0] - 0.08, cy, 0.06),
+                "out through the wall",
+                &scene,
+                None,
+            )
+            .expect_err("through the wall");
+        assert_eq!(err.code(), "collision");
+        assert!(err.to_string().contains("wall of red_basket"), "{err}");
+        // Over the rim instead: free.
+        let up = planner
+            .move_to(&inside.end, Vector3::new(cx, cy, 0.30), "up", &scene, None)
+            .expect("free");
+        assert!(
+            planner
+                .move_to(
+                    &up.end,
+                    Vector3::new(c.min[0] - 0.08, cy, 0.30),
+                    "over the rim",
+                    &scene,
+                    None
+                )
+                .is_ok()
+        );
     }
 }

@@ -1,0 +1,257 @@
+//! Collision checks with parry3d: the Panda's links (capsules between
+//! neighbouring joint frames, thinner towards the wrist), its fingers (a
+//! box), and a held
+//! object (its bounding box, fixed to the fingers) against the table, the
+//! containers (floor and four walls each) and the other objects (their
+//! bounding boxes at their perceived poses).
+//!
+//! The scene is built from the perceived `EnvState`, so what the robot
+//! avoids is what it believes is there. Links are checked against the
+//! table and containers, the fingers and a held object against everything
+//! (objects are bounding boxes: links passing near a box are not refused). Motion planning checks every IK
+//! waypoint (at most 2 cm apart, well under the link radius).
+
+use nalgebra::{Isometry3, Point3};
+use parry3d::math::{Pose, Rot3, Vector};
+use parry3d::query;
+use parry3d::shape::{Capsule, Cuboid, Shape};
+use proact_protocol::{EnvState, Location, ObjectId};
+use proact_sim::panda::{self, Joints};
+
+/// Radii of the capsules standing for links 3–7 and the wrist (link 7 to
+/// the flange), metres.
+pub const LINK_RADII: [f64; 5] = [0.06, 0.06, 0.055, 0.05, 0.045];
+/// Thickness assumed for container walls and floors, metres.
+pub const WALL: f64 = 0.008;
+
+fn pose(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(
+        Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+    )
+}
+
+fn cuboid(half: [f64; 3]) -> Cuboid {
+    Cuboid::new(Vector::new(half[0] as f32, half[1] as f32, half[2] as f32))
+}
+
+/// One fixed obstacle.
+#[derive(Debug, Clone)]
+struct Obstacle {
+    what: String,
+    pose: Pose,
+    shape: Cuboid,
+    /// An object (not the table or a container part).
+    object: bool,
+    /// The container this part belongs to, if one.
+    container: Option<String>,
+}
+
+/// A held object: its half extents and its pose in the TCP frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    pub half: [f64; 3],
+    pub in_tcp: Isometry3<f64>,
+}
+
+/// The obstacles of one planning problem.
+#[derive(Debug, Clone, Default)]
+pub struct Scene {
+    obstacles: Vec<Obstacle>,
+    /// A container a held object is being lifted straight out of: it fits
+    /// there, so its walls are not checked against it.
+    lifting_from: Option<String>,
+}
+
+/// Half extents of a library object (a 5 cm cube for unknown labels).
+pub fn half_extents(label: &str) -> [f64; 3] {
+    proact_sim::objects::object(label).map_or([0.025; 3], |k| k.size().map(|s| s / 2.0))
+}
+
+impl Scene {
+    /// The table, the containers and every object of `state` except those
+    /// in `ignore` and the one in the gripper.
+    pub fn from_state(state: &EnvState, ignore: &[ObjectId]) -> Self {
+        let mut obstacles = vec![Obstacle {
+            what: "the table".into(),
+            pose: pose(&Isometry3::translation(0.5, 0.0, -0.02)),
+            shape: cuboid([1.5, 1.5, 0.02]),
+            object: false,
+            container: None,
+        }];
+        for c in &state.containers {
+            let (lo, hi) = (c.min, c.max);
+            let (cx, cy) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
+            let (hx, hy, hz) = (
+                (hi[0] - lo[0]) / 2.0,
+                (hi[1] - lo[1]) / 2.0,
+                (hi[2] - lo[2]) / 2.0,
+            );
+            let cz = (lo[2] + hi[2]) / 2.0;
+            let w = WALL / 2.0;
+            let parts = [
+                ("floor", [cx, cy, lo[2] + w], [hx, hy, w]),
+                ("wall", [lo[0] + w, cy, cz], [w, hy, hz]),
+                ("wall", [hi[0] - w, cy, cz], [w, hy, hz]),
+                ("wall", [cx, lo[1] + w, cz], [hx, w, hz]),
+                ("wall", [cx, hi[1] - w, cz], [hx, w, hz]),
+            ];
+            for (part, p, half) in parts {
+                obstacles.push(Obstacle {
+                    what: format!("the {part} of {}", c.id),
+                    pose: pose(&Isometry3::translation(p[0], p[1], p[2])),
+                    shape: cuboid(half),
+                    object: false,
+                    container: Some(c.id.to_string()),
+                });
+            }
+        }
+        for o in &state.objects {
+            if ignore.contains(&o.id) || o.location == Location::Gripper {
+                continue;
+            }
+            let iso = Isometry3::from_parts(
+                nalgebra::Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    o.pose.q[3],
+                    o.pose.q[0],
+                    o.pose.q[1],
+                    o.pose.q[2],
+                )),
+            );
+            obstacles.push(Obstacle {
+                what: format!("object {} ({})", o.id, o.label),
+                pose: pose(&iso),
+                shape: cuboid(half_extents(&o.label)),
+                object: true,
+                container: None,
+            });
+        }
+        Self {
+            obstacles,
+            lifting_from: None,
+        }
+    }
+
+    /// The same scene for lifting a held object straight out of `container`.
+    pub fn lifting_out_of(&self, container: Option<&str>) -> Self {
+        Self {
+            obstacles: self.obstacles.clone(),
+            lifting_from: container.map(str::to_owned),
+        }
+    }
+
+    /// What the arm at `q` (with `held`, if any) touches, if anything.
+    pub fn collision(&self, q: &Joints, held: Option<&Held>) -> Option<String> {
+        let frames = panda::link_frames(q);
+        let tcp = panda::tcp(q);
+        // Links 3 to 7 and the wrist as capsules between neighbouring frame
+        // origins, thinner towards the hand (the base links stand on the
+        // table and never come near anything).
+        let mut parts: Vec<(String, Pose, Box<dyn Shape>)> = Vec::with_capacity(9);
+        for i in 2..frames.len() - 1 {
+            let a: Point3<f64> = frames[i].translation.vector.into();
+            let b: Point3<f64> = frames[i + 1].translation.vector.into();
+            let cap = Capsule::new(
+                Vector::new(a.x as f32, a.y as f32, a.z as f32),
+                Vector::new(b.x as f32, b.y as f32, b.z as f32),
+                LINK_RADII[i - 2] as f32,
+            );
+            parts.push((format!("link {}", i + 1), Pose::IDENTITY, Box::new(cap)));
+        }
+        // The fingers (open: 9 cm across, 4.4 cm long above the TCP).
+        let fingers = tcp * Isometry3::translation(0.0, 0.0, -0.022);
+        parts.push((
+            "the fingers".into(),
+            pose(&fingers),
+            Box::new(cuboid([0.01, 0.045, 0.022])),
+        ));
+        if let Some(h) = held {
+            parts.push((
+                "the held object".into(),
+                pose(&(tcp * h.in_tcp)),
+                Box::new(cuboid(h.half)),
+            ));
+        }
+        for (name, p, shape) in &parts {
+            let is_link = name.starts_with("link");
+            let is_held = name == "the held object";
+            for ob in &self.obstacles {
+                // The links against objects are left out: objects are
+                // known as bounding boxes, and a wrist passing a few
+                // millimetres from a tall neighbour's box is common in a
+                // crowded basket and harmless to the object's real shape.
+                if is_link && ob.object {
+                    continue;
+                }
+                if is_held && ob.container.is_some() && ob.container == self.lifting_from {
+                    continue;
+                }
+                let hit = query::intersection_test(p, shape.as_ref(), &ob.pose, &ob.shape)
+                    .map(|r| r.intersecting)
+                    .unwrap_or(false);
+                if hit {
+                    return Some(format!("{name} would hit {}", ob.what));
+                }
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proact_protocol::RobotId;
+
+    use super::*;
+
+    fn s1() -> (proact_sim::world::World, EnvState) {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let st = w.truth(&RobotId::new("r1").expect("id"), 0);
+        (w, st)
+    }
+
+    #[test]
+    fn the_ready_pose_is_free_and_a_hand_in_a_basket_wall_is_not() {
+        let (w, st) = s1();
+        let scene = Scene::from_state(&st, &[]);
+        assert_eq!(scene.collision(&w.q, None), None);
+        // Fingers down at the red basket's near wall, 5 cm above the table.
+        let c = &st.containers[0];
+        let wall_x = c.min[0] + WALL / 2.0;
+        let target = Isometry3::from_parts(
+            nalgebra::Translation3::new(wall_x, (c.min[1] + c.max[1]) / 2.0, 0.05),
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::x_axis(),
+                std::f64::consts::PI,
+            ),
+        );
+        let q = proact_sim::ik::solve(&target, &w.q).expect("reachable");
+        let hit = scene.collision(&q, None).expect("collides");
+        assert!(hit.contains("red_basket"), "{hit}");
+        // An object in the way.
+        let o = &st.objects[0];
+        let target = Isometry3::from_parts(
+            nalgebra::Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
+            target.rotation,
+        );
+        let q = proact_sim::ik::solve(&target, &w.q).expect("reachable");
+        assert!(
+            scene
+                .collision(&q, None)
+                .expect("collides")
+                .contains(&format!("object {}", o.id))
+        );
+        let without = Scene::from_state(&st, &[o.id]);
+        assert_eq!(
+            without.collision(&q, None),
+            None,
+            "the object being picked is ignored"
+        );
+    }
+}
