@@ -46,6 +46,10 @@ pub trait PlanLink {
     /// Publishes what the robot does (state, image, events, adopted plans);
     /// default: nowhere.
     fn publish(&mut self, _out: Outbound<'_>) {}
+    /// A goal put on the robot's goal key since the last call, if any.
+    fn goal(&mut self) -> Option<Goal> {
+        None
+    }
 }
 
 /// What the agent publishes.
@@ -393,6 +397,33 @@ impl Agent {
         matches!(self.exec, Exec::Finished)
     }
 
+    /// After the episode: the world goes on, the state is published, and a
+    /// new goal on the goal key starts planning again. For agents that run
+    /// until stopped.
+    pub fn idle(&mut self, link: &mut dyn PlanLink) {
+        if !self.finished() {
+            self.step(link);
+            return;
+        }
+        for f in self.world.tick() {
+            self.undetected.push((self.world.time, f));
+        }
+        self.tick += 1;
+        let state = self.perceive();
+        if self.tick.is_multiple_of(u64::from(self.cfg.state_every)) {
+            link.publish(Outbound::State(&state));
+        }
+        if let Some(g) = link.goal() {
+            self.world.goal = g;
+        }
+        if self.world.goal != self.goal {
+            self.goal = self.world.goal.clone();
+            let found = self.monitor.check(Moment::Tick, &state, &self.goal);
+            self.cfg.max_time_s = self.world.time + 600.0;
+            self.send_request(link, &state, Reason::Replan, found);
+        }
+    }
+
     /// Runs the episode to its end; returns the outcome.
     pub fn run(&mut self, link: &mut dyn PlanLink) -> Outcome {
         self.start(link);
@@ -426,7 +457,10 @@ impl Agent {
             });
         }
         // In the simulator the scenario's goal changes arrive as if an
-        // operator had put them on the goal key.
+        // operator had put them on the goal key; real ones come from it.
+        if let Some(g) = link.goal() {
+            self.world.goal = g;
+        }
         if self.world.goal != self.goal {
             self.goal = self.world.goal.clone();
         }

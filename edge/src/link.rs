@@ -48,6 +48,7 @@ pub struct ZenohLink {
     replies: std_mpsc::Receiver<PlanReply>,
     pub stats: Arc<LinkStats>,
     task: tokio::task::JoinHandle<()>,
+    goal: Arc<std::sync::Mutex<Option<proact_protocol::Goal>>>,
 }
 
 impl ZenohLink {
@@ -65,7 +66,10 @@ impl ZenohLink {
         let stats = Arc::new(LinkStats::default());
         let plan_key = keys.planner_plan(&robot);
         let alive = keys.alive(&robot);
+        let goal_key = keys.goal(&robot);
         let st = stats.clone();
+        let goal = Arc::new(std::sync::Mutex::new(None));
+        let goal_slot = goal.clone();
         let task = rt.spawn(async move {
             let _token = match session.liveliness().declare_token(alive).await {
                 Ok(t) => Some(t),
@@ -74,6 +78,23 @@ impl ZenohLink {
                     None
                 }
             };
+            // Goals: the latest valid one waits in a slot for the loop.
+            let slot = goal_slot.clone();
+            let _goals = session
+                .declare_subscriber(&goal_key)
+                .callback(move |sample| {
+                    match decode::<proact_protocol::Goal>(&sample.payload().to_bytes()) {
+                        Ok(g) => {
+                            if let Ok(mut s) = slot.lock() {
+                                *s = Some(g);
+                            }
+                        }
+                        Err(e) => tracing::warn!("goal rejected: {e}"),
+                    }
+                })
+                .await
+                .map_err(|e| tracing::error!("cannot subscribe to {goal_key}: {e}"))
+                .ok();
             while let Some(msg) = out_rx.recv().await {
                 match msg {
                     Out::Put {
@@ -133,6 +154,7 @@ impl ZenohLink {
             replies: reply_rx,
             stats,
             task,
+            goal,
         }
     }
 
@@ -158,6 +180,10 @@ impl PlanLink for ZenohLink {
 
     fn poll(&mut self) -> Option<PlanReply> {
         self.replies.try_recv().ok()
+    }
+
+    fn goal(&mut self) -> Option<proact_protocol::Goal> {
+        self.goal.lock().ok().and_then(|mut g| g.take())
     }
 
     fn publish(&mut self, out: Outbound<'_>) {
