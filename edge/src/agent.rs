@@ -23,6 +23,7 @@ use proact_sim::panda;
 use proact_sim::scenario::Scenario;
 use proact_sim::world::{Fired, World};
 
+use crate::driver::{LimitGuard, RobotDriver};
 use crate::monitor::{self, Moment, Monitor, MonitorMode};
 use crate::motion::{self, Grip, Motion, MotionParams, Segment};
 use crate::perception::augment::{self, Encoding};
@@ -185,6 +186,8 @@ pub struct Agent {
     failure: Option<ActionFailure>,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
+    /// Every joint command passes the Franka's limits first.
+    guard: LimitGuard,
 }
 
 impl Agent {
@@ -221,6 +224,7 @@ impl Agent {
             carry: Vec::new(),
             failure: None,
             repeated: None,
+            guard: LimitGuard::default(),
             world,
             cfg,
         }
@@ -364,7 +368,10 @@ impl Agent {
                 let mut t = 0.0;
                 while t < path.duration() {
                     t += dt;
-                    self.world.set_joints(path.at(t).0);
+                    if let Err(e) = self.guard.command(&mut self.world, &path.at(t).0, dt) {
+                        tracing::warn!("showing the held object: {e}");
+                        return state;
+                    }
                     for f in self.world.tick() {
                         self.undetected.push((self.world.time, f));
                     }
@@ -555,7 +562,9 @@ impl Agent {
                 if let Some((path, why)) = stopping {
                     let t = t + dt;
                     let (q, _) = path.at(t);
-                    self.world.set_joints(q);
+                    if let Err(e) = self.guard.command(&mut self.world, &q, dt) {
+                        tracing::error!("controlled stop: {e}");
+                    }
                     if t >= path.duration() {
                         let action = self.plan[index].clone();
                         self.outcome.aborted_actions += 1;
@@ -897,7 +906,14 @@ impl Agent {
                 Segment::Move(path) => {
                     let d = path.duration();
                     let (q, _) = path.at(t.min(d));
-                    self.world.set_joints(q);
+                    if let Err(e) = self
+                        .guard
+                        .command(&mut self.world, &q, 1.0 / self.cfg.tick_hz)
+                    {
+                        let state = self.perceive_now();
+                        self.action_failed(link, index, format!("driver: {e}"), &state);
+                        return;
+                    }
                     if t < d {
                         break;
                     }
@@ -911,8 +927,7 @@ impl Agent {
                     t -= motion::GRIP_TIME;
                     match g {
                         Grip::Close => {
-                            if self.world.close_gripper().is_none() {
-                                self.world.open_gripper();
+                            if !self.world.grip(Grip::Close).unwrap_or(false) {
                                 let state = self.perceive_now();
                                 self.action_failed(
                                     link,
@@ -924,7 +939,7 @@ impl Agent {
                             }
                         }
                         Grip::Open => {
-                            self.world.open_gripper();
+                            let _ = self.world.grip(Grip::Open);
                         }
                     }
                     segment += 1;

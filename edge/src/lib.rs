@@ -13,6 +13,7 @@
 pub mod agent;
 pub mod collision;
 pub mod config;
+pub mod driver;
 pub mod link;
 pub mod monitor;
 pub mod motion;

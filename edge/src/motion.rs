@@ -240,9 +240,12 @@ impl JointPath {
         self.profile.duration()
     }
 
-    /// Configuration at path position `s` (waypoint units).
+    /// Configuration at path position `s` (waypoint units). The spline
+    /// may overshoot a waypoint that sits at a joint limit; it is held at
+    /// the limit there (every waypoint itself is inside).
     pub fn sample_s(&self, s: f64) -> Joints {
-        self.eval(s).0
+        let q = self.eval(s).0;
+        std::array::from_fn(|j| q[j].clamp(panda::Q_MIN[j], panda::Q_MAX[j]))
     }
 
     /// Configuration and path speed at time `t` into the path.
