@@ -47,6 +47,9 @@ fn bench(c: &mut Criterion) {
     let mut held = state.clone();
     held.gripper.holding = Some(cube);
     held.objects[0].location = proact_protocol::Location::Gripper;
+    // Where the pick left it: 3 cm of it between the fingertips.
+    let tcp = panda::tcp(&pick.end).translation.vector;
+    held.objects[0].pose.p = [tcp.x, tcp.y, tcp.z + 0.03 - 0.025];
     let bin = state.containers[0].clone();
     c.bench_function("place motion plan with collision checks", |b| {
         b.iter(|| {
