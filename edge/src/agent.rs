@@ -476,6 +476,22 @@ impl Agent {
             return;
         }
 
+        // Replies that come while not waiting (older requests, re-sent
+        // duplicates) are never adopted; they are reported.
+        if !self.waiting() {
+            while let Some(reply) = link.poll() {
+                let newest_seq = self.seq;
+                self.event(
+                    link,
+                    EventBody::ReplyIgnored {
+                        seq: reply.seq,
+                        newest_seq,
+                        status: reply.status,
+                    },
+                );
+            }
+        }
+
         // Φ at this tick.
         let disturbances = self.look(link, Moment::Tick, &state);
 
