@@ -6,7 +6,7 @@
 //! through another. An async task on a tokio runtime does the Zenoh work:
 //! `put`s on the robot's keys (contract §2), a `get` on
 //! `{prefix}/planner/{robot}/plan` per request, the robot's liveliness
-//! token. Which reply to adopt is the loop's decision (newest `seq` only).
+//! token, the goal key, and the planners' liveliness tokens. Which reply to adopt is the loop's decision (newest `seq` only).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -49,6 +49,7 @@ pub struct ZenohLink {
     pub stats: Arc<LinkStats>,
     task: tokio::task::JoinHandle<()>,
     goal: Arc<std::sync::Mutex<Option<proact_protocol::Goal>>>,
+    planners: Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
 }
 
 impl ZenohLink {
@@ -70,6 +71,9 @@ impl ZenohLink {
         let st = stats.clone();
         let goal = Arc::new(std::sync::Mutex::new(None));
         let goal_slot = goal.clone();
+        let planners = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+        let seen = planners.clone();
+        let planner_alive = keys.planner_alive_any();
         let task = rt.spawn(async move {
             let _token = match session.liveliness().declare_token(alive).await {
                 Ok(t) => Some(t),
@@ -94,6 +98,30 @@ impl ZenohLink {
                 })
                 .await
                 .map_err(|e| tracing::error!("cannot subscribe to {goal_key}: {e}"))
+                .ok();
+            // Planner instances come and go with their liveliness tokens.
+            let _planners = session
+                .liveliness()
+                .declare_subscriber(&planner_alive)
+                .history(true)
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str().to_owned();
+                    let Ok(mut set) = seen.lock() else { return };
+                    match sample.kind() {
+                        zenoh::sample::SampleKind::Put => {
+                            if set.insert(key.clone()) {
+                                tracing::info!("planner up: {key}");
+                            }
+                        }
+                        zenoh::sample::SampleKind::Delete => {
+                            if set.remove(&key) {
+                                tracing::warn!("planner gone: {key} ({} left)", set.len());
+                            }
+                        }
+                    }
+                })
+                .await
+                .map_err(|e| tracing::error!("cannot watch {planner_alive}: {e}"))
                 .ok();
             while let Some(msg) = out_rx.recv().await {
                 match msg {
@@ -155,6 +183,7 @@ impl ZenohLink {
             stats,
             task,
             goal,
+            planners,
         }
     }
 
@@ -162,6 +191,11 @@ impl ZenohLink {
         if self.out.try_send(msg).is_err() {
             self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
         }
+    }
+
+    /// Planner instances whose liveliness tokens are up now.
+    pub fn planners_alive(&self) -> usize {
+        self.planners.lock().map_or(0, |s| s.len())
     }
 
     /// Stops the link's task (queued messages are dropped).

@@ -110,6 +110,18 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
                 .await
         })
         .expect("queryable");
+    let token = rt
+        .block_on(async {
+            planner
+                .liveliness()
+                .declare_token(
+                    keys.planner_alive(
+                        &proact_protocol::InstanceId::new("test-planner").expect("id"),
+                    ),
+                )
+                .await
+        })
+        .expect("token");
     let answered = Arc::new(Mutex::new(Vec::<u64>::new()));
     let order = answered.clone();
     rt.spawn(async move {
@@ -176,6 +188,14 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
         inner: ZenohLink::spawn(rt.handle(), edge.clone(), keys, robot, 64),
         events: events.clone(),
     };
+    let seen = Instant::now();
+    while link.inner.planners_alive() == 0 {
+        assert!(
+            seen.elapsed() < Duration::from_secs(10),
+            "the planner's liveliness token is seen"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let mut agent = Agent::new(cfg, &scenario);
     agent.start(&mut link);
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -222,6 +242,16 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
         ignored.contains(&(1, 2)),
         "the stale reply is reported: {ignored:?}"
     );
+    // The planner goes away: its token with it.
+    drop(token);
+    let gone = Instant::now();
+    while link.inner.planners_alive() != 0 {
+        assert!(
+            gone.elapsed() < Duration::from_secs(10),
+            "the planner's departure is seen"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     link.inner.stop();
     rt.block_on(async {
         let _ = edge.close().await;
