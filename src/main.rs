@@ -157,13 +157,7 @@ fn main() -> ExitCode {
             out,
             at_time,
         } => {
-            if !(at_time.is_finite() && at_time >= 0.0) {
-                return fail(
-                    BAD_INPUT,
-                    &format!("--at-time {at_time}: expected seconds >= 0"),
-                );
-            }
-            let scenario = match proact_sim::scenario::Scenario::load(&scenario) {
+            let scenario = match scenario_at(&scenario, at_time) {
                 Ok(s) => s,
                 Err(e) => return fail(BAD_INPUT, &e),
             };
@@ -184,13 +178,7 @@ fn main() -> ExitCode {
             out,
             at_time,
         } => {
-            if !(at_time.is_finite() && at_time >= 0.0) {
-                return fail(
-                    BAD_INPUT,
-                    &format!("--at-time {at_time}: expected seconds >= 0"),
-                );
-            }
-            let scenario = match proact_sim::scenario::Scenario::load(&scenario) {
+            let scenario = match scenario_at(&scenario, at_time) {
                 Ok(s) => s,
                 Err(e) => return fail(BAD_INPUT, &e),
             };
@@ -279,6 +267,17 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// The scenario file and `--at-time` of `render` and `perceive`, checked.
+fn scenario_at(
+    path: &std::path::Path,
+    at_time: f64,
+) -> Result<proact_sim::scenario::Scenario, String> {
+    if !(at_time.is_finite() && at_time >= 0.0) {
+        return Err(format!("--at-time {at_time}: expected seconds >= 0"));
+    }
+    proact_sim::scenario::Scenario::load(path).map_err(|e| e.to_string())
 }
 
 fn fail(code: u8, e: &dyn std::fmt::Display) -> ExitCode {

@@ -14,6 +14,8 @@
 //! robot holds still (the gripper keeps its object) until the reply to the
 //! newest request arrives; older replies are ignored.
 
+use std::sync::Arc;
+
 use proact_protocol::{
     Action, ActionFailure, Base64Bytes, Disturbance, Event, EventBody, Goal, ImageData,
     ImageEncoding, Location, Plan, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Strategy,
@@ -145,14 +147,15 @@ enum Exec {
         backoff: f64,
         warned: bool,
     },
-    /// Running `plan[index]`.
+    /// Running `plan[index]`. Shared, so that the per-tick copy of this
+    /// state does not copy trajectories.
     Running {
         index: usize,
-        motion: Motion,
+        motion: Arc<Motion>,
         segment: usize,
         t: f64,
         /// A controlled stop in progress, then a replan for these.
-        stopping: Option<(motion::JointPath, Vec<Disturbance>)>,
+        stopping: Option<(Arc<motion::JointPath>, Vec<Disturbance>)>,
     },
     /// Between actions (the next one is planned on the next tick).
     Between {
@@ -616,7 +619,7 @@ impl Agent {
                             motion,
                             segment,
                             t: 0.0,
-                            stopping: Some((stop, disturbances)),
+                            stopping: Some((Arc::new(stop), disturbances)),
                         };
                     } else {
                         // Between segments (a gripper command): at rest.
@@ -794,27 +797,13 @@ impl Agent {
                 self.world.set_action(step, 0.0);
                 self.exec = Exec::Running {
                     index,
-                    motion: m,
+                    motion: Arc::new(m),
                     segment: 0,
                     t: 0.0,
                     stopping: None,
                 };
             }
-            Err(e) => {
-                if std::env::var_os("PROACT_DEBUG_MOTION").is_some() {
-                    for o in &state.objects {
-                        tracing::warn!(
-                            "{} {} {:?} {:?} {}",
-                            o.id,
-                            o.label,
-                            o.pose.p,
-                            o.pose.q,
-                            o.location.as_str()
-                        );
-                    }
-                }
-                self.action_failed(link, index, e.to_string(), state)
-            }
+            Err(e) => self.action_failed(link, index, e.to_string(), state),
         }
     }
 
@@ -908,7 +897,7 @@ impl Agent {
         &mut self,
         link: &mut dyn PlanLink,
         index: usize,
-        motion: Motion,
+        motion: Arc<Motion>,
         mut segment: usize,
         mut t: f64,
     ) {
@@ -964,7 +953,7 @@ impl Agent {
         }
         let progress = (motion.segments[..segment.min(motion.segments.len())]
             .iter()
-            .map(seg_time)
+            .map(Segment::duration)
             .sum::<f64>()
             + t)
             / motion.duration().max(1e-9);
@@ -1029,12 +1018,5 @@ impl Agent {
         };
         self.event(link, body);
         self.exec = Exec::Finished;
-    }
-}
-
-fn seg_time(s: &Segment) -> f64 {
-    match s {
-        Segment::Move(p) => p.duration(),
-        Segment::Grip(_) => motion::GRIP_TIME,
     }
 }

@@ -296,15 +296,19 @@ pub struct Motion {
     pub end: Joints,
 }
 
+impl Segment {
+    /// Seconds this part of the motion takes.
+    pub fn duration(&self) -> f64 {
+        match self {
+            Segment::Move(p) => p.duration(),
+            Segment::Grip(_) => GRIP_TIME,
+        }
+    }
+}
+
 impl Motion {
     pub fn duration(&self) -> f64 {
-        self.segments
-            .iter()
-            .map(|s| match s {
-                Segment::Move(p) => p.duration(),
-                Segment::Grip(_) => GRIP_TIME,
-            })
-            .sum()
+        self.segments.iter().map(Segment::duration).sum()
     }
 }
 
@@ -787,13 +791,19 @@ mod tests {
         assert!(end[0] < q1[0], "stops before the end");
     }
 
-    #[test]
-    fn pick_and_place_motions_stay_within_the_joint_limits() {
+    /// S1's initial world and its true state.
+    fn s1() -> (proact_sim::world::World, EnvState) {
         let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../config/scenarios/S1.toml");
         let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
         let w = proact_sim::world::World::new(&s, 30.0);
         let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        (w, state)
+    }
+
+    #[test]
+    fn pick_and_place_motions_stay_within_the_joint_limits() {
+        let (w, state) = s1();
         let planner = Planner::default();
         let scale = planner.params.speed_scale;
         for o in &state.objects {
@@ -842,11 +852,7 @@ mod tests {
 
     #[test]
     fn unreachable_targets_fail_with_a_reason() {
-        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../config/scenarios/S1.toml");
-        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
-        let w = proact_sim::world::World::new(&s, 30.0);
-        let mut state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        let (w, mut state) = s1();
         state.objects[0].pose.p = [2.5, 0.0, 0.03];
         let err = Planner::default()
             .pick(&w.q, &state, state.objects[0].id)
@@ -861,11 +867,7 @@ mod tests {
 
     #[test]
     fn a_path_through_a_basket_wall_is_rejected() {
-        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../config/scenarios/S1.toml");
-        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
-        let w = proact_sim::world::World::new(&s, 30.0);
-        let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        let (w, state) = s1();
         let planner = Planner::default();
         let scene = Scene::from_state(&state, &[]);
         let c = &state.containers[0];

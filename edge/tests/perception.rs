@@ -173,18 +173,6 @@ impl Rig {
             .est
             .step(&view, &robot, self.world.time)
             .expect("steps");
-        if std::env::var("PERCEPTION_DEBUG").is_ok() {
-            eprintln!(
-                "frame {} {:?} dets? tracks {:?}",
-                self.frames,
-                report,
-                self.est
-                    .tracks()
-                    .iter()
-                    .map(|t| (t.id, t.label().to_owned(), t.seen))
-                    .collect::<Vec<_>>()
-            );
-        }
         for id in report.removed {
             self.removed_at.insert(id, self.frames);
         }
