@@ -109,12 +109,14 @@ impl<L: PlanLink> PlanLink for Progress<L> {
                 EventBody::Disturbance {
                     disturbance,
                     object,
+                    container,
                 } => {
-                    println!(
-                        "[{t:7.2} s] Φ: {}{}",
-                        disturbance.as_str(),
-                        object.map(|o| format!(" (object {o})")).unwrap_or_default()
-                    );
+                    let what = match (object, container) {
+                        (Some(o), _) => format!(" (object {o})"),
+                        (None, Some(c)) => format!(" ({c})"),
+                        (None, None) => String::new(),
+                    };
+                    println!("[{t:7.2} s] Φ: {}{what}", disturbance.as_str());
                 }
                 EventBody::ActionStarted { step, action } => {
                     println!("[{t:7.2} s] action {step}: {}", describe(action))

@@ -69,7 +69,14 @@ pub fn build(req: &PlanRequest, strategy: Strategy) -> Prompt {
             let _ = writeln!(
                 u,
                 "- {}",
-                describe_disturbance(d.kind, d.object, state, by_class, strategy)
+                describe_disturbance(
+                    d.kind,
+                    d.object,
+                    d.container.as_ref().map(|c| c.as_str()),
+                    state,
+                    by_class,
+                    strategy,
+                )
             );
         }
         if req.disturbances.is_empty() && req.failure.is_none() {
@@ -209,6 +216,7 @@ fn describe_gripper(state: &EnvState, by_class: bool) -> String {
 fn describe_disturbance(
     kind: DisturbanceKind,
     object: Option<u32>,
+    container: Option<&str>,
     state: &EnvState,
     by_class: bool,
     strategy: Strategy,
@@ -228,6 +236,10 @@ fn describe_disturbance(
             format!("{} was removed from the scene.", capitalise(&who))
         }
         DisturbanceKind::GoalChanged => "The goal changed; the new goal is below.".to_owned(),
+        DisturbanceKind::ContainerRemoved => format!(
+            "The {} was taken away with everything in it; do not place anything into it.",
+            container.map_or_else(|| "a container".to_owned(), words)
+        ),
     }
 }
 

@@ -351,6 +351,7 @@ pub mod fixtures {
         r.disturbances = vec![Disturbance {
             kind: DisturbanceKind::ObjectAdded,
             object: Some(5),
+            container: None,
         }];
         r.done = vec![
             Action::Pick { object: 1 },

@@ -53,7 +53,17 @@ pub trait PlanLink {
     fn goal(&mut self) -> Option<Goal> {
         None
     }
+    /// How many planner instances are known to be up (their liveliness
+    /// tokens), where the link can tell; `None` where it cannot.
+    fn planners_alive(&self) -> Option<usize> {
+        None
+    }
 }
+
+/// Seconds without any planner alive before the agent reports
+/// `planner_unreachable` without waiting for the full timeout (liveliness
+/// discovery takes a moment after start).
+const NO_PLANNER_GRACE_S: f64 = 1.0;
 
 /// What the agent publishes.
 #[derive(Debug, Clone, Copy)]
@@ -537,7 +547,9 @@ impl Agent {
                             warned,
                         };
                     }
-                    if !warned && t - since >= self.cfg.planner_timeout_s {
+                    let nobody = link.planners_alive() == Some(0)
+                        && t - since >= NO_PLANNER_GRACE_S.min(self.cfg.planner_timeout_s);
+                    if !warned && (t - since >= self.cfg.planner_timeout_s || nobody) {
                         let seq = self.seq;
                         self.event(
                             link,
@@ -669,6 +681,7 @@ impl Agent {
                 EventBody::Disturbance {
                     disturbance: d.kind,
                     object: d.object,
+                    container: d.container.clone(),
                 },
             );
         }

@@ -220,6 +220,10 @@ impl PlanLink for ZenohLink {
         self.goal.lock().ok().and_then(|mut g| g.take())
     }
 
+    fn planners_alive(&self) -> Option<usize> {
+        Some(ZenohLink::planners_alive(self))
+    }
+
     fn publish(&mut self, out: Outbound<'_>) {
         let (key, bytes, encoding) = match out {
             Outbound::State(s) => (self.keys.state(&self.robot), encode(s), "application/json"),

@@ -4,6 +4,11 @@
 use std::fmt;
 use std::str::FromStr;
 
+use std::collections::BTreeSet;
+
+use proact_protocol::{
+    Action, ContainerId, Disturbance, DisturbanceKind, EnvState, Goal, ObjectId,
+};
 use serde::Deserialize;
 
 /// When Φ compares s(t) with s(t−Δt). `continuous` is the paper's method; the
@@ -82,15 +87,31 @@ impl MonitorMode {
     }
 }
 
+/// What Φ compares between two moments: the object IDs, the container IDs
+/// and the goal in force.
+#[derive(Debug, Clone)]
+struct Snapshot {
+    objects: BTreeSet<ObjectId>,
+    containers: BTreeSet<ContainerId>,
+    goal: Goal,
+}
+
+impl Snapshot {
+    fn of(state: &EnvState, goal: &Goal) -> Self {
+        Self {
+            objects: state.objects.iter().map(|o| o.id).collect(),
+            containers: state.containers.iter().map(|c| c.id.clone()).collect(),
+            goal: goal.clone(),
+        }
+    }
+}
+
 /// Φ (paper eq. 2): compares s(t) with the state at its previous check,
 /// s(t − Δt), and the goal in force with the one then; reports what changed.
 #[derive(Debug, Clone)]
 pub struct Monitor {
     pub mode: MonitorMode,
-    baseline: Option<(
-        std::collections::BTreeSet<proact_protocol::ObjectId>,
-        proact_protocol::Goal,
-    )>,
+    baseline: Option<Snapshot>,
     /// Checks made and checks that found something.
     pub checks: u64,
 }
@@ -106,46 +127,34 @@ impl Monitor {
 
     /// Takes `state` and `goal` as the reference without reporting (the
     /// state a plan was requested for).
-    pub fn rebase(&mut self, state: &proact_protocol::EnvState, goal: &proact_protocol::Goal) {
-        self.baseline = Some((state.objects.iter().map(|o| o.id).collect(), goal.clone()));
+    pub fn rebase(&mut self, state: &EnvState, goal: &Goal) {
+        self.baseline = Some(Snapshot::of(state, goal));
     }
 
     /// At `moment`: when the mode looks then, the disturbances since the
     /// last look (and the reference moves to now); otherwise none.
-    pub fn check(
-        &mut self,
-        moment: Moment,
-        state: &proact_protocol::EnvState,
-        goal: &proact_protocol::Goal,
-    ) -> Vec<proact_protocol::Disturbance> {
-        use proact_protocol::{Disturbance, DisturbanceKind};
+    pub fn check(&mut self, moment: Moment, state: &EnvState, goal: &Goal) -> Vec<Disturbance> {
         if !self.mode.checks_at(moment) {
             return Vec::new();
         }
         self.checks += 1;
-        let now: std::collections::BTreeSet<_> = state.objects.iter().map(|o| o.id).collect();
+        let now = Snapshot::of(state, goal);
         let mut out = Vec::new();
-        if let Some((before, old_goal)) = &self.baseline {
-            for id in now.difference(before) {
-                out.push(Disturbance {
-                    kind: DisturbanceKind::ObjectAdded,
-                    object: Some(*id),
-                });
+        if let Some(before) = &self.baseline {
+            for id in now.objects.difference(&before.objects) {
+                out.push(Disturbance::object(DisturbanceKind::ObjectAdded, *id));
             }
-            for id in before.difference(&now) {
-                out.push(Disturbance {
-                    kind: DisturbanceKind::ObjectRemoved,
-                    object: Some(*id),
-                });
+            for id in before.objects.difference(&now.objects) {
+                out.push(Disturbance::object(DisturbanceKind::ObjectRemoved, *id));
             }
-            if old_goal != goal {
-                out.push(Disturbance {
-                    kind: DisturbanceKind::GoalChanged,
-                    object: None,
-                });
+            for id in before.containers.difference(&now.containers) {
+                out.push(Disturbance::container_removed(id.clone()));
+            }
+            if before.goal != now.goal {
+                out.push(Disturbance::goal_changed());
             }
         }
-        self.baseline = Some((now, goal.clone()));
+        self.baseline = Some(now);
         out
     }
 }
@@ -155,13 +164,7 @@ impl Monitor {
 /// container the goal assigns it; a removed one matters if the remaining
 /// plan names it or it was not yet where the goal wants it; a goal change
 /// always matters.
-pub fn relevant(
-    d: &proact_protocol::Disturbance,
-    remaining: &[proact_protocol::Action],
-    state: &proact_protocol::EnvState,
-    goal: &proact_protocol::Goal,
-) -> bool {
-    use proact_protocol::DisturbanceKind;
+pub fn relevant(d: &Disturbance, remaining: &[Action], state: &EnvState, goal: &Goal) -> bool {
     match d.kind {
         DisturbanceKind::GoalChanged => true,
         DisturbanceKind::ObjectAdded => match d.object.and_then(|id| state.object(id)) {
@@ -175,6 +178,19 @@ pub fn relevant(
             Some(id) => remaining.iter().any(|a| a.object() == id),
             None => true,
         },
+        // A container that the rest of the plan or the goal uses.
+        DisturbanceKind::ContainerRemoved => match &d.container {
+            Some(c) => {
+                remaining
+                    .iter()
+                    .any(|a| matches!(a, Action::Place { target, .. } if target == c))
+                    || goal
+                        .assign
+                        .as_ref()
+                        .is_some_and(|m| m.values().any(|t| t == c))
+            }
+            None => true,
+        },
     }
 }
 
@@ -185,6 +201,23 @@ mod tests {
     use super::*;
 
     fn state(ids: &[u32]) -> EnvState {
+        with_containers(ids, &["red_basket", "white_basket"])
+    }
+
+    fn with_containers(ids: &[u32], containers: &[&str]) -> EnvState {
+        let containers = containers
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let y = 0.4 - 0.8 * i as f64;
+                format!(
+                    r#"{{"id":"{c}","label":"basket","min":[0.3,{},0.0],"max":[0.6,{},0.1]}}"#,
+                    y - 0.1,
+                    y + 0.1
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(",");
         let objects = ids
             .iter()
             .map(|&id| {
@@ -195,7 +228,7 @@ mod tests {
             .collect::<Vec<_>>()
             .join(",");
         let text = format!(
-            r#"{{"v":1,"robot":"r1","seq":1,"stamp_ms":0,"objects":[{objects}],"containers":[],"gripper":{{"holding":null}}}}"#
+            r#"{{"v":1,"robot":"r1","seq":1,"stamp_ms":0,"objects":[{objects}],"containers":[{containers}],"gripper":{{"holding":null}}}}"#
         );
         proact_protocol::decode(text.as_bytes()).expect("state")
     }
@@ -204,30 +237,40 @@ mod tests {
     fn each_disturbance_in_each_mode() {
         let g1 = Goal::new("sort");
         let g2 = Goal::new("everything white");
-        let cases: [(&[u32], &Goal, Vec<Disturbance>); 3] = [
+        let cases: [(EnvState, &Goal, Vec<Disturbance>); 4] = [
             (
-                &[1, 2, 3],
+                state(&[1, 2, 3]),
                 &g1,
                 vec![Disturbance {
                     kind: DisturbanceKind::ObjectAdded,
                     object: Some(3),
+                    container: None,
                 }],
             ),
             (
-                &[1],
+                state(&[1]),
                 &g1,
                 vec![Disturbance {
                     kind: DisturbanceKind::ObjectRemoved,
                     object: Some(2),
+                    container: None,
                 }],
             ),
             (
-                &[1, 2],
+                state(&[1, 2]),
                 &g2,
                 vec![Disturbance {
                     kind: DisturbanceKind::GoalChanged,
                     object: None,
+                    container: None,
                 }],
+            ),
+            (
+                with_containers(&[1, 2], &["white_basket"]),
+                &g1,
+                vec![Disturbance::container_removed(
+                    ContainerId::new("red_basket").expect("id"),
+                )],
             ),
         ];
         let moments = [
@@ -237,17 +280,14 @@ mod tests {
             Moment::ActionFailed,
         ];
         for mode in MonitorMode::ALL {
-            for (ids, goal, want) in &cases {
+            for (now, goal, want) in &cases {
                 for moment in moments {
                     let mut m = Monitor::new(mode);
                     m.rebase(&state(&[1, 2]), &g1);
-                    let got = m.check(moment, &state(ids), goal);
+                    let got = m.check(moment, now, goal);
                     if mode.checks_at(moment) {
                         assert_eq!(&got, want, "{mode} at {moment:?}");
-                        assert!(
-                            m.check(moment, &state(ids), goal).is_empty(),
-                            "reported once"
-                        );
+                        assert!(m.check(moment, now, goal).is_empty(), "reported once");
                     } else {
                         assert!(got.is_empty(), "{mode} does not look at {moment:?}");
                         // The change is still reported at the mode's next look.
@@ -255,7 +295,7 @@ mod tests {
                             .into_iter()
                             .find(|&x| mode.checks_at(x))
                             .expect("some moment");
-                        assert_eq!(&m.check(next, &state(ids), goal), want, "{mode} later");
+                        assert_eq!(&m.check(next, now, goal), want, "{mode} later");
                     }
                 }
             }
@@ -272,8 +312,9 @@ mod tests {
         let removed = Disturbance {
             kind: DisturbanceKind::ObjectRemoved,
             object: Some(7),
+            container: None,
         };
-        let pick1 = [proact_protocol::Action::Pick { object: 1 }];
+        let pick1 = [Action::Pick { object: 1 }];
         assert!(
             !relevant(&removed, &pick1, &s, &Goal::new("x")),
             "7 is not in the plan"
@@ -281,12 +322,29 @@ mod tests {
         let removed1 = Disturbance {
             kind: DisturbanceKind::ObjectRemoved,
             object: Some(1),
+            container: None,
         };
         assert!(relevant(&removed1, &pick1, &s, &Goal::new("x")));
         let goal = Disturbance {
             kind: DisturbanceKind::GoalChanged,
             object: None,
+            container: None,
         };
         assert!(relevant(&goal, &[], &s, &Goal::new("x")));
+
+        let red = ContainerId::new("red_basket").expect("id");
+        let gone = Disturbance::container_removed(red.clone());
+        let place_red = [Action::Place {
+            object: 1,
+            target: red.clone(),
+        }];
+        assert!(relevant(&gone, &place_red, &s, &Goal::new("x")));
+        assert!(
+            !relevant(&gone, &pick1, &s, &Goal::new("x")),
+            "neither the plan nor the goal uses it"
+        );
+        let mut sort = Goal::new("sort");
+        sort.assign = Some([("shape".to_owned(), red)].into_iter().collect());
+        assert!(relevant(&gone, &pick1, &s, &sort), "the goal uses it");
     }
 }

@@ -127,3 +127,199 @@ fn reactive_modes_waste_actions_where_the_paper_says_and_still_finish() {
     let o = agent.run(&mut Instant::default());
     assert!(o.success, "pre-action: {o:?}");
 }
+
+/// The planner service's answers: a request that fails validation (a goal
+/// naming a container the state no longer has) gets `bad_request`; an
+/// operator's goal is handed over once the robot has stopped.
+#[derive(Default)]
+struct Service {
+    replies: VecDeque<PlanReply>,
+    events: Vec<Event>,
+    /// Put on the goal key once the planner has refused a request.
+    operator: Option<proact_protocol::Goal>,
+}
+
+impl PlanLink for Service {
+    fn request(&mut self, req: &PlanRequest) {
+        use proact_protocol::Validate as _;
+        let answer = req.validate().map_err(|e| e.to_string()).and_then(|()| {
+            proact_cloud::builtin::plan(&req.state, &req.goal).map_err(|e| e.to_string())
+        });
+        let (status, plan, error) = match answer {
+            Ok(plan) => (ReplyStatus::Ok, plan, None),
+            Err(message) => (
+                ReplyStatus::Error,
+                Vec::new(),
+                Some(proact_protocol::ReplyError {
+                    code: proact_protocol::ErrorCode::BadRequest,
+                    message,
+                }),
+            ),
+        };
+        self.replies.push_back(PlanReply {
+            v: V1,
+            robot: req.robot.clone(),
+            request_id: req.request_id.clone(),
+            seq: req.seq,
+            status,
+            plan,
+            backend: "builtin".into(),
+            model: None,
+            latency_ms: 0.0,
+            attempts: 1,
+            error,
+        });
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.replies.pop_front()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        if let Outbound::Event(e) = out {
+            self.events.push(e.clone());
+        }
+    }
+    fn goal(&mut self) -> Option<proact_protocol::Goal> {
+        let refused = self.events.iter().any(|e| e.body.kind() == "plan_failed");
+        if refused { self.operator.take() } else { None }
+    }
+}
+
+#[test]
+fn the_target_container_taken_away_mid_place_stops_the_robot_without_placing() {
+    use proact_protocol::{Action, EventBody};
+    // S1, and while the first object is carried to the red basket, the
+    // basket is taken away. The robot must stop with the object in hand,
+    // ask for a plan, hold while the goal names a basket that is gone, and
+    // finish once the operator sends everything to the white basket.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\nwhen = { action = 2, progress = 0.3 }\nremove = { container = \"red_basket\" }\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S1-red-gone.toml")).expect("valid");
+    let mut agent = Agent::new(config(MonitorMode::Continuous), &s);
+    let mut link = Service {
+        operator: Some(
+            proact_protocol::decode(
+                br#"{"v":1,"text":"Everything into the white basket.","assign":{"*":"white_basket"}}"#,
+            )
+            .expect("goal"),
+        ),
+        ..Service::default()
+    };
+    let o = agent.run(&mut link);
+    let kinds: Vec<&str> = link.events.iter().map(|e| e.body.kind()).collect();
+    // The first plan's second action places into the red basket.
+    let first = link
+        .events
+        .iter()
+        .find_map(|e| match &e.body {
+            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+        .expect("a plan");
+    let Some(Action::Place { object, target }) = first.get(1) else {
+        panic!("second action is a place: {first:?}");
+    };
+    assert_eq!(target.as_str(), "red_basket", "{first:?}");
+    // It was seen to go, and that place was aborted, never finished.
+    assert!(
+        link.events.iter().any(|e| matches!(&e.body,
+            EventBody::Disturbance { disturbance: proact_protocol::DisturbanceKind::ContainerRemoved, container: Some(c), .. }
+                if c.as_str() == "red_basket")),
+        "{kinds:?}"
+    );
+    let aborted = link.events.iter().position(|e| {
+        matches!(&e.body, EventBody::ActionAborted { action: Action::Place { target, .. }, .. }
+            if target.as_str() == "red_basket")
+    });
+    assert!(aborted.is_some(), "the place was stopped: {kinds:?}");
+    assert!(
+        !link.events.iter().any(|e| matches!(&e.body,
+            EventBody::ActionFinished { action: Action::Place { target, .. }, .. }
+                if target.as_str() == "red_basket")),
+        "nothing was placed into the red basket: {kinds:?}"
+    );
+    // While the goal named the missing basket, the planner refused and the
+    // robot held; the operator's goal then let it finish.
+    assert!(kinds.contains(&"plan_failed"), "{kinds:?}");
+    assert!(o.success, "{o:?}\n{kinds:?}");
+    assert_eq!(o.aborted_actions, 1, "{o:?}");
+    let placed_later = link.events.iter().skip(aborted.unwrap_or(0)).any(|e| {
+        matches!(&e.body, EventBody::ActionFinished { action: Action::Place { object: p, target }, .. }
+            if p == object && target.as_str() == "white_basket")
+    });
+    assert!(
+        placed_later,
+        "the carried object went to the white basket: {kinds:?}"
+    );
+}
+
+/// No planner answers; `alive` is what the link knows of planners.
+struct Silent {
+    alive: Option<usize>,
+    events: Vec<Event>,
+    requests: u32,
+}
+
+impl PlanLink for Silent {
+    fn request(&mut self, _req: &PlanRequest) {
+        self.requests += 1;
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        None
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        if let Outbound::Event(e) = out {
+            self.events.push(e.clone());
+        }
+    }
+    fn planners_alive(&self) -> Option<usize> {
+        self.alive
+    }
+}
+
+#[test]
+fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
+    use proact_protocol::EventBody;
+    let s = scenario("S1");
+    // (what the link knows, when planner_unreachable is due)
+    for (alive, due_s) in [(None, 5.0), (Some(1), 5.0), (Some(0), 1.0)] {
+        let mut cfg = config(MonitorMode::Continuous);
+        cfg.planner_timeout_s = 5.0;
+        let mut agent = Agent::new(cfg, &s);
+        let mut link = Silent {
+            alive,
+            events: Vec::new(),
+            requests: 0,
+        };
+        agent.start(&mut link);
+        let q0 = agent.world.q;
+        let mut reported = None;
+        for _ in 0..(8 * 30) {
+            agent.step(&mut link);
+            if reported.is_none()
+                && link
+                    .events
+                    .iter()
+                    .any(|e| matches!(e.body, EventBody::PlannerUnreachable { .. }))
+            {
+                reported = Some(agent.world.time);
+            }
+        }
+        let at = reported.expect("planner_unreachable reported");
+        assert!(
+            (due_s - 0.1..=due_s + 0.1).contains(&at),
+            "{alive:?}: reported at {at:.2} s, due at {due_s} s"
+        );
+        assert!(agent.waiting(), "still waiting, holding");
+        assert_eq!(agent.world.q, q0, "{alive:?}: the arm did not move");
+        assert!(link.requests >= 3, "{alive:?}: retried ({})", link.requests);
+        let once = link
+            .events
+            .iter()
+            .filter(|e| e.body.kind() == "planner_unreachable")
+            .count();
+        assert_eq!(once, 1, "reported once per request");
+    }
+}

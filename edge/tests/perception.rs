@@ -92,6 +92,7 @@ struct Rig {
     frames: u64,
     fired: Vec<(u64, Fired)>,
     removed_at: HashMap<u32, u64>,
+    containers_removed_at: HashMap<String, u64>,
     occluded_frames: HashMap<u32, u64>,
     /// The first frame each uid showed at least the CMR minimum area.
     first_visible: HashMap<u32, u64>,
@@ -112,6 +113,7 @@ impl Rig {
             frames: 0,
             fired: Vec::new(),
             removed_at: HashMap::new(),
+            containers_removed_at: HashMap::new(),
             occluded_frames: HashMap::new(),
             first_visible: HashMap::new(),
         }
@@ -175,6 +177,10 @@ impl Rig {
             .expect("steps");
         for id in report.removed {
             self.removed_at.insert(id, self.frames);
+        }
+        for c in report.containers_removed {
+            self.containers_removed_at
+                .insert(c.to_string(), self.frames);
         }
         for t in self.est.tracks() {
             if t.seen == Seen::Occluded {
@@ -337,6 +343,10 @@ fn s2_a_whole_episode_keeps_every_identity_and_finds_the_added_cube() {
         rig.removed_at
     );
     assert_eq!(rig.ids.len(), 5, "five objects, five IDs");
+    assert!(
+        rig.containers_removed_at.is_empty(),
+        "the arm over the baskets removes none"
+    );
     let _ = added_frame;
     // Final state: everything sorted, as perception sees it.
     let state = rig.est.state(&rig.robot, 0);
@@ -420,6 +430,67 @@ fn s5_the_removed_ball_is_reported_after_the_timeout_and_occlusion_removes_nothi
 }
 
 #[test]
+fn a_container_taken_away_leaves_the_state_after_the_timeout_with_its_contents() {
+    let params = EstimatorParams {
+        removal_timeout_s: 0.5,
+        ..EstimatorParams::default()
+    };
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S3.toml"),
+    )
+    .expect("S3")
+        + "\n[[disturbance]]\nwhen = { time_s = 0.5 }\nremove = { container = \"red_basket\" }\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S3-red.toml")).expect("valid");
+    let mut rig = Rig::new(&s, params, ErrorModel::default());
+    rig.idle(3);
+    let inside: Vec<u32> = rig
+        .est
+        .state(&rig.robot, 0)
+        .objects
+        .iter()
+        .filter(|o| {
+            o.location
+                .container()
+                .is_some_and(|c| c.as_str() == "red_basket")
+        })
+        .map(|o| o.id)
+        .collect();
+    assert!(
+        !inside.is_empty(),
+        "S3 starts with shapes in the red basket"
+    );
+    rig.idle(60);
+    let (gone, _) = rig
+        .fired
+        .iter()
+        .find(|(_, f)| matches!(f, Fired::ContainerRemoved { .. }))
+        .cloned()
+        .expect("fired");
+    let at = *rig
+        .containers_removed_at
+        .get("red_basket")
+        .expect("reported removed");
+    let dt = (at - gone) as f64 / 30.0;
+    assert!(
+        (0.5 - 1e-9..=0.5 + 2.0 / 30.0).contains(&dt),
+        "removed {dt:.3} s after it went (timeout 0.5 s)"
+    );
+    assert_eq!(rig.containers_removed_at.len(), 1, "the white basket stays");
+    let state = rig.est.state(&rig.robot, 0);
+    assert_eq!(
+        state
+            .containers
+            .iter()
+            .map(|c| c.id.as_str())
+            .collect::<Vec<_>>(),
+        ["white_basket"]
+    );
+    for id in inside {
+        assert!(rig.removed_at.contains_key(&id), "object {id} went with it");
+    }
+}
+
+#[test]
 fn an_object_hidden_by_the_hand_for_longer_than_the_timeout_is_kept() {
     let params = EstimatorParams {
         removal_timeout_s: 0.5,
@@ -451,6 +522,7 @@ fn an_object_hidden_by_the_hand_for_longer_than_the_timeout_is_kept() {
         rig.occluded_frames
     );
     assert!(rig.removed_at.is_empty(), "occlusion removed nothing");
+    assert!(rig.containers_removed_at.is_empty(), "no container either");
     // The hand moves away: seen again under the same ID.
     let mut back = Vec::new();
     line(&mut q, shield, Vector3::new(0.45, 0.0, 0.45), &mut back);

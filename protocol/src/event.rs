@@ -4,7 +4,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::goal::Goal;
-use crate::ids::{ObjectId, RobotId};
+use crate::ids::{ContainerId, ObjectId, RobotId};
 use crate::plan::{Action, plan_length};
 use crate::planner::{Disturbance, DisturbanceKind, ErrorCode, MAX_MESSAGE, Reason, ReplyStatus};
 use crate::validate::{Invalid, Path, Validate, finite, text};
@@ -39,6 +39,8 @@ pub enum EventBody {
         disturbance: DisturbanceKind,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         object: Option<ObjectId>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        container: Option<ContainerId>,
     },
     /// A plan request went out.
     ReplanRequested {

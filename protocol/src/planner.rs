@@ -11,7 +11,7 @@ use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::goal::Goal;
-use crate::ids::{ObjectId, RobotId};
+use crate::ids::{ContainerId, ObjectId, RobotId};
 use crate::plan::{Action, plan_length};
 use crate::state::EnvState;
 use crate::validate::{Invalid, Path, Validate, finite, text};
@@ -31,6 +31,8 @@ pub enum DisturbanceKind {
     ObjectAdded,
     ObjectRemoved,
     GoalChanged,
+    /// A container left the work cell (taken away with what was in it).
+    ContainerRemoved,
 }
 
 impl DisturbanceKind {
@@ -39,6 +41,7 @@ impl DisturbanceKind {
             DisturbanceKind::ObjectAdded => "object_added",
             DisturbanceKind::ObjectRemoved => "object_removed",
             DisturbanceKind::GoalChanged => "goal_changed",
+            DisturbanceKind::ContainerRemoved => "container_removed",
         }
     }
 }
@@ -49,13 +52,44 @@ impl fmt::Display for DisturbanceKind {
     }
 }
 
-/// One disturbance and the object concerned (none for a goal change).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+/// One disturbance and what it concerns: the object for an addition or a
+/// removal, the container for `container_removed`, nothing for a goal
+/// change.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Disturbance {
     pub kind: DisturbanceKind,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub object: Option<ObjectId>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub container: Option<ContainerId>,
+}
+
+impl Disturbance {
+    /// An object added or removed.
+    pub fn object(kind: DisturbanceKind, id: ObjectId) -> Self {
+        Self {
+            kind,
+            object: Some(id),
+            container: None,
+        }
+    }
+
+    pub fn goal_changed() -> Self {
+        Self {
+            kind: DisturbanceKind::GoalChanged,
+            object: None,
+            container: None,
+        }
+    }
+
+    pub fn container_removed(id: ContainerId) -> Self {
+        Self {
+            kind: DisturbanceKind::ContainerRemoved,
+            object: None,
+            container: Some(id),
+        }
+    }
 }
 
 /// Why the edge asks for a plan.

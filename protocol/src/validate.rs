@@ -14,6 +14,14 @@ pub struct Invalid {
     pub reason: String,
 }
 
+impl fmt::Display for Invalid {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for Invalid {}
+
 /// Where in a message a check is looking.
 #[derive(Debug, Clone, Copy)]
 pub enum Path<'a> {

@@ -151,11 +151,13 @@ fn plan_request() {
         vec![
             Disturbance {
                 kind: DisturbanceKind::ObjectAdded,
-                object: Some(3)
+                object: Some(3),
+                container: None,
             },
             Disturbance {
                 kind: DisturbanceKind::ObjectRemoved,
-                object: Some(4)
+                object: Some(4),
+                container: None,
             },
         ]
     );
@@ -220,7 +222,8 @@ fn events() {
             stamp_ms: 8000,
             body: EventBody::Disturbance {
                 disturbance: DisturbanceKind::ObjectRemoved,
-                object: Some(4)
+                object: Some(4),
+                container: None,
             },
         }
     );
@@ -274,6 +277,7 @@ fn every_event_kind_round_trips() {
         EventBody::Disturbance {
             disturbance: DisturbanceKind::GoalChanged,
             object: None,
+            container: None,
         },
         EventBody::ReplanRequested {
             request_id: "r1-1".into(),

@@ -179,6 +179,9 @@ impl Renderer {
         }
         let containers = std::mem::take(&mut self.container_meshes);
         for (i, (c, m)) in world.containers.iter().zip(&containers).enumerate() {
+            if !world.present[i] {
+                continue;
+            }
             let pose = Isometry3::translation(c.center[0], c.center[1], 0.0);
             self.draw(m, &pose, c.color, Instance::Container(i), frame);
         }

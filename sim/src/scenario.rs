@@ -77,6 +77,8 @@ pub enum RemoveTarget {
     Index(usize),
     /// The first present object of this kind.
     Kind(&'static ObjectKind),
+    /// A container, taken away with everything in it.
+    Container(ContainerId),
 }
 
 /// What a disturbance changes.
@@ -214,6 +216,8 @@ struct RawRemove {
     object: Option<i64>,
     #[serde(default)]
     kind: Option<String>,
+    #[serde(default)]
+    container: Option<String>,
 }
 
 // ---- stage two: validation ----
@@ -388,6 +392,7 @@ impl Scenario {
         let mut present: Vec<Option<&'static ObjectKind>> =
             objects.iter().map(|o| Some(o.kind)).collect();
         let mut adds = 0;
+        let mut removed_containers: Vec<ContainerId> = Vec::new();
         let mut disturbances = Vec::new();
         for (i, d) in raw.disturbance.iter().enumerate() {
             let field = format!("disturbance[{}]", i + 1);
@@ -409,13 +414,25 @@ impl Scenario {
                         "an added object cannot appear in the gripper",
                     ));
                 }
+                if let Placement::Container(c) = &spec.at
+                    && removed_containers.contains(c)
+                {
+                    return Err(cx.err(
+                        a.span(),
+                        format!("{field}.add.at"),
+                        format!(
+                            "container {:?} was removed by an earlier disturbance",
+                            c.as_str()
+                        ),
+                    ));
+                }
                 present.push(Some(spec.kind));
                 adds += 1;
                 Change::Add(spec)
             } else if let Some(r) = &d.remove {
                 let rr = r.get_ref();
-                let target = match (rr.object, &rr.kind) {
-                    (Some(n), None) => {
+                let target = match (rr.object, &rr.kind, &rr.container) {
+                    (Some(n), None, None) => {
                         let n_objects = objects.len();
                         if n < 1 || n as usize > n_objects {
                             return Err(cx.err(
@@ -434,7 +451,7 @@ impl Scenario {
                         }
                         RemoveTarget::Index(idx)
                     }
-                    (None, Some(kind)) => {
+                    (None, Some(kind), None) => {
                         let k = objects::object(kind).ok_or_else(|| {
                             cx.err(r.span(), format!("{field}.remove.kind"), unknown_kind(kind))
                         })?;
@@ -453,17 +470,54 @@ impl Scenario {
                         }
                         RemoveTarget::Kind(k)
                     }
+                    (None, None, Some(id)) => {
+                        let at = format!("{field}.remove.container");
+                        let known = containers.iter().any(|c| c.id.as_str() == id.as_str());
+                        if !known {
+                            return Err(cx.err(r.span(), at, unknown_container(id, &containers)));
+                        }
+                        if removed_containers
+                            .iter()
+                            .any(|c: &ContainerId| c.as_str() == id)
+                        {
+                            return Err(cx.err(
+                                r.span(),
+                                at,
+                                format!("container {id:?} was already removed"),
+                            ));
+                        }
+                        let cid = ContainerId::new(id.clone())
+                            .map_err(|e| cx.err(r.span(), at, e.to_string()))?;
+                        removed_containers.push(cid.clone());
+                        RemoveTarget::Container(cid)
+                    }
                     _ => {
                         return Err(cx.err(
                             r.span(),
                             format!("{field}.remove"),
-                            "needs exactly one of object = N or kind = \"...\"",
+                            "needs exactly one of object = N, kind = \"...\" or container = \"...\"",
                         ));
                     }
                 };
                 Change::Remove(target)
             } else if let Some(g) = &d.goal {
-                Change::Goal(parse_goal(&cx, g, &format!("{field}.goal"), &containers)?)
+                let goal = parse_goal(&cx, g, &format!("{field}.goal"), &containers)?;
+                if let Some(c) = goal
+                    .assign
+                    .iter()
+                    .flat_map(|m| m.values())
+                    .find(|c| removed_containers.contains(c))
+                {
+                    return Err(cx.err(
+                        g.span(),
+                        format!("{field}.goal.assign"),
+                        format!(
+                            "container {:?} was removed by an earlier disturbance",
+                            c.as_str()
+                        ),
+                    ));
+                }
+                Change::Goal(goal)
             } else {
                 unreachable!("exactly one change was checked above")
             };

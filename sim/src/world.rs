@@ -46,15 +46,28 @@ pub struct SimObject {
 /// Something a disturbance did, for events and for the evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fired {
-    Added { uid: u32 },
-    Removed { uid: u32 },
+    Added {
+        uid: u32,
+    },
+    Removed {
+        uid: u32,
+    },
+    /// A container taken away, with the objects that were in it.
+    ContainerRemoved {
+        id: ContainerId,
+        objects: Vec<u32>,
+    },
     GoalChanged,
 }
 
 /// The world state.
 #[derive(Debug, Clone)]
 pub struct World {
+    /// Every container of the scenario, in file order; `Where::In(i)`
+    /// indexes this list. See `present` for the ones still there.
     pub containers: Vec<ContainerSpec>,
+    /// Whether each container is still in the work cell.
+    pub present: Vec<bool>,
     pub objects: Vec<SimObject>,
     pub goal: Goal,
     pub q: Joints,
@@ -81,6 +94,7 @@ impl World {
     pub fn new(scenario: &Scenario, tick_hz: f64) -> Self {
         let mut w = Self {
             containers: scenario.containers.clone(),
+            present: vec![true; scenario.containers.len()],
             objects: Vec::new(),
             goal: scenario.goal.clone(),
             q: panda::READY,
@@ -223,9 +237,11 @@ impl World {
             self.objects[idx].kind,
         );
         let half = kind.size()[2] / 2.0;
-        let below = self.containers.iter().position(|c| {
+        let below = self.containers.iter().enumerate().position(|(i, c)| {
             let inner = [c.size[0] / 2.0 - c.kind.wall, c.size[1] / 2.0 - c.kind.wall];
-            (p.x - c.center[0]).abs() <= inner[0] && (p.y - c.center[1]).abs() <= inner[1]
+            self.present[i]
+                && (p.x - c.center[0]).abs() <= inner[0]
+                && (p.y - c.center[1]).abs() <= inner[1]
         });
         let (at, z) = match below {
             Some(i) => (Where::In(i), self.containers[i].kind.wall + half),
@@ -283,6 +299,24 @@ impl World {
                             .iter()
                             .find(|o| o.kind.label == kind.label)
                             .map(|o| o.uid),
+                        RemoveTarget::Container(id) => {
+                            if let Some(i) = self.container_index(&id).filter(|&i| self.present[i])
+                            {
+                                self.present[i] = false;
+                                let inside: Vec<u32> = self
+                                    .objects
+                                    .iter()
+                                    .filter(|o| o.at == Where::In(i))
+                                    .map(|o| o.uid)
+                                    .collect();
+                                self.objects.retain(|o| o.at != Where::In(i));
+                                out.push(Fired::ContainerRemoved {
+                                    id,
+                                    objects: inside,
+                                });
+                            }
+                            None
+                        }
                     };
                     if let Some(uid) = uid.filter(|u| self.object(*u).is_some()) {
                         if self.held() == Some(uid) {
@@ -343,7 +377,9 @@ impl World {
             containers: self
                 .containers
                 .iter()
-                .map(|c| Container {
+                .zip(&self.present)
+                .filter(|(_, here)| **here)
+                .map(|(c, _)| Container {
                     id: c.id.clone(),
                     label: c.kind.kind.to_owned(),
                     min: [
@@ -505,6 +541,64 @@ mod tests {
         let (b, tb) = run();
         assert_eq!(a, Some(30), "1 s at 30 Hz");
         assert_eq!((a, ta), (b, tb), "deterministic");
+    }
+
+    #[test]
+    fn a_removed_container_goes_with_its_contents() {
+        let text = std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+        )
+        .expect("S1")
+            + "\n[[disturbance]]\nwhen = { action = 1, progress = 0.5 }\nremove = { container = \"red_basket\" }\n";
+        let s = Scenario::parse(&text, std::path::Path::new("S1-red.toml")).expect("valid");
+        let mut w = World::new(&s, 30.0);
+        let red = w
+            .containers
+            .iter()
+            .position(|c| c.id.as_str() == "red_basket")
+            .expect("red");
+        let cube = w
+            .objects
+            .iter()
+            .find(|o| o.kind.label == "cube")
+            .expect("cube")
+            .uid;
+        w.objects
+            .iter_mut()
+            .find(|o| o.uid == cube)
+            .expect("cube")
+            .at = Where::In(red);
+        let before = w.objects.len();
+        w.set_action(1, 0.5);
+        let fired = w.tick();
+        assert_eq!(
+            fired,
+            vec![Fired::ContainerRemoved {
+                id: ContainerId::new("red_basket").expect("id"),
+                objects: vec![cube],
+            }]
+        );
+        assert_eq!(w.objects.len(), before - 1, "the cube went with it");
+        let truth = w.truth(&RobotId::new("r").expect("id"), 0);
+        assert!(
+            truth
+                .containers
+                .iter()
+                .all(|c| c.id.as_str() != "red_basket")
+        );
+        assert!(!w.goal_reached(), "shape items can no longer reach it");
+        // Something released where it stood falls onto the table.
+        let ball = w
+            .objects
+            .iter()
+            .position(|o| o.kind.label != "cube")
+            .expect("one");
+        let c = &w.containers[red];
+        let p = Isometry3::translation(c.center[0], c.center[1], 0.2);
+        w.objects[ball].pose = p;
+        w.objects[ball].at = Where::Held;
+        w.held = Some((w.objects[ball].uid, Isometry3::identity()));
+        assert_eq!(w.open_gripper().map(|(_, at)| at), Some(Where::Table));
     }
 
     #[test]

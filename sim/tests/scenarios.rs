@@ -272,6 +272,44 @@ fn removing_what_is_not_there() {
         "disturbance[2].remove.object",
         "already removed",
     );
+    refused(
+        "\n[[disturbance]]\nwhen = { action = 1 }\nremove = { container = \"blue_bin\" }\n",
+        "remove =",
+        "disturbance[1].remove.container",
+        "red_basket, white_basket",
+    );
+    refused_below(
+        "\n[[disturbance]]\nwhen = { action = 1 }\nremove = { container = \"red_basket\" }\n\n[[disturbance]]\nwhen = { action = 2 }\nremove = { container = \"red_basket\" }\n",
+        "when = { action = 2 }",
+        1,
+        "disturbance[2].remove.container",
+        "already removed",
+    );
+    refused(
+        "\n[[disturbance]]\nwhen = { action = 1 }\nremove = { container = \"red_basket\", object = 1 }\n",
+        "remove =",
+        "disturbance[1].remove",
+        "exactly one of",
+    );
+    // Nothing may be put into or assigned to a container once it is gone.
+    refused(
+        "\n[[disturbance]]\nwhen = { action = 1 }\nremove = { container = \"red_basket\" }\n\n[[disturbance]]\nwhen = { action = 2 }\nadd = { kind = \"mug\", at = \"red_basket\" }\n",
+        "add =",
+        "disturbance[2].add.at",
+        "removed by an earlier disturbance",
+    );
+    refused(
+        "\n[[disturbance]]\nwhen = { action = 1 }\nremove = { container = \"red_basket\" }\n\n[[disturbance]]\nwhen = { action = 2 }\ngoal = { text = \"x\", assign = { shape = \"red_basket\" } }\n",
+        "goal = { text = \"x\"",
+        "disturbance[2].goal.assign",
+        "removed by an earlier disturbance",
+    );
+    let s = parse("\n[[disturbance]]\nwhen = { action = 2, progress = 0.3 }\nremove = { container = \"red_basket\" }\n\n[[disturbance]]\nwhen = { time_s = 30.0 }\ngoal = { text = \"All white.\", assign = { \"*\" = \"white_basket\" } }\n")
+        .expect("valid");
+    assert!(matches!(
+        &s.disturbances[0].change,
+        Change::Remove(RemoveTarget::Container(c)) if c.as_str() == "red_basket"
+    ));
     // An added object can be removed by kind afterwards.
     parse("\n[[disturbance]]\nwhen = { action = 1 }\nadd = { kind = \"mug\", at = [0.65, 0.15] }\n\n[[disturbance]]\nwhen = { action = 2 }\nremove = { kind = \"mug\" }\n")
         .expect("valid");

@@ -17,14 +17,18 @@
 //!   has moved, so a frame of objects at rest costs no ICP.
 //!
 //! Containers are fixtures of the work cell: their IDs and bounds come from
-//! configuration (the scenario in simulation), not from pixels.
+//! configuration (the scenario in simulation), not from pixels. Their
+//! *presence* is watched in depth every frame: the outer wall faces that
+//! face the camera are sampled; where the depth there shows the table
+//! behind the wall instead of the wall, for `removal_timeout_s`, the
+//! container has been taken away and leaves the state.
 //!
 //! Output: an `EnvState` (contract §3) and, on request, the augmented image.
 
 use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Translation3};
-use proact_protocol::{Container, EnvState, Gripper, Location, Object, RobotId, V1};
+use proact_protocol::{Container, ContainerId, EnvState, Gripper, Location, Object, RobotId, V1};
 use proact_sim::camera::Camera;
 
 use crate::perception::assign::{self, FORBIDDEN};
@@ -148,6 +152,8 @@ pub struct StepReport {
     /// IDs of objects that appeared / were removed in this step.
     pub added: Vec<u32>,
     pub removed: Vec<u32>,
+    /// Containers that left the work cell in this step.
+    pub containers_removed: Vec<ContainerId>,
     /// Poses estimated by ICP in this step.
     pub icp_runs: u32,
     /// Detections the segmenter returned.
@@ -184,6 +190,9 @@ pub struct Estimator<S> {
     camera: Camera,
     eye: Point3<f64>,
     containers: Vec<Container>,
+    /// Per container: seconds its place has been seen empty, and whether
+    /// the last frame saw it empty.
+    container_absent: Vec<(f64, bool)>,
     models: &'static HashMap<String, Model>,
     tracks: Vec<Track>,
     next_id: u32,
@@ -210,6 +219,7 @@ impl<S: Segmenter> Estimator<S> {
             eye: Point3::from(camera.base_from_camera.translation.vector),
             labels: LabelMap::new(camera.width, camera.height),
             camera,
+            container_absent: vec![(0.0, false); containers.len()],
             containers,
             models,
             tracks: Vec::new(),
@@ -236,7 +246,42 @@ impl<S: Segmenter> Estimator<S> {
     /// Replaces the container list (a container added to or taken out of
     /// the work cell).
     pub fn set_containers(&mut self, containers: Vec<Container>) {
+        self.container_absent = vec![(0.0, false); containers.len()];
         self.containers = containers;
+    }
+
+    /// Watches each container's walls in depth; removes those whose place
+    /// has been seen empty for the removal timeout.
+    fn watch_containers(&mut self, depth: &[f32], dt: f64, report: &mut StepReport) {
+        let timeout = self.params.removal_timeout_s;
+        let mut keep = Vec::with_capacity(self.containers.len());
+        for (c, clock) in self.containers.iter().zip(&mut self.container_absent) {
+            match container_seen(c, &self.camera, &self.eye, depth) {
+                Seen::Absent => {
+                    if clock.1 {
+                        clock.0 += dt;
+                    }
+                    clock.1 = true;
+                }
+                Seen::Occluded => {}
+                _ => *clock = (0.0, false),
+            }
+            keep.push(clock.0 < timeout - 1e-9);
+        }
+        let mut i = 0;
+        self.containers.retain(|c| {
+            let k = keep[i];
+            i += 1;
+            if !k {
+                report.containers_removed.push(c.id.clone());
+            }
+            k
+        });
+        let mut i = 0;
+        self.container_absent.retain(|_| {
+            i += 1;
+            keep[i - 1]
+        });
     }
 
     /// Makes the next step an environment update, whatever the frame count.
@@ -272,6 +317,7 @@ impl<S: Segmenter> Estimator<S> {
         };
 
         self.grasp(robot);
+        self.watch_containers(frame.depth, dt, &mut report);
         let observed: Vec<Observed> = self
             .segmenter
             .segment(frame)?
@@ -583,6 +629,75 @@ const VISIBILITY_POINTS: usize = 300;
 
 /// Whether an object at `pose` is hidden, still there, or gone, from the
 /// depth where its camera-facing surface should appear.
+/// Wall samples per face side (columns × rows).
+const WALL_SAMPLES: (usize, usize) = (8, 3);
+
+/// What depth says about a container: `Undetected` (its walls are there),
+/// `Absent` (the rays through its walls reach further: the table behind),
+/// `Occluded` (something in front, or out of view).
+fn container_seen(c: &Container, camera: &Camera, eye: &Point3<f64>, depth: &[f32]) -> Seen {
+    let (lo, hi) = (c.min, c.max);
+    // The four outer wall faces: (fixed axis, value, outward sign); only
+    // those facing the camera are sampled.
+    let faces = [
+        (0, lo[0], -1.0),
+        (0, hi[0], 1.0),
+        (1, lo[1], -1.0),
+        (1, hi[1], 1.0),
+    ];
+    let (mut front, mut same, mut behind) = (0u32, 0u32, 0u32);
+    for (axis, at, sign) in faces {
+        let other = 1 - axis;
+        let towards_eye = if axis == 0 { eye.x - at } else { eye.y - at };
+        if towards_eye * sign <= 0.0 {
+            continue;
+        }
+        let (a, b) = (lo[other], hi[other]);
+        for i in 0..WALL_SAMPLES.0 {
+            let s = a + (b - a) * (0.1 + 0.8 * i as f64 / (WALL_SAMPLES.0 - 1) as f64);
+            for j in 0..WALL_SAMPLES.1 {
+                let z = lo[2] + (hi[2] - lo[2]) * (0.4 + 0.2 * j as f64);
+                let mut w = [0.0; 3];
+                w[axis] = at;
+                w[other] = s;
+                w[2] = z;
+                let pc = camera.to_camera(&Point3::new(w[0], w[1], w[2]));
+                let Some((u, v)) = camera.project(&pc) else {
+                    continue;
+                };
+                if u < 0.0
+                    || v < 0.0
+                    || u >= f64::from(camera.width)
+                    || v >= f64::from(camera.height)
+                {
+                    continue;
+                }
+                let d = depth
+                    .get(v as usize * camera.width as usize + u as usize)
+                    .map_or(0.0, |d| f64::from(*d));
+                if d <= 0.0 {
+                    continue;
+                }
+                if d < pc.z - 0.015 {
+                    front += 1;
+                } else if d <= pc.z + 0.015 {
+                    same += 1;
+                } else {
+                    behind += 1;
+                }
+            }
+        }
+    }
+    let seen = same + behind;
+    if seen < 6 || front > seen {
+        Seen::Occluded
+    } else if f64::from(behind) > 0.8 * f64::from(seen) {
+        Seen::Absent
+    } else {
+        Seen::Undetected
+    }
+}
+
 fn visibility(
     model: &Model,
     pose: &Isometry3<f64>,
