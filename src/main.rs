@@ -3,6 +3,7 @@
 
 mod config;
 mod demo;
+mod eval;
 mod goal;
 mod perceive;
 mod render;
@@ -42,6 +43,47 @@ enum Command {
         /// Run at wall-clock speed instead of as fast as possible.
         #[arg(long)]
         realtime: bool,
+    },
+    /// Run scenarios × strategies × monitor modes × trials and write the
+    /// results: JSON (contract §5) and a Markdown table like the paper's.
+    Eval {
+        /// Scenario files, folders of them, or embedded names (S1 to S7).
+        #[arg(long, required = true, num_args = 1.., value_name = "PATH")]
+        scenarios: Vec<String>,
+        /// episode: the whole closed loop; plan: the paper's Tables II/III
+        /// (one plan from the moment the last disturbance is detected).
+        #[arg(long, value_enum, default_value = "episode")]
+        level: eval::Level,
+        /// Planner backend under test (overrides planner.backend).
+        #[arg(long, value_name = "B")]
+        backend: Option<String>,
+        /// Model of the backend (overrides planner.<backend>.model).
+        #[arg(long, value_name = "M")]
+        model: Option<String>,
+        /// Prompting strategies, comma-separated (default: planner.strategy).
+        #[arg(long, value_delimiter = ',', value_name = "S")]
+        strategy: Vec<String>,
+        /// Monitor modes, comma-separated (default: edge.monitor).
+        #[arg(long, value_delimiter = ',', value_name = "M")]
+        monitor: Vec<String>,
+        /// Trials per scenario and combination; trial k uses seed + k.
+        #[arg(long, default_value_t = 10, value_name = "N")]
+        trials: u32,
+        /// First seed (default: sim.seed).
+        #[arg(long, value_name = "N")]
+        seed: Option<u64>,
+        /// Trials run at once (default: the number of cores).
+        #[arg(long, value_name = "N")]
+        jobs: Option<usize>,
+        /// Write the results as JSON here.
+        #[arg(long, value_name = "FILE.json")]
+        out: Option<std::path::PathBuf>,
+        /// Write the Markdown table here.
+        #[arg(long, value_name = "FILE.md")]
+        markdown: Option<std::path::PathBuf>,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Send a new instruction to a running robot (a goal change).
     Goal {
@@ -93,7 +135,22 @@ const BAD_INPUT: u8 = 2;
 
 fn main() -> ExitCode {
     proact_runtime::logging::init("warn");
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
+    if let Command::Eval { backend, model, .. } = &cli.command {
+        if let Some(b) = backend {
+            cli.config.set.push(format!("planner.backend={b:?}"));
+        }
+        if let Some(m) = model {
+            let b = backend.clone().unwrap_or_else(|| "openai".into());
+            let section = match b.as_str() {
+                "gemini" | "anthropic" | "openai" => b,
+                _ => "openai".into(),
+            };
+            cli.config
+                .set
+                .push(format!("planner.{section}.model={m:?}"));
+        }
+    }
     let doc = match cli.config.load() {
         Ok(d) => d,
         Err(e) => return fail(BAD_INPUT, &e),
@@ -150,6 +207,67 @@ fn main() -> ExitCode {
                     }
                 }
                 Err(e) => fail(1, &e),
+            }
+        }
+        Command::Eval {
+            scenarios,
+            level,
+            strategy,
+            monitor,
+            trials,
+            seed,
+            jobs,
+            out,
+            markdown,
+            quiet,
+            ..
+        } => {
+            let opts = match eval_options(
+                &config, &scenarios, level, &strategy, &monitor, trials, seed, jobs, quiet,
+            ) {
+                Ok(o) => o,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            let reports = match eval::run(&config, &opts) {
+                Ok(r) => r,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            let md = eval::to_markdown(&reports);
+            println!("{md}");
+            if let Some(r) = reports.first() {
+                let sim: f64 = reports.iter().map(|r| r.simulated_s).sum();
+                println!(
+                    "{} trials, {sim:.0} s simulated in {:.1} s wall ({:.0}x real time, {} jobs)",
+                    reports
+                        .iter()
+                        .map(|r| r.scenarios.iter().map(|s| s.trials).sum::<u32>())
+                        .sum::<u32>(),
+                    r.wall_s,
+                    sim / r.wall_s.max(1e-9),
+                    opts.jobs
+                );
+            }
+            let written = (|| -> anyhow::Result<()> {
+                if let Some(path) = &out {
+                    std::fs::write(path, eval::to_json(&reports)? + "\n")
+                        .map_err(|e| anyhow::anyhow!("--out {}: {e}", path.display()))?;
+                }
+                if let Some(path) = &markdown {
+                    std::fs::write(path, &md)
+                        .map_err(|e| anyhow::anyhow!("--markdown {}: {e}", path.display()))?;
+                }
+                Ok(())
+            })();
+            if let Err(e) = written {
+                return fail(1, &e);
+            }
+            let all = reports
+                .iter()
+                .all(|r| r.scenarios.iter().all(|s| s.errors.is_empty()));
+            if all {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
             }
         }
         Command::Render {
@@ -283,4 +401,56 @@ fn scenario_at(
 fn fail(code: u8, e: &dyn std::fmt::Display) -> ExitCode {
     eprintln!("proact: {e:#}");
     ExitCode::from(code)
+}
+
+/// `proact eval`'s options from its arguments and the config.
+#[allow(clippy::too_many_arguments)]
+fn eval_options(
+    config: &ProactConfig,
+    scenarios: &[String],
+    level: eval::Level,
+    strategy: &[String],
+    monitor: &[String],
+    trials: u32,
+    seed: Option<u64>,
+    jobs: Option<usize>,
+    quiet: bool,
+) -> anyhow::Result<eval::Options> {
+    use std::str::FromStr as _;
+    let strategies = if strategy.is_empty() {
+        vec![config.edge.edge.strategy]
+    } else {
+        strategy
+            .iter()
+            .map(|s| {
+                proact_protocol::Strategy::from_str(s)
+                    .map_err(|e| anyhow::anyhow!("--strategy: {e}"))
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    let monitors = if monitor.is_empty() {
+        vec![config.edge.edge.monitor]
+    } else {
+        monitor
+            .iter()
+            .map(|m| {
+                proact_edge::monitor::MonitorMode::from_str(m)
+                    .map_err(|e| anyhow::anyhow!("--monitor: {e}"))
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    if trials == 0 {
+        anyhow::bail!("--trials must be at least 1");
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Ok(eval::Options {
+        scenarios: eval::load_scenarios(scenarios)?,
+        level,
+        strategies,
+        monitors,
+        trials,
+        seed: seed.unwrap_or(config.edge.sim.seed),
+        jobs: jobs.unwrap_or(cores).max(1),
+        progress: !quiet,
+    })
 }

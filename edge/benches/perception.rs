@@ -48,6 +48,7 @@ fn bench(c: &mut Criterion) {
         sim: Some(SimTruth {
             instance: &frame.instance,
             labels: &labels,
+            region: None,
         }),
     };
     let robot = Proprioception {
@@ -106,6 +107,7 @@ fn bench(c: &mut Criterion) {
             sim: Some(SimTruth {
                 instance: &five.instance,
                 labels: &labels,
+                region: None,
             }),
             ..view
         };

@@ -58,6 +58,11 @@ pub trait PlanLink {
     fn planners_alive(&self) -> Option<usize> {
         None
     }
+    /// Whether anyone consumes images (published, or attached to plan
+    /// requests); when not, the agent does not encode them.
+    fn wants_images(&self) -> bool {
+        true
+    }
 }
 
 /// Seconds without any planner alive before the agent reports
@@ -85,6 +90,9 @@ pub struct AgentConfig {
     pub motion: MotionParams,
     pub camera: proact_sim::camera::Camera,
     pub tick_hz: f64,
+    /// The camera delivers a frame (and perception runs) every this many
+    /// ticks; Φ and the executor run every tick on the latest state.
+    pub camera_every: u32,
     pub depth_noise_m: f64,
     pub seed: u64,
     pub image: Encoding,
@@ -111,6 +119,7 @@ impl AgentConfig {
             motion: MotionParams::default(),
             camera: cfg.sim.camera.camera(),
             tick_hz,
+            camera_every: ((tick_hz / cfg.sim.camera.fps.max(1e-3)).round() as u32).max(1),
             depth_noise_m: cfg.sim.depth_noise_m,
             seed: cfg.sim.seed,
             image: cfg.edge.image_encoding(),
@@ -201,6 +210,14 @@ pub struct Agent {
     repeated: Option<(Action, u32)>,
     /// Every joint command passes the Franka's limits first.
     guard: LimitGuard,
+    /// The state from the latest camera frame.
+    latest: Option<proact_protocol::EnvState>,
+    /// Perceive the simulator's ground truth instead of running the
+    /// estimator (a perfect observer, for reference runs).
+    ground_truth: bool,
+    /// No more plan requests: the adopted plan is executed as it is and the
+    /// episode ends when it is done or fails (plan-level evaluation).
+    frozen: bool,
 }
 
 impl Agent {
@@ -238,9 +255,41 @@ impl Agent {
             failure: None,
             repeated: None,
             guard: LimitGuard::default(),
+            latest: None,
+            ground_truth: false,
+            frozen: false,
             world,
             cfg,
         }
+    }
+
+    /// A perfect observer: the state is the simulator's ground truth (IDs
+    /// are its uids), available at once; no camera, no estimator.
+    pub fn with_ground_truth(mut self) -> Self {
+        self.ground_truth = true;
+        self
+    }
+
+    /// Executes the adopted plan as it is from now on: no replanning; the
+    /// episode ends when the plan has run (success = goal reached) or an
+    /// action fails or a replan would be needed (the goal check decides).
+    pub fn freeze(&mut self) {
+        self.frozen = true;
+    }
+
+    /// The newest request's sequence number (0 before the first).
+    pub fn seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// The request waiting for its reply, if any.
+    pub fn pending(&self) -> Option<&PlanRequest> {
+        self.pending.as_ref()
+    }
+
+    /// Disturbances that fired in the world and that Φ has not reported yet.
+    pub fn undetected(&self) -> usize {
+        self.undetected.len()
     }
 
     fn now_ms(&self) -> u64 {
@@ -257,7 +306,27 @@ impl Agent {
         link.publish(Outbound::Event(&e));
     }
 
+    /// This tick's state: a new camera frame through the estimator when one
+    /// is due, else the latest frame's.
+    fn perceive_tick(&mut self) -> proact_protocol::EnvState {
+        let due = self.ground_truth
+            || self
+                .tick
+                .is_multiple_of(u64::from(self.cfg.camera_every.max(1)));
+        match &self.latest {
+            Some(s) if !due => s.clone(),
+            _ => {
+                let s = self.perceive();
+                self.latest = Some(s.clone());
+                s
+            }
+        }
+    }
+
     fn perceive(&mut self) -> proact_protocol::EnvState {
+        if self.ground_truth {
+            return self.perceive_now();
+        }
         self.sensor.capture(&self.world);
         let robot = Proprioception {
             tcp: panda::tcp(&self.world.q),
@@ -301,7 +370,18 @@ impl Agent {
         reason: Reason,
         disturbances: Vec<Disturbance>,
     ) {
+        if self.frozen && reason == Reason::Replan {
+            // Plan level: the plan under test has run as far as it goes.
+            let success = self.world.goal_reached();
+            self.finish(link, success);
+            return;
+        }
         self.seq += 1;
+        let image = if link.wants_images() && !self.ground_truth {
+            self.image()
+        } else {
+            None
+        };
         let req = PlanRequest {
             v: V1,
             robot: self.cfg.robot.clone(),
@@ -311,7 +391,7 @@ impl Agent {
             disturbances: disturbances.clone(),
             goal: self.goal.clone(),
             state: state.clone(),
-            image: self.image(),
+            image,
             done: self.done.clone(),
             strategy: Some(self.cfg.strategy),
             deadline_ms: None,
@@ -429,7 +509,7 @@ impl Agent {
             self.undetected.push((self.world.time, f));
         }
         self.tick += 1;
-        let state = self.perceive();
+        let state = self.perceive_tick();
         if self.tick.is_multiple_of(u64::from(self.cfg.state_every)) {
             link.publish(Outbound::State(&state));
         }
@@ -464,11 +544,12 @@ impl Agent {
             self.undetected.push((self.world.time, f));
         }
         self.tick += 1;
-        let state = self.perceive();
+        let state = self.perceive_tick();
         if self.tick.is_multiple_of(u64::from(self.cfg.state_every)) {
             link.publish(Outbound::State(&state));
         }
         if self.tick.is_multiple_of(u64::from(self.cfg.image_every))
+            && link.wants_images()
             && let Some(img) = self.image()
         {
             link.publish(Outbound::Image {
@@ -656,6 +737,11 @@ impl Agent {
     }
 
     fn perceive_now(&mut self) -> proact_protocol::EnvState {
+        if self.ground_truth {
+            let mut s = self.world.truth(&self.cfg.robot, self.tick);
+            s.stamp_ms = self.now_ms();
+            return s;
+        }
         self.estimator.state(&self.cfg.robot, self.now_ms())
     }
 
@@ -891,6 +977,9 @@ impl Agent {
     /// The simulator object a perceived ID stands for: the nearest true
     /// object with the same label (the held one for a held ID).
     fn truth_of(&self, id: proact_protocol::ObjectId) -> Option<u32> {
+        if self.ground_truth {
+            return self.world.object(id).map(|o| o.uid);
+        }
         let t = self.estimator.tracks().iter().find(|t| t.id == id)?;
         if t.is_held() {
             return self.world.held();

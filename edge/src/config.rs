@@ -98,7 +98,7 @@ impl Default for PerceptionRaw {
     fn default() -> Self {
         Self {
             segmenter: SegmenterKind::Sim,
-            update_every: 10,
+            update_every: 5,
             cmr_threshold: 0.5,
             min_area_px: 150,
             removal_timeout_s: 1.0,
@@ -213,6 +213,8 @@ pub struct CameraRaw {
     pub cy: f64,
     pub eye: [f64; 3],
     pub target: [f64; 3],
+    /// Frames per second the camera delivers (the estimator runs on each).
+    pub fps: f64,
 }
 
 impl Default for CameraRaw {
@@ -228,6 +230,7 @@ impl Default for CameraRaw {
             cy: 240.0,
             eye: [1.20, 0.0, 0.95],
             target: [0.45, 0.0, 0.0],
+            fps: 15.0,
         }
     }
 }
@@ -342,6 +345,7 @@ impl EdgeConfig {
         c.range("sim.depth_noise_m", sim.depth_noise_m, 0.0, 0.05)?;
         let cam = &sim.camera;
         c.range("sim.camera.width", cam.width, 16, 8192)?;
+        c.range("sim.camera.fps", cam.fps, 1.0, sim.tick_hz)?;
         c.range("sim.camera.height", cam.height, 16, 8192)?;
         c.positive("sim.camera.fx", cam.fx)?;
         c.positive("sim.camera.fy", cam.fy)?;

@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 /// When Φ compares s(t) with s(t−Δt). `continuous` is the paper's method; the
 /// others are the reactive baselines it is compared with, run on the same code.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MonitorMode {
     /// Every tick, including during an action: pre-failure replanning.

@@ -64,6 +64,7 @@ fn config(mode: MonitorMode) -> AgentConfig {
         motion: MotionParams::default(),
         camera: Camera::default_tabletop(),
         tick_hz: 30.0,
+        camera_every: 2,
         depth_noise_m: 0.0,
         seed: 0,
         image: Encoding::Jpeg { quality: 80 },

@@ -174,6 +174,7 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
         motion: MotionParams::default(),
         camera: Camera::default_tabletop(),
         tick_hz: 30.0,
+        camera_every: 2,
         depth_noise_m: 0.0,
         seed: 0,
         image: Encoding::Jpeg { quality: 70 },

@@ -165,6 +165,7 @@ impl Rig {
             sim: Some(SimTruth {
                 instance: &self.frame.instance,
                 labels: &labels,
+                region: None,
             }),
         };
         let robot = Proprioception {

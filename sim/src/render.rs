@@ -48,6 +48,13 @@ impl Instance {
         }
     }
 
+    /// The object uid an encoded pixel shows, if it shows an object (the
+    /// per-pixel fast path of `decode`).
+    #[inline]
+    pub fn object_uid(v: u32) -> Option<u32> {
+        v.checked_sub(OBJECT_BASE)
+    }
+
     pub fn decode(v: u32) -> Self {
         match v {
             0 => Instance::Nothing,
@@ -62,7 +69,7 @@ impl Instance {
 }
 
 /// One rendered frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Frame {
     pub width: u32,
     pub height: u32,
@@ -72,6 +79,43 @@ pub struct Frame {
     pub depth: Vec<f32>,
     /// Row-major `Instance::encode` values.
     pub instance: Vec<u32>,
+    /// Which renderer's fixed layer this frame was last drawn over, and the
+    /// pixel rectangle drawn on top of it then: the next render restores
+    /// only that rectangle.
+    drawn_over: Option<(u64, Rect)>,
+}
+
+/// A pixel rectangle, inclusive bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Rect {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Rect {
+    fn union(a: Option<Rect>, b: Rect) -> Rect {
+        match a {
+            None => b,
+            Some(a) => Rect {
+                x0: a.x0.min(b.x0),
+                y0: a.y0.min(b.y0),
+                x1: a.x1.max(b.x1),
+                y1: a.y1.max(b.y1),
+            },
+        }
+    }
+}
+
+/// Frames are equal when their pixels are (how they were drawn aside).
+impl PartialEq for Frame {
+    fn eq(&self, other: &Self) -> bool {
+        (self.width, self.height) == (other.width, other.height)
+            && self.rgb == other.rgb
+            && self.depth == other.depth
+            && self.instance == other.instance
+    }
 }
 
 impl Frame {
@@ -83,11 +127,20 @@ impl Frame {
             rgb: vec![0; 3 * n],
             depth: vec![0.0; n],
             instance: vec![0; n],
+            drawn_over: None,
         }
     }
 
     pub fn index(&self, u: u32, v: u32) -> usize {
         (v * self.width + u) as usize
+    }
+
+    /// The pixel rectangle `[x0, y0, x1, y1]` (inclusive) that holds every
+    /// object, arm and gripper pixel of this frame; outside it only the
+    /// table, containers and background show. `None` when unknown.
+    pub fn moving_region(&self) -> Option<[u32; 4]> {
+        self.drawn_over
+            .map(|(_, r)| [r.x0, r.y0, r.x1, r.y1].map(|c| u32::try_from(c).unwrap_or(u32::MAX)))
     }
 
     pub fn instance_at(&self, u: u32, v: u32) -> Instance {
@@ -120,8 +173,24 @@ pub struct Renderer {
     scratch: Vec<Point3<f64>>,
     /// Light direction in the camera frame.
     light: Vector3<f64>,
-    /// Z-buffer while drawing (f64 for precision; copied out as f32).
-    zbuf: Vec<f64>,
+    /// The table and containers drawn, for the containers as they were.
+    fixed: Option<Layer>,
+    /// What this frame's moving things covered so far.
+    dirty: Option<Rect>,
+}
+
+/// Layer versions, unique in the process.
+static LAYERS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+/// A cached drawing of what does not move.
+#[derive(Debug, Clone)]
+struct Layer {
+    version: u64,
+    key: Vec<[f64; 8]>,
+    rgb: Vec<u8>,
+    instance: Vec<u32>,
+    /// Depth, 0 where nothing is (the z-buffer as drawing starts).
+    depth: Vec<f32>,
 }
 
 impl Renderer {
@@ -143,7 +212,8 @@ impl Renderer {
             finger: mesh::cuboid([0.018, 0.012, 0.05]),
             scratch: Vec::new(),
             light,
-            zbuf: Vec::new(),
+            fixed: None,
+            dirty: None,
         }
     }
 
@@ -153,12 +223,102 @@ impl Renderer {
         if frame.width != w || frame.height != h {
             *frame = Frame::new(w, h);
         }
+        // The table and the containers do not move: drawn once into a
+        // cached layer, copied at the start of every frame.
+        let key: Vec<[f64; 8]> = world
+            .containers
+            .iter()
+            .zip(&world.present)
+            .map(|(c, &here)| {
+                let [r, g, b] = c.color.map(f64::from);
+                [
+                    c.center[0],
+                    c.center[1],
+                    c.size[0] + c.size[1] * 10.0 + c.size[2] * 100.0,
+                    r,
+                    g,
+                    b,
+                    if here { 1.0 } else { 0.0 },
+                    c.kind.wall,
+                ]
+            })
+            .collect();
+        let cached = self
+            .fixed
+            .as_ref()
+            .is_some_and(|l| l.key == key && l.depth.len() == (w * h) as usize);
+        if cached {
+            if let Some(l) = &self.fixed {
+                match frame.drawn_over {
+                    // Only what moved last time needs restoring.
+                    Some((v, r)) if v == l.version => {
+                        let w = w as usize;
+                        for y in r.y0..=r.y1 {
+                            let (a, b) = (y * w + r.x0, y * w + r.x1 + 1);
+                            frame.rgb[3 * a..3 * b].copy_from_slice(&l.rgb[3 * a..3 * b]);
+                            frame.instance[a..b].copy_from_slice(&l.instance[a..b]);
+                            frame.depth[a..b].copy_from_slice(&l.depth[a..b]);
+                        }
+                    }
+                    _ => {
+                        frame.rgb.copy_from_slice(&l.rgb);
+                        frame.instance.copy_from_slice(&l.instance);
+                        frame.depth.copy_from_slice(&l.depth);
+                    }
+                }
+            }
+        } else {
+            self.draw_fixed(world, frame);
+            self.fixed = Some(Layer {
+                version: LAYERS.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+                key,
+                rgb: frame.rgb.clone(),
+                instance: frame.instance.clone(),
+                depth: frame.depth.clone(),
+            });
+        }
+        self.dirty = None;
+
+        for o in &world.objects {
+            let m = self
+                .object_meshes
+                .remove(o.kind.label)
+                .unwrap_or_else(|| o.kind.mesh());
+            self.draw(&m, &o.pose, o.kind.color, Instance::Object(o.uid), frame);
+            self.object_meshes.insert(o.kind.label, m);
+        }
+
+        self.draw_arm(world, frame);
+
+        frame.drawn_over = match (&self.fixed, self.dirty) {
+            (Some(l), Some(r)) => Some((l.version, r)),
+            (Some(l), None) => Some((
+                l.version,
+                Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: 0,
+                    y1: 0,
+                },
+            )),
+            _ => None,
+        };
+        if self.depth_noise > 0.0 {
+            self.add_depth_noise(world.tick, frame);
+            // Noise touches every pixel: restore all of it next time.
+            frame.drawn_over = None;
+        }
+    }
+
+    /// The background, the table and the containers still present.
+    fn draw_fixed(&mut self, world: &World, frame: &mut Frame) {
+        let (w, h) = (self.camera.width, self.camera.height);
         for px in frame.rgb.chunks_exact_mut(3) {
             px.copy_from_slice(&BACKGROUND);
         }
         frame.instance.fill(0);
-        self.zbuf.clear();
-        self.zbuf.resize((w * h) as usize, f64::INFINITY);
+        frame.depth.clear();
+        frame.depth.resize((w * h) as usize, 0.0);
 
         let table = std::mem::replace(&mut self.table, Mesh::empty());
         self.draw(
@@ -186,24 +346,6 @@ impl Renderer {
             self.draw(m, &pose, c.color, Instance::Container(i), frame);
         }
         self.container_meshes = containers;
-
-        for o in &world.objects {
-            let m = self
-                .object_meshes
-                .remove(o.kind.label)
-                .unwrap_or_else(|| o.kind.mesh());
-            self.draw(&m, &o.pose, o.kind.color, Instance::Object(o.uid), frame);
-            self.object_meshes.insert(o.kind.label, m);
-        }
-
-        self.draw_arm(world, frame);
-
-        for (i, z) in self.zbuf.iter().enumerate() {
-            frame.depth[i] = if z.is_finite() { *z as f32 } else { 0.0 };
-        }
-        if self.depth_noise > 0.0 {
-            self.add_depth_noise(world.tick, frame);
-        }
     }
 
     fn draw_arm(&mut self, world: &World, frame: &mut Frame) {
@@ -328,24 +470,78 @@ impl Renderer {
                 continue;
             }
             let (iza, izb, izc) = (1.0 / a.z, 1.0 / b.z, 1.0 / c.z);
+            // Barycentrics are affine in the pixel position: w = A·x + B·y + C,
+            // stepped along each row instead of recomputed.
+            let inv = 1.0 / area;
+            let affine = |p: (f64, f64), q: (f64, f64)| {
+                let (ax, by) = (-(q.1 - p.1) * inv, (q.0 - p.0) * inv);
+                (ax, by, -(ax * p.0 + by * p.1))
+            };
+            let (a0, b0, c0) = affine(pb, pc);
+            let (a1, b1, c1) = affine(pc, pa);
+            // 1/z is affine in screen space too (perspective-correct depth).
+            let (az, bz, cz) = (
+                a0 * iza + a1 * izb - (a0 + a1) * izc,
+                b0 * iza + b1 * izb - (b0 + b1) * izc,
+                c0 * iza + c1 * izb + (1.0 - c0 - c1) * izc,
+            );
+            if id != Instance::Table && !matches!(id, Instance::Container(_)) {
+                self.dirty = Some(Rect::union(
+                    self.dirty,
+                    Rect {
+                        x0: x0 as usize,
+                        y0: y0 as usize,
+                        x1: x1 as usize,
+                        y1: y1 as usize,
+                    },
+                ));
+            }
             for y in y0..=y1 {
                 let py = y as f64 + 0.5;
-                for x in x0..=x1 {
-                    let q = (x as f64 + 0.5, py);
-                    let w0 = edge(pb, pc, q) / area;
-                    let w1 = edge(pc, pa, q) / area;
-                    let w2 = 1.0 - w0 - w1;
-                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                        continue;
+                // The span of this row inside all three edges, from each
+                // edge's value at the row start and its slope (one pixel of
+                // slack each side; the exact test below decides).
+                let start = x0 as f64 + 0.5;
+                let v = [
+                    a0 * start + b0 * py + c0,
+                    a1 * start + b1 * py + c1,
+                    1.0 - (a0 + a1) * start - (b0 + b1) * py - c0 - c1,
+                ];
+                let slope = [a0, a1, -(a0 + a1)];
+                let (mut lo, mut hi) = (0.0f64, (x1 - x0) as f64);
+                for k in 0..3 {
+                    if slope[k] > 0.0 {
+                        lo = lo.max(-v[k] / slope[k]);
+                    } else if slope[k] < 0.0 {
+                        hi = hi.min(v[k] / -slope[k]);
+                    } else if v[k] < 0.0 {
+                        hi = -1.0;
                     }
-                    // Perspective-correct depth: 1/z is linear in screen space.
-                    let z = 1.0 / (w0 * iza + w1 * izb + w2 * izc);
-                    let i = (y * w + x) as usize;
-                    if z < self.zbuf[i] {
-                        self.zbuf[i] = z;
-                        frame.instance[i] = code;
-                        frame.rgb[3 * i..3 * i + 3].copy_from_slice(&rgb);
+                }
+                if hi < lo - 1.0 {
+                    continue;
+                }
+                let xa = x0 + (lo.floor() as i64 - 1).max(0);
+                let xb = x0 + (hi.ceil() as i64 + 1).min(x1 - x0);
+                let px = xa as f64 + 0.5;
+                let mut w0 = a0 * px + b0 * py + c0;
+                let mut w1 = a1 * px + b1 * py + c1;
+                let mut iz = az * px + bz * py + cz;
+                let row = (y * w) as usize;
+                for x in xa..=xb {
+                    if w0 >= 0.0 && w1 >= 0.0 && 1.0 - w0 - w1 >= 0.0 {
+                        let z = (1.0 / iz) as f32;
+                        let i = row + x as usize;
+                        let d = frame.depth[i];
+                        if d == 0.0 || z < d {
+                            frame.depth[i] = z;
+                            frame.instance[i] = code;
+                            frame.rgb[3 * i..3 * i + 3].copy_from_slice(&rgb);
+                        }
                     }
+                    w0 += a0;
+                    w1 += a1;
+                    iz += az;
                 }
             }
         }

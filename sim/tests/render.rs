@@ -174,3 +174,34 @@ fn rendering_is_deterministic_and_noise_is_seeded() {
         / clean.depth.iter().filter(|d| **d > 0.0).count() as f64;
     assert!(err > 0.0005 && err < 0.01, "mean |noise| {err}");
 }
+
+#[test]
+fn frames_drawn_over_the_cached_table_equal_fresh_ones() {
+    // The table and containers are drawn once and only what moved is
+    // restored from that cache: every frame of a moving arm carrying
+    // nothing, then a removed basket, must equal a render from scratch.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\nwhen = { time_s = 0.2 }\nremove = { container = \"red_basket\" }\n";
+    let s = Scenario::parse(&text, Path::new("S1-red.toml")).expect("valid");
+    let mut w = World::new(&s, 30.0);
+    let cam = Camera::default_tabletop();
+    let mut r = Renderer::new(cam, 0.0, 0);
+    let mut f = Frame::new(cam.width, cam.height);
+    let q0 = w.q;
+    for k in 0..12 {
+        let mut q = q0;
+        q[0] += 0.15 * f64::from(k);
+        q[3] += 0.05 * f64::from(k);
+        w.set_joints(q);
+        w.tick();
+        r.render(&w, &mut f);
+        assert!(
+            f == render(&w, cam),
+            "frame {k} differs from a fresh render"
+        );
+    }
+    assert!(!w.present[0], "the red basket went at 0.2 s");
+}

@@ -56,7 +56,7 @@ pub struct EstimatorParams {
 impl Default for EstimatorParams {
     fn default() -> Self {
         Self {
-            update_every: 10,
+            update_every: 5,
             cmr: CmrParams::default(),
             removal_timeout_s: 1.0,
             gate_m: 0.06,

@@ -107,10 +107,39 @@ pub fn library() -> &'static std::collections::HashMap<String, Model> {
     static LIBRARY: std::sync::OnceLock<std::collections::HashMap<String, Model>> =
         std::sync::OnceLock::new();
     LIBRARY.get_or_init(|| {
-        proact_sim::objects::OBJECTS
-            .iter()
-            .map(|k| (k.label.to_owned(), Model::of(k)))
-            .collect()
+        // Building a model (samples, k-d tree, nearest-sample grid,
+        // symmetries) takes ~0.1 s; the models are built on all cores.
+        let kinds = proact_sim::objects::OBJECTS;
+        let workers = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(kinds.len())
+            .max(1);
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..workers)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut out = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(k) = kinds.get(i) else {
+                                return out;
+                            };
+                            out.push((k.label.to_owned(), Model::of(k)));
+                        }
+                    })
+                })
+                .collect();
+            let mut all = std::collections::HashMap::new();
+            for h in handles {
+                match h.join() {
+                    Ok(models) => all.extend(models),
+                    // A panic while building a model is a bug; surface it.
+                    Err(p) => std::panic::resume_unwind(p),
+                }
+            }
+            all
+        })
     })
 }
 

@@ -35,6 +35,10 @@ pub struct SimTruth<'a> {
     pub instance: &'a [u32],
     /// Object uid → label.
     pub labels: &'a HashMap<u32, &'static str>,
+    /// The pixel rectangle `[x0, y0, x1, y1]` (inclusive) outside which the
+    /// instance buffer shows no object (the renderer knows); `None`: the
+    /// whole frame.
+    pub region: Option<[u32; 4]>,
 }
 
 /// One detected object.
@@ -135,16 +139,40 @@ impl Segmenter for SimSegmenter {
                 height: frame.height,
             });
         }
-        let mut pixels: HashMap<u32, Vec<u32>> = HashMap::new();
-        for (i, &v) in truth.instance.iter().enumerate() {
-            if let Instance::Object(uid) = Instance::decode(v) {
-                pixels.entry(uid).or_default().push(i as u32);
+        // Pixels per object; runs of one object along a row reuse the
+        // previous pixel's group instead of looking it up again.
+        let mut slot: HashMap<u32, usize> = HashMap::new();
+        let mut groups: Vec<(u32, Vec<u32>)> = Vec::new();
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let [x0, y0, x1, y1] = truth.region.map(|r| r.map(|c| c as usize)).unwrap_or([
+            0,
+            0,
+            w.saturating_sub(1),
+            h.saturating_sub(1),
+        ]);
+        for y in y0..=y1.min(h.saturating_sub(1)) {
+            let row = y * w;
+            let mut last: Option<(u32, usize)> = None;
+            let (a, b) = (row + x0.min(w), row + (x1 + 1).min(w));
+            for (i, &v) in truth.instance[a..b].iter().enumerate() {
+                let Some(uid) = Instance::object_uid(v) else {
+                    last = None;
+                    continue;
+                };
+                let g = match last {
+                    Some((u, g)) if u == uid => g,
+                    _ => *slot.entry(uid).or_insert_with(|| {
+                        groups.push((uid, Vec::new()));
+                        groups.len() - 1
+                    }),
+                };
+                groups[g].1.push((a + i) as u32);
+                last = Some((uid, g));
             }
         }
         let mut out = Vec::new();
         // Order by where the mask starts in the image, as a detector's
         // output would be: never by the simulator's identities.
-        let mut groups: Vec<(u32, Vec<u32>)> = pixels.into_iter().collect();
         groups.sort_by_key(|(_, px)| px.first().copied().unwrap_or(u32::MAX));
         for (uid, px) in groups {
             if px.len() < self.min_pixels {
@@ -250,6 +278,7 @@ mod tests {
             sim: Some(SimTruth {
                 instance: &f.instance,
                 labels,
+                region: f.moving_region(),
             }),
         }
     }

@@ -49,6 +49,7 @@ impl SimSensor {
             sim: Some(SimTruth {
                 instance: &self.frame.instance,
                 labels: &self.labels,
+                region: self.frame.moving_region(),
             }),
         }
     }
