@@ -4,7 +4,8 @@
 //!
 //! - **episode**: the whole closed loop on the simulator (perception, Φ,
 //!   motion, execution) with the backend under test answering in process.
-//!   Steps are the actions executed; efficiency compares them with a
+//!   Steps are the actions executed (finished or failed; not those stopped
+//!   early because the scene changed); efficiency compares them with a
 //!   perfect observer's run of the same scenario and seed (ground-truth
 //!   state, no detection delay, continuous monitoring, the optimal planner).
 //!   `wasted_actions` counts actions that observer would not have started.
@@ -180,6 +181,9 @@ struct InProcess<'a> {
     calls: u32,
     /// Whether to answer at all (plan level holds the captured request).
     hold: bool,
+    /// Whether requests carry images (when the backend under test reads
+    /// them).
+    images: bool,
 }
 
 impl<'a> InProcess<'a> {
@@ -189,6 +193,7 @@ impl<'a> InProcess<'a> {
             replies: VecDeque::new(),
             calls: 0,
             hold: false,
+            images: backend.planner.backend().reads_prompt(),
         }
     }
 
@@ -242,7 +247,7 @@ impl PlanLink for InProcess<'_> {
     }
     fn publish(&mut self, _out: Outbound<'_>) {}
     fn wants_images(&self) -> bool {
-        self.backend.planner.backend().reads_prompt()
+        self.images
     }
 }
 
@@ -299,9 +304,11 @@ impl Ctx<'_> {
         };
         let mut link = InProcess::new(&self.under_test);
         let o = agent.run(&mut link);
+        // Executed = run to the end or run until it failed; an action
+        // stopped early because the scene changed is not counted.
         Trial {
             success: o.success,
-            steps: o.steps,
+            steps: o.steps + o.failed_actions,
             min_steps: self.oracle_steps(index, scenario).unwrap_or(o.steps),
             replans: o.replans,
             vlm_calls: link.calls,
@@ -323,6 +330,9 @@ impl Ctx<'_> {
             Err(e) => return failed(format!("{e:#}")),
         };
         let mut link = InProcess::new(&self.builtin);
+        // The captured request goes to the backend under test: with the
+        // image it would send.
+        link.images = self.under_test.planner.backend().reads_prompt();
         let mut threshold = None;
         let mut before = agent.seq();
         let check = |agent: &Agent, before: u64, threshold: &mut Option<u64>| {

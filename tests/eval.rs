@@ -1,0 +1,275 @@
+//! `proact eval` as users and CI run it: the seven scenarios at both levels
+//! with the builtin planner, the monitor-mode comparison of the paper's
+//! pre-failure claim, bad arguments, and one scenario planned over HTTP by
+//! an OpenAI-compatible server that is not ours (an in-process fake with
+//! scripted answers and faults).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use proact_cloud::testkit::{FakeVlm, Scripted};
+use serde_json::Value;
+
+fn proact() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_proact"));
+    c.env_remove("RUST_LOG");
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios")
+}
+
+/// Runs `proact eval ARGS --out X --markdown Y`; the JSON and Markdown.
+fn eval(args: &[&str]) -> (Value, String) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("eval.json");
+    let md = dir.path().join("eval.md");
+    let out = proact()
+        .arg("eval")
+        .args(args)
+        .arg("--quiet")
+        .arg("--out")
+        .arg(&json)
+        .arg("--markdown")
+        .arg(&md)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "eval {args:?}: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&json).expect("json written");
+    let v: Value = serde_json::from_str(&text).expect("valid JSON");
+    (v, std::fs::read_to_string(&md).expect("markdown written"))
+}
+
+/// Checks the §5 fields of one report; returns its scenarios by name.
+fn scenarios_of(r: &Value) -> Vec<(String, Value)> {
+    for key in [
+        "level", "backend", "strategy", "monitor", "trials", "seed", "average",
+    ] {
+        assert!(r.get(key).is_some(), "missing {key}: {r}");
+    }
+    assert!(
+        r.get("model").is_some(),
+        "model is present (null for builtin)"
+    );
+    r["scenarios"]
+        .as_array()
+        .expect("scenarios")
+        .iter()
+        .map(|s| {
+            for key in [
+                "name",
+                "trials",
+                "success_rate",
+                "efficiency",
+                "replans",
+                "vlm_calls",
+                "wasted_actions",
+                "detection_latency_ms",
+            ] {
+                assert!(s.get(key).is_some(), "missing {key}: {s}");
+            }
+            (s["name"].as_str().expect("name").to_owned(), s.clone())
+        })
+        .collect()
+}
+
+#[test]
+fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
+    let dir = scenarios();
+    let dir = dir.to_str().expect("utf-8 path");
+    for level in ["episode", "plan"] {
+        let (v, md) = eval(&["--scenarios", dir, "--level", level, "--trials", "1"]);
+        assert_eq!(v["level"], level);
+        assert_eq!(v["backend"], "builtin");
+        assert_eq!(v["strategy"], "proact");
+        assert_eq!(v["monitor"], "continuous");
+        let got = scenarios_of(&v);
+        let names: Vec<&str> = got.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["S1", "S2", "S3", "S4", "S5", "S6", "S7"]);
+        for (name, s) in &got {
+            assert_eq!(s["success_rate"], 100.0, "{level} {name}: {s}");
+            assert_eq!(s["efficiency"], 100.0, "{level} {name}: {s}");
+            if level == "episode" {
+                assert_eq!(
+                    s["wasted_actions"], 0.0,
+                    "{name}: continuous wastes nothing"
+                );
+            }
+        }
+        // Every scenario but S1 has a disturbance whose detection is timed
+        // (a goal change arrives on the goal key: latency 0).
+        for (name, s) in got.iter().skip(1) {
+            assert!(
+                s["detection_latency_ms"]["max"]
+                    .as_f64()
+                    .is_some_and(|m| m >= 0.0),
+                "{level} {name}: {s}"
+            );
+        }
+        assert!(got[0].1["detection_latency_ms"].is_null(), "S1 has none");
+        assert_eq!(v["average"]["success_rate"], 100.0);
+        assert_eq!(v["average"]["efficiency"], 100.0);
+        assert!(md.contains("| S7 |") && md.contains("**Avg.**"), "{md}");
+    }
+}
+
+#[test]
+fn reactive_monitors_waste_actions_on_removal_where_continuous_does_not() {
+    let (v, md) = eval(&[
+        "--scenarios",
+        "S5",
+        "--monitor",
+        "continuous,post-execution,on-failure",
+        "--trials",
+        "1",
+    ]);
+    let reports = v.as_array().expect("one report per monitor mode");
+    assert_eq!(reports.len(), 3);
+    for r in reports {
+        let (_, s5) = &scenarios_of(r)[0];
+        let wasted = s5["wasted_actions"].as_f64().expect("number");
+        match r["monitor"].as_str() {
+            Some("continuous") => {
+                assert_eq!(wasted, 0.0, "{r}");
+                assert_eq!(s5["efficiency"], 100.0);
+            }
+            Some(m) => {
+                assert!(wasted >= 1.0, "{m} wastes an action on S5: {r}");
+                assert_eq!(s5["success_rate"], 100.0, "{m} still finishes");
+                assert!(
+                    s5["efficiency"].as_f64().is_some_and(|e| e < 100.0),
+                    "{m}: {r}"
+                );
+            }
+            None => panic!("monitor: {r}"),
+        }
+    }
+    assert!(md.contains("post-execution"), "{md}");
+}
+
+#[test]
+fn bad_arguments_are_refused_with_exit_2() {
+    for (args, needle) in [
+        (
+            vec!["--scenarios", "no/such/file.toml"],
+            "no/such/file.toml",
+        ),
+        (
+            vec!["--scenarios", "S1", "--monitor", "sometimes"],
+            "--monitor",
+        ),
+        (
+            vec!["--scenarios", "S1", "--strategy", "magic"],
+            "--strategy",
+        ),
+        (vec!["--scenarios", "S1", "--trials", "0"], "--trials"),
+    ] {
+        let out = proact().arg("eval").args(&args).output().expect("runs");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// The plan an optimal model would give for a prompt: every object the
+/// prompt names, shape items to the red basket, food to the white one.
+fn answer_from_prompt(body: &Value) -> Scripted {
+    let user = body["messages"]
+        .as_array()
+        // The prompt (later user turns carry the planner's feedback).
+        .and_then(|m| m.iter().find(|m| m["role"] == "user"))
+        .map(|m| match &m["content"] {
+            Value::String(s) => s.clone(),
+            Value::Array(parts) => parts
+                .iter()
+                .filter_map(|p| p["text"].as_str())
+                .collect::<Vec<_>>()
+                .join("\n"),
+            _ => String::new(),
+        })
+        .unwrap_or_default()
+        .to_lowercase();
+    let mut steps = Vec::new();
+    for part in user.split("the object with id ").skip(1) {
+        let Some((id, rest)) = part.split_once(" is ") else {
+            continue;
+        };
+        let Ok(id) = id.trim().parse::<u32>() else {
+            continue;
+        };
+        if steps
+            .iter()
+            .any(|s: &String| s.contains(&format!("[{id}]")))
+        {
+            continue;
+        }
+        let shape = ["cube", "tennis ball", "baseball"].iter().any(|k| {
+            rest.trim_start_matches("a ")
+                .trim_start_matches("an ")
+                .starts_with(k)
+        });
+        let target = if shape { "red_basket" } else { "white_basket" };
+        steps.push(format!(
+            "\"pick([{id}], {{}})\", \"place([{id}], {{'{target}'}})\""
+        ));
+    }
+    Scripted::chat(&format!("{{\"Full Plan\": [{}]}}", steps.join(", ")))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
+    let vlm = FakeVlm::start().await.expect("fake server");
+    // A server error first (the client retries), then a model that answers
+    // prose (the planner asks again with the error), then real plans.
+    vlm.push(Scripted::status(503, "{\"error\": \"overloaded\"}"));
+    vlm.push(Scripted::chat(
+        "I would start with the cube, then the banana.",
+    ));
+    vlm.fallback(answer_from_prompt);
+    let base = vlm.base_url();
+    let (v, _) = tokio::task::spawn_blocking(move || {
+        eval(&[
+            "--scenarios",
+            "S1",
+            "--level",
+            "plan",
+            "--backend",
+            "openai",
+            "--model",
+            "fake-gpt",
+            "--trials",
+            "2",
+            "--set",
+            &format!("planner.openai.base_url={base:?}"),
+            "--set",
+            "planner.http.backoff_initial_ms=10",
+        ])
+    })
+    .await
+    .expect("joins");
+    assert_eq!(v["backend"], "openai");
+    assert_eq!(v["model"], "fake-gpt");
+    let (_, s1) = &scenarios_of(&v)[0];
+    assert_eq!(s1["success_rate"], 100.0, "{v}");
+    assert_eq!(s1["efficiency"], 100.0, "{v}");
+    // 2 trials; the first needed a re-ask after the prose answer.
+    assert_eq!(s1["vlm_calls"], 1.5, "{v}");
+    let got = vlm.received();
+    assert_eq!(got.len(), 4, "503, prose, two plans");
+    for r in &got {
+        assert!(r.path.ends_with("/chat/completions"), "{}", r.path);
+        assert_eq!(r.body["model"], "fake-gpt");
+        let text = r.body.to_string();
+        assert!(
+            text.contains("image/jpeg;base64,"),
+            "the augmented image is sent"
+        );
+    }
+}
