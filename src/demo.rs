@@ -47,10 +47,31 @@ pub fn load_scenario(name_or_file: &str) -> anyhow::Result<Scenario> {
     }
 }
 
-/// Prints the agent's events as progress lines, then passes everything on.
+/// Prints the agent's events as progress lines (above a progress bar on a
+/// terminal), records what passes when recording, and passes everything on.
 struct Progress<L> {
     inner: L,
     plan_len: usize,
+    bar: indicatif::ProgressBar,
+    replans: u32,
+    disturbances: u32,
+    viz: Option<proact_edge::viz::Viz>,
+    /// Simulated seconds, for stamping what has no stamp of its own.
+    now_s: f64,
+}
+
+impl<L> Progress<L> {
+    fn say(&self, line: String) {
+        #[allow(clippy::print_stdout)]
+        self.bar.suspend(|| println!("{line}"));
+    }
+
+    fn status(&self) {
+        self.bar.set_message(format!(
+            "{} disturbance(s), {} replan(s)",
+            self.disturbances, self.replans
+        ));
+    }
 }
 
 fn describe(a: &Action) -> String {
@@ -62,22 +83,40 @@ fn describe(a: &Action) -> String {
 
 impl<L: PlanLink> PlanLink for Progress<L> {
     fn request(&mut self, req: &PlanRequest) {
+        if let Some(v) = &self.viz {
+            v.request(req, self.now_s);
+        }
         self.inner.request(req);
     }
     fn poll(&mut self) -> Option<PlanReply> {
-        self.inner.poll()
+        let reply = self.inner.poll();
+        if let (Some(v), Some(r)) = (&self.viz, &reply) {
+            v.reply(r, self.now_s);
+        }
+        reply
     }
-    #[allow(clippy::print_stdout)]
+    fn planners_alive(&self) -> Option<usize> {
+        self.inner.planners_alive()
+    }
+    fn goal(&mut self) -> Option<proact_protocol::Goal> {
+        self.inner.goal()
+    }
     fn publish(&mut self, out: Outbound<'_>) {
+        if let (Some(v), Outbound::Plan(p)) = (&self.viz, &out) {
+            v.plan(p, self.now_s);
+        }
         if let Outbound::Event(e) = out {
+            if let Some(v) = &self.viz {
+                v.event(e);
+            }
             let t = e.stamp_ms as f64 / 1e3;
             match &e.body {
                 EventBody::EpisodeStarted { scenario, goal } => {
-                    println!(
+                    self.say(format!(
                         "[{t:7.2} s] episode {}: {}",
                         scenario.as_deref().unwrap_or("?"),
                         goal.text
-                    );
+                    ));
                 }
                 EventBody::ReplanRequested {
                     seq,
@@ -86,11 +125,15 @@ impl<L: PlanLink> PlanLink for Progress<L> {
                     ..
                 } => {
                     let why: Vec<&str> = disturbances.iter().map(|d| d.kind.as_str()).collect();
-                    println!(
+                    if *reason == proact_protocol::Reason::Replan {
+                        self.replans += 1;
+                        self.status();
+                    }
+                    self.say(format!(
                         "[{t:7.2} s] plan request #{seq} ({reason:?}{}{})",
                         if why.is_empty() { "" } else { ": " },
                         why.join(", ")
-                    );
+                    ));
                 }
                 EventBody::PlanAdopted {
                     seq,
@@ -99,12 +142,14 @@ impl<L: PlanLink> PlanLink for Progress<L> {
                     ..
                 } => {
                     self.plan_len = actions.len();
+                    self.bar.set_length(actions.len() as u64);
+                    self.bar.set_position(0);
                     let text: Vec<String> = actions.iter().map(describe).collect();
-                    println!(
+                    self.say(format!(
                         "[{t:7.2} s] plan #{seq} adopted ({} actions, {latency_ms:.1} ms): {}",
                         actions.len(),
                         text.join(" ")
-                    );
+                    ));
                 }
                 EventBody::Disturbance {
                     disturbance,
@@ -116,22 +161,27 @@ impl<L: PlanLink> PlanLink for Progress<L> {
                         (None, Some(c)) => format!(" ({c})"),
                         (None, None) => String::new(),
                     };
-                    println!("[{t:7.2} s] Φ: {}{what}", disturbance.as_str());
+                    self.disturbances += 1;
+                    self.status();
+                    self.say(format!("[{t:7.2} s] Φ: {}{what}", disturbance.as_str()));
                 }
                 EventBody::ActionStarted { step, action } => {
-                    println!("[{t:7.2} s] action {step}: {}", describe(action))
+                    self.say(format!("[{t:7.2} s] action {step}: {}", describe(action)));
                 }
+                EventBody::ActionFinished { .. } => self.bar.inc(1),
                 EventBody::ActionAborted { step, reason, .. } => {
-                    println!("[{t:7.2} s] action {step} stopped: {reason}")
+                    self.say(format!("[{t:7.2} s] action {step} stopped: {reason}"));
                 }
                 EventBody::ActionFailed { step, reason, .. } => {
-                    println!("[{t:7.2} s] action {step} failed: {reason}")
+                    self.say(format!("[{t:7.2} s] action {step} failed: {reason}"));
                 }
                 EventBody::PlanFailed { seq, message, .. } => {
-                    println!("[{t:7.2} s] plan #{seq} failed: {message}")
+                    self.say(format!("[{t:7.2} s] plan #{seq} failed: {message}"));
                 }
                 EventBody::PlannerUnreachable { waited_ms, .. } => {
-                    println!("[{t:7.2} s] planner unreachable for {waited_ms} ms; holding")
+                    self.say(format!(
+                        "[{t:7.2} s] planner unreachable for {waited_ms} ms; holding"
+                    ));
                 }
                 _ => {}
             }
@@ -147,11 +197,21 @@ pub struct Summary {
     pub wall: Duration,
 }
 
+/// Where the demo's episode goes besides the terminal.
+#[derive(Debug, Clone, Default)]
+pub struct Outputs {
+    /// An MCAP recording (contract §6).
+    pub record: Option<std::path::PathBuf>,
+    /// The Foxglove WebSocket server's `HOST:PORT`.
+    pub foxglove: Option<String>,
+}
+
 pub fn run(
     config: &ProactConfig,
     scenario: &Scenario,
     seed: Option<u64>,
     realtime: bool,
+    outputs: &Outputs,
 ) -> anyhow::Result<Summary> {
     let mut edge = config.edge.clone();
     if let Some(s) = seed {
@@ -193,9 +253,69 @@ pub fn run(
         edge.robot.clone(),
         edge.edge.channel_capacity,
     );
+    // Recording and live view share one Foxglove context.
+    let ctx = foxglove::Context::new();
+    let mcap = match &outputs.record {
+        Some(path) => {
+            let options = foxglove::McapWriteOptions::new()
+                .chunk_size(Some(proact_runtime::record::CHUNK_SIZE))
+                .compression(Some(foxglove::McapCompression::Zstd))
+                .profile("proact");
+            let file = std::fs::File::create(path)
+                .map_err(|e| anyhow::anyhow!("--record {}: {e}", path.display()))?;
+            Some(
+                ctx.mcap_writer_with_options(options)
+                    .create(std::io::BufWriter::new(file))
+                    .map_err(|e| anyhow::anyhow!("--record {}: {e}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let server = match &outputs.foxglove {
+        Some(addr) => {
+            let (host, port) = parse_addr(addr)?;
+            let server = rt
+                .block_on(
+                    ctx.websocket_server()
+                        .name("proact demo")
+                        .bind(host, port)
+                        .start(),
+                )
+                .map_err(|e| anyhow::anyhow!("--foxglove {addr}: {e}"))?;
+            tracing::warn!(
+                "Foxglove: open a connection to ws://{addr} (Foxglove WebSocket); add --realtime to watch at robot speed"
+            );
+            Some(server)
+        }
+        None => None,
+    };
+    let viz = if mcap.is_some() || server.is_some() {
+        Some(
+            proact_edge::viz::Viz::new(
+                &ctx,
+                &edge.robot,
+                proact_runtime::record::now_ns(),
+                proact_edge::viz::VizRates::default(),
+            )
+            .map_err(|e| anyhow::anyhow!("cannot declare the recording's channels: {e}"))?,
+        )
+    } else {
+        None
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("  action {pos}/{len} {wide_bar} {msg}")
+    {
+        bar.set_style(style);
+    }
     let mut link = Progress {
         inner: link,
         plan_len: 0,
+        bar,
+        replans: 0,
+        disturbances: 0,
+        viz,
+        now_s: 0.0,
     };
     let segmenter = edge
         .perception
@@ -207,7 +327,11 @@ pub fn run(
     agent.start(&mut link);
     while !agent.finished() {
         let t0 = Instant::now();
+        link.now_s = agent.world.time;
         agent.step(&mut link);
+        if let Some(v) = &mut link.viz {
+            v.tick(&agent);
+        }
         if realtime {
             if let Some(rest) = tick.checked_sub(t0.elapsed()) {
                 std::thread::sleep(rest);
@@ -219,6 +343,15 @@ pub fn run(
         }
     }
     let outcome = agent.outcome.clone();
+    link.bar.finish_and_clear();
+    link.viz = None;
+    if let Some(m) = mcap {
+        m.close()
+            .map_err(|e| anyhow::anyhow!("--record: cannot finish the file: {e}"))?;
+    }
+    if let Some(s) = server {
+        let _ = s.stop();
+    }
     // Let the last publications go out.
     std::thread::sleep(Duration::from_millis(50));
     link.inner.stop();
@@ -230,4 +363,16 @@ pub fn run(
         outcome,
         wall: started.elapsed(),
     })
+}
+
+/// `HOST:PORT` (or just `PORT`, on 127.0.0.1).
+fn parse_addr(addr: &str) -> anyhow::Result<(String, u16)> {
+    let (host, port) = match addr.rsplit_once(':') {
+        Some((h, p)) => (h.to_owned(), p),
+        None => ("127.0.0.1".to_owned(), addr),
+    };
+    let port = port.parse::<u16>().map_err(|_| {
+        anyhow::anyhow!("--foxglove {addr:?}: expected HOST:PORT, e.g. 127.0.0.1:8765")
+    })?;
+    Ok((host, port))
 }

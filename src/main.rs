@@ -43,6 +43,12 @@ enum Command {
         /// Run at wall-clock speed instead of as fast as possible.
         #[arg(long)]
         realtime: bool,
+        /// Record the episode to this MCAP file (opens in Foxglove).
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<std::path::PathBuf>,
+        /// Serve the episode live over the Foxglove WebSocket protocol.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        foxglove: Option<String>,
     },
     /// Run scenarios × strategies × monitor modes × trials and write the
     /// results: JSON (contract §5) and a Markdown table like the paper's.
@@ -164,12 +170,31 @@ fn main() -> ExitCode {
             scenario,
             seed,
             realtime,
+            record,
+            foxglove,
         } => {
             let scenario = match demo::load_scenario(&scenario) {
                 Ok(s) => s,
                 Err(e) => return fail(BAD_INPUT, &e),
             };
-            match demo::run(&config, &scenario, seed, realtime) {
+            if let Some(path) = &record {
+                let made = path
+                    .parent()
+                    .filter(|d| !d.as_os_str().is_empty())
+                    .map_or(Ok(()), std::fs::create_dir_all)
+                    .and_then(|()| std::fs::File::create(path).map(|_| ()));
+                if let Err(e) = made {
+                    return fail(
+                        BAD_INPUT,
+                        &anyhow::anyhow!("--record {}: {e}", path.display()),
+                    );
+                }
+            }
+            let outputs = demo::Outputs {
+                record: record.clone(),
+                foxglove,
+            };
+            match demo::run(&config, &scenario, seed, realtime, &outputs) {
                 Ok(s) => {
                     let o = &s.outcome;
                     let lat: Vec<f64> = o.detection_latency_s.iter().map(|x| x * 1e3).collect();

@@ -287,6 +287,16 @@ impl Agent {
         self.pending.as_ref()
     }
 
+    /// The state from the latest camera frame (or the ground truth).
+    pub fn latest_state(&self) -> Option<&proact_protocol::EnvState> {
+        self.latest.as_ref()
+    }
+
+    /// The latest camera frame, RGB8 row-major.
+    pub fn camera_rgb(&self) -> &[u8] {
+        &self.sensor.frame.rgb
+    }
+
     /// Disturbances that fired in the world and that Φ has not reported yet.
     pub fn undetected(&self) -> usize {
         self.undetected.len()

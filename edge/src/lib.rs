@@ -18,6 +18,7 @@ pub mod link;
 pub mod monitor;
 pub mod motion;
 pub mod perception;
+pub mod viz;
 
 pub use config::EdgeConfig;
 pub use monitor::MonitorMode;
