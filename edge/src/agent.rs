@@ -939,6 +939,9 @@ impl Agent {
             _ => 1,
         };
         self.repeated = Some((action.clone(), times));
+        // Look again properly before trying anything else: the failure may
+        // come from a stale or poor estimate.
+        self.estimator.request_update();
         if times > MAX_REPEATED_FAILURES {
             tracing::error!("{action:?} failed {times} times in a row ({reason}); giving up");
             self.finish(link, false);

@@ -143,6 +143,39 @@ impl Scene {
         }
     }
 
+    /// The same scene without the objects whose boxes already intersect a
+    /// box of half extents `half` at `at` (the object about to be lifted).
+    /// Two solids cannot overlap, so such an overlap is a perception error
+    /// (a pose or a settling prediction a few millimetres off); checking the
+    /// lift against it would refuse every lift until the estimate improves.
+    /// Returns the scene and what was left out.
+    pub fn clearing(&self, at: &Isometry3<f64>, half: [f64; 3]) -> (Self, Vec<String>) {
+        let (p, shape) = (pose(at), cuboid(half));
+        let mut cleared = Vec::new();
+        let obstacles = self
+            .obstacles
+            .iter()
+            .filter(|ob| {
+                let overlaps = ob.object
+                    && query::intersection_test(&p, &shape, &ob.pose, &ob.shape)
+                        .map(|r| r.intersecting)
+                        .unwrap_or(false);
+                if overlaps {
+                    cleared.push(ob.what.clone());
+                }
+                !overlaps
+            })
+            .cloned()
+            .collect();
+        (
+            Self {
+                obstacles,
+                lifting_from: self.lifting_from.clone(),
+            },
+            cleared,
+        )
+    }
+
     /// What the arm at `q` (with `held`, if any) touches, if anything.
     pub fn collision(&self, q: &Joints, held: Option<&Held>) -> Option<String> {
         let frames = panda::link_frames(q);
@@ -253,5 +286,30 @@ mod tests {
             None,
             "the object being picked is ignored"
         );
+    }
+
+    #[test]
+    fn objects_already_overlapping_the_lifted_one_are_perception_errors() {
+        let (_, mut st) = s1();
+        // Perception puts object 2 half into object 1 (a pose a few mm off
+        // would do the same); object 3 stays where it is.
+        let (a, b) = (st.objects[0].clone(), st.objects[2].clone());
+        st.objects[1].pose.p = [a.pose.p[0] + 0.01, a.pose.p[1], a.pose.p[2]];
+        let scene = Scene::from_state(&st, &[a.id]);
+        let at = Isometry3::translation(a.pose.p[0], a.pose.p[1], a.pose.p[2]);
+        let (cleared, what) = scene.clearing(&at, half_extents(&a.label));
+        assert_eq!(
+            what,
+            vec![format!(
+                "object {} ({})",
+                st.objects[1].id, st.objects[1].label
+            )]
+        );
+        assert_eq!(cleared.obstacles.len(), scene.obstacles.len() - 1);
+        // A box that is really in the way is still checked.
+        let far = Isometry3::translation(b.pose.p[0], b.pose.p[1], b.pose.p[2] + 0.2);
+        let (kept, none) = scene.clearing(&far, half_extents(&a.label));
+        assert!(none.is_empty());
+        assert_eq!(kept.obstacles.len(), scene.obstacles.len());
     }
 }

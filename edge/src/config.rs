@@ -92,6 +92,21 @@ pub struct PerceptionRaw {
     pub min_area_px: u32,
     pub removal_timeout_s: f64,
     pub onnx: OnnxRaw,
+    /// The sim segmenter's detection errors.
+    pub sim: SimSegRaw,
+}
+
+/// `[perception.sim]`: the errors the simulated detector makes, seeded by
+/// `sim.seed` (all 0: a perfect detector).
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimSegRaw {
+    /// Probability that a visible object is missed in a frame.
+    pub miss_rate: f64,
+    /// Probability that a look-alike's label is reported instead.
+    pub confusion_rate: f64,
+    /// Largest erosion or dilation of a mask, pixels.
+    pub mask_jitter_px: u32,
 }
 
 impl Default for PerceptionRaw {
@@ -103,6 +118,7 @@ impl Default for PerceptionRaw {
             min_area_px: 150,
             removal_timeout_s: 1.0,
             onnx: OnnxRaw::default(),
+            sim: SimSegRaw::default(),
         }
     }
 }
@@ -145,7 +161,14 @@ impl PerceptionRaw {
     {
         use crate::perception::segment::{ErrorModel, SimSegmenter};
         match self.segmenter {
-            SegmenterKind::Sim => Ok(Box::new(SimSegmenter::new(ErrorModel::default(), 60, seed))),
+            SegmenterKind::Sim => {
+                let errors = ErrorModel {
+                    miss_rate: self.sim.miss_rate,
+                    confusion_rate: self.sim.confusion_rate,
+                    mask_jitter_px: self.sim.mask_jitter_px,
+                };
+                Ok(Box::new(SimSegmenter::new(errors, 60, seed)))
+            }
             SegmenterKind::Onnx => Ok(Box::new(crate::perception::onnx::OnnxSegmenter::load(
                 std::path::Path::new(&self.onnx.model),
                 &self.onnx.classes,
@@ -321,6 +344,24 @@ impl EdgeConfig {
             1.0,
         )?;
         c.positive("perception.removal_timeout_s", perception.removal_timeout_s)?;
+        c.range(
+            "perception.sim.miss_rate",
+            perception.sim.miss_rate,
+            0.0,
+            0.9,
+        )?;
+        c.range(
+            "perception.sim.confusion_rate",
+            perception.sim.confusion_rate,
+            0.0,
+            0.9,
+        )?;
+        c.range(
+            "perception.sim.mask_jitter_px",
+            perception.sim.mask_jitter_px,
+            0,
+            10,
+        )?;
         let onnx = &perception.onnx;
         c.range(
             "perception.onnx.score_threshold",

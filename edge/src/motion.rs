@@ -504,9 +504,17 @@ impl Planner {
         let yaw0 = Self::tcp_yaw(q0);
         let name = format!("object {object}");
         let scene = Scene::from_state(state, &[object]);
-        let lift_scene = scene.lifting_out_of(o.location.container().map(|c| c.as_str()));
         let half = crate::collision::half_extents(&o.label);
         let obj_pose = Isometry3::from_parts(Translation3::from(c), rot);
+        let (lift_scene, cleared) = scene
+            .lifting_out_of(o.location.container().map(|c| c.as_str()))
+            .clearing(&obj_pose, half);
+        if !cleared.is_empty() {
+            tracing::debug!(
+                "lifting {name}: {} already overlap it as perceived; not checked",
+                cleared.join(", ")
+            );
+        }
         let mut first_error = None;
         // The wrist may reach one of the two equivalent grasps and not the other.
         for yaw in Self::grasp_yaws(&rot, &o.label, yaw0) {
@@ -629,55 +637,73 @@ impl Planner {
             .fold(target.max[2], f64::max);
         let transit = self.transit(state, hang);
         let release = inside_top + hang + self.params.clearance * 0.5;
-        let mut q = *q0;
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         let over = Vector3::new(centre.x, centre.y, transit);
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
         let carrying = (&scene, held.as_ref());
-        let mut segments = Vec::new();
-        if (up - start).norm() > 1e-3 {
-            segments.push(self.line(
-                &mut q,
-                start,
-                up,
-                yaw,
-                yaw,
-                "rise to transit height",
-                carrying,
-            )?);
-        }
         let name = target.id.as_str();
-        segments.push(self.line(
-            &mut q,
-            up,
-            over,
-            yaw,
-            yaw,
-            &format!("over {name}"),
-            carrying,
-        )?);
-        segments.push(self.line(
-            &mut q,
-            over,
-            low,
-            yaw,
-            yaw,
-            &format!("down into {name}"),
-            carrying,
-        )?);
-        segments.push(Segment::Grip(Grip::Open));
-        segments.push(self.line(
-            &mut q,
-            low,
-            over,
-            yaw,
-            yaw,
-            &format!("retreat from {name}"),
-            (&scene, None),
-        )?);
-        Ok(Motion { segments, end: q })
+        // The gripper is symmetric and where the object faces in the basket
+        // does not matter: when the carried wrist angle cannot be kept all
+        // the way (joint 7 at its limit, an elbow flip), turn the hand by a
+        // half or a quarter turn on the way.
+        let mut first_error = None;
+        use std::f64::consts::{FRAC_PI_2, PI};
+        for turn in [0.0, PI, FRAC_PI_2, -FRAC_PI_2] {
+            let to_yaw = yaw + turn;
+            let mut q = *q0;
+            let attempt = (|| {
+                let mut segments = Vec::new();
+                if (up - start).norm() > 1e-3 {
+                    segments.push(self.line(
+                        &mut q,
+                        start,
+                        up,
+                        yaw,
+                        yaw,
+                        "rise to transit height",
+                        carrying,
+                    )?);
+                }
+                segments.push(self.line(
+                    &mut q,
+                    up,
+                    over,
+                    yaw,
+                    to_yaw,
+                    &format!("over {name}"),
+                    carrying,
+                )?);
+                segments.push(self.line(
+                    &mut q,
+                    over,
+                    low,
+                    to_yaw,
+                    to_yaw,
+                    &format!("down into {name}"),
+                    carrying,
+                )?);
+                segments.push(Segment::Grip(Grip::Open));
+                segments.push(self.line(
+                    &mut q,
+                    low,
+                    over,
+                    to_yaw,
+                    to_yaw,
+                    &format!("retreat from {name}"),
+                    (&scene, None),
+                )?);
+                Ok::<_, MotionError>(segments)
+            })();
+            match attempt {
+                Ok(segments) => return Ok(Motion { segments, end: q }),
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.unwrap_or(MotionError::UnknownContainer(name.to_owned())))
     }
 }
 
