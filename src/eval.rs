@@ -391,6 +391,26 @@ impl Ctx<'_> {
     }
 }
 
+/// A perfect observer's steps on `scenario` (ground-truth state without
+/// delay, continuous monitoring, the optimal planner): the minimum that
+/// efficiency is measured against. `None` if even it cannot finish.
+pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
+    let rt = tokio::runtime::Builder::new_current_thread().build().ok()?;
+    let builtin = Backend {
+        planner: Planner::new(
+            Arc::new(proact_cloud::backend::builtin::BuiltinBackend),
+            1,
+            Strategy::Proact,
+        ),
+        rt: rt.handle().clone(),
+    };
+    let mut cfg = AgentConfig::from_edge(&config.edge);
+    cfg.monitor = MonitorMode::Continuous;
+    let mut agent = Agent::new(cfg, scenario).with_ground_truth();
+    let o = agent.run(&mut InProcess::new(&builtin));
+    o.success.then_some(o.steps)
+}
+
 fn failed(e: String) -> Trial {
     Trial {
         error: Some(e),

@@ -209,9 +209,19 @@ fn main() -> ExitCode {
                             "goal NOT reached"
                         }
                     );
+                    let executed = o.steps + o.failed_actions;
+                    let efficiency = eval::oracle_steps(&config, &scenario)
+                        .filter(|_| o.success)
+                        .map(|min| {
+                            format!(
+                                ", efficiency {:.0} % ({min} needed)",
+                                (100.0 * f64::from(min) / f64::from(executed.max(1))).min(100.0)
+                            )
+                        })
+                        .unwrap_or_default();
                     println!(
-                        "  actions executed {}, replans {}, planner calls {}, wasted actions {}, stopped actions {}",
-                        o.steps, o.replans, o.planner_calls, o.wasted_actions, o.aborted_actions
+                        "  actions executed {executed}{efficiency}, replans {}, planner calls {}, wasted actions {}, stopped actions {}",
+                        o.replans, o.planner_calls, o.wasted_actions, o.aborted_actions
                     );
                     if !lat.is_empty() {
                         println!(

@@ -335,6 +335,10 @@ fn demo_runs_a_closed_loop_episode_over_zenoh_and_exits_0() {
         stdout.contains("Φ: object_added"),
         "S3's disturbance is seen: {stdout}"
     );
+    assert!(
+        stdout.contains("efficiency 100 %"),
+        "the summary measures efficiency: {stdout}"
+    );
     let out = proact()
         .args(["demo", "--scenario", "S99"])
         .output()
