@@ -4,6 +4,7 @@
 mod config;
 mod demo;
 mod eval;
+mod fleet;
 mod goal;
 mod perceive;
 mod render;
@@ -90,6 +91,20 @@ enum Command {
         /// No progress bars.
         #[arg(long)]
         quiet: bool,
+    },
+    /// N simulated edge agents against one planner (its own Zenoh session
+    /// on loopback; every robot has its own); per-robot outcomes and the
+    /// planner's stats.
+    Fleet {
+        /// How many robots (r1 … rN); robot i runs scenario i mod count.
+        #[arg(long, default_value_t = 2, value_name = "N")]
+        robots: usize,
+        /// Scenario files, folders of them, or embedded names (S1 to S7).
+        #[arg(long, required = true, num_args = 1.., value_name = "PATH")]
+        scenarios: Vec<String>,
+        /// Write the report as JSON here.
+        #[arg(long, value_name = "FILE.json")]
+        out: Option<std::path::PathBuf>,
     },
     /// Send a new instruction to a running robot (a goal change).
     Goal {
@@ -300,6 +315,40 @@ fn main() -> ExitCode {
                 .iter()
                 .all(|r| r.scenarios.iter().all(|s| s.errors.is_empty()));
             if all {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Command::Fleet {
+            robots,
+            scenarios,
+            out,
+        } => {
+            if robots == 0 {
+                return fail(BAD_INPUT, &anyhow::anyhow!("--robots must be at least 1"));
+            }
+            let scenarios = match eval::load_scenarios(&scenarios) {
+                Ok(s) => s,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            let report = match fleet::run(&config, robots, &scenarios) {
+                Ok(r) => r,
+                Err(e) => return fail(1, &e),
+            };
+            println!("{}", fleet::summary(&report));
+            if let Some(path) = &out {
+                let written = serde_json::to_string_pretty(&report)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|j| {
+                        std::fs::write(path, j + "\n")
+                            .map_err(|e| anyhow::anyhow!("--out {}: {e}", path.display()))
+                    });
+                if let Err(e) = written {
+                    return fail(1, &e);
+                }
+            }
+            if report.robots.iter().all(|r| r.success) {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::from(1)
