@@ -50,6 +50,8 @@ async fn session(listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> 
     set("listen/endpoints", listen)?;
     set("connect/endpoints", connect)?;
     set("scouting/multicast/enabled", "false")?;
+    // The endpoint is known: do not wait for scouting to find more peers.
+    set("open/return_conditions/connect_scouted", "false")?;
     zenoh::open(cfg)
         .await
         .map_err(|e| anyhow::anyhow!("cannot open a Zenoh session: {e}"))
