@@ -18,6 +18,93 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// The builtin planner service on a session in `mode` listening on `port`.
+async fn planner(mode: &str, port: u16) -> (zenoh::Session, service::ServiceHandle) {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", &format!("\"{mode}\""))
+        .expect("mode");
+    c.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+        .expect("listen");
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    let session = tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
+        .await
+        .expect("in time")
+        .expect("session");
+    let cfg = ServiceConfig {
+        keys: KeySpace::new("proact").expect("prefix"),
+        instance: InstanceId::new("test").expect("id"),
+        limits: proact_cloud::scheduler::Limits {
+            batch_window: Duration::from_millis(5),
+            max_batch: 8,
+            max_queue: 64,
+            max_concurrency: 4,
+        },
+        dedup_ttl: Duration::from_secs(5),
+        recorder: None,
+    };
+    let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
+    let handle = service::serve(&session, cfg, planner)
+        .await
+        .expect("serves");
+    (session, handle)
+}
+
+#[test]
+fn two_edge_clients_run_through_the_planner_in_router_mode() {
+    // The deployment topology: the planner host is the router; every edge
+    // is a Zenoh client of it (config/zenoh/router.json5, client.json5).
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let port = free_port();
+    let (session, handle) = rt.block_on(planner("router", port));
+    let root = env!("CARGO_MANIFEST_DIR");
+    let edge = |robot: &str, scenario: &str| {
+        Command::new(env!("CARGO_BIN_EXE_proact-edge"))
+            .args(["--config", &format!("{root}/../config/edge.toml")])
+            .args(["--robot", robot])
+            .args([
+                "--scenario",
+                &format!("{root}/../config/scenarios/{scenario}.toml"),
+            ])
+            .args(["--set", "zenoh.mode=client", "--set", "zenoh.listen=[]"])
+            .args([
+                "--set",
+                &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
+            ])
+            .env("RUST_LOG", "warn")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("starts")
+    };
+    let (a, b) = (edge("r1", "S3"), edge("r2", "S5"));
+    for (child, name) in [(a, "S3"), (b, "S5")] {
+        let out = child.wait_with_output().expect("waits");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name}: {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            stdout.contains(&format!("{name}: goal reached")),
+            "{stdout}"
+        );
+    }
+    assert!(
+        handle.metrics().requests.get() >= 4,
+        "both robots were planned for"
+    );
+    rt.block_on(async {
+        handle.shutdown().await;
+        let _ = session.close().await;
+    });
+}
+
 #[test]
 fn an_edge_process_runs_an_episode_against_a_remote_planner() {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -26,35 +113,7 @@ fn an_edge_process_runs_an_episode_against_a_remote_planner() {
         .build()
         .expect("runtime");
     let port = free_port();
-    let (session, handle) = rt.block_on(async {
-        let mut c = zenoh::Config::default();
-        c.insert_json5("mode", "\"peer\"").expect("mode");
-        c.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
-            .expect("listen");
-        c.insert_json5("scouting/multicast/enabled", "false")
-            .expect("scouting");
-        let session = tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
-            .await
-            .expect("in time")
-            .expect("session");
-        let cfg = ServiceConfig {
-            keys: KeySpace::new("proact").expect("prefix"),
-            instance: InstanceId::new("test").expect("id"),
-            limits: proact_cloud::scheduler::Limits {
-                batch_window: Duration::from_millis(5),
-                max_batch: 8,
-                max_queue: 64,
-                max_concurrency: 4,
-            },
-            dedup_ttl: Duration::from_secs(5),
-            recorder: None,
-        };
-        let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
-        let handle = service::serve(&session, cfg, planner)
-            .await
-            .expect("serves");
-        (session, handle)
-    });
+    let (session, handle) = rt.block_on(planner("peer", port));
     let root = env!("CARGO_MANIFEST_DIR");
     let out = Command::new(env!("CARGO_BIN_EXE_proact-edge"))
         .args(["--config", &format!("{root}/../config/edge.toml")])
