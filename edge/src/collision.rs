@@ -12,6 +12,7 @@
 //! waypoint (at most 2 cm apart, well under the link radius).
 
 use nalgebra::{Isometry3, Point3};
+use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
 use parry3d::math::{Pose, Rot3, Vector};
 use parry3d::query;
 use parry3d::shape::{Capsule, Cuboid, Shape};
@@ -47,6 +48,28 @@ struct Obstacle {
     object: bool,
     /// The container this part belongs to, if one.
     container: Option<String>,
+    /// Its world-aligned bounding box, for a cheap first test.
+    aabb: Aabb,
+}
+
+impl Obstacle {
+    fn new(
+        what: String,
+        pose: Pose,
+        shape: Cuboid,
+        object: bool,
+        container: Option<String>,
+    ) -> Self {
+        let aabb = shape.compute_aabb(&pose);
+        Self {
+            what,
+            pose,
+            shape,
+            object,
+            container,
+            aabb,
+        }
+    }
 }
 
 /// A held object: its half extents and its pose in the TCP frame.
@@ -74,13 +97,13 @@ impl Scene {
     /// The table, the containers and every object of `state` except those
     /// in `ignore` and the one in the gripper.
     pub fn from_state(state: &EnvState, ignore: &[ObjectId]) -> Self {
-        let mut obstacles = vec![Obstacle {
-            what: "the table".into(),
-            pose: pose(&Isometry3::translation(0.5, 0.0, -0.02)),
-            shape: cuboid([1.5, 1.5, 0.02]),
-            object: false,
-            container: None,
-        }];
+        let mut obstacles = vec![Obstacle::new(
+            "the table".into(),
+            pose(&Isometry3::translation(0.5, 0.0, -0.02)),
+            cuboid([1.5, 1.5, 0.02]),
+            false,
+            None,
+        )];
         for c in &state.containers {
             let (lo, hi) = (c.min, c.max);
             let (cx, cy) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
@@ -99,13 +122,13 @@ impl Scene {
                 ("wall", [cx, hi[1] - w, cz], [hx, w, hz]),
             ];
             for (part, p, half) in parts {
-                obstacles.push(Obstacle {
-                    what: format!("the {part} of {}", c.id),
-                    pose: pose(&Isometry3::translation(p[0], p[1], p[2])),
-                    shape: cuboid(half),
-                    object: false,
-                    container: Some(c.id.to_string()),
-                });
+                obstacles.push(Obstacle::new(
+                    format!("the {part} of {}", c.id),
+                    pose(&Isometry3::translation(p[0], p[1], p[2])),
+                    cuboid(half),
+                    false,
+                    Some(c.id.to_string()),
+                ));
             }
         }
         for o in &state.objects {
@@ -121,13 +144,13 @@ impl Scene {
                     o.pose.q[2],
                 )),
             );
-            obstacles.push(Obstacle {
-                what: format!("object {} ({})", o.id, o.label),
-                pose: pose(&iso),
-                shape: cuboid(half_extents(&o.label)),
-                object: true,
-                container: None,
-            });
+            obstacles.push(Obstacle::new(
+                format!("object {} ({})", o.id, o.label),
+                pose(&iso),
+                cuboid(half_extents(&o.label)),
+                true,
+                None,
+            ));
         }
         Self {
             obstacles,
@@ -211,7 +234,12 @@ impl Scene {
         for (name, p, shape) in &parts {
             let is_link = name.starts_with("link");
             let is_held = name == "the held object";
+            let part_box = shape.compute_aabb(p);
             for ob in &self.obstacles {
+                // Boxes apart: shapes apart (most pairs end here).
+                if !part_box.intersects(&ob.aabb) {
+                    continue;
+                }
                 // The links against objects are left out: objects are
                 // known as bounding boxes, and a wrist passing a few
                 // millimetres from a tall neighbour's box is common in a
