@@ -217,11 +217,7 @@ pub fn run(
     if let Some(s) = seed {
         edge.sim.seed = s;
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
+    let rt = crate::runtime()?;
     let (session, service) = rt.block_on(async {
         let mut cfg = zenoh::Config::default();
         let set = |cfg: &mut zenoh::Config, k: &str, v: &str| {

@@ -282,12 +282,7 @@ impl Ctx<'_> {
 
     /// The perfect observer's steps on scenario `index`.
     fn oracle_steps(&self, index: usize, scenario: &Scenario) -> Option<u32> {
-        *self.oracle[index].get_or_init(|| {
-            let cfg = self.agent_config(Strategy::Proact, MonitorMode::Continuous, 0);
-            let mut agent = Agent::new(cfg, scenario).with_ground_truth();
-            let o = agent.run(&mut InProcess::new(&self.builtin));
-            o.success.then_some(o.steps)
-        })
+        *self.oracle[index].get_or_init(|| observe(self.agent.clone(), scenario, &self.builtin))
     }
 
     fn episode(
@@ -391,24 +386,37 @@ impl Ctx<'_> {
     }
 }
 
-/// A perfect observer's steps on `scenario` (ground-truth state without
-/// delay, continuous monitoring, the optimal planner): the minimum that
-/// efficiency is measured against. `None` if even it cannot finish.
-pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
-    let rt = tokio::runtime::Builder::new_current_thread().build().ok()?;
-    let builtin = Backend {
+/// The builtin planner, answering in process on `rt`.
+fn builtin(rt: &tokio::runtime::Runtime) -> Backend {
+    Backend {
         planner: Planner::new(
             Arc::new(proact_cloud::backend::builtin::BuiltinBackend),
             1,
             Strategy::Proact,
         ),
         rt: rt.handle().clone(),
-    };
-    let mut cfg = AgentConfig::from_edge(&config.edge);
+    }
+}
+
+/// A perfect observer's steps on `scenario` (ground-truth state without
+/// delay, continuous monitoring, the optimal planner): the minimum that
+/// efficiency is measured against. `None` if even it cannot finish. Seeds
+/// change nothing for it (it does not perceive).
+fn observe(mut cfg: AgentConfig, scenario: &Scenario, builtin: &Backend) -> Option<u32> {
     cfg.monitor = MonitorMode::Continuous;
     let mut agent = Agent::new(cfg, scenario).with_ground_truth();
-    let o = agent.run(&mut InProcess::new(&builtin));
+    let o = agent.run(&mut InProcess::new(builtin));
     o.success.then_some(o.steps)
+}
+
+/// [`observe`] with the config's agent settings, for one-off summaries.
+pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
+    let rt = tokio::runtime::Builder::new_current_thread().build().ok()?;
+    observe(
+        AgentConfig::from_edge(&config.edge),
+        scenario,
+        &builtin(&rt),
+    )
 }
 
 fn failed(e: String) -> Trial {
@@ -421,11 +429,7 @@ fn failed(e: String) -> Trial {
 /// Runs the evaluation; one report per strategy × monitor mode.
 pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>> {
     proact_cloud::backend::http::install_crypto();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
+    let rt = crate::runtime()?;
     let backend: Arc<dyn VlmBackend> =
         proact_cloud::backend::from_config(&config.planner).map_err(|e| anyhow::anyhow!("{e}"))?;
     let attempts = config.planner.raw.max_attempts;
@@ -436,14 +440,7 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
             planner: Planner::new(backend.clone(), attempts, config.planner.raw.strategy),
             rt: rt.handle().clone(),
         },
-        builtin: Backend {
-            planner: Planner::new(
-                Arc::new(proact_cloud::backend::builtin::BuiltinBackend),
-                1,
-                Strategy::Proact,
-            ),
-            rt: rt.handle().clone(),
-        },
+        builtin: builtin(&rt),
         oracle: opts
             .scenarios
             .iter()

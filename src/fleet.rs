@@ -65,11 +65,7 @@ pub fn run(
     anyhow::ensure!(robots >= 1, "--robots must be at least 1");
     anyhow::ensure!(!scenarios.is_empty(), "--scenarios: none given");
     proact_cloud::backend::http::install_crypto();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
+    let rt = crate::runtime()?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .context("no free loopback port")?

@@ -151,6 +151,17 @@ enum Command {
     Config,
 }
 
+/// The async runtime the commands run Zenoh, the planner service and HTTP
+/// backends on (the simulation loops run on their own threads).
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    use anyhow::Context as _;
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
 /// Exit code 2: bad usage or bad input.
 const BAD_INPUT: u8 = 2;
 

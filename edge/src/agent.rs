@@ -515,6 +515,20 @@ impl Agent {
             self.step(link);
             return;
         }
+        let state = self.tick_world(link);
+        if self.world.goal != self.goal {
+            self.goal = self.world.goal.clone();
+            let found = self.monitor.check(Moment::Tick, &state, &self.goal);
+            self.cfg.max_time_s = self.world.time + 600.0;
+            self.send_request(link, &state, Reason::Replan, found);
+        }
+    }
+
+    /// One tick of the world: the scenario's disturbances fire, the camera
+    /// frame (when due) goes through perception, the state is published at
+    /// its rate, and a goal put on the goal key reaches the world (in the
+    /// simulator the scenario's goal changes arrive the same way).
+    fn tick_world(&mut self, link: &mut dyn PlanLink) -> proact_protocol::EnvState {
         for f in self.world.tick() {
             self.undetected.push((self.world.time, f));
         }
@@ -526,12 +540,7 @@ impl Agent {
         if let Some(g) = link.goal() {
             self.world.goal = g;
         }
-        if self.world.goal != self.goal {
-            self.goal = self.world.goal.clone();
-            let found = self.monitor.check(Moment::Tick, &state, &self.goal);
-            self.cfg.max_time_s = self.world.time + 600.0;
-            self.send_request(link, &state, Reason::Replan, found);
-        }
+        state
     }
 
     /// Runs the episode to its end; returns the outcome.
@@ -550,14 +559,7 @@ impl Agent {
         }
         let dt = 1.0 / self.cfg.tick_hz;
         // The world moves on; what the scenario does fires now.
-        for f in self.world.tick() {
-            self.undetected.push((self.world.time, f));
-        }
-        self.tick += 1;
-        let state = self.perceive_tick();
-        if self.tick.is_multiple_of(u64::from(self.cfg.state_every)) {
-            link.publish(Outbound::State(&state));
-        }
+        let state = self.tick_world(link);
         if self.tick.is_multiple_of(u64::from(self.cfg.image_every))
             && link.wants_images()
             && let Some(img) = self.image()
@@ -566,11 +568,6 @@ impl Agent {
                 bytes: &img.data.0,
                 mime: img.encoding.mime(),
             });
-        }
-        // In the simulator the scenario's goal changes arrive as if an
-        // operator had put them on the goal key; real ones come from it.
-        if let Some(g) = link.goal() {
-            self.world.goal = g;
         }
         if self.world.goal != self.goal {
             self.goal = self.world.goal.clone();

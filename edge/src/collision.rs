@@ -135,18 +135,9 @@ impl Scene {
             if ignore.contains(&o.id) || o.location == Location::Gripper {
                 continue;
             }
-            let iso = Isometry3::from_parts(
-                nalgebra::Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
-                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                    o.pose.q[3],
-                    o.pose.q[0],
-                    o.pose.q[1],
-                    o.pose.q[2],
-                )),
-            );
             obstacles.push(Obstacle::new(
                 format!("object {} ({})", o.id, o.label),
-                pose(&iso),
+                pose(&crate::isometry(&o.pose)),
                 cuboid(half_extents(&o.label)),
                 true,
                 None,

@@ -21,4 +21,14 @@ pub mod perception;
 pub mod viz;
 
 pub use config::EdgeConfig;
+
+/// A protocol pose (`p`, `q` as x, y, z, w) as an isometry.
+pub fn isometry(p: &proact_protocol::Pose) -> nalgebra::Isometry3<f64> {
+    let [x, y, z] = p.p;
+    let [qx, qy, qz, qw] = p.q;
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, z),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz)),
+    )
+}
 pub use monitor::MonitorMode;

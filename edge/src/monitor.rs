@@ -104,6 +104,19 @@ impl Snapshot {
             goal: goal.clone(),
         }
     }
+
+    /// Whether `state` and `goal` show the same IDs and goal (checked
+    /// without allocating: the usual tick finds nothing new).
+    fn same_as(&self, state: &EnvState, goal: &Goal) -> bool {
+        self.objects.len() == state.objects.len()
+            && state.objects.iter().all(|o| self.objects.contains(&o.id))
+            && self.containers.len() == state.containers.len()
+            && state
+                .containers
+                .iter()
+                .all(|c| self.containers.contains(&c.id))
+            && self.goal == *goal
+    }
 }
 
 /// Φ (paper eq. 2): compares s(t) with the state at its previous check,
@@ -138,6 +151,13 @@ impl Monitor {
             return Vec::new();
         }
         self.checks += 1;
+        if self
+            .baseline
+            .as_ref()
+            .is_some_and(|b| b.same_as(state, goal))
+        {
+            return Vec::new();
+        }
         let now = Snapshot::of(state, goal);
         let mut out = Vec::new();
         if let Some(before) = &self.baseline {

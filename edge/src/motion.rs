@@ -487,12 +487,7 @@ impl Planner {
             .find(|o| o.id == object)
             .ok_or(MotionError::UnknownObject(object))?;
         let c = Vector3::from(o.pose.p);
-        let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            o.pose.q[3],
-            o.pose.q[0],
-            o.pose.q[1],
-            o.pose.q[2],
-        ));
+        let rot = crate::isometry(&o.pose).rotation;
         let h = half_height(&o.label);
         // Fingertips 3 cm below the top (not below the centre).
         let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
@@ -614,20 +609,9 @@ impl Planner {
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
         );
-        let held = held_obj.map(|o| {
-            let pose = Isometry3::from_parts(
-                Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                    o.pose.q[3],
-                    o.pose.q[0],
-                    o.pose.q[1],
-                    o.pose.q[2],
-                )),
-            );
-            Held {
-                half: crate::collision::half_extents(label),
-                in_tcp: panda::tcp(q0).inverse() * pose,
-            }
+        let held = held_obj.map(|o| Held {
+            half: crate::collision::half_extents(label),
+            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
         });
         let inside_top = state
             .objects

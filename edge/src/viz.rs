@@ -24,7 +24,7 @@ use foxglove::messages::{
     SceneEntity, SceneUpdate, SpherePrimitive, TextAnnotation, TextPrimitive, Timestamp, Vector3,
 };
 use foxglove::{Channel, Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
-use nalgebra::{Isometry3, UnitQuaternion};
+use nalgebra::Isometry3;
 use proact_protocol::{EnvState, Event, Plan, PlanReply, PlanRequest, RobotId};
 use proact_sim::objects::{self, Shape};
 use proact_sim::panda;
@@ -298,7 +298,7 @@ impl Viz {
         }
 
         for o in &state.objects {
-            let iso = iso(&o.pose);
+            let iso = crate::isometry(&o.pose);
             let kind = objects::object(&o.label);
             let color = kind.map_or([180, 180, 180], |k| k.color);
             let col = Some(rgba(color[0], color[1], color[2], 1.0));
@@ -434,15 +434,6 @@ fn pose(iso: &Isometry3<f64>) -> Pose {
             w: r.w,
         }),
     }
-}
-
-fn iso(p: &proact_protocol::Pose) -> Isometry3<f64> {
-    let [x, y, z] = p.p;
-    let [qx, qy, qz, qw] = p.q;
-    Isometry3::from_parts(
-        nalgebra::Translation3::new(x, y, z),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz)),
-    )
 }
 
 fn label_at(text: &str, p: [f64; 3], color: Color) -> TextPrimitive {

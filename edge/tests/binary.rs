@@ -50,38 +50,54 @@ async fn planner(mode: &str, port: u16) -> (zenoh::Session, service::ServiceHand
     (session, handle)
 }
 
+/// `proact-edge` running scenario `scenario` as `robot`, a Zenoh `mode`
+/// (peer or client) connecting to the planner on `port`.
+fn edge(robot: &str, scenario: &str, mode: &str, port: u16) -> Command {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut c = Command::new(env!("CARGO_BIN_EXE_proact-edge"));
+    c.args(["--config", &format!("{root}/../config/edge.toml")])
+        .args(["--robot", robot])
+        .args([
+            "--scenario",
+            &format!("{root}/../config/scenarios/{scenario}.toml"),
+        ])
+        .args([
+            "--set",
+            &format!("zenoh.mode={mode}"),
+            "--set",
+            "zenoh.listen=[]",
+        ])
+        .args([
+            "--set",
+            &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
+        ])
+        .env("RUST_LOG", "warn");
+    c
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
 #[test]
 fn two_edge_clients_run_through_the_planner_in_router_mode() {
     // The deployment topology: the planner host is the router; every edge
     // is a Zenoh client of it (config/zenoh/router.json5, client.json5).
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let rt = runtime();
     let port = free_port();
     let (session, handle) = rt.block_on(planner("router", port));
-    let root = env!("CARGO_MANIFEST_DIR");
-    let edge = |robot: &str, scenario: &str| {
-        Command::new(env!("CARGO_BIN_EXE_proact-edge"))
-            .args(["--config", &format!("{root}/../config/edge.toml")])
-            .args(["--robot", robot])
-            .args([
-                "--scenario",
-                &format!("{root}/../config/scenarios/{scenario}.toml"),
-            ])
-            .args(["--set", "zenoh.mode=client", "--set", "zenoh.listen=[]"])
-            .args([
-                "--set",
-                &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
-            ])
-            .env("RUST_LOG", "warn")
+    let client = |robot: &str, scenario: &str| {
+        edge(robot, scenario, "client", port)
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .expect("starts")
     };
-    let (a, b) = (edge("r1", "S3"), edge("r2", "S5"));
+    let (a, b) = (client("r1", "S3"), client("r2", "S5"));
     for (child, name) in [(a, "S3"), (b, "S5")] {
         let out = child.wait_with_output().expect("waits");
         let stdout = String::from_utf8_lossy(&out.stdout);
@@ -107,26 +123,11 @@ fn two_edge_clients_run_through_the_planner_in_router_mode() {
 
 #[test]
 fn an_edge_process_runs_an_episode_against_a_remote_planner() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let rt = runtime();
     let port = free_port();
     let (session, handle) = rt.block_on(planner("peer", port));
     let root = env!("CARGO_MANIFEST_DIR");
-    let out = Command::new(env!("CARGO_BIN_EXE_proact-edge"))
-        .args(["--config", &format!("{root}/../config/edge.toml")])
-        .args(["--robot", "edge-7"])
-        .args(["--scenario", &format!("{root}/../config/scenarios/S3.toml")])
-        .args(["--set", "zenoh.mode=peer", "--set", "zenoh.listen=[]"])
-        .args([
-            "--set",
-            &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
-        ])
-        .env("RUST_LOG", "warn")
-        .output()
-        .expect("runs");
+    let out = edge("edge-7", "S3", "peer", port).output().expect("runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
