@@ -8,6 +8,7 @@ mod fleet;
 mod goal;
 mod perceive;
 mod render;
+mod router;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -105,6 +106,16 @@ enum Command {
         /// Write the report as JSON here.
         #[arg(long, value_name = "FILE.json")]
         out: Option<std::path::PathBuf>,
+    },
+    /// A Zenoh router for a site: edge agents, planner instances and tools
+    /// connect to it as clients (instead of a separate zenohd). Runs until
+    /// SIGINT/SIGTERM. TLS, access control and limits come from the Zenoh
+    /// json5 file named by zenoh.config_file (e.g. config/zenoh/router.json5).
+    Router {
+        /// Endpoints to listen on (repeatable; default: zenoh.listen from
+        /// the config, else tcp/127.0.0.1:7447).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Vec<String>,
     },
     /// Send a new instruction to a running robot (a goal change).
     Goal {
@@ -436,6 +447,20 @@ fn main() -> ExitCode {
                 config.planner.backend
             );
             ExitCode::SUCCESS
+        }
+        Command::Router { listen } => {
+            let zenoh = match router::settings(&config.edge.zenoh, &listen) {
+                Ok(z) => z,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            let runtime = match runtime() {
+                Ok(r) => r,
+                Err(e) => return fail(1, &e),
+            };
+            match runtime.block_on(router::run(&zenoh)) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => fail(1, &e),
+            }
         }
         Command::Goal {
             robot,

@@ -218,6 +218,9 @@ pub struct Agent {
     /// No more plan requests: the adopted plan is executed as it is and the
     /// episode ends when it is done or fails (plan-level evaluation).
     frozen: bool,
+    /// Planner instances up at the last tick (where the link can tell):
+    /// when one comes back while a request waits, it is re-sent at once.
+    planners_seen: Option<usize>,
 }
 
 impl Agent {
@@ -248,6 +251,7 @@ impl Agent {
             exec: Exec::Finished,
             seq: 0,
             pending: None,
+            planners_seen: None,
             tick: 0,
             outcome: Outcome::default(),
             undetected: Vec::new(),
@@ -423,6 +427,7 @@ impl Agent {
         }
         self.monitor.rebase(state, &self.goal);
         self.pending = Some(req);
+        self.planners_seen = link.planners_alive();
         let t = self.world.time;
         self.exec = Exec::Waiting {
             since: t,
@@ -623,7 +628,21 @@ impl Agent {
                         backoff,
                         warned,
                     };
-                    if t >= next_retry
+                    // A planner came (back) up: its queryable did not see
+                    // what was sent while it was away; ask now instead of
+                    // at the next backoff step.
+                    let alive = link.planners_alive();
+                    let back = matches!((self.planners_seen, alive), (Some(0), Some(n)) if n > 0);
+                    self.planners_seen = alive;
+                    if back && let Some(req) = &self.pending {
+                        link.request(req);
+                        exec = Exec::Waiting {
+                            since,
+                            next_retry: t + self.cfg.retry.0,
+                            backoff: self.cfg.retry.0,
+                            warned,
+                        };
+                    } else if t >= next_retry
                         && let Some(req) = &self.pending
                     {
                         link.request(req);

@@ -14,6 +14,7 @@ pub mod agent;
 pub mod collision;
 pub mod config;
 pub mod driver;
+pub mod journal;
 pub mod link;
 pub mod monitor;
 pub mod motion;

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use proact_edge::EdgeConfig;
 use proact_edge::agent::{Agent, AgentConfig};
+use proact_edge::journal::Journal;
 use proact_edge::link::ZenohLink;
 use proact_runtime::ConfigArgs;
 use proact_sim::scenario::Scenario;
@@ -31,6 +32,11 @@ struct Cli {
     /// exit (0 goal reached, 1 not).
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
+
+    /// Append every event to this JSON Lines file as it happens (the
+    /// robot's local record, whatever the network does).
+    #[arg(long, value_name = "FILE.jsonl")]
+    journal: Option<PathBuf>,
 
     /// Validate the configuration, print it with defaults filled in, exit.
     #[arg(long)]
@@ -75,7 +81,7 @@ fn main() -> ExitCode {
             }
         },
     };
-    match run(&config, &scenario, once) {
+    match run(&config, &scenario, once, cli.journal.as_deref()) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
         Err(e) => {
@@ -91,7 +97,12 @@ const DEFAULT_SCENARIO: &str = include_str!("../../config/scenarios/S7.toml");
 /// Runs the agent on the simulator against the planner over Zenoh. With
 /// `once`, one episode, then the summary; otherwise until SIGINT/SIGTERM,
 /// taking new goals from the goal key.
-fn run(config: &EdgeConfig, scenario: &Scenario, once: bool) -> anyhow::Result<bool> {
+fn run(
+    config: &EdgeConfig,
+    scenario: &Scenario,
+    once: bool,
+    journal: Option<&std::path::Path>,
+) -> anyhow::Result<bool> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -117,13 +128,18 @@ fn run(config: &EdgeConfig, scenario: &Scenario, once: bool) -> anyhow::Result<b
         .perception
         .segmenter(config.sim.seed)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut link = ZenohLink::spawn(
+    let link = ZenohLink::spawn(
         rt.handle(),
         session.clone(),
         config.keys.clone(),
         config.robot.clone(),
         config.edge.channel_capacity,
     );
+    let mut link = match journal {
+        Some(path) => Journal::create(link, path)
+            .map_err(|e| anyhow::anyhow!("--journal {}: {e}", path.display()))?,
+        None => Journal::none(link),
+    };
     let mut agent = Agent::with_segmenter(AgentConfig::from_edge(config), scenario, segmenter);
     let tick = Duration::from_secs_f64(1.0 / config.sim.tick_hz);
     tracing::info!(
@@ -165,10 +181,10 @@ fn run(config: &EdgeConfig, scenario: &Scenario, once: bool) -> anyhow::Result<b
         o.planner_calls,
         o.wasted_actions,
         o.time_s,
-        link.stats.dropped_out.load(Ordering::Relaxed)
+        link.inner().stats.dropped_out.load(Ordering::Relaxed)
     );
     std::thread::sleep(Duration::from_millis(50));
-    link.stop();
+    link.into_inner().stop();
     rt.block_on(async {
         let _ = session.close().await;
     });

@@ -324,3 +324,34 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
         assert_eq!(once, 1, "reported once per request");
     }
 }
+
+#[test]
+fn a_planner_coming_back_gets_the_waiting_request_at_once() {
+    // Backoff at its 4 s maximum: without the liveliness cue the next
+    // re-send would be seconds away.
+    let s = scenario("S1");
+    let mut cfg = config(MonitorMode::Continuous);
+    cfg.retry = (4.0, 4.0);
+    let mut agent = Agent::new(cfg, &s);
+    let mut link = Silent {
+        alive: Some(0),
+        events: Vec::new(),
+        requests: 0,
+    };
+    agent.start(&mut link);
+    for _ in 0..30 {
+        agent.step(&mut link);
+    }
+    assert_eq!(
+        link.requests, 1,
+        "one request, no planner to re-send to yet"
+    );
+    link.alive = Some(1);
+    agent.step(&mut link);
+    assert_eq!(link.requests, 2, "re-sent on the tick the planner came up");
+    for _ in 0..30 {
+        agent.step(&mut link);
+    }
+    assert_eq!(link.requests, 2, "then the backoff again");
+    assert!(agent.waiting());
+}
