@@ -388,21 +388,15 @@ fn clients_without_a_certificate_from_the_site_ca_cannot_connect() {
             tokio::time::timeout(Duration::from_secs(15), zenoh::open(c)).await
         };
         // No client certificate.
-        match attempt(client_config(&pki, None, port)).await {
-            Ok(Ok(s)) => {
-                let n = replies(&s, "proact/planner/r1/plan").await;
-                let _ = s.close().await;
-                panic!("a client without a certificate connected ({n} planner replies)");
-            }
-            Ok(Err(_)) | Err(_) => {}
+        if let Ok(Ok(s)) = attempt(client_config(&pki, None, port)).await {
+            let n = replies(&s, "proact/planner/r1/plan").await;
+            let _ = s.close().await;
+            panic!("a client without a certificate connected ({n} planner replies)");
         }
         // A certificate for "r1" from another CA.
-        match attempt(client_config(&pki, Some("rogue-r1"), port)).await {
-            Ok(Ok(s)) => {
-                let _ = s.close().await;
-                panic!("a certificate from another CA was accepted");
-            }
-            Ok(Err(_)) | Err(_) => {}
+        if let Ok(Ok(s)) = attempt(client_config(&pki, Some("rogue-r1"), port)).await {
+            let _ = s.close().await;
+            panic!("a certificate from another CA was accepted");
         }
         // Plain TCP to the TLS port.
         let mut plain = zenoh::Config::default();
@@ -418,12 +412,9 @@ fn clients_without_a_certificate_from_the_site_ca_cannot_connect() {
             "connect/timeout_ms",
             "{ router: 3000, peer: 3000, client: 3000 }",
         );
-        match attempt(plain).await {
-            Ok(Ok(s)) => {
-                let _ = s.close().await;
-                panic!("a plain-TCP client connected to the TLS router");
-            }
-            Ok(Err(_)) | Err(_) => {}
+        if let Ok(Ok(s)) = attempt(plain).await {
+            let _ = s.close().await;
+            panic!("a plain-TCP client connected to the TLS router");
         }
         // The control: the site's own planner certificate does connect and
         // serve (asked by a properly authenticated r1).
