@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use proact_cloud::planner::Planner;
-use proact_edge::agent::{Agent, AgentConfig};
+use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
 use proact_protocol::{RobotId, Stats};
 use proact_sim::scenario::Scenario;
@@ -30,6 +30,16 @@ pub struct RobotResult {
     pub wasted_actions: u32,
     pub planner_calls: u32,
     pub simulated_s: f64,
+    /// Episodes run (1 unless `--soak`) and how many reached their goal.
+    pub episodes: u32,
+    pub episodes_ok: u32,
+    /// Plan requests (distinct per episode), re-sent copies, replies, and
+    /// requests that never got any reply (not even `superseded`).
+    pub requests: u64,
+    pub resent: u64,
+    pub replies: u64,
+    pub unanswered: u64,
+    pub planner_unreachable: u64,
 }
 
 /// What `--out` writes.
@@ -38,6 +48,106 @@ pub struct FleetReport {
     pub robots: Vec<RobotResult>,
     pub planner: Option<Stats>,
     pub wall_s: f64,
+    /// With `--soak`: the process's resident memory over the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub soak: Option<SoakReport>,
+}
+
+/// What `--soak` measures besides the robots' outcomes.
+#[derive(Debug, Clone, Serialize)]
+pub struct SoakReport {
+    pub duration_s: f64,
+    /// (seconds since start, resident set in MiB), every 10 s.
+    pub rss_mib: Vec<(f64, f64)>,
+    /// Last sample minus the one at 20 % of the run (after warm-up), MiB.
+    pub rss_growth_mib: f64,
+}
+
+/// What the fleet's robots perceive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Observer {
+    Camera,
+    Truth,
+}
+
+/// How the fleet runs.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Repeat episodes (scenario after scenario) in real time until this
+    /// long has passed; `None`: one episode per robot, as fast as possible.
+    pub soak: Option<Duration>,
+    /// Robots perceive the simulator's ground truth instead of rendering
+    /// and running the estimator (so that 100 robots fit on a small host).
+    pub ground_truth: bool,
+}
+
+/// A link that counts what goes through it: requests by (episode, seq),
+/// re-sent copies, replies, and `planner_unreachable` events.
+#[derive(Debug)]
+struct Counted<L> {
+    inner: L,
+    episode: u32,
+    open: std::collections::BTreeSet<(u32, u64)>,
+    newest: Option<(u32, u64)>,
+    requests: u64,
+    resent: u64,
+    replies: u64,
+    unreachable: u64,
+}
+
+impl<L: PlanLink> PlanLink for Counted<L> {
+    fn request(&mut self, req: &proact_protocol::PlanRequest) {
+        // Sequence numbers grow within an episode: one not above the
+        // newest seen is a re-sent copy (answered already or not).
+        let key = (self.episode, req.seq);
+        if self.newest.is_none_or(|n| key > n) {
+            self.newest = Some(key);
+            self.open.insert(key);
+            self.requests += 1;
+        } else {
+            self.resent += 1;
+        }
+        self.inner.request(req);
+    }
+
+    fn poll(&mut self) -> Option<proact_protocol::PlanReply> {
+        let r = self.inner.poll()?;
+        self.replies += 1;
+        self.open.remove(&(self.episode, r.seq));
+        Some(r)
+    }
+
+    fn publish(&mut self, out: Outbound<'_>) {
+        if let Outbound::Event(e) = out
+            && matches!(
+                e.body,
+                proact_protocol::EventBody::PlannerUnreachable { .. }
+            )
+        {
+            self.unreachable += 1;
+        }
+        self.inner.publish(out);
+    }
+
+    fn goal(&mut self) -> Option<proact_protocol::Goal> {
+        self.inner.goal()
+    }
+
+    fn planners_alive(&self) -> Option<usize> {
+        self.inner.planners_alive()
+    }
+
+    fn wants_images(&self) -> bool {
+        self.inner.wants_images()
+    }
+}
+
+/// This process's resident set in MiB (Linux; `None` elsewhere).
+fn rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 async fn session(listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> {
@@ -61,6 +171,7 @@ pub fn run(
     config: &ProactConfig,
     robots: usize,
     scenarios: &[Scenario],
+    opts: &Options,
 ) -> anyhow::Result<FleetReport> {
     anyhow::ensure!(robots >= 1, "--robots must be at least 1");
     anyhow::ensure!(!scenarios.is_empty(), "--scenarios: none given");
@@ -88,7 +199,6 @@ pub fn run(
     let started = Instant::now();
     let mut handles = Vec::new();
     for i in 0..robots {
-        let scenario = scenarios[i % scenarios.len()].clone();
         let robot =
             RobotId::new(format!("r{}", i + 1)).map_err(|e| anyhow::anyhow!("robot id: {e}"))?;
         let s = rt.block_on(session("[]", &endpoint))?;
@@ -107,35 +217,103 @@ pub fn run(
             .segmenter(edge.sim.seed)
             .context("cannot start the segmenter")?;
         let cfg = AgentConfig::from_edge(&edge);
+        let scenarios: Vec<Scenario> = (0..scenarios.len())
+            .map(|k| scenarios[(i + k) % scenarios.len()].clone())
+            .collect();
+        let soak_until = opts.soak.map(|d| started + d);
+        let ground_truth = opts.ground_truth;
+        let tick = Duration::from_secs_f64(1.0 / edge.sim.tick_hz);
         handles.push(std::thread::spawn(move || {
-            let mut link = link;
-            let mut agent = Agent::with_segmenter(cfg, &scenario, segmenter);
-            agent.start(&mut link);
-            while !agent.finished() {
-                agent.step(&mut link);
-                if agent.waiting() {
-                    // The planner answers in wall-clock time: do not race
-                    // the simulated clock ahead while holding for it.
-                    std::thread::sleep(Duration::from_millis(2));
+            let mut link = Counted {
+                inner: link,
+                episode: 0,
+                open: std::collections::BTreeSet::new(),
+                newest: None,
+                requests: 0,
+                resent: 0,
+                replies: 0,
+                unreachable: 0,
+            };
+            let mut total = RobotResult {
+                robot: robot.to_string(),
+                scenario: scenarios[0].name.clone(),
+                success: true,
+                steps: 0,
+                replans: 0,
+                wasted_actions: 0,
+                planner_calls: 0,
+                simulated_s: 0.0,
+                episodes: 0,
+                episodes_ok: 0,
+                requests: 0,
+                resent: 0,
+                replies: 0,
+                unanswered: 0,
+                planner_unreachable: 0,
+            };
+            let mut segmenter = Some(segmenter);
+            loop {
+                let scenario = &scenarios[total.episodes as usize % scenarios.len()];
+                let mut agent = match segmenter.take() {
+                    Some(seg) => Agent::with_segmenter(cfg.clone(), scenario, seg),
+                    None => Agent::new(cfg.clone(), scenario),
+                };
+                if ground_truth {
+                    agent = agent.with_ground_truth();
+                }
+                link.episode = total.episodes;
+                agent.start(&mut link);
+                while !agent.finished() {
+                    let t0 = Instant::now();
+                    agent.step(&mut link);
+                    if soak_until.is_some() {
+                        // Real time: a fleet's load as the planner sees it.
+                        if let Some(rest) = tick.checked_sub(t0.elapsed()) {
+                            std::thread::sleep(rest);
+                        }
+                    } else if agent.waiting() {
+                        // The planner answers in wall-clock time: do not race
+                        // the simulated clock ahead while holding for it.
+                        std::thread::sleep(Duration::from_millis(2));
+                    }
+                }
+                let o = &agent.outcome;
+                total.episodes += 1;
+                total.episodes_ok += u32::from(o.success);
+                total.success &= o.success;
+                total.steps += o.steps + o.failed_actions;
+                total.replans += o.replans;
+                total.wasted_actions += o.wasted_actions;
+                total.planner_calls += o.planner_calls;
+                total.simulated_s += o.time_s;
+                if soak_until.is_none_or(|t| Instant::now() >= t) {
+                    break;
                 }
             }
-            std::thread::sleep(Duration::from_millis(50));
-            link.stop();
-            let o = agent.outcome.clone();
-            (
-                RobotResult {
-                    robot: robot.to_string(),
-                    scenario: scenario.name.clone(),
-                    success: o.success,
-                    steps: o.steps + o.failed_actions,
-                    replans: o.replans,
-                    wasted_actions: o.wasted_actions,
-                    planner_calls: o.planner_calls,
-                    simulated_s: o.time_s,
-                },
-                s,
-            )
+            // Replies still on their way (superseded answers to older
+            // requests) are counted before the link goes.
+            std::thread::sleep(Duration::from_millis(500));
+            while link.poll().is_some() {}
+            total.requests = link.requests;
+            total.resent = link.resent;
+            total.replies = link.replies;
+            total.unanswered = link.open.len() as u64;
+            total.planner_unreachable = link.unreachable;
+            link.inner.stop();
+            (total, s)
         }));
+    }
+    let mut rss = Vec::new();
+    if let Some(d) = opts.soak {
+        while started.elapsed() < d {
+            if let Some(m) = rss_mib() {
+                rss.push((started.elapsed().as_secs_f64(), m));
+            }
+            std::thread::sleep(Duration::from_secs(10).min(d.saturating_sub(started.elapsed())));
+        }
+        if let Some(m) = rss_mib() {
+            rss.push((started.elapsed().as_secs_f64(), m));
+        }
     }
     let mut results = Vec::new();
     let mut sessions = Vec::new();
@@ -166,10 +344,24 @@ pub fn run(
         }
         let _ = planner_session.close().await;
     });
+    let soak = opts.soak.map(|d| {
+        let warm = rss
+            .iter()
+            .find(|(t, _)| *t >= d.as_secs_f64() * 0.2)
+            .or(rss.first())
+            .map_or(0.0, |x| x.1);
+        let last = rss.last().map_or(0.0, |x| x.1);
+        SoakReport {
+            duration_s: d.as_secs_f64(),
+            rss_mib: rss,
+            rss_growth_mib: last - warm,
+        }
+    });
     Ok(FleetReport {
         robots: results,
         planner,
         wall_s: wall.as_secs_f64(),
+        soak,
     })
 }
 
@@ -198,6 +390,30 @@ pub fn summary(r: &FleetReport) -> String {
         r.robots.len(),
         r.wall_s
     );
+    let sum = |f: fn(&RobotResult) -> u64| r.robots.iter().map(f).sum::<u64>();
+    let episodes = sum(|x| u64::from(x.episodes));
+    let ok_episodes = sum(|x| u64::from(x.episodes_ok));
+    let _ = writeln!(
+        s,
+        "{ok_episodes}/{episodes} episodes succeeded; {} plan requests, {} re-sent, {} replies, \
+         {} never answered, {} planner_unreachable",
+        sum(|x| x.requests),
+        sum(|x| x.resent),
+        sum(|x| x.replies),
+        sum(|x| x.unanswered),
+        sum(|x| x.planner_unreachable)
+    );
+    if let Some(soak) = &r.soak {
+        let first = soak.rss_mib.first().map_or(0.0, |x| x.1);
+        let max = soak.rss_mib.iter().map(|x| x.1).fold(0.0, f64::max);
+        let last = soak.rss_mib.last().map_or(0.0, |x| x.1);
+        let _ = writeln!(
+            s,
+            "soak {:.0} s: resident memory {first:.1} MiB at start, {max:.1} MiB max, \
+             {last:.1} MiB at the end ({:+.1} MiB since 20 % of the run)",
+            soak.duration_s, soak.rss_growth_mib
+        );
+    }
     if let Some(p) = &r.planner {
         let _ = writeln!(
             s,

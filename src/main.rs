@@ -106,6 +106,15 @@ enum Command {
         /// Write the report as JSON here.
         #[arg(long, value_name = "FILE.json")]
         out: Option<std::path::PathBuf>,
+        /// Soak test: every robot runs episode after episode in real time
+        /// for this many seconds; the report adds requests, re-sends,
+        /// unanswered requests and the process's memory over time.
+        #[arg(long, value_name = "SECONDS")]
+        soak: Option<f64>,
+        /// camera: render and run the estimator (default); truth: perceive
+        /// the simulator's ground truth (for large fleets on small hosts).
+        #[arg(long, value_enum, default_value = "camera")]
+        observer: fleet::Observer,
     },
     /// A Zenoh router for a site: edge agents, planner instances and tools
     /// connect to it as clients (instead of a separate zenohd). Runs until
@@ -346,15 +355,31 @@ fn main() -> ExitCode {
             robots,
             scenarios,
             out,
+            soak,
+            observer,
         } => {
             if robots == 0 {
                 return fail(BAD_INPUT, &anyhow::anyhow!("--robots must be at least 1"));
             }
+            let soak = match soak {
+                None => None,
+                Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+                Some(s) => {
+                    return fail(
+                        BAD_INPUT,
+                        &anyhow::anyhow!("--soak {s}: expected seconds > 0"),
+                    );
+                }
+            };
+            let opts = fleet::Options {
+                soak,
+                ground_truth: observer == fleet::Observer::Truth,
+            };
             let scenarios = match eval::load_scenarios(&scenarios) {
                 Ok(s) => s,
                 Err(e) => return fail(BAD_INPUT, &e),
             };
-            let report = match fleet::run(&config, robots, &scenarios) {
+            let report = match fleet::run(&config, robots, &scenarios, &opts) {
                 Ok(r) => r,
                 Err(e) => return fail(1, &e),
             };

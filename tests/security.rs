@@ -429,6 +429,54 @@ fn clients_without_a_certificate_from_the_site_ca_cannot_connect() {
 }
 
 #[test]
+fn certificates_from_make_certs_work_with_the_shipped_configs() {
+    // scripts/make-certs.sh is what docs/deployment.md tells users to run.
+    if std::process::Command::new("openssl")
+        .arg("version")
+        .output()
+        .is_err()
+    {
+        eprintln!("SKIPPED: openssl not found (scripts/make-certs.sh needs it)");
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/make-certs.sh");
+    let out = std::process::Command::new(&script)
+        .arg(dir.path())
+        .arg("localhost")
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bad = std::process::Command::new(&script)
+        .arg(dir.path())
+        .args(["localhost", "no spaces"])
+        .output()
+        .expect("runs");
+    assert_eq!(bad.status.code(), Some(2), "a bad name is refused");
+    let pki = Pki { dir };
+    let port = free_port();
+    let rt = runtime();
+    rt.block_on(async {
+        let router = open(router_config(&pki, port), "router").await;
+        let planner = open(client_config(&pki, Some("planner"), port), "planner").await;
+        let handle = planner_service(&planner).await;
+        let r1 = open(client_config(&pki, Some("r1"), port), "r1").await;
+        let r2 = open(client_config(&pki, Some("r2"), port), "r2").await;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        assert!(replies(&r1, "proact/planner/r1/plan").await >= 1);
+        assert_eq!(replies(&r2, "proact/planner/r1/plan").await, 0);
+        handle.shutdown().await;
+        for s in [r1, r2, planner, router] {
+            let _ = s.close().await;
+        }
+    });
+}
+
+#[test]
 fn an_edge_runs_its_episode_through_the_secure_router() {
     // The real edge process, with the shipped client config and r1's
     // certificate: every key it uses (state, image, events, plan, goal,
@@ -448,9 +496,9 @@ fn an_edge_runs_its_episode_through_the_secure_router() {
     let shipped_text =
         std::fs::read_to_string(shipped("client-tls.json5")).expect("shipped client config");
     let text = shipped_text
-        .replace("/etc/proact/tls/ca.crt", &pki.path("ca.crt"))
-        .replace("/etc/proact/tls/client.crt", &pki.path("r1.crt"))
-        .replace("/etc/proact/tls/client.key", &pki.path("r1.key"));
+        .replace("/etc/proact-tls/ca.crt", &pki.path("ca.crt"))
+        .replace("/etc/proact-tls/client.crt", &pki.path("r1.crt"))
+        .replace("/etc/proact-tls/client.key", &pki.path("r1.key"));
     let json5 = pki.dir.path().join("edge-r1.json5");
     std::fs::write(&json5, text).expect("writes");
     let root = env!("CARGO_MANIFEST_DIR");
