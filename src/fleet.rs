@@ -57,10 +57,15 @@ pub struct FleetReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct SoakReport {
     pub duration_s: f64,
+    /// Seconds until every robot's session, link and thread were up.
+    pub all_started_s: f64,
     /// (seconds since start, resident set in MiB), every 10 s.
     pub rss_mib: Vec<(f64, f64)>,
-    /// Last sample minus the one at 20 % of the run (after warm-up), MiB.
+    /// After warm-up (every robot started + 20 s, and at least 20 % of the
+    /// run): last sample minus the first, MiB, and the least-squares slope
+    /// over those samples, MiB per minute.
     pub rss_growth_mib: f64,
+    pub rss_slope_mib_per_min: f64,
 }
 
 /// What the fleet's robots perceive.
@@ -140,6 +145,21 @@ impl<L: PlanLink> PlanLink for Counted<L> {
     fn wants_images(&self) -> bool {
         self.inner.wants_images()
     }
+}
+
+/// Least-squares slope of `y` over `x` (0 with fewer than two points).
+fn slope(points: &[(f64, f64)]) -> f64 {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return 0.0;
+    }
+    let (mx, my) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (num, den) = points.iter().fold((0.0, 0.0), |(num, den), (x, y)| {
+        (num + (x - mx) * (y - my), den + (x - mx) * (x - mx))
+    });
+    if den > 0.0 { num / den } else { 0.0 }
 }
 
 /// This process's resident set in MiB (Linux; `None` elsewhere).
@@ -303,6 +323,7 @@ pub fn run(
             (total, s)
         }));
     }
+    let all_started = started.elapsed().as_secs_f64();
     let mut rss = Vec::new();
     if let Some(d) = opts.soak {
         while started.elapsed() < d {
@@ -345,16 +366,18 @@ pub fn run(
         let _ = planner_session.close().await;
     });
     let soak = opts.soak.map(|d| {
-        let warm = rss
-            .iter()
-            .find(|(t, _)| *t >= d.as_secs_f64() * 0.2)
-            .or(rss.first())
-            .map_or(0.0, |x| x.1);
-        let last = rss.last().map_or(0.0, |x| x.1);
+        let from = (all_started + 20.0).max(d.as_secs_f64() * 0.2);
+        let after: Vec<(f64, f64)> = rss.iter().copied().filter(|(t, _)| *t >= from).collect();
+        let growth = match (after.first(), after.last()) {
+            (Some(a), Some(b)) => b.1 - a.1,
+            _ => 0.0,
+        };
         SoakReport {
             duration_s: d.as_secs_f64(),
+            all_started_s: all_started,
+            rss_growth_mib: growth,
+            rss_slope_mib_per_min: slope(&after) * 60.0,
             rss_mib: rss,
-            rss_growth_mib: last - warm,
         }
     });
     Ok(FleetReport {
@@ -409,9 +432,9 @@ pub fn summary(r: &FleetReport) -> String {
         let last = soak.rss_mib.last().map_or(0.0, |x| x.1);
         let _ = writeln!(
             s,
-            "soak {:.0} s: resident memory {first:.1} MiB at start, {max:.1} MiB max, \
-             {last:.1} MiB at the end ({:+.1} MiB since 20 % of the run)",
-            soak.duration_s, soak.rss_growth_mib
+            "soak {:.0} s ({:.0} s to start every robot): resident memory {first:.1} MiB at start, \
+             {max:.1} MiB max, {last:.1} MiB at the end; after warm-up {:+.1} MiB, {:+.2} MiB/min",
+            soak.duration_s, soak.all_started_s, soak.rss_growth_mib, soak.rss_slope_mib_per_min
         );
     }
     if let Some(p) = &r.planner {
@@ -422,4 +445,19 @@ pub fn summary(r: &FleetReport) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::slope;
+
+    #[test]
+    fn slope_is_least_squares() {
+        assert_eq!(slope(&[]), 0.0);
+        assert_eq!(slope(&[(1.0, 5.0)]), 0.0);
+        let s = slope(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]);
+        assert!((s - 2.0).abs() < 1e-12, "{s}");
+        let flat = slope(&[(0.0, 10.0), (10.0, 12.0), (20.0, 10.0), (30.0, 12.0)]);
+        assert!(flat.abs() < 0.1, "{flat}");
+    }
 }

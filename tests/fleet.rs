@@ -59,3 +59,96 @@ fn zero_robots_is_bad_usage() {
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("--robots"));
 }
+
+/// Runs `proact fleet` with `args`; the parsed `--out` report.
+fn fleet_report(args: &[&str]) -> serde_json::Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("fleet.json");
+    let run = Command::new(env!("CARGO_BIN_EXE_proact"))
+        .env_remove("RUST_LOG")
+        .arg("fleet")
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(
+        run.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON")
+}
+
+/// What a soak must show: every episode succeeded, every request was
+/// answered, nobody waited out the planner timeout, the planner answered
+/// every request it received.
+fn check_soak(v: &serde_json::Value, robots: usize) {
+    let rs = v["robots"].as_array().expect("robots");
+    assert_eq!(rs.len(), robots);
+    let mut requests = 0;
+    for r in rs {
+        assert_eq!(r["success"], true, "{r}");
+        assert!(r["episodes"].as_u64().is_some_and(|e| e >= 1), "{r}");
+        assert_eq!(r["episodes"], r["episodes_ok"], "{r}");
+        assert_eq!(r["unanswered"], 0, "a reply was lost: {r}");
+        assert_eq!(r["planner_unreachable"], 0, "{r}");
+        let (q, a) = (
+            r["requests"].as_u64().unwrap_or(0),
+            r["replies"].as_u64().unwrap_or(0),
+        );
+        assert!(q >= 1 && a >= q, "{r}");
+        requests += q + r["resent"].as_u64().unwrap_or(0);
+    }
+    let p = &v["planner"];
+    assert_eq!(p["requests"].as_u64(), Some(requests), "{p}");
+    assert_eq!(
+        p["replies_ok"].as_u64().unwrap_or(0) + p["superseded"].as_u64().unwrap_or(0),
+        requests,
+        "{p}"
+    );
+    let soak = &v["soak"];
+    let samples = soak["rss_mib"].as_array().expect("memory samples");
+    assert!(samples.len() >= 2, "{soak}");
+    assert!(soak["rss_slope_mib_per_min"].as_f64().is_some(), "{soak}");
+}
+
+#[test]
+fn a_short_soak_repeats_episodes_and_accounts_for_every_request() {
+    let v = fleet_report(&[
+        "--robots",
+        "3",
+        "--scenarios",
+        "S1",
+        "--soak",
+        "3",
+        "--observer",
+        "truth",
+    ]);
+    check_soak(&v, 3);
+}
+
+/// The soak of issue 8: 100 robots for 5 minutes against one planner.
+/// `cargo nextest run -p proact --test fleet --run-ignored only` (about 6
+/// minutes; numbers in docs/deployment.md).
+#[test]
+#[ignore = "5-minute soak; run on demand"]
+fn soak_100_robots_for_5_minutes() {
+    let v = fleet_report(&[
+        "--robots",
+        "100",
+        "--scenarios",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/config/scenarios"),
+        "--soak",
+        "300",
+        "--observer",
+        "truth",
+    ]);
+    check_soak(&v, 100);
+    let soak = &v["soak"];
+    eprintln!("{}", serde_json::to_string_pretty(soak).unwrap_or_default());
+    // Flat: after warm-up, under 1 MiB per minute.
+    let slope = soak["rss_slope_mib_per_min"].as_f64().unwrap_or(f64::MAX);
+    assert!(slope < 1.0, "memory grows {slope:.2} MiB/min: {soak}");
+}
