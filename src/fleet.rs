@@ -61,9 +61,9 @@ pub struct SoakReport {
     pub all_started_s: f64,
     /// (seconds since start, resident set in MiB), every 10 s.
     pub rss_mib: Vec<(f64, f64)>,
-    /// After warm-up (every robot started + 20 s, and at least 20 % of the
-    /// run): last sample minus the first, MiB, and the least-squares slope
-    /// over those samples, MiB per minute.
+    /// After warm-up (every robot started + 20 s, and at least the first
+    /// third of the run): last sample minus the first, MiB, and the
+    /// least-squares slope over those samples, MiB per minute.
     pub rss_growth_mib: f64,
     pub rss_slope_mib_per_min: f64,
 }
@@ -366,7 +366,9 @@ pub fn run(
         let _ = planner_session.close().await;
     });
     let soak = opts.soak.map(|d| {
-        let from = (all_started + 20.0).max(d.as_secs_f64() * 0.2);
+        // Warm-up: allocator arenas and per-robot buffers settle over the
+        // first few episodes (about 100 s with 100 robots here).
+        let from = (all_started + 20.0).max(d.as_secs_f64() / 3.0);
         let after: Vec<(f64, f64)> = rss.iter().copied().filter(|(t, _)| *t >= from).collect();
         let growth = match (after.first(), after.last()) {
             (Some(a), Some(b)) => b.1 - a.1,

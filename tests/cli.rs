@@ -117,6 +117,14 @@ fn bad_input_exits_2_with_the_reason() {
             vec!["--config", "/nonexistent.toml", "config"],
             "cannot read config file",
         ),
+        (
+            vec!["router", "--listen", "nowhere"],
+            "--listen \"nowhere\"",
+        ),
+        (
+            vec!["fleet", "--scenarios", "S1", "--soak", "0"],
+            "--soak 0: expected seconds > 0",
+        ),
     ] {
         let out = proact().args(&args).output().expect("runs");
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -345,4 +353,65 @@ fn demo_runs_a_closed_loop_episode_over_zenoh_and_exits_0() {
         .expect("runs");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("S99"));
+}
+
+#[test]
+fn router_relays_between_clients_and_stops_on_sigterm() {
+    let port = free_port();
+    let mut router = proact()
+        .args(["router", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let client = |port: u16| {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("mode", "\"client\"").expect("mode");
+        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+            .expect("connect");
+        c.insert_json5(
+            "connect/timeout_ms",
+            "{ router: 10000, peer: 10000, client: 10000 }",
+        )
+        .expect("timeout");
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .expect("scouting");
+        c
+    };
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let got = rt.block_on(async {
+        let a = tokio::time::timeout(Duration::from_secs(15), zenoh::open(client(port)))
+            .await
+            .expect("in time")
+            .expect("client a connects to the router");
+        let b = tokio::time::timeout(Duration::from_secs(15), zenoh::open(client(port)))
+            .await
+            .expect("in time")
+            .expect("client b connects to the router");
+        let sub = b
+            .declare_subscriber("proact/robots/r1/state")
+            .await
+            .expect("subscribes");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        a.put("proact/robots/r1/state", "{}").await.expect("puts");
+        let got = tokio::time::timeout(Duration::from_secs(5), sub.recv_async()).await;
+        let _ = a.close().await;
+        let _ = b.close().await;
+        got.is_ok_and(|s| s.is_ok())
+    });
+    assert!(
+        got,
+        "a client's put reached the other client through the router"
+    );
+    let term = Command::new("kill")
+        .args(["-TERM", &router.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(term.success());
+    let status = router.wait().expect("router exits");
+    assert!(status.success(), "exit 0 on SIGTERM: {status:?}");
+    let mut out = String::new();
+    if let Some(mut o) = router.stdout.take() {
+        let _ = std::io::Read::read_to_string(&mut o, &mut out);
+    }
+    assert!(out.contains("listening on"), "{out}");
 }

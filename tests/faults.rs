@@ -190,9 +190,9 @@ impl Net {
         Ok(net)
     }
 
-    /// Loads an nftables table into the edge's namespace: its traffic to
-    /// and from the router goes through it.
-    fn nft(&self, rule: &str) {
+    /// Loads an nftables table into namespace `ns` (the edge's or the
+    /// planner's): its traffic to and from the router goes through it.
+    fn nft(&self, ns: &str, rule: &str) {
         let script = format!(
             "table inet proact_fault {{\n\
                chain input {{ type filter hook input priority 0; policy accept; iifname != \"lo\" {rule}; }}\n\
@@ -203,24 +203,16 @@ impl Net {
         let file = dir.path().join("fault.nft");
         std::fs::write(&file, script).expect("nft script");
         let file = file.to_string_lossy().into_owned();
-        sh("ip", &["netns", "exec", &self.edge, "nft", "-f", &file]).expect("nft rules load");
+        sh("ip", &["netns", "exec", ns, "nft", "-f", &file]).expect("nft rules load");
     }
 
-    fn partition(&self) {
-        self.nft("drop");
-    }
-
-    fn loss(&self, percent: u32) {
-        self.nft(&format!("numgen random mod 100 < {percent} drop"));
-    }
-
-    fn heal_network(&self) {
+    fn heal_network(&self, ns: &str) {
         sh(
             "ip",
             &[
                 "netns",
                 "exec",
-                &self.edge,
+                ns,
                 "nft",
                 "delete",
                 "table",
@@ -303,7 +295,10 @@ impl Drop for Proc {
 /// What an episode throws at the robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Fault {
+    /// The edge cut off from the router.
     Partition,
+    /// The planner host cut off from the router (the robot's network is fine).
+    PartitionPlanner,
     Loss(u32),
     KillPlanner,
     KillRouter,
@@ -323,6 +318,8 @@ struct Cell {
     dir: tempfile::TempDir,
     router: Proc,
     planner: Proc,
+    /// More planner instances, for failover.
+    spare: Vec<Proc>,
     edge: Proc,
     journal: PathBuf,
 }
@@ -370,6 +367,7 @@ impl Cell {
             dir,
             router,
             planner,
+            spare: Vec::new(),
             edge,
             journal,
         })
@@ -399,9 +397,17 @@ impl Cell {
                 format!("{}/config/cloud.toml", root()),
                 "--set".into(),
                 format!("zenoh.connect=[\"tcp/{ROUTER_TO_PLANNER}:7447\"]"),
+                // Several instances share the planner namespace's loopback.
+                "--set".into(),
+                "planner.metrics_listen=\"\"".into(),
             ],
             dir.join(format!("planner-{}.log", now_ms())),
         )
+    }
+
+    fn add_planner(&mut self) {
+        let p = Self::planner(&self.net, self.dir.path());
+        self.spare.push(p);
     }
 
     fn entries(&self) -> Vec<Entry> {
@@ -436,8 +442,11 @@ impl Cell {
 
     fn inject(&mut self, fault: Fault) {
         match fault {
-            Fault::Partition => self.net.partition(),
-            Fault::Loss(p) => self.net.loss(p),
+            Fault::Partition => self.net.nft(&self.net.edge, "drop"),
+            Fault::PartitionPlanner => self.net.nft(&self.net.planner, "drop"),
+            Fault::Loss(p) => self
+                .net
+                .nft(&self.net.edge, &format!("numgen random mod 100 < {p} drop")),
             Fault::KillPlanner => self.planner.kill(),
             Fault::KillRouter => self.router.kill(),
         }
@@ -445,7 +454,8 @@ impl Cell {
 
     fn heal(&mut self, fault: Fault) {
         match fault {
-            Fault::Partition | Fault::Loss(_) => self.net.heal_network(),
+            Fault::Partition | Fault::Loss(_) => self.net.heal_network(&self.net.edge),
+            Fault::PartitionPlanner => self.net.heal_network(&self.net.planner),
             Fault::KillPlanner => self.planner = Self::planner(&self.net, self.dir.path()),
             Fault::KillRouter => self.router = Self::router(&self.net, self.dir.path()),
         }
@@ -588,6 +598,12 @@ fn a_partition_holds_the_robot_until_it_heals() {
 }
 
 #[test]
+fn a_planner_host_cut_off_holds_the_robot_until_it_heals() {
+    require_netns!();
+    episode_with(Fault::PartitionPlanner, "pp");
+}
+
+#[test]
 fn random_packet_loss_never_leads_to_a_stale_plan() {
     require_netns!();
     episode_with(Fault::Loss(30), "lo");
@@ -603,6 +619,51 @@ fn a_killed_planner_is_waited_for_and_its_restart_resumes_the_robot() {
 fn a_killed_router_is_waited_for_and_its_restart_resumes_the_robot() {
     require_netns!();
     episode_with(Fault::KillRouter, "kr");
+}
+
+#[test]
+fn with_two_planners_the_robot_fails_over_without_waiting_for_the_dead_one() {
+    require_netns!();
+    let mut cell = match Cell::start("fo", &[]) {
+        Ok(c) => c,
+        Err(e) => panic!("network set-up: {e}"),
+    };
+    cell.add_planner();
+    std::thread::sleep(Duration::from_millis(1500));
+    // Planner 1 dies as action 3 starts; the replan half-way through it must
+    // be answered by planner 2, long before planner 1 is back.
+    let b = cell.wait_for(0, "third action", action_started(3));
+    cell.inject(Fault::KillPlanner);
+    let killed = now_ms();
+    let asked = cell.wait_for(b, "replan request", |e| {
+        matches!(
+            e,
+            EventBody::ReplanRequested {
+                reason: Reason::Replan,
+                ..
+            }
+        )
+    });
+    let adopted = cell.wait_for(asked, "plan adoption from the other planner", |e| {
+        matches!(e, EventBody::PlanAdopted { .. })
+    });
+    let entries = cell.entries();
+    let answered = entries[adopted].unix_ms - entries[asked].unix_ms;
+    let restart_after = Duration::from_secs(10);
+    assert!(
+        entries[adopted].unix_ms < killed + restart_after.as_millis() as u64,
+        "the replan waited for the dead planner\n{}",
+        cell.logs()
+    );
+    std::thread::sleep(restart_after.saturating_sub(Duration::from_millis(now_ms() - killed)));
+    cell.heal(Fault::KillPlanner);
+    let ok = cell.finish();
+    let entries = cell.entries();
+    assert!(ok, "the episode failed\n{}", cell.logs());
+    if let Err(e) = check_safety(&entries) {
+        panic!("{e}\n{}", cell.logs());
+    }
+    eprintln!("failover: replan answered by the other planner {answered} ms after the request");
 }
 
 #[test]

@@ -148,7 +148,16 @@ fn soak_100_robots_for_5_minutes() {
     check_soak(&v, 100);
     let soak = &v["soak"];
     eprintln!("{}", serde_json::to_string_pretty(soak).unwrap_or_default());
-    // Flat: after warm-up, under 1 MiB per minute.
+    // Flat after warm-up: the trend under 5 MiB per minute (about 1 % of
+    // the resident set; the samples scatter by ±25 MiB) and the last sample
+    // within 10 % of the first one after warm-up.
     let slope = soak["rss_slope_mib_per_min"].as_f64().unwrap_or(f64::MAX);
-    assert!(slope < 1.0, "memory grows {slope:.2} MiB/min: {soak}");
+    assert!(slope < 5.0, "memory grows {slope:.2} MiB/min: {soak}");
+    let samples = soak["rss_mib"].as_array().expect("samples");
+    let last = samples
+        .last()
+        .and_then(|s| s[1].as_f64())
+        .unwrap_or(f64::MAX);
+    let growth = soak["rss_growth_mib"].as_f64().unwrap_or(f64::MAX);
+    assert!(growth < 0.1 * last, "grew {growth:.1} MiB of {last:.1}: {soak}");
 }
