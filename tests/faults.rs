@@ -313,14 +313,15 @@ impl Fault {
 }
 
 /// The deployment under test.
+/// Fields drop in this order: the processes first, then the namespaces.
 struct Cell {
-    net: Net,
-    dir: tempfile::TempDir,
-    router: Proc,
-    planner: Proc,
+    edge: Proc,
     /// More planner instances, for failover.
     spare: Vec<Proc>,
-    edge: Proc,
+    planner: Proc,
+    router: Proc,
+    net: Net,
+    dir: tempfile::TempDir,
     journal: PathBuf,
 }
 
@@ -476,6 +477,16 @@ impl Cell {
     }
 }
 
+fn replan_requested(e: &EventBody) -> bool {
+    matches!(
+        e,
+        EventBody::ReplanRequested {
+            reason: Reason::Replan,
+            ..
+        }
+    )
+}
+
 fn action_started(step: u32) -> impl Fn(&EventBody) -> bool {
     move |e| matches!(e, EventBody::ActionStarted { step: s, .. } if *s == step)
 }
@@ -527,15 +538,7 @@ fn episode_with(fault: Fault, tag: &str) -> (u64, u64) {
     // half-way through it, so the replan happens during the fault.
     let b = cell.wait_for(a, "third action", action_started(3));
     cell.inject(fault);
-    let asked = cell.wait_for(b, "replan request", |e| {
-        matches!(
-            e,
-            EventBody::ReplanRequested {
-                reason: Reason::Replan,
-                ..
-            }
-        )
-    });
+    let asked = cell.wait_for(b, "replan request", replan_requested);
     std::thread::sleep(Duration::from_secs(3));
     let entries = cell.entries();
     if fault.cuts_off() {
@@ -635,15 +638,7 @@ fn with_two_planners_the_robot_fails_over_without_waiting_for_the_dead_one() {
     let b = cell.wait_for(0, "third action", action_started(3));
     cell.inject(Fault::KillPlanner);
     let killed = now_ms();
-    let asked = cell.wait_for(b, "replan request", |e| {
-        matches!(
-            e,
-            EventBody::ReplanRequested {
-                reason: Reason::Replan,
-                ..
-            }
-        )
-    });
+    let asked = cell.wait_for(b, "replan request", replan_requested);
     let adopted = cell.wait_for(asked, "plan adoption from the other planner", |e| {
         matches!(e, EventBody::PlanAdopted { .. })
     });
@@ -679,15 +674,7 @@ fn a_partition_longer_than_the_planner_timeout_reports_unreachable_and_holds() {
     let b = cell.wait_for(0, "third action", action_started(3));
     let cut = now_ms();
     cell.inject(Fault::Partition);
-    let asked = cell.wait_for(b, "replan request", |e| {
-        matches!(
-            e,
-            EventBody::ReplanRequested {
-                reason: Reason::Replan,
-                ..
-            }
-        )
-    });
+    let asked = cell.wait_for(b, "replan request", replan_requested);
     let unreachable = cell.wait_for(asked, "planner_unreachable", |e| {
         matches!(e, EventBody::PlannerUnreachable { .. })
     });

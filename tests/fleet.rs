@@ -6,22 +6,7 @@ use std::process::Command;
 
 #[test]
 fn three_robots_share_one_planner_and_all_reach_their_goals() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("fleet.json");
-    let run = Command::new(env!("CARGO_BIN_EXE_proact"))
-        .env_remove("RUST_LOG")
-        .args(["fleet", "--robots", "3", "--scenarios", "S3", "S5", "--out"])
-        .arg(&out)
-        .output()
-        .expect("runs");
-    assert!(
-        run.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).expect("written")).expect("JSON");
+    let v = fleet_report(&["--robots", "3", "--scenarios", "S3", "S5"]);
     let robots = v["robots"].as_array().expect("robots");
     let got: Vec<(&str, &str)> = robots
         .iter()
@@ -159,5 +144,8 @@ fn soak_100_robots_for_5_minutes() {
         .and_then(|s| s[1].as_f64())
         .unwrap_or(f64::MAX);
     let growth = soak["rss_growth_mib"].as_f64().unwrap_or(f64::MAX);
-    assert!(growth < 0.1 * last, "grew {growth:.1} MiB of {last:.1}: {soak}");
+    assert!(
+        growth < 0.1 * last,
+        "grew {growth:.1} MiB of {last:.1}: {soak}"
+    );
 }

@@ -11,24 +11,14 @@
 //! a certificate from another CA and a plain-TCP client cannot connect.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Duration;
 
-use proact_cloud::backend::builtin::BuiltinBackend;
-use proact_cloud::planner::Planner;
-use proact_cloud::service::{self, ServiceConfig};
-use proact_protocol::{InstanceId, KeySpace, Strategy};
 use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
     KeyUsagePurpose,
 };
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
+use proact_cloud::testkit::free_port;
 
 /// The test's certificates, as PEM files in a temporary folder.
 struct Pki {
@@ -95,6 +85,15 @@ impl Pki {
     fn path(&self, name: &str) -> String {
         self.dir.path().join(name).to_string_lossy().into_owned()
     }
+
+    /// Sets `transport/link/tls/{key}` to this PKI's file `name`.
+    fn set_file(&self, c: &mut zenoh::Config, key: &str, name: &str) {
+        set(
+            c,
+            &format!("transport/link/tls/{key}"),
+            &format!("{:?}", self.path(name)),
+        );
+    }
 }
 
 fn shipped(name: &str) -> PathBuf {
@@ -117,22 +116,13 @@ fn router_config(pki: &Pki, port: u16) -> zenoh::Config {
         "listen/endpoints",
         &format!("[\"tls/127.0.0.1:{port}\"]"),
     );
-    let q = |s: String| format!("{s:?}");
-    set(
-        &mut c,
-        "transport/link/tls/root_ca_certificate",
-        &q(pki.path("ca.crt")),
-    );
-    set(
-        &mut c,
-        "transport/link/tls/listen_certificate",
-        &q(pki.path("router.crt")),
-    );
-    set(
-        &mut c,
-        "transport/link/tls/listen_private_key",
-        &q(pki.path("router.key")),
-    );
+    for (key, file) in [
+        ("root_ca_certificate", "ca.crt"),
+        ("listen_certificate", "router.crt"),
+        ("listen_private_key", "router.key"),
+    ] {
+        pki.set_file(&mut c, key, file);
+    }
     c
 }
 
@@ -146,24 +136,11 @@ fn client_config(pki: &Pki, who: Option<&str>, port: u16) -> zenoh::Config {
         "connect/endpoints",
         &format!("[\"tls/localhost:{port}\"]"),
     );
-    let q = |s: String| format!("{s:?}");
-    set(
-        &mut c,
-        "transport/link/tls/root_ca_certificate",
-        &q(pki.path("ca.crt")),
-    );
+    pki.set_file(&mut c, "root_ca_certificate", "ca.crt");
     match who {
         Some(w) => {
-            set(
-                &mut c,
-                "transport/link/tls/connect_certificate",
-                &q(pki.path(&format!("{w}.crt"))),
-            );
-            set(
-                &mut c,
-                "transport/link/tls/connect_private_key",
-                &q(pki.path(&format!("{w}.key"))),
-            );
+            pki.set_file(&mut c, "connect_certificate", &format!("{w}.crt"));
+            pki.set_file(&mut c, "connect_private_key", &format!("{w}.key"));
         }
         None => {
             set(&mut c, "transport/link/tls/connect_certificate", "null");
@@ -190,21 +167,8 @@ async fn open(c: zenoh::Config, what: &str) -> zenoh::Session {
         .unwrap_or_else(|e| panic!("{what}: {e}"))
 }
 
-async fn planner_service(session: &zenoh::Session) -> service::ServiceHandle {
-    let cfg = ServiceConfig {
-        keys: KeySpace::new("proact").expect("prefix"),
-        instance: InstanceId::new("secure").expect("id"),
-        limits: proact_cloud::scheduler::Limits {
-            batch_window: Duration::from_millis(5),
-            max_batch: 8,
-            max_queue: 64,
-            max_concurrency: 4,
-        },
-        dedup_ttl: Duration::from_secs(5),
-        recorder: None,
-    };
-    let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
-    service::serve(session, cfg, planner)
+async fn planner_service(session: &zenoh::Session) -> proact_cloud::service::ServiceHandle {
+    proact_cloud::testkit::builtin_service(session, "secure")
         .await
         .expect("planner serves")
 }
@@ -223,6 +187,21 @@ async fn replies(session: &zenoh::Session, key: &str) -> usize {
         if r.result().is_ok() {
             n += 1;
         }
+    }
+    n
+}
+
+/// Liveliness tokens on `key` that `session` can see.
+async fn alive(session: &zenoh::Session, key: &str) -> usize {
+    let got = session
+        .liveliness()
+        .get(key)
+        .timeout(Duration::from_secs(1))
+        .await
+        .expect("liveliness get");
+    let mut n = 0;
+    while let Ok(r) = got.recv_async().await {
+        n += usize::from(r.result().is_ok());
     }
     n
 }
@@ -290,28 +269,16 @@ fn access_control_lets_each_identity_do_only_its_own_part() {
             .await
             .expect("token");
         tokio::time::sleep(Duration::from_millis(300)).await;
-        let peers = r1
-            .liveliness()
-            .get("proact/robots/*/alive")
-            .timeout(Duration::from_secs(1))
-            .await
-            .expect("liveliness get");
-        let mut others = 0;
-        while let Ok(r) = peers.recv_async().await {
-            others += usize::from(r.result().is_ok());
-        }
-        assert_eq!(others, 0, "r1 must not see r2's presence");
-        let ops = operator
-            .liveliness()
-            .get("proact/robots/*/alive")
-            .timeout(Duration::from_secs(1))
-            .await
-            .expect("liveliness get");
-        let mut present = 0;
-        while let Ok(r) = ops.recv_async().await {
-            present += usize::from(r.result().is_ok());
-        }
-        assert_eq!(present, 1, "the operator sees r2's presence");
+        assert_eq!(
+            alive(&r1, "proact/robots/*/alive").await,
+            0,
+            "r1 must not see r2's presence"
+        );
+        assert_eq!(
+            alive(&operator, "proact/robots/*/alive").await,
+            1,
+            "the operator sees r2's presence"
+        );
 
         // The planner: r1 may ask for its own plan, r2 may not ask for r1's.
         assert!(

@@ -235,6 +235,33 @@ pub async fn loopback_session(
     zenoh::open(cfg).await
 }
 
+/// The builtin planner service on `session` for tests: prefix `proact`,
+/// instance `instance`, a 5 ms batch window, small queue and concurrency
+/// caps, 5 s dedup.
+pub async fn builtin_service(
+    session: &zenoh::Session,
+    instance: &str,
+) -> Result<crate::service::ServiceHandle, zenoh::Error> {
+    let cfg = crate::service::ServiceConfig {
+        keys: proact_protocol::KeySpace::new("proact")?,
+        instance: proact_protocol::InstanceId::new(instance)?,
+        limits: crate::scheduler::Limits {
+            batch_window: Duration::from_millis(5),
+            max_batch: 8,
+            max_queue: 64,
+            max_concurrency: 4,
+        },
+        dedup_ttl: Duration::from_secs(5),
+        recorder: None,
+    };
+    let planner = crate::planner::Planner::new(
+        Arc::new(crate::backend::builtin::BuiltinBackend),
+        3,
+        proact_protocol::Strategy::Proact,
+    );
+    crate::service::serve(session, cfg, planner).await
+}
+
 /// A free TCP port on loopback (bound, then released).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

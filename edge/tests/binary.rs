@@ -3,13 +3,9 @@
 //! process, on loopback), one scenario episode, exit code and summary.
 
 use std::process::Command;
-use std::sync::Arc;
 use std::time::Duration;
 
-use proact_cloud::backend::builtin::BuiltinBackend;
-use proact_cloud::planner::Planner;
-use proact_cloud::service::{self, ServiceConfig};
-use proact_protocol::{InstanceId, KeySpace, Strategy};
+use proact_cloud::service;
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -31,20 +27,7 @@ async fn planner(mode: &str, port: u16) -> (zenoh::Session, service::ServiceHand
         .await
         .expect("in time")
         .expect("session");
-    let cfg = ServiceConfig {
-        keys: KeySpace::new("proact").expect("prefix"),
-        instance: InstanceId::new("test").expect("id"),
-        limits: proact_cloud::scheduler::Limits {
-            batch_window: Duration::from_millis(5),
-            max_batch: 8,
-            max_queue: 64,
-            max_concurrency: 4,
-        },
-        dedup_ttl: Duration::from_secs(5),
-        recorder: None,
-    };
-    let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
-    let handle = service::serve(&session, cfg, planner)
+    let handle = proact_cloud::testkit::builtin_service(&session, "test")
         .await
         .expect("serves");
     (session, handle)
