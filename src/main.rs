@@ -1,6 +1,7 @@
 //! `proact`: the command line that joins ProAct's crates.
 #![allow(clippy::print_stdout)]
 
+mod acl;
 mod config;
 mod demo;
 mod eval;
@@ -115,6 +116,23 @@ enum Command {
         /// the simulator's ground truth (for large fleets on small hosts).
         #[arg(long, value_enum, default_value = "camera")]
         observer: fleet::Observer,
+    },
+    /// Write the secure router's Zenoh config for a fleet: TLS with mutual
+    /// authentication and access control, one rule set per robot (the
+    /// rules of config/zenoh/router-secure.json5; docs/deployment.md).
+    Acl {
+        /// The fleet's robot IDs (each robot's certificate has CN = its ID).
+        #[arg(long, required = true, num_args = 1.., value_name = "ID")]
+        robots: Vec<String>,
+        /// Where the router listens.
+        #[arg(long, default_value = "tls/0.0.0.0:7447", value_name = "ENDPOINT")]
+        listen: String,
+        /// Folder of ca.crt, router.crt and router.key on the router host.
+        #[arg(long, default_value = "/etc/proact-tls", value_name = "DIR")]
+        tls_dir: String,
+        /// Write it here (default: standard output).
+        #[arg(long, value_name = "FILE.json5")]
+        out: Option<std::path::PathBuf>,
     },
     /// A Zenoh router for a site: edge agents, planner instances and tools
     /// connect to it as clients (instead of a separate zenohd). Runs until
@@ -472,6 +490,35 @@ fn main() -> ExitCode {
                 config.planner.backend
             );
             ExitCode::SUCCESS
+        }
+        Command::Acl {
+            robots,
+            listen,
+            tls_dir,
+            out,
+        } => {
+            if let Err(e) =
+                std::str::FromStr::from_str(&listen).map(|_: zenoh::config::EndPoint| ())
+            {
+                return fail(BAD_INPUT, &format!("--listen {listen:?}: {e}"));
+            }
+            let site = acl::Site { listen, tls_dir };
+            let text = match acl::router_config(&config.edge.keys, &robots, &site)
+                .and_then(|c| acl::render(&c, &robots))
+            {
+                Ok(t) => t,
+                Err(e) => return fail(BAD_INPUT, &e),
+            };
+            match out {
+                Some(path) => match std::fs::write(&path, text) {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(e) => fail(1, &format!("--out {}: {e}", path.display())),
+                },
+                None => {
+                    print!("{text}");
+                    ExitCode::SUCCESS
+                }
+            }
         }
         Command::Router { listen } => {
             let zenoh = match router::settings(&config.edge.zenoh, &listen) {

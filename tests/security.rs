@@ -231,114 +231,149 @@ fn runtime() -> tokio::runtime::Runtime {
 fn access_control_lets_each_identity_do_only_its_own_part() {
     let pki = Pki::new();
     let port = free_port();
-    let rt = runtime();
-    rt.block_on(async {
-        let router = open(router_config(&pki, port), "router").await;
-        let planner = open(client_config(&pki, Some("planner"), port), "planner").await;
-        let handle = planner_service(&planner).await;
-        let r1 = open(client_config(&pki, Some("r1"), port), "r1").await;
-        let r2 = open(client_config(&pki, Some("r2"), port), "r2").await;
-        let operator = open(client_config(&pki, Some("operator"), port), "operator").await;
-        let goals = r1
-            .declare_subscriber("proact/robots/r1/goal")
-            .await
-            .expect("r1 subscribes to its goal");
-        let watch = operator
-            .declare_subscriber("proact/robots/**")
-            .await
-            .expect("operator watches");
-        // Declarations take a moment to reach the router.
-        tokio::time::sleep(Duration::from_millis(500)).await;
+    let config = router_config(&pki, port);
+    runtime().block_on(check_access(&pki, port, config));
+}
 
-        // Robots see which planners are up, as the edge's link watches them.
-        let planners = r1
-            .liveliness()
-            .declare_subscriber("proact/planner/alive/*")
-            .history(true)
-            .await
-            .expect("liveliness subscriber");
-        let seen = tokio::time::timeout(Duration::from_secs(3), planners.recv_async()).await;
-        assert!(
-            matches!(seen, Ok(Ok(ref s)) if s.key_expr().as_str() == "proact/planner/alive/secure"),
-            "r1 sees the planner's liveliness token: {seen:?}"
-        );
-        // ... but not the other robots'.
-        let _r2_token = r2
-            .liveliness()
-            .declare_token("proact/robots/r2/alive")
-            .await
-            .expect("token");
-        tokio::time::sleep(Duration::from_millis(300)).await;
-        assert_eq!(
-            alive(&r1, "proact/robots/*/alive").await,
-            0,
-            "r1 must not see r2's presence"
-        );
-        assert_eq!(
-            alive(&operator, "proact/robots/*/alive").await,
-            1,
-            "the operator sees r2's presence"
-        );
+#[test]
+fn a_generated_fleet_config_enforces_the_same_rules() {
+    // `proact acl` writes the rules for any list of robots.
+    let pki = Pki::new();
+    let port = free_port();
+    let file = pki.dir.path().join("fleet-router.json5");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_proact"))
+        .args(["acl", "--robots", "r1", "r2", "r3", "--listen"])
+        .arg(format!("tls/127.0.0.1:{port}"))
+        .arg("--tls-dir")
+        .arg(pki.dir.path())
+        .arg("--out")
+        .arg(&file)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let config = zenoh::Config::from_file(&file).expect("a Zenoh config");
+    runtime().block_on(check_access(&pki, port, config));
+    // A robot ID that is a role's name is refused.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_proact"))
+        .args(["acl", "--robots", "r1", "operator"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("role"));
+}
 
-        // The planner: r1 may ask for its own plan, r2 may not ask for r1's.
-        assert!(
-            replies(&r1, "proact/planner/r1/plan").await >= 1,
-            "r1 reaches the planner for its own plan"
-        );
-        assert_eq!(
-            replies(&r2, "proact/planner/r1/plan").await,
-            0,
-            "r2 must not get r1's plan"
-        );
-        assert!(
-            replies(&r2, "proact/planner/r2/plan").await >= 1,
-            "r2 reaches the planner for its own plan"
-        );
+/// Runs the identities against a router with `config` and checks what
+/// each may and may not do.
+async fn check_access(pki: &Pki, port: u16, config: zenoh::Config) {
+    let router = open(config, "router").await;
+    let planner = open(client_config(pki, Some("planner"), port), "planner").await;
+    let handle = planner_service(&planner).await;
+    let r1 = open(client_config(pki, Some("r1"), port), "r1").await;
+    let r2 = open(client_config(pki, Some("r2"), port), "r2").await;
+    let operator = open(client_config(pki, Some("operator"), port), "operator").await;
+    let goals = r1
+        .declare_subscriber("proact/robots/r1/goal")
+        .await
+        .expect("r1 subscribes to its goal");
+    let watch = operator
+        .declare_subscriber("proact/robots/**")
+        .await
+        .expect("operator watches");
+    // Declarations take a moment to reach the router.
+    tokio::time::sleep(Duration::from_millis(500)).await;
 
-        // Goals: only the operator sets them. (A session delivers its own
-        // puts to its own subscribers without the router, so r1's put on
-        // its own goal key is checked where the router decides: at the
-        // operator's subscriber.)
-        let goal = r#"{"v":1,"text":"put everything into the white_basket"}"#;
-        let _ = received(&watch, Duration::from_millis(200)).await;
-        r2.put("proact/robots/r1/goal", goal).await.expect("put");
-        assert_eq!(
-            received(&goals, Duration::from_millis(1500)).await,
-            0,
-            "r2 must not set r1's goal"
-        );
-        r1.put("proact/robots/r1/goal", goal).await.expect("put");
-        assert_eq!(
-            received(&watch, Duration::from_millis(1500)).await,
-            0,
-            "r2's and r1's goal puts must not pass the router"
-        );
-        let _ = received(&goals, Duration::from_millis(100)).await;
-        operator
-            .put("proact/robots/r1/goal", goal)
-            .await
-            .expect("put");
-        assert_eq!(
-            received(&goals, Duration::from_millis(1500)).await,
-            1,
-            "the operator's goal reaches r1"
-        );
-        let _ = received(&watch, Duration::from_millis(200)).await;
+    // Robots see which planners are up, as the edge's link watches them.
+    let planners = r1
+        .liveliness()
+        .declare_subscriber("proact/planner/alive/*")
+        .history(true)
+        .await
+        .expect("liveliness subscriber");
+    let seen = tokio::time::timeout(Duration::from_secs(3), planners.recv_async()).await;
+    assert!(
+        matches!(seen, Ok(Ok(ref s)) if s.key_expr().as_str() == "proact/planner/alive/secure"),
+        "r1 sees the planner's liveliness token: {seen:?}"
+    );
+    // ... but not the other robots'.
+    let _r2_token = r2
+        .liveliness()
+        .declare_token("proact/robots/r2/alive")
+        .await
+        .expect("token");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(
+        alive(&r1, "proact/robots/*/alive").await,
+        0,
+        "r1 must not see r2's presence"
+    );
+    assert_eq!(
+        alive(&operator, "proact/robots/*/alive").await,
+        1,
+        "the operator sees r2's presence"
+    );
 
-        // Publishing: r1 under its own keys only.
-        let _ = received(&watch, Duration::from_millis(200)).await;
-        r2.put("proact/robots/r1/state", "{}").await.expect("put");
-        let spoofed = received(&watch, Duration::from_millis(1000)).await;
-        r1.put("proact/robots/r1/state", "{}").await.expect("put");
-        let own = received(&watch, Duration::from_millis(1000)).await;
-        assert_eq!(spoofed, 0, "r2 must not publish as r1");
-        assert_eq!(own, 1, "r1 publishes its own state");
+    // The planner: r1 may ask for its own plan, r2 may not ask for r1's.
+    assert!(
+        replies(&r1, "proact/planner/r1/plan").await >= 1,
+        "r1 reaches the planner for its own plan"
+    );
+    assert_eq!(
+        replies(&r2, "proact/planner/r1/plan").await,
+        0,
+        "r2 must not get r1's plan"
+    );
+    assert!(
+        replies(&r2, "proact/planner/r2/plan").await >= 1,
+        "r2 reaches the planner for its own plan"
+    );
 
-        handle.shutdown().await;
-        for s in [r1, r2, operator, planner, router] {
-            let _ = s.close().await;
-        }
-    });
+    // Goals: only the operator sets them. (A session delivers its own
+    // puts to its own subscribers without the router, so r1's put on
+    // its own goal key is checked where the router decides: at the
+    // operator's subscriber.)
+    let goal = r#"{"v":1,"text":"put everything into the white_basket"}"#;
+    let _ = received(&watch, Duration::from_millis(200)).await;
+    r2.put("proact/robots/r1/goal", goal).await.expect("put");
+    assert_eq!(
+        received(&goals, Duration::from_millis(1500)).await,
+        0,
+        "r2 must not set r1's goal"
+    );
+    r1.put("proact/robots/r1/goal", goal).await.expect("put");
+    assert_eq!(
+        received(&watch, Duration::from_millis(1500)).await,
+        0,
+        "r2's and r1's goal puts must not pass the router"
+    );
+    let _ = received(&goals, Duration::from_millis(100)).await;
+    operator
+        .put("proact/robots/r1/goal", goal)
+        .await
+        .expect("put");
+    assert_eq!(
+        received(&goals, Duration::from_millis(1500)).await,
+        1,
+        "the operator's goal reaches r1"
+    );
+    let _ = received(&watch, Duration::from_millis(200)).await;
+
+    // Publishing: r1 under its own keys only.
+    let _ = received(&watch, Duration::from_millis(200)).await;
+    r2.put("proact/robots/r1/state", "{}").await.expect("put");
+    let spoofed = received(&watch, Duration::from_millis(1000)).await;
+    r1.put("proact/robots/r1/state", "{}").await.expect("put");
+    let own = received(&watch, Duration::from_millis(1000)).await;
+    assert_eq!(spoofed, 0, "r2 must not publish as r1");
+    assert_eq!(own, 1, "r1 publishes its own state");
+
+    handle.shutdown().await;
+    for s in [r1, r2, operator, planner, router] {
+        let _ = s.close().await;
+    }
 }
 
 #[test]
