@@ -84,6 +84,9 @@ pub struct Options {
     /// Robots perceive the simulator's ground truth instead of rendering
     /// and running the estimator (so that 100 robots fit on a small host).
     pub ground_truth: bool,
+    /// A deployed planner's (or its router's) Zenoh endpoint; `None`: the
+    /// planner runs in this process.
+    pub planner_at: Option<String>,
 }
 
 /// A link that counts what goes through it: requests by (episode, seq),
@@ -197,25 +200,38 @@ pub fn run(
     anyhow::ensure!(!scenarios.is_empty(), "--scenarios: none given");
     proact_cloud::backend::http::install_crypto();
     let rt = crate::runtime()?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .context("no free loopback port")?
-        .port();
-    let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
-    let (planner_session, service) = rt.block_on(async {
-        let s = session(&endpoint, "[]").await?;
-        let backend = proact_cloud::backend::from_config(&config.planner)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let planner = Planner::new(
-            backend,
-            config.planner.raw.max_attempts,
-            config.planner.raw.strategy,
-        );
-        let service = proact_cloud::service::serve(&s, config.planner.service_config(), planner)
-            .await
-            .map_err(|e| anyhow::anyhow!("cannot start the planner service: {e}"))?;
-        anyhow::Ok((s, service))
-    })?;
+    let (endpoint, planner_session, service) = match &opts.planner_at {
+        // A deployed planner (or the router in front of it): the robots
+        // and the stats query connect there.
+        Some(ep) => {
+            let endpoint = serde_json::to_string(&[ep])?;
+            let s = rt.block_on(session("[]", &endpoint))?;
+            (endpoint, s, None)
+        }
+        None => {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|l| l.local_addr())
+                .context("no free loopback port")?
+                .port();
+            let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
+            let (s, service) = rt.block_on(async {
+                let s = session(&endpoint, "[]").await?;
+                let backend = proact_cloud::backend::from_config(&config.planner)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                let planner = Planner::new(
+                    backend,
+                    config.planner.raw.max_attempts,
+                    config.planner.raw.strategy,
+                );
+                let service =
+                    proact_cloud::service::serve(&s, config.planner.service_config(), planner)
+                        .await
+                        .map_err(|e| anyhow::anyhow!("cannot start the planner service: {e}"))?;
+                anyhow::Ok((s, service))
+            })?;
+            (endpoint, s, Some(service))
+        }
+    };
     let started = Instant::now();
     let mut handles = Vec::new();
     for i in 0..robots {
@@ -359,7 +375,9 @@ pub fn run(
         proact_protocol::decode::<Stats>(&sample.payload().to_bytes()).ok()
     });
     rt.block_on(async {
-        service.shutdown().await;
+        if let Some(service) = service {
+            service.shutdown().await;
+        }
         for s in sessions {
             let _ = s.close().await;
         }

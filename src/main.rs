@@ -116,6 +116,11 @@ enum Command {
         /// the simulator's ground truth (for large fleets on small hosts).
         #[arg(long, value_enum, default_value = "camera")]
         observer: fleet::Observer,
+        /// Run the robots against a deployed planner: the Zenoh endpoint of
+        /// its router (or of the planner itself), e.g. tcp/10.0.0.5:7447.
+        /// Default: the planner runs in this process.
+        #[arg(long, value_name = "ENDPOINT")]
+        planner_at: Option<String>,
     },
     /// Write the secure router's Zenoh config for a fleet: TLS with mutual
     /// authentication and access control, one rule set per robot (the
@@ -375,7 +380,18 @@ fn main() -> ExitCode {
             out,
             soak,
             observer,
+            planner_at,
         } => {
+            if let Some(ep) = &planner_at
+                && let Err(e) = ep.parse::<zenoh::config::EndPoint>()
+            {
+                return fail(
+                    BAD_INPUT,
+                    &format!(
+                        "--planner-at {ep:?}: not a Zenoh endpoint like tcp/10.0.0.5:7447: {e}"
+                    ),
+                );
+            }
             if robots == 0 {
                 return fail(BAD_INPUT, &anyhow::anyhow!("--robots must be at least 1"));
             }
@@ -392,6 +408,7 @@ fn main() -> ExitCode {
             let opts = fleet::Options {
                 soak,
                 ground_truth: observer == fleet::Observer::Truth,
+                planner_at,
             };
             let scenarios = match eval::load_scenarios(&scenarios) {
                 Ok(s) => s,

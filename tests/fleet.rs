@@ -149,3 +149,52 @@ fn soak_100_robots_for_5_minutes() {
         "grew {growth:.1} MiB of {last:.1}: {soak}"
     );
 }
+
+#[test]
+fn a_fleet_runs_against_a_deployed_planner() {
+    // `proact-cloud` on its own, in router mode, as README shows; the fleet
+    // connects its robots to it instead of starting a planner.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let cloud = std::path::Path::new(env!("CARGO_BIN_EXE_proact")).with_file_name("proact-cloud");
+    assert!(cloud.exists(), "{} is not built", cloud.display());
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut planner = Command::new(cloud)
+        .args(["--config", &format!("{root}/config/cloud.toml")])
+        .args(["--set", "zenoh.mode=router"])
+        .args(["--set", &format!("zenoh.listen=[\"tcp/127.0.0.1:{port}\"]")])
+        .args(["--set", "planner.instance=deployed"])
+        .args(["--set", "planner.metrics_listen=\"\""])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("planner starts");
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let v = fleet_report(&[
+        "--robots",
+        "2",
+        "--scenarios",
+        "S3",
+        "--planner-at",
+        &format!("tcp/127.0.0.1:{port}"),
+    ]);
+    let _ = planner.kill();
+    let _ = planner.wait();
+    for r in v["robots"].as_array().expect("robots") {
+        assert_eq!(r["success"], true, "{r}");
+    }
+    assert_eq!(v["planner"]["instance"], "deployed", "{}", v["planner"]);
+    assert!(
+        v["planner"]["requests"].as_u64().is_some_and(|n| n >= 4),
+        "{}",
+        v["planner"]
+    );
+    // A bad endpoint is bad usage.
+    let out = Command::new(env!("CARGO_BIN_EXE_proact"))
+        .args(["fleet", "--scenarios", "S1", "--planner-at", "nowhere"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--planner-at \"nowhere\""));
+}
