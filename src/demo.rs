@@ -11,7 +11,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use proact_cloud::backend::builtin::BuiltinBackend;
-use proact_cloud::planner::Planner;
 use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
 use proact_protocol::{Action, EventBody, PlanReply, PlanRequest};
@@ -219,27 +218,8 @@ pub fn run(
     }
     let rt = crate::runtime()?;
     let (session, service) = rt.block_on(async {
-        let mut cfg = zenoh::Config::default();
-        let set = |cfg: &mut zenoh::Config, k: &str, v: &str| {
-            cfg.insert_json5(k, v)
-                .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))
-        };
-        set(&mut cfg, "mode", "\"peer\"")?;
-        set(&mut cfg, "listen/endpoints", "[\"tcp/127.0.0.1:0\"]")?;
-        set(&mut cfg, "connect/endpoints", "[]")?;
-        set(&mut cfg, "scouting/multicast/enabled", "false")?;
-        let session = zenoh::open(cfg)
-            .await
-            .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
-        let planner = Planner::new(
-            Arc::new(BuiltinBackend),
-            config.planner.raw.max_attempts,
-            config.planner.raw.strategy,
-        );
-        let service =
-            proact_cloud::service::serve(&session, config.planner.service_config(), planner)
-                .await
-                .map_err(|e| anyhow::anyhow!("cannot start the planner service: {e}"))?;
+        let session = crate::loopback_session("[\"tcp/127.0.0.1:0\"]", "[]").await?;
+        let service = crate::serve_planner(&session, config, Arc::new(BuiltinBackend)).await?;
         anyhow::Ok((session, service))
     })?;
     let link = ZenohLink::spawn(

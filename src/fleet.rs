@@ -9,7 +9,6 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use proact_cloud::planner::Planner;
 use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
 use proact_protocol::{RobotId, Stats};
@@ -173,23 +172,6 @@ fn rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-async fn session(listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> {
-    let mut cfg = zenoh::Config::default();
-    let mut set = |k: &str, v: &str| {
-        cfg.insert_json5(k, v)
-            .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))
-    };
-    set("mode", "\"peer\"")?;
-    set("listen/endpoints", listen)?;
-    set("connect/endpoints", connect)?;
-    set("scouting/multicast/enabled", "false")?;
-    // The endpoint is known: do not wait for scouting to find more peers.
-    set("open/return_conditions/connect_scouted", "false")?;
-    zenoh::open(cfg)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot open a Zenoh session: {e}"))
-}
-
 pub fn run(
     config: &ProactConfig,
     robots: usize,
@@ -205,7 +187,7 @@ pub fn run(
         // and the stats query connect there.
         Some(ep) => {
             let endpoint = serde_json::to_string(&[ep])?;
-            let s = rt.block_on(session("[]", &endpoint))?;
+            let s = rt.block_on(crate::loopback_session("[]", &endpoint))?;
             (endpoint, s, None)
         }
         None => {
@@ -215,18 +197,10 @@ pub fn run(
                 .port();
             let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
             let (s, service) = rt.block_on(async {
-                let s = session(&endpoint, "[]").await?;
+                let s = crate::loopback_session(&endpoint, "[]").await?;
                 let backend = proact_cloud::backend::from_config(&config.planner)
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
-                let planner = Planner::new(
-                    backend,
-                    config.planner.raw.max_attempts,
-                    config.planner.raw.strategy,
-                );
-                let service =
-                    proact_cloud::service::serve(&s, config.planner.service_config(), planner)
-                        .await
-                        .map_err(|e| anyhow::anyhow!("cannot start the planner service: {e}"))?;
+                let service = crate::serve_planner(&s, config, backend).await?;
                 anyhow::Ok((s, service))
             })?;
             (endpoint, s, Some(service))
@@ -237,7 +211,7 @@ pub fn run(
     for i in 0..robots {
         let robot =
             RobotId::new(format!("r{}", i + 1)).map_err(|e| anyhow::anyhow!("robot id: {e}"))?;
-        let s = rt.block_on(session("[]", &endpoint))?;
+        let s = rt.block_on(crate::loopback_session("[]", &endpoint))?;
         let mut edge = config.edge.clone();
         edge.robot = robot.clone();
         edge.sim.seed = edge.sim.seed.wrapping_add(i as u64);

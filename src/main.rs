@@ -205,6 +205,42 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .context("cannot start the async runtime")
 }
 
+/// A Zenoh peer session on loopback (multicast scouting off) listening on
+/// and connecting to the given JSON endpoint lists.
+async fn loopback_session(listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> {
+    let mut cfg = zenoh::Config::default();
+    let mut set = |k: &str, v: &str| {
+        cfg.insert_json5(k, v)
+            .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))
+    };
+    set("mode", "\"peer\"")?;
+    set("listen/endpoints", listen)?;
+    set("connect/endpoints", connect)?;
+    set("scouting/multicast/enabled", "false")?;
+    // The endpoint is known: do not wait for scouting to find more peers.
+    set("open/return_conditions/connect_scouted", "false")?;
+    zenoh::open(cfg)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot open a Zenoh session: {e}"))
+}
+
+/// The planner service on `session` with `backend` and the config's
+/// attempts, strategy and service settings.
+async fn serve_planner(
+    session: &zenoh::Session,
+    config: &ProactConfig,
+    backend: std::sync::Arc<dyn proact_cloud::backend::VlmBackend>,
+) -> anyhow::Result<proact_cloud::service::ServiceHandle> {
+    let planner = proact_cloud::planner::Planner::new(
+        backend,
+        config.planner.raw.max_attempts,
+        config.planner.raw.strategy,
+    );
+    proact_cloud::service::serve(session, config.planner.service_config(), planner)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot start the planner service: {e}"))
+}
+
 /// Exit code 2: bad usage or bad input.
 const BAD_INPUT: u8 = 2;
 
