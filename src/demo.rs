@@ -11,39 +11,26 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use proact_cloud::backend::builtin::BuiltinBackend;
-use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
+use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
+use proact_edge::runner::{self, Pacing, Until};
+use proact_edge::sim::{RigConfig, SimRig};
 use proact_protocol::{Action, EventBody, PlanReply, PlanRequest};
 use proact_sim::scenario::Scenario;
 
 use crate::config::ProactConfig;
 
-/// The scenarios shipped in config/scenarios, embedded so `demo` runs from
-/// any folder.
-pub const EMBEDDED: [(&str, &str); 7] = [
-    ("S1", include_str!("../config/scenarios/S1.toml")),
-    ("S2", include_str!("../config/scenarios/S2.toml")),
-    ("S3", include_str!("../config/scenarios/S3.toml")),
-    ("S4", include_str!("../config/scenarios/S4.toml")),
-    ("S5", include_str!("../config/scenarios/S5.toml")),
-    ("S6", include_str!("../config/scenarios/S6.toml")),
-    ("S7", include_str!("../config/scenarios/S7.toml")),
-];
-
-/// A scenario by file path, or by the name of an embedded one.
+/// A scenario by file path, or by the name of a shipped one (S1…S7).
 pub fn load_scenario(name_or_file: &str) -> anyhow::Result<Scenario> {
     let path = Path::new(name_or_file);
     if path.exists() {
         return Scenario::load(path).map_err(|e| anyhow::anyhow!("{e}"));
     }
-    let upper = name_or_file.to_ascii_uppercase();
-    match EMBEDDED.iter().find(|(n, _)| *n == upper) {
-        Some((n, text)) => Scenario::parse(text, Path::new(&format!("{n}.toml")))
-            .map_err(|e| anyhow::anyhow!("{e}")),
-        None => anyhow::bail!(
+    proact_sim::builtin(name_or_file).map_err(|_| {
+        anyhow::anyhow!(
             "--scenario {name_or_file:?}: no such file, and not one of the embedded scenarios S1 to S7"
-        ),
-    }
+        )
+    })
 }
 
 /// Prints the agent's events as progress lines (above a progress bar on a
@@ -82,6 +69,7 @@ fn describe(a: &Action) -> String {
 
 impl<L: PlanLink> PlanLink for Progress<L> {
     fn request(&mut self, req: &PlanRequest) {
+        self.now_s = req.state.stamp_ms as f64 / 1e3;
         if let Some(v) = &self.viz {
             v.request(req, self.now_s);
         }
@@ -104,11 +92,15 @@ impl<L: PlanLink> PlanLink for Progress<L> {
         if let (Some(v), Outbound::Plan(p)) = (&self.viz, &out) {
             v.plan(p, self.now_s);
         }
+        if let Outbound::State(st) = out {
+            self.now_s = st.stamp_ms as f64 / 1e3;
+        }
         if let Outbound::Event(e) = out {
             if let Some(v) = &self.viz {
                 v.event(e);
             }
             let t = e.stamp_ms as f64 / 1e3;
+            self.now_s = t;
             match &e.body {
                 EventBody::EpisodeStarted { scenario, goal } => {
                     self.say(format!(
@@ -297,28 +289,30 @@ pub fn run(
         .perception
         .segmenter(edge.sim.seed)
         .context("cannot start the segmenter")?;
-    let mut agent = Agent::with_segmenter(AgentConfig::from_edge(&edge), scenario, segmenter);
+    let mut rig = SimRig::new(
+        AgentConfig::from_edge(&edge),
+        RigConfig::from_edge(&edge),
+        scenario,
+        segmenter,
+    );
     let started = Instant::now();
-    let tick = Duration::from_secs_f64(1.0 / edge.sim.tick_hz);
-    agent.start(&mut link);
-    while !agent.finished() {
-        let t0 = Instant::now();
-        link.now_s = agent.world.time;
-        agent.step(&mut link);
-        if let Some(v) = &mut link.viz {
-            v.tick(&agent);
-        }
-        if realtime {
-            if let Some(rest) = tick.checked_sub(t0.elapsed()) {
-                std::thread::sleep(rest);
+    let pacing = if realtime {
+        Pacing::Realtime
+    } else {
+        Pacing::Simulated
+    };
+    runner::run(
+        &mut rig,
+        &mut link,
+        pacing,
+        &Until::EpisodeEnd,
+        |rig, link| {
+            if let Some(v) = &mut link.viz {
+                v.tick(rig.agent());
             }
-        } else if agent.waiting() {
-            // The planner answers in wall-clock time; do not race the
-            // simulated clock ahead while holding for it.
-            std::thread::sleep(Duration::from_millis(2));
-        }
-    }
-    let outcome = agent.outcome.clone();
+        },
+    );
+    let outcome = rig.outcome();
     link.bar.finish_and_clear();
     link.viz = None;
     if let Some(m) = mcap {

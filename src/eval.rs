@@ -31,8 +31,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use proact_cloud::backend::VlmBackend;
 use proact_cloud::planner::Planner;
-use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
+use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::monitor::MonitorMode;
+use proact_edge::runner::Cell;
+use proact_edge::sim::{RigConfig, SimRig};
 use proact_protocol::{
     ErrorCode, PlanReply, PlanRequest, ReplyError, ReplyStatus, Strategy, V1, Validate as _,
 };
@@ -254,6 +256,7 @@ impl PlanLink for InProcess<'_> {
 struct Ctx<'a> {
     config: &'a ProactConfig,
     agent: AgentConfig,
+    rig: RigConfig,
     under_test: Backend,
     builtin: Backend,
     /// The perfect observer's steps per scenario (index into the options'
@@ -262,27 +265,31 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn agent_config(&self, strategy: Strategy, monitor: MonitorMode, seed: u64) -> AgentConfig {
+    /// A rig on `scenario` for one trial: these settings, this seed.
+    fn rig(
+        &self,
+        scenario: &Scenario,
+        strategy: Strategy,
+        monitor: MonitorMode,
+        seed: u64,
+    ) -> anyhow::Result<SimRig> {
         let mut cfg = self.agent.clone();
         cfg.strategy = strategy;
         cfg.monitor = monitor;
-        cfg.seed = seed;
-        cfg
-    }
-
-    fn agent(&self, cfg: AgentConfig, scenario: &Scenario) -> anyhow::Result<Agent> {
+        let rig = RigConfig { seed, ..self.rig };
         let segmenter = self
             .config
             .edge
             .perception
-            .segmenter(cfg.seed)
+            .segmenter(seed)
             .context("cannot start the segmenter")?;
-        Ok(Agent::with_segmenter(cfg, scenario, segmenter))
+        Ok(SimRig::new(cfg, rig, scenario, segmenter))
     }
 
     /// The perfect observer's steps on scenario `index`.
     fn oracle_steps(&self, index: usize, scenario: &Scenario) -> Option<u32> {
-        *self.oracle[index].get_or_init(|| observe(self.agent.clone(), scenario, &self.builtin))
+        *self.oracle[index]
+            .get_or_init(|| observe(self.agent.clone(), self.rig, scenario, &self.builtin))
     }
 
     fn episode(
@@ -293,12 +300,12 @@ impl Ctx<'_> {
         monitor: MonitorMode,
         seed: u64,
     ) -> Trial {
-        let mut agent = match self.agent(self.agent_config(strategy, monitor, seed), scenario) {
-            Ok(a) => a,
+        let mut rig = match self.rig(scenario, strategy, monitor, seed) {
+            Ok(r) => r,
             Err(e) => return failed(format!("{e:#}")),
         };
         let mut link = InProcess::new(&self.under_test);
-        let o = agent.run(&mut link);
+        let o = rig.run(&mut link);
         // Executed = run to the end or run until it failed; an action
         // stopped early because the scene changed is not counted.
         Trial {
@@ -317,11 +324,8 @@ impl Ctx<'_> {
     fn plan(&self, scenario: &Scenario, strategy: Strategy, seed: u64) -> Trial {
         // The paper's detection (continuous) brings the scene to the moment
         // its last disturbance has been seen; the builtin planner drives.
-        let mut agent = match self.agent(
-            self.agent_config(strategy, MonitorMode::Continuous, seed),
-            scenario,
-        ) {
-            Ok(a) => a,
+        let mut rig = match self.rig(scenario, strategy, MonitorMode::Continuous, seed) {
+            Ok(r) => r,
             Err(e) => return failed(format!("{e:#}")),
         };
         let mut link = InProcess::new(&self.builtin);
@@ -329,33 +333,33 @@ impl Ctx<'_> {
         // image it would send.
         link.images = self.under_test.planner.backend().reads_prompt();
         let mut threshold = None;
-        let mut before = agent.seq();
-        let check = |agent: &Agent, before: u64, threshold: &mut Option<u64>| {
-            if threshold.is_none() && agent.world.all_fired() && agent.undetected() == 0 {
+        let mut before = rig.agent().seq();
+        let check = |rig: &SimRig, before: u64, threshold: &mut Option<u64>| {
+            if threshold.is_none() && rig.world().all_fired() && rig.undetected() == 0 {
                 *threshold = Some(before);
             }
-            threshold.is_some_and(|t| agent.waiting() && agent.seq() > t)
+            threshold.is_some_and(|t| rig.agent().waiting() && rig.agent().seq() > t)
         };
         link.hold = true;
-        agent.start(&mut link);
-        let mut captured = check(&agent, before, &mut threshold);
+        rig.start(&mut link);
+        let mut captured = check(&rig, before, &mut threshold);
         link.hold = false;
         if captured {
             // The initial request is the one under test; hold its builtin
             // answer back.
             link.replies.clear();
-        } else if let Some(req) = agent.pending().cloned() {
+        } else if let Some(req) = rig.agent().pending().cloned() {
             link.request(&req);
         }
-        while !captured && !agent.finished() {
-            before = agent.seq();
-            agent.step(&mut link);
-            captured = check(&agent, before, &mut threshold);
+        while !captured && !rig.agent().finished() {
+            before = rig.agent().seq();
+            rig.step(&mut link);
+            captured = check(&rig, before, &mut threshold);
             if captured {
                 link.replies.clear();
             }
         }
-        let Some(req) = agent.pending().cloned().filter(|_| captured) else {
+        let Some(req) = rig.agent().pending().cloned().filter(|_| captured) else {
             return failed(format!(
                 "{}: the episode ended before its last disturbance was detected",
                 scenario.name
@@ -367,11 +371,11 @@ impl Ctx<'_> {
         let planned = reply.plan.len() as u32;
         let ok = reply.status == ReplyStatus::Ok;
         link.replies.push_back(reply);
-        agent.freeze();
-        while !agent.finished() {
-            agent.step(&mut link);
+        rig.agent_mut().freeze();
+        while !rig.agent().finished() {
+            rig.step(&mut link);
         }
-        let o = agent.outcome.clone();
+        let o = rig.outcome();
         Trial {
             success: ok && o.success,
             steps: planned,
@@ -402,10 +406,15 @@ fn builtin(rt: &tokio::runtime::Runtime) -> Backend {
 /// delay, continuous monitoring, the optimal planner): the minimum that
 /// efficiency is measured against. `None` if even it cannot finish. Seeds
 /// change nothing for it (it does not perceive).
-fn observe(mut cfg: AgentConfig, scenario: &Scenario, builtin: &Backend) -> Option<u32> {
+fn observe(
+    mut cfg: AgentConfig,
+    rig: RigConfig,
+    scenario: &Scenario,
+    builtin: &Backend,
+) -> Option<u32> {
     cfg.monitor = MonitorMode::Continuous;
-    let mut agent = Agent::new(cfg, scenario).with_ground_truth();
-    let o = agent.run(&mut InProcess::new(builtin));
+    let mut rig = SimRig::new(cfg, rig, scenario, SimRig::perfect_detector(0)).with_ground_truth();
+    let o = rig.run(&mut InProcess::new(builtin));
     o.success.then_some(o.steps)
 }
 
@@ -414,6 +423,7 @@ pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
     let rt = tokio::runtime::Builder::new_current_thread().build().ok()?;
     observe(
         AgentConfig::from_edge(&config.edge),
+        RigConfig::from_edge(&config.edge),
         scenario,
         &builtin(&rt),
     )
@@ -430,12 +440,15 @@ fn failed(e: String) -> Trial {
 pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>> {
     proact_cloud::backend::http::install_crypto();
     let rt = crate::runtime()?;
-    let backend: Arc<dyn VlmBackend> =
-        proact_cloud::backend::from_config(&config.planner).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let backend: Arc<dyn VlmBackend> = config
+        .planner
+        .backend()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let attempts = config.planner.raw.max_attempts;
     let ctx = Ctx {
         config,
         agent: AgentConfig::from_edge(&config.edge),
+        rig: RigConfig::from_edge(&config.edge),
         under_test: Backend {
             planner: Planner::new(backend.clone(), attempts, config.planner.raw.strategy),
             rt: rt.handle().clone(),

@@ -9,8 +9,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
+use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
+use proact_edge::runner::{self, Pacing, Until};
+use proact_edge::sim::{RigConfig, SimRig};
 use proact_protocol::{RobotId, Stats};
 use proact_sim::scenario::Scenario;
 use serde::Serialize;
@@ -198,7 +200,9 @@ pub fn run(
             let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
             let (s, service) = rt.block_on(async {
                 let s = crate::loopback_session(&endpoint, "[]").await?;
-                let backend = proact_cloud::backend::from_config(&config.planner)
+                let backend = config
+                    .planner
+                    .backend()
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
                 let service = crate::serve_planner(&s, config, backend).await?;
                 anyhow::Ok((s, service))
@@ -227,12 +231,12 @@ pub fn run(
             .segmenter(edge.sim.seed)
             .context("cannot start the segmenter")?;
         let cfg = AgentConfig::from_edge(&edge);
+        let rig_cfg = RigConfig::from_edge(&edge);
         let scenarios: Vec<Scenario> = (0..scenarios.len())
             .map(|k| scenarios[(i + k) % scenarios.len()].clone())
             .collect();
         let soak_until = opts.soak.map(|d| started + d);
         let ground_truth = opts.ground_truth;
-        let tick = Duration::from_secs_f64(1.0 / edge.sim.tick_hz);
         handles.push(std::thread::spawn(move || {
             let mut link = Counted {
                 inner: link,
@@ -261,33 +265,22 @@ pub fn run(
                 unanswered: 0,
                 planner_unreachable: 0,
             };
-            let mut segmenter = Some(segmenter);
+            let pacing = if soak_until.is_some() {
+                // Real time: a fleet's load as the planner sees it.
+                Pacing::Realtime
+            } else {
+                Pacing::Simulated
+            };
+            // One rig per robot; each episode keeps the configured
+            // segmenter (ONNX session, detector noise).
+            let mut rig = SimRig::new(cfg, rig_cfg, &scenarios[0], segmenter);
+            if ground_truth {
+                rig = rig.with_ground_truth();
+            }
             loop {
-                let scenario = &scenarios[total.episodes as usize % scenarios.len()];
-                let mut agent = match segmenter.take() {
-                    Some(seg) => Agent::with_segmenter(cfg.clone(), scenario, seg),
-                    None => Agent::new(cfg.clone(), scenario),
-                };
-                if ground_truth {
-                    agent = agent.with_ground_truth();
-                }
                 link.episode = total.episodes;
-                agent.start(&mut link);
-                while !agent.finished() {
-                    let t0 = Instant::now();
-                    agent.step(&mut link);
-                    if soak_until.is_some() {
-                        // Real time: a fleet's load as the planner sees it.
-                        if let Some(rest) = tick.checked_sub(t0.elapsed()) {
-                            std::thread::sleep(rest);
-                        }
-                    } else if agent.waiting() {
-                        // The planner answers in wall-clock time: do not race
-                        // the simulated clock ahead while holding for it.
-                        std::thread::sleep(Duration::from_millis(2));
-                    }
-                }
-                let o = &agent.outcome;
+                runner::run(&mut rig, &mut link, pacing, &Until::EpisodeEnd, |_, _| {});
+                let o = rig.outcome();
                 total.episodes += 1;
                 total.episodes_ok += u32::from(o.success);
                 total.success &= o.success;
@@ -299,6 +292,8 @@ pub fn run(
                 if soak_until.is_none_or(|t| Instant::now() >= t) {
                     break;
                 }
+                let next = &scenarios[total.episodes as usize % scenarios.len()];
+                rig = rig.next_episode(next);
             }
             // Replies still on their way (superseded answers to older
             // requests) are counted before the link goes.

@@ -12,9 +12,9 @@ use anyhow::Context;
 use proact_edge::EdgeConfig;
 use proact_edge::perception::augment::{self, Encoding};
 use proact_edge::perception::estimator::{Estimator, Proprioception};
-use proact_edge::perception::sim_sensor::SimSensor;
+use proact_edge::sim::camera::SimCamera;
+use proact_model::panda;
 use proact_protocol::{EnvState, encode};
-use proact_sim::panda;
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
 
@@ -36,7 +36,7 @@ pub fn run(
     let sim = &cfg.sim;
     let mut world = World::new(scenario, sim.tick_hz);
     let camera = sim.camera.camera();
-    let mut sensor = SimSensor::new(camera, sim.depth_noise_m, sim.seed);
+    let mut sensor = SimCamera::new(camera, sim.depth_noise_m, sim.seed);
     let containers = world.truth(&cfg.robot, 0).containers;
     let segmenter = cfg
         .perception
@@ -79,7 +79,7 @@ pub fn run(
         Encoding::Jpeg { .. } => "augmented.jpg",
         Encoding::Png => "augmented.png",
     };
-    let rgb = est.augmented(&sensor.frame.rgb);
+    let rgb = est.augmented(&sensor.frame().rgb);
     let bytes = augment::encode(&rgb, camera.width, camera.height, encoding)
         .context("cannot encode the augmented image")?;
     let image = out.join(name);

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use proact_edge::config::{CameraRaw, SimRaw};
-use proact_sim::camera::Camera;
+use proact_model::camera::Camera;
 use proact_sim::render::{Frame, Instance, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;

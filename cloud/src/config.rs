@@ -8,11 +8,14 @@
 use std::fmt;
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use proact_protocol::{InstanceId, KeySpace, Strategy};
 use proact_runtime::secrets::check_env_var_name;
 use proact_runtime::{Checker, ConfigDoc, ConfigError, ZenohRaw, ZenohSettings, key_space};
 use serde::Deserialize;
+
+use crate::backend::{VlmBackend, anthropic, builtin, gemini, openai, replay};
 
 /// Which planner answers requests.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -123,85 +126,11 @@ impl Default for SchedulerRaw {
     }
 }
 
-/// `[planner.http]`, stage one: how the HTTP backends call their APIs.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct HttpRaw {
-    pub connect_timeout_ms: u64,
-    pub request_timeout_ms: u64,
-    pub max_retries: u32,
-    pub backoff_initial_ms: u64,
-    pub backoff_max_ms: u64,
-    pub max_concurrency: usize,
-}
-
-impl Default for HttpRaw {
-    fn default() -> Self {
-        Self {
-            connect_timeout_ms: 5_000,
-            request_timeout_ms: 60_000,
-            max_retries: 4,
-            backoff_initial_ms: 500,
-            backoff_max_ms: 8_000,
-            max_concurrency: 8,
-        }
-    }
-}
-
-/// `[planner.openai]`, `[planner.gemini]`, `[planner.anthropic]`, stage one.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ProviderRaw {
-    pub base_url: String,
-    pub model: String,
-    pub api_key_env: String,
-    pub temperature: f64,
-    pub max_tokens: u32,
-    pub json_mode: bool,
-}
-
-impl ProviderRaw {
-    fn with(base_url: &str, model: &str, api_key_env: &str) -> Self {
-        Self {
-            base_url: base_url.into(),
-            model: model.into(),
-            api_key_env: api_key_env.into(),
-            temperature: 0.0,
-            max_tokens: 1024,
-            json_mode: true,
-        }
-    }
-
-    pub fn openai() -> Self {
-        Self::with("https://api.openai.com/v1", "gpt-4o", "OPENAI_API_KEY")
-    }
-
-    pub fn gemini() -> Self {
-        Self::with(
-            "https://generativelanguage.googleapis.com/v1beta",
-            "gemini-2.5-pro",
-            "GEMINI_API_KEY",
-        )
-    }
-
-    pub fn anthropic() -> Self {
-        Self {
-            // The messages API has no JSON response format.
-            json_mode: false,
-            ..Self::with(
-                "https://api.anthropic.com/v1",
-                "claude-opus-4-20250514",
-                "ANTHROPIC_API_KEY",
-            )
-        }
-    }
-}
-
-impl Default for ProviderRaw {
-    fn default() -> Self {
-        Self::openai()
-    }
-}
+/// `[planner.openai]`, `[planner.gemini]`, `[planner.anthropic]`: the
+/// providers' own settings type.
+pub use crate::backend::ProviderSettings as ProviderRaw;
+/// `[planner.http]`: the HTTP backends' own settings type.
+pub use crate::backend::http::HttpSettings as HttpRaw;
 
 /// A whole `proact-cloud` config file, stage one.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -346,6 +275,55 @@ impl PlannerConfig {
 fn default_instance() -> InstanceId {
     InstanceId::new(format!("planner-{}", std::process::id()))
         .expect("\"planner-\" and digits form a valid instance ID")
+}
+
+impl PlannerConfig {
+    /// The backend the config names. API keys are read here, from the
+    /// environment variables the config names.
+    pub fn backend(&self) -> Result<Arc<dyn VlmBackend>, String> {
+        let config = self;
+        let raw = &config.raw;
+        let key = |p: &ProviderRaw, name: &str| {
+            proact_runtime::Secret::require(
+                &p.api_key_env,
+                &format!("planner.{name}.api_key_env"),
+                name,
+            )
+            .map_err(|e| e.to_string())
+        };
+        Ok(match &config.backend {
+            BackendKind::Builtin => Arc::new(builtin::BuiltinBackend),
+            BackendKind::OpenAi => {
+                let p = &raw.openai;
+                let secret = proact_runtime::Secret::from_env(&p.api_key_env);
+                if secret.is_none() && p.base_url.contains("api.openai.com") {
+                    key(p, "openai")?;
+                }
+                if secret.is_none() {
+                    tracing::warn!(
+                        "{} is not set; calling {} without an API key",
+                        p.api_key_env,
+                        p.base_url
+                    );
+                }
+                Arc::new(openai::OpenAiBackend::new(p, &raw.http, secret)?)
+            }
+            BackendKind::Gemini => Arc::new(gemini::GeminiBackend::new(
+                &raw.gemini,
+                &raw.http,
+                key(&raw.gemini, "gemini")?,
+            )?),
+            BackendKind::Anthropic => Arc::new(anthropic::AnthropicBackend::new(
+                &raw.anthropic,
+                &raw.http,
+                key(&raw.anthropic, "anthropic")?,
+            )?),
+            BackendKind::Replay(path) => Arc::new(
+                replay::ReplayBackend::load(path)
+                    .map_err(|e| format!("planner.backend replay: {e}"))?,
+            ),
+        })
+    }
 }
 
 #[cfg(test)]

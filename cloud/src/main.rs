@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use proact_cloud::planner::Planner;
 use proact_cloud::record::PlannerRecorder;
-use proact_cloud::{PlannerConfig, backend, metrics_http, service};
+use proact_cloud::{PlannerConfig, metrics_http, service};
 use proact_runtime::ConfigArgs;
 
 /// ProAct planner service: prompts, VLM backends, plan validation and fleet
@@ -47,7 +47,7 @@ fn main() -> ExitCode {
         println!("{config:#?}");
         return ExitCode::SUCCESS;
     }
-    let backend = match backend::from_config(&config) {
+    let backend = match config.backend() {
         Ok(b) => b,
         Err(e) => {
             eprintln!("proact-cloud: {e}");

@@ -8,11 +8,12 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::s2_replan;
+use proact_cloud::backend::ProviderSettings as ProviderRaw;
 use proact_cloud::backend::VlmBackend;
 use proact_cloud::backend::anthropic::AnthropicBackend;
 use proact_cloud::backend::gemini::GeminiBackend;
+use proact_cloud::backend::http::HttpSettings as HttpRaw;
 use proact_cloud::backend::openai::OpenAiBackend;
-use proact_cloud::config::{HttpRaw, ProviderRaw};
 use proact_cloud::planner::{Outcome, Planner};
 use proact_cloud::testkit::{FakeVlm, Scripted};
 use proact_protocol::{ErrorCode, Strategy};

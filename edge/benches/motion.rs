@@ -11,10 +11,10 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::collision::Scene;
 use proact_edge::monitor::{Moment, Monitor, MonitorMode};
 use proact_edge::motion::{Planner, hang_of};
+use proact_model::{ik, panda};
 use proact_protocol::RobotId;
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
-use proact_sim::{ik, panda};
 
 fn bench(c: &mut Criterion) {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml");

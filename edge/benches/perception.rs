@@ -14,12 +14,12 @@ use proact_edge::perception::estimator::{Estimator, EstimatorParams, Propriocept
 use proact_edge::perception::mask::Mask;
 use proact_edge::perception::pose::{self, IcpParams, Model};
 use proact_edge::perception::segment::{ErrorModel, FrameView, Segmenter, SimSegmenter, SimTruth};
+use proact_model::camera::Camera;
+use proact_model::{objects, panda};
 use proact_protocol::RobotId;
-use proact_sim::camera::Camera;
 use proact_sim::render::{Frame, Instance, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
-use proact_sim::{objects, panda};
 
 /// S1 plus two more objects: six on the table.
 fn six_objects() -> Scenario {
@@ -49,6 +49,7 @@ fn bench(c: &mut Criterion) {
             instance: &frame.instance,
             labels: &labels,
             region: None,
+            object_uid: Instance::object_uid,
         }),
     };
     let robot = Proprioception {
@@ -108,6 +109,7 @@ fn bench(c: &mut Criterion) {
                 instance: &five.instance,
                 labels: &labels,
                 region: None,
+                object_uid: Instance::object_uid,
             }),
             ..view
         };

@@ -16,8 +16,8 @@ use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
 use parry3d::math::{Pose, Rot3, Vector};
 use parry3d::query;
 use parry3d::shape::{Capsule, Cuboid, Shape};
+use proact_model::panda::{self, Joints};
 use proact_protocol::{EnvState, Location, ObjectId};
-use proact_sim::panda::{self, Joints};
 
 /// Radii of the capsules standing for links 3–7 and the wrist (link 7 to
 /// the flange), metres.
@@ -90,7 +90,7 @@ pub struct Scene {
 
 /// Half extents of a library object (a 5 cm cube for unknown labels).
 pub fn half_extents(label: &str) -> [f64; 3] {
-    proact_sim::objects::object(label).map_or([0.025; 3], |k| k.size().map(|s| s / 2.0))
+    proact_model::objects::object(label).map_or([0.025; 3], |k| k.size().map(|s| s / 2.0))
 }
 
 impl Scene {
@@ -253,7 +253,7 @@ impl Scene {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
     use proact_protocol::RobotId;
 
@@ -283,7 +283,7 @@ mod tests {
                 std::f64::consts::PI,
             ),
         );
-        let q = proact_sim::ik::solve(&target, &w.q).expect("reachable");
+        let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
         let hit = scene.collision(&q, None).expect("collides");
         assert!(hit.contains("red_basket"), "{hit}");
         // An object in the way.
@@ -292,7 +292,7 @@ mod tests {
             nalgebra::Translation3::new(o.pose.p[0], o.pose.p[1], o.pose.p[2]),
             target.rotation,
         );
-        let q = proact_sim::ik::solve(&target, &w.q).expect("reachable");
+        let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
         assert!(
             scene
                 .collision(&q, None)

@@ -260,8 +260,8 @@ impl Default for CameraRaw {
 
 impl CameraRaw {
     /// The camera these keys describe.
-    pub fn camera(&self) -> proact_sim::camera::Camera {
-        proact_sim::camera::Camera::new(
+    pub fn camera(&self) -> proact_model::camera::Camera {
+        proact_model::camera::Camera::new(
             self.width,
             self.height,
             self.fx,

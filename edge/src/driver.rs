@@ -1,15 +1,23 @@
-//! The robot as the executor drives it: `RobotDriver` (joint state, joint
-//! commands per control period, gripper), the simulator's implementation
-//! (the simulated Panda in `World`), and a wrapper that enforces the
-//! Franka's joint position and velocity limits on every command — a
-//! command that would break one is refused, never clamped silently.
+//! The robot port: [`RobotDriver`] is everything the executor asks of an
+//! arm with a parallel gripper — the measured joint state, follow a
+//! time-parameterised joint trajectory, replace it with a controlled stop,
+//! open or close the gripper and learn what it grasped — with faults as
+//! typed errors. A simulated Panda (`crate::sim`), a ROS 2
+//! FollowJointTrajectory client or an FCI loop sit behind it alike: the
+//! driver runs the trajectory at its own control rate; the executor polls.
+//!
+//! [`LimitGuard`] is the agent's own check of every trajectory before it
+//! reaches any driver: inside the Franka's joint position limits, within
+//! its velocity limits, and starting where the arm is. A trajectory that
+//! breaks one is refused, never clamped silently.
 
-use proact_sim::panda::{self, DOF, DQ_MAX, Joints};
-use proact_sim::world::World;
+use std::sync::Arc;
 
-use crate::motion::Grip;
+use proact_model::panda::{self, DOF, DQ_MAX, Joints};
 
-/// Why a command was refused.
+use crate::motion::{Grip, JointPath};
+
+/// Why the robot did not do what it was asked, or a fault it reports.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum DriverError {
@@ -26,180 +34,228 @@ pub enum DriverError {
         speed: f64,
         limit: f64,
     },
+    #[error(
+        "the trajectory starts {gap:.4} rad away from where joint {joint} is; the arm would jump"
+    )]
+    StartMismatch { joint: usize, gap: f64 },
     #[error("the robot refused the command: {0}")]
-    Robot(String),
+    Rejected(String),
+    #[error("robot fault: {0}")]
+    Fault(String),
+    #[error("the robot did not answer within {0:.1} s")]
+    Timeout(f64),
+    #[error("the joint state is {age_ms:.0} ms old; holding")]
+    Stale { age_ms: f64 },
 }
 
-/// A robot arm with a parallel gripper.
+/// The arm's measured joint positions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointState {
+    pub q: Joints,
+    /// When it was measured, seconds on the agent's clock.
+    pub stamp_s: f64,
+}
+
+/// Where the arm is with the trajectory it was given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MotionStatus {
+    /// No trajectory given, or the last one was stopped and the arm is at rest.
+    Idle,
+    /// Following the current trajectory, `t` seconds into it.
+    Following { t: f64 },
+    /// The current trajectory ran to its end; the arm is at rest there.
+    Done,
+}
+
+/// Where the gripper is with its last command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GripStatus {
+    /// No command given since the last result was read.
+    Idle,
+    /// Opening or closing.
+    Moving,
+    /// The command finished; `grasped`: closing caught an object (a
+    /// failed grasp leaves the hand open again, as the Franka hand does).
+    Done { grasped: bool },
+}
+
+/// A robot arm with a parallel gripper. Methods never block: commands
+/// start something, the status calls say how far it got.
 pub trait RobotDriver {
-    /// Measured joint positions.
-    fn joints(&self) -> Joints;
-    /// Moves to `q` over the next control period of `dt` seconds.
-    fn command(&mut self, q: &Joints, dt: f64) -> Result<(), DriverError>;
-    /// Closes or opens the gripper; `Ok(true)` when closing grasped something.
-    fn grip(&mut self, g: Grip) -> Result<bool, DriverError>;
-    /// Whether the gripper is closed on an object.
+    /// The latest measured joint state.
+    fn joint_state(&self) -> Result<JointState, DriverError>;
+    /// Starts following `path` from its beginning (the arm is there and at
+    /// rest), replacing any trajectory in progress.
+    fn follow(&mut self, path: Arc<JointPath>) -> Result<(), DriverError>;
+    /// The trajectory in progress.
+    fn motion_status(&mut self) -> Result<MotionStatus, DriverError>;
+    /// Replaces the trajectory in progress with `stop`, a decelerating
+    /// continuation from where the arm is now (within the deceleration
+    /// limit) that ends at rest. Default: follow it like any trajectory.
+    fn stop(&mut self, stop: Arc<JointPath>) -> Result<(), DriverError> {
+        self.follow(stop)
+    }
+    /// Starts opening or closing the gripper.
+    fn grip(&mut self, g: Grip) -> Result<(), DriverError>;
+    /// The gripper command in progress; a finished result is reported once.
+    fn grip_status(&mut self) -> Result<GripStatus, DriverError>;
+    /// Whether the gripper is closed on an object now.
     fn grasped(&self) -> bool;
-}
-
-/// The simulated Panda.
-impl RobotDriver for World {
-    fn joints(&self) -> Joints {
-        self.q
-    }
-    fn command(&mut self, q: &Joints, _dt: f64) -> Result<(), DriverError> {
-        self.set_joints(*q);
-        Ok(())
-    }
-    fn grip(&mut self, g: Grip) -> Result<bool, DriverError> {
-        Ok(match g {
-            Grip::Close => {
-                let got = self.close_gripper().is_some();
-                if !got {
-                    // Closed on nothing: open again, as the Franka hand's
-                    // failed grasp leaves it.
-                    self.open_gripper();
-                }
-                got
-            }
-            Grip::Open => {
-                self.open_gripper();
-                false
-            }
-        })
-    }
-    fn grasped(&self) -> bool {
-        self.held().is_some()
-    }
-}
-
-/// Enforces joint position limits and `velocity_scale` × the joint velocity
-/// limits between consecutive commands.
-#[derive(Debug, Clone, Default)]
-pub struct LimitGuard {
-    last: Option<Joints>,
-    /// Commands refused so far.
-    pub refused: u64,
 }
 
 /// Slack on the velocity check for rounding in the trajectory sampling.
 const VELOCITY_SLACK: f64 = 1.02;
+/// Largest distance (rad, any joint) between a trajectory's start and the
+/// measured configuration.
+pub const START_TOLERANCE: f64 = 0.02;
+/// The guard samples a trajectory at this period, seconds.
+const CHECK_DT: f64 = 0.004;
+
+/// Checks every trajectory against the Franka's limits before it goes to
+/// the driver; counts what it refused.
+#[derive(Debug, Clone, Default)]
+pub struct LimitGuard {
+    /// Trajectories refused so far.
+    pub refused: u64,
+}
 
 impl LimitGuard {
-    /// Checks `q` against the limits, then passes it to `driver`.
-    pub fn command<D: RobotDriver + ?Sized>(
-        &mut self,
-        driver: &mut D,
-        q: &Joints,
-        dt: f64,
-    ) -> Result<(), DriverError> {
-        if let Err(e) = self.check(&driver.joints(), q, dt) {
+    /// Checks `path` against the limits and the measured start `from`.
+    pub fn check(&mut self, path: &JointPath, from: &Joints) -> Result<(), DriverError> {
+        let r = Self::check_path(path, from);
+        if r.is_err() {
             self.refused += 1;
-            return Err(e);
         }
-        driver.command(q, dt)?;
-        self.last = Some(*q);
-        Ok(())
+        r
     }
 
-    fn check(&self, measured: &Joints, q: &Joints, dt: f64) -> Result<(), DriverError> {
-        if let Some((joint, value, min, max)) = panda::limit_violation(q) {
-            return Err(DriverError::JointLimit {
-                joint,
-                value,
-                min,
-                max,
-            });
-        }
-        let from = self.last.unwrap_or(*measured);
-        if dt > 0.0 {
-            for j in 0..DOF {
-                let speed = (q[j] - from[j]).abs() / dt;
-                if speed > DQ_MAX[j] * VELOCITY_SLACK {
-                    return Err(DriverError::Velocity {
-                        joint: j,
-                        speed,
-                        limit: DQ_MAX[j],
-                    });
-                }
+    /// Checks `path`, then hands it to `driver` to follow.
+    pub fn follow(
+        &mut self,
+        driver: &mut dyn RobotDriver,
+        path: Arc<JointPath>,
+    ) -> Result<(), DriverError> {
+        let from = driver.joint_state()?.q;
+        self.check(&path, &from)?;
+        driver.follow(path)
+    }
+
+    /// Checks `stop`, then hands it to `driver` as the stop.
+    pub fn stop(
+        &mut self,
+        driver: &mut dyn RobotDriver,
+        stop: Arc<JointPath>,
+    ) -> Result<(), DriverError> {
+        // A stop starts where the arm is moving through, not at rest: only
+        // the limits along it are checked.
+        let start = stop.at(0.0).0;
+        self.check(&stop, &start)?;
+        driver.stop(stop)
+    }
+
+    fn check_path(path: &JointPath, from: &Joints) -> Result<(), DriverError> {
+        // The waypoints themselves (sampling holds the spline at the limits,
+        // so a waypoint outside them would not show in the samples).
+        for q in &path.points {
+            if let Some((joint, value, min, max)) = panda::limit_violation(q) {
+                return Err(DriverError::JointLimit {
+                    joint,
+                    value,
+                    min,
+                    max,
+                });
             }
         }
-        Ok(())
-    }
-}
-
-/// Any driver behind a [`LimitGuard`].
-#[derive(Debug, Clone)]
-pub struct Limited<D> {
-    pub inner: D,
-    pub guard: LimitGuard,
-}
-
-impl<D: RobotDriver> Limited<D> {
-    pub fn new(inner: D) -> Self {
-        Self {
-            inner,
-            guard: LimitGuard::default(),
+        let start = path.at(0.0).0;
+        for j in 0..DOF {
+            let gap = (start[j] - from[j]).abs();
+            if gap > START_TOLERANCE {
+                return Err(DriverError::StartMismatch { joint: j, gap });
+            }
         }
-    }
-}
-
-impl<D: RobotDriver> RobotDriver for Limited<D> {
-    fn joints(&self) -> Joints {
-        self.inner.joints()
-    }
-    fn command(&mut self, q: &Joints, dt: f64) -> Result<(), DriverError> {
-        self.guard.command(&mut self.inner, q, dt)
-    }
-    fn grip(&mut self, g: Grip) -> Result<bool, DriverError> {
-        self.inner.grip(g)
-    }
-    fn grasped(&self) -> bool {
-        self.inner.grasped()
+        let d = path.duration();
+        let n = (d / CHECK_DT).ceil().max(1.0) as usize;
+        let mut last = start;
+        let mut t_last = 0.0;
+        for k in 0..=n {
+            let t = (k as f64 * CHECK_DT).min(d);
+            let q = path.at(t).0;
+            if let Some((joint, value, min, max)) = panda::limit_violation(&q) {
+                return Err(DriverError::JointLimit {
+                    joint,
+                    value,
+                    min,
+                    max,
+                });
+            }
+            let dt = t - t_last;
+            if dt > 1e-9 {
+                for j in 0..DOF {
+                    let speed = (q[j] - last[j]).abs() / dt;
+                    if speed > DQ_MAX[j] * VELOCITY_SLACK {
+                        return Err(DriverError::Velocity {
+                            joint: j,
+                            speed,
+                            limit: DQ_MAX[j],
+                        });
+                    }
+                }
+            }
+            last = q;
+            t_last = t;
+        }
+        Ok(())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::motion::{JointPath, Profile};
 
-    fn world() -> World {
-        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../config/scenarios/S1.toml");
-        World::new(&proact_sim::scenario::Scenario::load(&p).expect("S1"), 30.0)
+    fn path(points: Vec<Joints>, vmax: f64) -> JointPath {
+        JointPath {
+            profile: Profile {
+                length: (points.len() - 1) as f64,
+                v0: 0.0,
+                vmax,
+                a: 1e4,
+            },
+            points,
+            offset: 0.0,
+        }
     }
 
     #[test]
-    fn the_guard_refuses_limit_breaking_commands_and_passes_the_rest() {
-        let mut arm = Limited::new(world());
-        let q0 = arm.joints();
-        let mut small = q0;
-        small[0] += 0.01;
-        arm.command(&small, 1.0 / 30.0).expect("within limits");
-        assert_eq!(arm.joints(), small);
-        let mut fast = small;
-        fast[0] += 0.5; // 15 rad/s at 30 Hz
+    fn the_guard_refuses_limit_breaking_trajectories_and_passes_the_rest() {
+        let mut guard = LimitGuard::default();
+        let q0 = panda::READY;
+        let mut q1 = q0;
+        q1[0] += 0.3;
+        let ok = JointPath::timed(vec![q0, q1], 0.5);
+        guard
+            .check(&ok, &q0)
+            .expect("a timed path is within limits");
+
+        // 0.3 rad in waypoint units at 100 waypoints/s: 30 rad/s.
+        let fast = path(vec![q0, q1], 100.0);
         assert!(matches!(
-            arm.command(&fast, 1.0 / 30.0),
+            guard.check(&fast, &q0),
             Err(DriverError::Velocity { joint: 0, .. })
         ));
-        let mut out = small;
+        let mut out = q0;
         out[3] = 0.5; // joint 4 must stay below -0.0698
+        let outside = path(vec![q0, out], 0.05);
         assert!(matches!(
-            arm.command(&out, 10.0),
+            guard.check(&outside, &q0),
             Err(DriverError::JointLimit { joint: 3, .. })
         ));
-        assert_eq!(arm.joints(), small, "refused commands do not move the arm");
-        assert_eq!(arm.guard.refused, 2);
-    }
-
-    #[test]
-    fn the_sim_gripper_reports_what_it_grasped() {
-        let mut w = world();
-        assert!(
-            !w.grip(Grip::Close).expect("closes"),
-            "nothing between the fingers at the ready pose"
-        );
-        assert!(!w.grasped());
+        let mut elsewhere = q0;
+        elsewhere[5] += 0.2;
+        assert!(matches!(
+            guard.check(&ok, &elsewhere),
+            Err(DriverError::StartMismatch { joint: 5, .. })
+        ));
+        assert_eq!(guard.refused, 3);
     }
 }

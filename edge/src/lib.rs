@@ -2,15 +2,30 @@
 //!
 //! The edge agent that runs next to the robot: the environment state
 //! estimator E, the plan monitor Φ, motion planning M and interruptible
-//! execution, and the Zenoh link to the planner.
+//! execution, and the Zenoh link to the planner. The agent is
+//! hardware-free: it reaches the robot, the camera and the planner only
+//! through ports, so the simulator, a real arm and an evaluation harness
+//! drive the same code.
 //!
-//! Built so far:
-//! - [`config`]: the `[edge]`, `[perception]` and `[sim]` sections;
-//! - [`monitor`]: Φ's modes;
-//! - [`perception`]: masks, label maps, the paper's CMR new-object test,
-//!   the `Segmenter` trait and its sim backend.
+//! Layout:
+//! - [`agent`]: the synchronous hot loop ([`Agent`], [`AgentConfig`], the
+//!   [`PlanLink`] port, [`Io`] for the ports lent per step), its executor,
+//!   plan requests and [`Outcome`];
+//! - [`driver`]: the robot port [`RobotDriver`] and the [`LimitGuard`] every
+//!   trajectory passes; [`camera`]: the camera port [`CameraSource`];
+//! - [`runner`]: the one paced loop ([`runner::run`]), the [`Cell`] trait and
+//!   [`HardwareCell`] (an agent on outside ports);
+//! - [`perception`]: segmentation, tracking, CMR, poses, the augmented image;
+//! - [`monitor`]: Φ's modes; [`motion`]: pick/place trajectories;
+//!   [`collision`]: the parry3d scene;
+//! - [`link`]: `ZenohLink`, the only module with Zenoh and tokio;
+//!   [`journal`]: the local event record; [`viz`]: Foxglove channels;
+//! - [`config`]: `[edge]`, `[perception]`, `[sim]`;
+//! - `sim` (feature `sim`, default on): the simulated Panda and camera
+//!   behind the ports and the scoring [`SimRig`](sim::SimRig).
 
 pub mod agent;
+pub mod camera;
 pub mod collision;
 pub mod config;
 pub mod driver;
@@ -19,17 +34,15 @@ pub mod link;
 pub mod monitor;
 pub mod motion;
 pub mod perception;
+pub mod runner;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod viz;
 
+pub use agent::{Agent, AgentConfig, Io, Outbound, Outcome, PlanLink};
+pub use camera::{CameraSource, Capture};
 pub use config::EdgeConfig;
-
-/// A protocol pose (`p`, `q` as x, y, z, w) as an isometry.
-pub fn isometry(p: &proact_protocol::Pose) -> nalgebra::Isometry3<f64> {
-    let [x, y, z] = p.p;
-    let [qx, qy, qz, qw] = p.q;
-    nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::new(x, y, z),
-        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz)),
-    )
-}
+pub use driver::{DriverError, LimitGuard, RobotDriver};
 pub use monitor::MonitorMode;
+pub use proact_model::isometry;
+pub use runner::{Cell, HardwareCell};

@@ -50,6 +50,8 @@ pub struct ZenohLink {
     task: tokio::task::JoinHandle<()>,
     goal: Arc<std::sync::Mutex<Option<proact_protocol::Goal>>>,
     planners: Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
+    /// Set by `stop`: planners going away then are the shutdown, not news.
+    closing: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl ZenohLink {
@@ -73,6 +75,8 @@ impl ZenohLink {
         let goal_slot = goal.clone();
         let planners = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
         let seen = planners.clone();
+        let closing = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let quiet = closing.clone();
         let planner_alive = keys.planner_alive_any();
         let task = rt.spawn(async move {
             let _token = match session.liveliness().declare_token(alive).await {
@@ -115,7 +119,11 @@ impl ZenohLink {
                         }
                         zenoh::sample::SampleKind::Delete => {
                             if set.remove(&key) {
-                                tracing::warn!("planner gone: {key} ({} left)", set.len());
+                                if quiet.load(Ordering::Relaxed) {
+                                    tracing::debug!("planner gone at shutdown: {key}");
+                                } else {
+                                    tracing::warn!("planner gone: {key} ({} left)", set.len());
+                                }
                             }
                         }
                     }
@@ -184,6 +192,7 @@ impl ZenohLink {
             task,
             goal,
             planners,
+            closing,
         }
     }
 
@@ -200,6 +209,7 @@ impl ZenohLink {
 
     /// Stops the link's task (queued messages are dropped).
     pub fn stop(self) {
+        self.closing.store(true, Ordering::Relaxed);
         self.task.abort();
     }
 }

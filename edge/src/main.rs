@@ -1,20 +1,19 @@
-//! `proact-edge --config FILE [--robot ID] [--scenario FILE]`: one edge agent.
+//! `proact-edge --config FILE [--robot ID] [--scenario FILE | --workcell FILE] [--once]`:
+//! one edge agent against the planner over Zenoh.
 #![allow(clippy::print_stdout)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::Parser;
 use proact_edge::EdgeConfig;
-use proact_edge::agent::{Agent, AgentConfig};
 use proact_edge::journal::Journal;
 use proact_edge::link::ZenohLink;
+use proact_model::Workcell;
 use proact_runtime::ConfigArgs;
-use proact_sim::scenario::Scenario;
 
 /// ProAct edge agent: state estimation, plan monitor, motion and execution
 /// next to one robot.
@@ -30,8 +29,18 @@ struct Cli {
 
     /// Run this one scenario episode on the simulator, print its summary and
     /// exit (0 goal reached, 1 not).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "workcell")]
     scenario: Option<PathBuf>,
+
+    /// The site's fixtures (containers, camera, table): a workcell file or
+    /// a scenario file used as one. With the sim driver, that cell is
+    /// simulated with an empty table, waiting for goals on the goal key.
+    #[arg(long, value_name = "FILE")]
+    workcell: Option<PathBuf>,
+
+    /// Exit after the first episode (0 goal reached, 1 not).
+    #[arg(long)]
+    once: bool,
 
     /// Append every event to this JSON Lines file as it happens (the
     /// robot's local record, whatever the network does).
@@ -61,55 +70,60 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let workcell = match cli.workcell.as_deref().map(Workcell::load).transpose() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("proact-edge: --workcell {e}");
+            return ExitCode::from(2);
+        }
+    };
     if cli.check_config {
         println!("{config:#?}");
+        if let Some(w) = &workcell {
+            println!("{w:#?}");
+        }
         return ExitCode::SUCCESS;
     }
-    let (scenario, once) = match &cli.scenario {
-        Some(path) => match Scenario::load(path) {
-            Ok(s) => (s, true),
-            Err(e) => {
-                eprintln!("proact-edge: {e}");
-                return ExitCode::from(2);
-            }
-        },
-        None => match Scenario::parse(DEFAULT_SCENARIO, std::path::Path::new("S7.toml")) {
-            Ok(s) => (s, false),
-            Err(e) => {
-                eprintln!("proact-edge: embedded scenario: {e}");
-                return ExitCode::from(1);
-            }
-        },
-    };
-    match run(&config, &scenario, once, cli.journal.as_deref()) {
-        Ok(true) => ExitCode::SUCCESS,
-        Ok(false) => ExitCode::from(1),
-        Err(e) => {
+    match run(&config, &cli, workcell) {
+        Ok(Some(true)) => ExitCode::SUCCESS,
+        Ok(Some(false)) => ExitCode::from(1),
+        Ok(None) => ExitCode::SUCCESS,
+        Err(Failure::Input(e)) => {
+            eprintln!("proact-edge: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
             eprintln!("proact-edge: {e:#}");
             ExitCode::from(1)
         }
     }
 }
 
-/// The work cell simulated when no scenario is given.
-const DEFAULT_SCENARIO: &str = include_str!("../../config/scenarios/S7.toml");
+/// Why a run did not happen or broke off.
+enum Failure {
+    /// Bad input: exit 2.
+    Input(anyhow::Error),
+    /// The run itself failed: exit 1.
+    Run(anyhow::Error),
+}
 
-/// Runs the agent on the simulator against the planner over Zenoh. With
-/// `once`, one episode, then the summary; otherwise until SIGINT/SIGTERM,
-/// taking new goals from the goal key.
+/// Opens the Zenoh session and the link, runs the agent on the configured
+/// driver and camera, closes everything in order. `Some(success)` after one
+/// episode, `None` when stopped by a signal.
 fn run(
     config: &EdgeConfig,
-    scenario: &Scenario,
-    once: bool,
-    journal: Option<&std::path::Path>,
-) -> anyhow::Result<bool> {
+    cli: &Cli,
+    workcell: Option<Workcell>,
+) -> Result<Option<bool>, Failure> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
-        .build()?;
+        .build()
+        .map_err(|e| Failure::Run(e.into()))?;
+    let mut cell = cell(config, cli, workcell)?;
     let session = rt
         .block_on(config.zenoh.open())
-        .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
+        .map_err(|e| Failure::Run(anyhow::anyhow!("cannot open the Zenoh session: {e}")))?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     rt.spawn(async move {
@@ -124,10 +138,6 @@ fn run(
         }
         flag.store(true, Ordering::SeqCst);
     });
-    let segmenter = config
-        .perception
-        .segmenter(config.sim.seed)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let link = ZenohLink::spawn(
         rt.handle(),
         session.clone(),
@@ -135,42 +145,33 @@ fn run(
         config.robot.clone(),
         config.edge.channel_capacity,
     );
-    let mut link = match journal {
+    let mut link = match &cli.journal {
         Some(path) => Journal::create(link, path)
-            .map_err(|e| anyhow::anyhow!("--journal {}: {e}", path.display()))?,
+            .map_err(|e| Failure::Input(anyhow::anyhow!("--journal {}: {e}", path.display())))?,
         None => Journal::none(link),
     };
-    let mut agent = Agent::with_segmenter(AgentConfig::from_edge(config), scenario, segmenter);
-    let tick = Duration::from_secs_f64(1.0 / config.sim.tick_hz);
+    let once = cli.once || cli.scenario.is_some();
+    let pacing = if config.sim.realtime {
+        proact_edge::runner::Pacing::Realtime
+    } else {
+        proact_edge::runner::Pacing::Simulated
+    };
+    let until = if once {
+        proact_edge::runner::Until::EpisodeEndOr(stop.clone())
+    } else {
+        proact_edge::runner::Until::Stopped(stop.clone())
+    };
     tracing::info!(
         "robot {} on {} ({} mode)",
         config.robot,
-        scenario.name,
+        cell.agent().workcell().name,
         config.edge.monitor
     );
-    agent.start(&mut link);
-    while !stop.load(Ordering::SeqCst) {
-        let t0 = Instant::now();
-        if once {
-            if agent.finished() {
-                break;
-            }
-            agent.step(&mut link);
-        } else {
-            agent.idle(&mut link);
-        }
-        if config.sim.realtime || (!once && agent.finished()) {
-            if let Some(rest) = tick.checked_sub(t0.elapsed()) {
-                std::thread::sleep(rest);
-            }
-        } else if agent.waiting() {
-            std::thread::sleep(Duration::from_millis(2));
-        }
-    }
-    let o = agent.outcome.clone();
+    proact_edge::runner::run(cell.as_mut(), &mut link, pacing, &until, |_, _| {});
+    let o = cell.outcome();
     println!(
-        "{}: {} — actions {}, replans {}, planner calls {}, wasted {}, {:.1} s simulated; link drops {}",
-        scenario.name,
+        "{}: {} — actions {}, replans {}, planner calls {}, wasted {}, {:.1} s; link drops {}",
+        cell.agent().workcell().name,
         if o.success {
             "goal reached"
         } else {
@@ -183,10 +184,70 @@ fn run(
         o.time_s,
         link.inner().stats.dropped_out.load(Ordering::Relaxed)
     );
+    // Let the last publications go out, then stop the link before the
+    // session closes.
     std::thread::sleep(Duration::from_millis(50));
     link.into_inner().stop();
     rt.block_on(async {
         let _ = session.close().await;
     });
-    Ok(o.success)
+    // Stopped by a signal while running until stopped: a clean exit.
+    Ok(once.then_some(o.success))
+}
+
+/// What the configured driver and camera run on.
+type EdgeCell = Box<dyn proact_edge::Cell>;
+
+/// The cell `edge.driver` names.
+#[cfg(feature = "sim")]
+fn cell(config: &EdgeConfig, cli: &Cli, workcell: Option<Workcell>) -> Result<EdgeCell, Failure> {
+    use proact_edge::config::DriverKind;
+    use proact_sim::scenario::Scenario;
+    let scenario = match (&cli.scenario, workcell) {
+        (Some(path), _) => Scenario::load(path).map_err(|e| Failure::Input(e.into()))?,
+        (None, Some(w)) => empty_cell(&w),
+        (None, None) => proact_sim::builtin("S7").map_err(|e| Failure::Run(e.into()))?,
+    };
+    match config.edge.driver {
+        DriverKind::Sim => {
+            let segmenter = config
+                .perception
+                .segmenter(config.sim.seed)
+                .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+            Ok(Box::new(proact_edge::sim::SimRig::new(
+                proact_edge::AgentConfig::from_edge(config),
+                proact_edge::sim::RigConfig::from_edge(config),
+                &scenario,
+                segmenter,
+            )))
+        }
+    }
+}
+
+/// The cell `edge.driver` names: this build has no simulator, and no
+/// hardware driver is built in yet.
+#[cfg(not(feature = "sim"))]
+fn cell(config: &EdgeConfig, _cli: &Cli, _workcell: Option<Workcell>) -> Result<EdgeCell, Failure> {
+    Err(Failure::Input(anyhow::anyhow!(
+        "edge.driver = {:?}: this proact-edge was built without the simulator (feature `sim`), \
+         and no hardware driver is built in",
+        config.edge.driver
+    )))
+}
+
+/// A simulated cell of the workcell's fixtures with nothing on the table.
+#[cfg(feature = "sim")]
+fn empty_cell(w: &Workcell) -> proact_sim::scenario::Scenario {
+    proact_sim::scenario::Scenario {
+        name: w.name.clone(),
+        description: format!("the work cell {w}"),
+        goal: proact_protocol::Goal {
+            v: proact_protocol::V1,
+            text: "Wait for an instruction.".into(),
+            assign: None,
+        },
+        containers: w.containers.clone(),
+        objects: Vec::new(),
+        disturbances: Vec::new(),
+    }
 }

@@ -15,11 +15,11 @@
 //! request carries.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use proact_model::ik;
 use proact_protocol::{Container, EnvState, ObjectId};
-use proact_sim::ik;
 
 use crate::collision::{Held, Scene};
-use proact_sim::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
+use proact_model::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
 
 /// Motion knobs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -320,7 +320,7 @@ pub const GRIP_TIME: f64 = 0.3;
 
 /// Half heights of library objects by label (0.05 m for unknown labels).
 fn half_height(label: &str) -> f64 {
-    proact_sim::objects::object(label).map_or(0.05, |k| k.size()[2] / 2.0)
+    proact_model::objects::object(label).map_or(0.05, |k| k.size()[2] / 2.0)
 }
 
 /// The TCP pointing down, fingers closing across `yaw`.
@@ -446,9 +446,9 @@ impl Planner {
     /// between the fingers, and every 45° for a ball.
     fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
         let (_, _, yaw) = object.euler_angles();
-        let kind = proact_sim::objects::object(label);
+        let kind = proact_model::objects::object(label);
         let steps: Vec<f64> = match kind.map(|k| k.shape) {
-            Some(proact_sim::objects::Shape::Sphere { .. }) => (0..8)
+            Some(proact_model::objects::Shape::Sphere { .. }) => (0..8)
                 .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
                 .collect(),
             _ => {
@@ -698,7 +698,7 @@ impl Planner {
 fn release_spot(state: &EnvState, target: &Container, label: &str) -> Vector3<f64> {
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
-    let r = proact_sim::objects::object(label).map_or(0.03, |k| k.footprint_radius());
+    let r = proact_model::objects::object(label).map_or(0.03, |k| k.footprint_radius());
     let margin = r + crate::collision::WALL + 0.01;
     let (hx, hy) = (
         ((hi[0] - lo[0]) / 2.0 - margin).max(0.0),
@@ -709,7 +709,7 @@ fn release_spot(state: &EnvState, target: &Container, label: &str) -> Vector3<f6
         .iter()
         .filter(|o| o.location.container() == Some(&target.id))
         .map(|o| {
-            let r = proact_sim::objects::object(&o.label).map_or(0.03, |k| k.footprint_radius());
+            let r = proact_model::objects::object(&o.label).map_or(0.03, |k| k.footprint_radius());
             (o.pose.p[0], o.pose.p[1], r)
         })
         .collect();
@@ -741,7 +741,7 @@ pub fn hang_of(label: &str) -> f64 {
     (2.0 * h - 0.03).max(h)
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
     use super::*;
 

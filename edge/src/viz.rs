@@ -25,9 +25,9 @@ use foxglove::messages::{
 };
 use foxglove::{Channel, Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
 use nalgebra::Isometry3;
+use proact_model::objects::{self, Shape};
+use proact_model::panda;
 use proact_protocol::{EnvState, Event, Plan, PlanReply, PlanRequest, RobotId};
-use proact_sim::objects::{self, Shape};
-use proact_sim::panda;
 
 use crate::agent::Agent;
 use crate::perception::augment::{self, Encoding};
@@ -164,7 +164,7 @@ impl Viz {
 
     /// After each agent step: the state, camera and scene when due.
     pub fn tick(&mut self, agent: &Agent) {
-        let t = agent.world.time;
+        let t = agent.now();
         let Some(state) = agent.latest_state() else {
             return;
         };
@@ -180,7 +180,7 @@ impl Viz {
     }
 
     fn camera(&self, agent: &Agent, t: f64) {
-        let cam = agent.estimator.camera();
+        let cam = agent.camera();
         let meta = PartialMetadata {
             log_time: Some(self.ns(t)),
         };
@@ -203,7 +203,7 @@ impl Viz {
         }
         let mut points = Vec::new();
         let mut texts = Vec::new();
-        for tr in agent.estimator.tracks() {
+        for tr in agent.tracks() {
             let Some((u0, v0, u1, v1)) = tr.mask.bbox() else {
                 continue;
             };
@@ -266,7 +266,7 @@ impl Viz {
 
         for c in &state.containers {
             let color = agent
-                .world
+                .workcell()
                 .containers
                 .iter()
                 .find(|s| s.id == c.id)
@@ -334,7 +334,7 @@ impl Viz {
             entities.push(e);
         }
 
-        let q = agent.world.q;
+        let q = *agent.joints();
         let frames = panda::link_frames(&q);
         let tcp = panda::tcp(&q);
         let mut arm = entity("arm".into());
@@ -383,7 +383,7 @@ impl Viz {
             },
             meta,
         );
-        let cam = agent.estimator.camera().base_from_camera;
+        let cam = agent.camera().base_from_camera;
         let transform = |child: &str, iso: &Isometry3<f64>| {
             let p = iso.translation.vector;
             let r = iso.rotation;

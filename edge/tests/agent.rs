@@ -5,13 +5,15 @@
 use std::collections::VecDeque;
 use std::path::PathBuf;
 
-use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
+use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::monitor::MonitorMode;
 use proact_edge::motion::MotionParams;
 use proact_edge::perception::augment::Encoding;
 use proact_edge::perception::estimator::EstimatorParams;
+use proact_edge::runner::Cell;
+use proact_edge::sim::{RigConfig, SimRig};
+use proact_model::camera::Camera;
 use proact_protocol::{Event, PlanReply, PlanRequest, ReplyStatus, RobotId, Strategy, V1};
-use proact_sim::camera::Camera;
 use proact_sim::scenario::Scenario;
 
 fn scenario(name: &str) -> Scenario {
@@ -54,6 +56,11 @@ impl PlanLink for Instant {
     }
 }
 
+/// The scenario simulated around an agent with a perfect sim detector.
+fn rig(cfg: AgentConfig, s: &Scenario) -> SimRig {
+    SimRig::new(cfg, RigConfig::default(), s, SimRig::perfect_detector(0))
+}
+
 fn config(mode: MonitorMode) -> AgentConfig {
     AgentConfig {
         robot: RobotId::new("r1").expect("id"),
@@ -64,9 +71,6 @@ fn config(mode: MonitorMode) -> AgentConfig {
         motion: MotionParams::default(),
         camera: Camera::default_tabletop(),
         tick_hz: 30.0,
-        camera_every: 2,
-        depth_noise_m: 0.0,
-        seed: 0,
         image: Encoding::Jpeg { quality: 80 },
         retry: (0.25, 4.0),
         planner_timeout_s: 30.0,
@@ -80,7 +84,7 @@ fn config(mode: MonitorMode) -> AgentConfig {
 fn continuous_monitoring_sorts_every_scenario_without_waste() {
     for name in ["S1", "S2", "S3", "S4", "S5", "S6", "S7"] {
         let s = scenario(name);
-        let mut agent = Agent::new(config(MonitorMode::Continuous), &s);
+        let mut agent = rig(config(MonitorMode::Continuous), &s);
         let mut link = Instant::default();
         let o = agent.run(&mut link);
         let kinds: Vec<&str> = link.events.iter().map(|e| e.body.kind()).collect();
@@ -117,14 +121,14 @@ fn reactive_modes_waste_actions_where_the_paper_says_and_still_finish() {
     // baselines go for the ball and find out by failing.
     let s = scenario("S5");
     for mode in [MonitorMode::PostExecution, MonitorMode::OnFailure] {
-        let mut agent = Agent::new(config(mode), &s);
+        let mut agent = rig(config(mode), &s);
         let mut link = Instant::default();
         let o = agent.run(&mut link);
         eprintln!("{mode}: {o:?}");
         assert!(o.success, "{mode}: {o:?}");
         assert!(o.wasted_actions >= 1, "{mode} wastes an action: {o:?}");
     }
-    let mut agent = Agent::new(config(MonitorMode::PreAction), &s);
+    let mut agent = rig(config(MonitorMode::PreAction), &s);
     let o = agent.run(&mut Instant::default());
     assert!(o.success, "pre-action: {o:?}");
 }
@@ -198,7 +202,7 @@ fn the_target_container_taken_away_mid_place_stops_the_robot_without_placing() {
     .expect("S1")
         + "\n[[disturbance]]\nwhen = { action = 2, progress = 0.3 }\nremove = { container = \"red_basket\" }\n";
     let s = Scenario::parse(&text, std::path::Path::new("S1-red-gone.toml")).expect("valid");
-    let mut agent = Agent::new(config(MonitorMode::Continuous), &s);
+    let mut agent = rig(config(MonitorMode::Continuous), &s);
     let mut link = Service {
         operator: Some(
             proact_protocol::decode(
@@ -288,14 +292,14 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
     for (alive, due_s) in [(None, 5.0), (Some(1), 5.0), (Some(0), 1.0)] {
         let mut cfg = config(MonitorMode::Continuous);
         cfg.planner_timeout_s = 5.0;
-        let mut agent = Agent::new(cfg, &s);
+        let mut agent = rig(cfg, &s);
         let mut link = Silent {
             alive,
             events: Vec::new(),
             requests: 0,
         };
         agent.start(&mut link);
-        let q0 = agent.world.q;
+        let q0 = agent.world().q;
         let mut reported = None;
         for _ in 0..(8 * 30) {
             agent.step(&mut link);
@@ -305,7 +309,7 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
                     .iter()
                     .any(|e| matches!(e.body, EventBody::PlannerUnreachable { .. }))
             {
-                reported = Some(agent.world.time);
+                reported = Some(agent.world().time);
             }
         }
         let at = reported.expect("planner_unreachable reported");
@@ -313,8 +317,8 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
             (due_s - 0.1..=due_s + 0.1).contains(&at),
             "{alive:?}: reported at {at:.2} s, due at {due_s} s"
         );
-        assert!(agent.waiting(), "still waiting, holding");
-        assert_eq!(agent.world.q, q0, "{alive:?}: the arm did not move");
+        assert!(agent.agent().waiting(), "still waiting, holding");
+        assert_eq!(agent.world().q, q0, "{alive:?}: the arm did not move");
         assert!(link.requests >= 3, "{alive:?}: retried ({})", link.requests);
         let once = link
             .events
@@ -332,7 +336,7 @@ fn a_planner_coming_back_gets_the_waiting_request_at_once() {
     let s = scenario("S1");
     let mut cfg = config(MonitorMode::Continuous);
     cfg.retry = (4.0, 4.0);
-    let mut agent = Agent::new(cfg, &s);
+    let mut agent = rig(cfg, &s);
     let mut link = Silent {
         alive: Some(0),
         events: Vec::new(),
@@ -353,5 +357,59 @@ fn a_planner_coming_back_gets_the_waiting_request_at_once() {
         agent.step(&mut link);
     }
     assert_eq!(link.requests, 2, "then the backoff again");
-    assert!(agent.waiting());
+    assert!(agent.agent().waiting());
+}
+
+/// A segmenter that counts the frames it sees.
+#[derive(Debug)]
+struct Counting {
+    inner: proact_edge::perception::segment::SimSegmenter,
+    frames: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl proact_edge::perception::segment::Segmenter for Counting {
+    fn segment(
+        &mut self,
+        frame: &proact_edge::perception::segment::FrameView<'_>,
+    ) -> Result<
+        Vec<proact_edge::perception::segment::Detection>,
+        proact_edge::perception::segment::SegmentError,
+    > {
+        self.frames
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.segment(frame)
+    }
+}
+
+#[test]
+fn the_next_episode_keeps_the_configured_segmenter() {
+    // Fleets and soaks run episode after episode on one rig: every one
+    // must see through the configured segmenter (an ONNX session, a noisy
+    // detector), not a default one.
+    use proact_edge::perception::segment::{ErrorModel, SimSegmenter};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let frames = std::sync::Arc::new(AtomicUsize::new(0));
+    let seg = Counting {
+        inner: SimSegmenter::new(ErrorModel::default(), 60, 0),
+        frames: frames.clone(),
+    };
+    let s1 = scenario("S1");
+    let mut r = SimRig::new(
+        config(MonitorMode::Continuous),
+        RigConfig::default(),
+        &s1,
+        Box::new(seg),
+    );
+    assert!(r.run(&mut Instant::default()).success);
+    let first = frames.load(Ordering::Relaxed);
+    assert!(first > 10, "{first} frames");
+    let mut r = r.next_episode(&scenario("S3"));
+    let o = r.run(&mut Instant::default());
+    assert!(o.success, "{o:?}");
+    let second = frames.load(Ordering::Relaxed) - first;
+    assert!(
+        second > 10,
+        "the second episode's frames went through the same segmenter ({second})"
+    );
+    assert_eq!(r.scenario().name, "S3");
 }

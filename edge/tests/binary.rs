@@ -135,3 +135,59 @@ fn an_edge_process_runs_an_episode_against_a_remote_planner() {
         let _ = session.close().await;
     });
 }
+
+#[test]
+fn bad_workcell_files_exit_2_naming_file_line_and_field() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases = [
+        (
+            "unknown-kind.toml",
+            "[[container]]\nid = \"bin\"\nkind = \"crate\"\ncenter = [0.45, 0.3]\n",
+            "unknown-kind.toml:3: container[1].kind",
+        ),
+        (
+            "off-table.toml",
+            "[[container]]\nid = \"bin\"\nkind = \"basket\"\ncenter = [0.45, 0.3]\n\n[[container]]\nid = \"far\"\nkind = \"basket\"\ncenter = [1.5, 0.0]\n",
+            "off-table.toml:9: container[2].center",
+        ),
+        (
+            "camera.toml",
+            "[[container]]\nid = \"bin\"\nkind = \"basket\"\ncenter = [0.45, 0.3]\n[camera]\npose = { p = [1.0, 0.0, 1.0] }\n",
+            "camera.toml:6: toml",
+        ),
+    ];
+    for (name, text, want) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).expect("written");
+        let out = Command::new(env!("CARGO_BIN_EXE_proact-edge"))
+            .args(["--config", &format!("{root}/../config/edge.toml")])
+            .arg("--workcell")
+            .arg(&path)
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(want), "{name}: {err}");
+    }
+    // A good one is read and shown with --check-config.
+    let good = dir.path().join("cell.toml");
+    std::fs::write(
+        &good,
+        "name = \"lab-2\"\n[[container]]\nid = \"bin\"\nkind = \"basket\"\ncenter = [0.45, 0.3]\n",
+    )
+    .expect("written");
+    let out = Command::new(env!("CARGO_BIN_EXE_proact-edge"))
+        .args(["--config", &format!("{root}/../config/edge.toml")])
+        .arg("--workcell")
+        .arg(&good)
+        .arg("--check-config")
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("lab-2"));
+}

@@ -8,17 +8,19 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use proact_edge::agent::{Agent, AgentConfig, Outbound, PlanLink};
+use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::link::ZenohLink;
 use proact_edge::monitor::MonitorMode;
 use proact_edge::motion::MotionParams;
 use proact_edge::perception::augment::Encoding;
 use proact_edge::perception::estimator::EstimatorParams;
+use proact_edge::runner::Cell;
+use proact_edge::sim::{RigConfig, SimRig};
+use proact_model::camera::Camera;
 use proact_protocol::{
     Event, EventBody, KeySpace, PlanReply, PlanRequest, ReplyStatus, RobotId, Strategy, V1, decode,
     encode,
 };
-use proact_sim::camera::Camera;
 use proact_sim::scenario::Scenario;
 
 fn free_port() -> u16 {
@@ -174,9 +176,6 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
         motion: MotionParams::default(),
         camera: Camera::default_tabletop(),
         tick_hz: 30.0,
-        camera_every: 2,
-        depth_noise_m: 0.0,
-        seed: 0,
         image: Encoding::Jpeg { quality: 70 },
         retry: (5.0, 10.0),
         planner_timeout_s: 60.0,
@@ -197,17 +196,23 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    let mut agent = Agent::new(cfg, &scenario);
-    agent.start(&mut link);
+    let mut rig = SimRig::new(
+        cfg,
+        RigConfig::default(),
+        &scenario,
+        SimRig::perfect_detector(0),
+    );
+    rig.start(&mut link);
     let deadline = Instant::now() + Duration::from_secs(120);
-    while !agent.finished() {
+    while !rig.agent().finished() {
         assert!(Instant::now() < deadline, "the episode ends in time");
-        agent.step(&mut link);
-        if agent.waiting() {
+        rig.step(&mut link);
+        if rig.agent().waiting() {
             std::thread::sleep(Duration::from_millis(3));
         }
     }
-    assert!(agent.outcome.success, "{:?}", agent.outcome);
+    let outcome = rig.outcome();
+    assert!(outcome.success, "{outcome:?}");
     let events = events.lock().expect("lock").clone();
     let adopted: Vec<u64> = events
         .iter()

@@ -10,12 +10,12 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::perception::estimator::{Estimator, EstimatorParams, Proprioception, Seen};
 use proact_edge::perception::pose::{self, Model};
 use proact_edge::perception::segment::{ErrorModel, FrameView, SimSegmenter, SimTruth};
+use proact_model::camera::Camera;
+use proact_model::{ik, objects, panda};
 use proact_protocol::{Location, RobotId};
-use proact_sim::camera::Camera;
 use proact_sim::render::{Frame, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::{Fired, World};
-use proact_sim::{ik, objects, panda};
 
 fn scenario(name: &str) -> Scenario {
     let p =
@@ -166,6 +166,7 @@ impl Rig {
                 instance: &self.frame.instance,
                 labels: &labels,
                 region: None,
+                object_uid: proact_sim::render::Instance::object_uid,
             }),
         };
         let robot = Proprioception {

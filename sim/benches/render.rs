@@ -5,7 +5,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use proact_sim::camera::Camera;
+use proact_model::camera::Camera;
 use proact_sim::render::{Frame, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;

@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use proact_sim::camera::Camera;
+use proact_model::camera::Camera;
 use proact_sim::render::{Frame, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;

@@ -2,25 +2,22 @@
 //!
 //! The simulated Franka tabletop that ProAct's closed loop, tests and
 //! evaluation run on: a Panda on a table, baskets, YCB-like objects and one
-//! RGB-D camera that sees the workspace.
+//! RGB-D camera that sees the workspace. What is true of the robot and the
+//! cell whether simulated or not (kinematics, IK, the camera model, the
+//! object library and meshes, the table) lives in `proact-model`.
 //!
-//! Built so far:
-//! - [`mesh`]: triangle meshes generated in code (box, sphere, cylinder,
-//!   banana, mug, basket) — also the CAD library for pose estimation;
-//! - [`objects`]: the object and container libraries;
-//! - [`panda`]: the Panda's official kinematics and limits;
-//! - [`ik`]: damped-least-squares inverse kinematics within the limits;
-//! - [`scenario`]: scenario files, validated with file/line/field errors;
-//! - [`table`]: the table top;
-//! - [`camera`], [`render`]: the pinhole RGB-D camera and its software rasterizer;
-//! - [`world`]: the world state, gripper attach/release, settling, disturbances, clock.
+//! Layout:
+//! - [`scenario`]: scenario files (contract §4), validated with
+//!   file/line/field errors; [`builtin`] the shipped S1–S7 by name;
+//! - [`world`]: the world state, gripper attach/release, settling,
+//!   disturbances at a time or an action's progress, the fixed-tick clock,
+//!   the goal check and ground truth;
+//! - [`render`]: the z-buffered software rasterizer (RGB8, depth, instance
+//!   buffer) of the pinhole camera.
 
-pub mod camera;
-pub mod ik;
-pub mod mesh;
-pub mod objects;
-pub mod panda;
 pub mod render;
 pub mod scenario;
-pub mod table;
 pub mod world;
+
+pub use scenario::{Scenario, ScenarioError, builtin};
+pub use world::World;

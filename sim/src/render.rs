@@ -11,10 +11,10 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use crate::camera::Camera;
-use crate::mesh::{self, Mesh};
-use crate::panda::{self, DOF};
 use crate::world::World;
+use proact_model::camera::Camera;
+use proact_model::mesh::{self, Mesh};
+use proact_model::panda::{self, DOF};
 
 /// What a pixel shows, as stored in the instance buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -6,28 +6,20 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use proact_protocol::{ContainerId, Goal, V1, catalog};
 use serde::Deserialize;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use toml::Spanned;
 
-use crate::objects::{self, ContainerKind, ObjectKind};
-use crate::table;
+use proact_model::objects::{self, ObjectKind};
+use proact_model::table;
+pub use proact_model::workcell::{ContainerSpec, FileError};
+use proact_model::workcell::{RawContainer, TomlCtx, off_table, parse_containers, rects_overlap};
 
-/// Why a scenario file was refused.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{}{}: {field}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct ScenarioError {
-    pub file: PathBuf,
-    /// 1-based line of the offending value, when known.
-    pub line: Option<usize>,
-    /// The field, e.g. `object[2].kind`.
-    pub field: String,
-    pub message: String,
-}
+/// Why a scenario file was refused (file, line, field).
+pub type ScenarioError = FileError;
 
 /// Where an object starts.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,18 +39,6 @@ pub struct ObjectSpec {
     pub at: Placement,
     /// Rotation about z, radians.
     pub yaw: f64,
-}
-
-/// A container of the scenario.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ContainerSpec {
-    pub id: ContainerId,
-    pub kind: &'static ContainerKind,
-    pub color: [u8; 3],
-    /// Footprint centre `(x, y)` on the table.
-    pub center: [f64; 2],
-    /// Outer size x, y, z.
-    pub size: [f64; 3],
 }
 
 /// When a disturbance fires.
@@ -129,18 +109,6 @@ struct RawGoal {
     text: Spanned<String>,
     #[serde(default)]
     assign: Option<Spanned<BTreeMap<String, String>>>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawContainer {
-    id: Spanned<String>,
-    kind: Spanned<String>,
-    #[serde(default)]
-    color: Option<[u8; 3]>,
-    center: Spanned<[f64; 2]>,
-    #[serde(default)]
-    size: Option<Spanned<[f64; 3]>>,
 }
 
 #[derive(Deserialize)]
@@ -222,131 +190,24 @@ struct RawRemove {
 
 // ---- stage two: validation ----
 
-struct Ctx<'a> {
-    file: &'a Path,
-    text: &'a str,
-}
-
-impl Ctx<'_> {
-    fn line(&self, span: Range<usize>) -> usize {
-        self.text[..span.start.min(self.text.len())]
-            .matches('\n')
-            .count()
-            + 1
-    }
-
-    fn err(
-        &self,
-        span: Range<usize>,
-        field: impl Into<String>,
-        message: impl Into<String>,
-    ) -> ScenarioError {
-        ScenarioError {
-            file: self.file.to_owned(),
-            line: Some(self.line(span)),
-            field: field.into(),
-            message: message.into(),
-        }
-    }
-}
-
-/// The default basket colours when a scenario gives none.
-fn default_color(id: &str, kind: &ContainerKind) -> [u8; 3] {
-    if id.contains("red") {
-        [200, 40, 40]
-    } else if id.contains("white") {
-        [235, 235, 235]
-    } else if id.contains("blue") {
-        [40, 80, 200]
-    } else {
-        kind.default_color
-    }
-}
+type Ctx<'a> = TomlCtx<'a>;
 
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: path.to_owned(),
-            line: None,
-            field: "file".into(),
-            message: format!("cannot read it: {e}"),
-        })?;
+        let text = TomlCtx::read(path)?;
         Self::parse(&text, path)
     }
 
     /// Parses `text` as the scenario file `path`.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
         let cx = Ctx { file: path, text };
-        let raw: RawScenario = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| cx.line(s));
-            ScenarioError {
-                file: path.to_owned(),
-                line,
-                field: "toml".into(),
-                message: e.message().trim().to_owned(),
-            }
-        })?;
+        let raw: RawScenario = toml::from_str(text).map_err(|e| cx.toml_error(&e))?;
         if raw.name.get_ref().trim().is_empty() {
             return Err(cx.err(raw.name.span(), "name", "is empty"));
         }
 
-        // Containers.
-        let mut containers: Vec<ContainerSpec> = Vec::new();
-        for (i, c) in raw.container.iter().enumerate() {
-            let f = |k: &str| format!("container[{}].{k}", i + 1);
-            let c = c.get_ref();
-            let id = ContainerId::new(c.id.get_ref().as_str())
-                .map_err(|e| cx.err(c.id.span(), f("id"), format!("{:?} {e}", c.id.get_ref())))?;
-            if containers.iter().any(|o| o.id == id) {
-                return Err(cx.err(c.id.span(), f("id"), format!("{id} is used twice")));
-            }
-            let kind = objects::container(c.kind.get_ref()).ok_or_else(|| {
-                cx.err(
-                    c.kind.span(),
-                    f("kind"),
-                    format!(
-                        "unknown container kind {:?} (known: {})",
-                        c.kind.get_ref(),
-                        objects::container_kinds().join(", ")
-                    ),
-                )
-            })?;
-            let size = match &c.size {
-                Some(s) => {
-                    let v = *s.get_ref();
-                    if v.iter().any(|d| !(0.05..=1.0).contains(d)) {
-                        return Err(cx.err(
-                            s.span(),
-                            f("size"),
-                            format!("{v:?}: every side must be 0.05 to 1.0 m"),
-                        ));
-                    }
-                    v
-                }
-                None => kind.default_size,
-            };
-            let center = *c.center.get_ref();
-            if !table::holds_rect(center[0], center[1], [size[0], size[1]]) {
-                return Err(cx.err(c.center.span(), f("center"), off_table(center)));
-            }
-            for o in &containers {
-                if rects_overlap(center, [size[0], size[1]], o.center, [o.size[0], o.size[1]]) {
-                    return Err(cx.err(
-                        c.center.span(),
-                        f("center"),
-                        format!("overlaps container {}", o.id),
-                    ));
-                }
-            }
-            containers.push(ContainerSpec {
-                color: c.color.unwrap_or_else(|| default_color(id.as_str(), kind)),
-                id,
-                kind,
-                center,
-                size,
-            });
-        }
+        let containers = parse_containers(&cx, &raw.container)?;
 
         let goal = parse_goal(&cx, &raw.goal, "goal", &containers)?;
 
@@ -541,27 +402,11 @@ impl Scenario {
     }
 }
 
-fn off_table(p: [f64; 2]) -> String {
-    format!(
-        "[{}, {}] is off the table (x {}..{}, y {}..{} m, with the whole footprint on it)",
-        p[0],
-        p[1],
-        table::X_RANGE.0,
-        table::X_RANGE.1,
-        table::Y_RANGE.0,
-        table::Y_RANGE.1
-    )
-}
-
 fn unknown_kind(kind: &str) -> String {
     format!(
         "unknown object kind {kind:?} (known: {})",
         objects::object_labels().join(", ")
     )
-}
-
-fn rects_overlap(a: [f64; 2], sa: [f64; 2], b: [f64; 2], sb: [f64; 2]) -> bool {
-    (a[0] - b[0]).abs() < (sa[0] + sb[0]) / 2.0 && (a[1] - b[1]).abs() < (sa[1] + sb[1]) / 2.0
 }
 
 fn parse_goal(
@@ -731,5 +576,39 @@ fn parse_when(
             "give either action (and progress) or time_s, not both".into()
         )),
         (None, None, None) => Err(err("needs action = K (with progress) or time_s = T".into())),
+    }
+}
+
+/// The scenarios that ship in `config/scenarios`, embedded so that every
+/// command finds them by name from any folder.
+pub const BUILTIN: [(&str, &str); 7] = [
+    ("S1", include_str!("../../config/scenarios/S1.toml")),
+    ("S2", include_str!("../../config/scenarios/S2.toml")),
+    ("S3", include_str!("../../config/scenarios/S3.toml")),
+    ("S4", include_str!("../../config/scenarios/S4.toml")),
+    ("S5", include_str!("../../config/scenarios/S5.toml")),
+    ("S6", include_str!("../../config/scenarios/S6.toml")),
+    ("S7", include_str!("../../config/scenarios/S7.toml")),
+];
+
+/// A shipped scenario by name (`S1`…`S7`, any case).
+pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
+    let upper = name.to_ascii_uppercase();
+    match BUILTIN.iter().find(|(n, _)| *n == upper) {
+        Some((n, text)) => Scenario::parse(text, Path::new(&format!("{n}.toml"))),
+        None => Err(FileError {
+            file: format!("{name}.toml").into(),
+            line: None,
+            field: "name".into(),
+            message: format!("{name:?} is not a shipped scenario (S1 to S7)"),
+        }),
+    }
+}
+
+impl Scenario {
+    /// The scenario's fixtures as a work cell (its containers; the
+    /// configured camera and the standard table).
+    pub fn workcell(&self) -> proact_model::Workcell {
+        proact_model::Workcell::new(self.name.clone(), self.containers.clone())
     }
 }

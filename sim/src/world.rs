@@ -9,13 +9,11 @@
 //! sees them (it sees pixels) and assigns its own IDs.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use proact_protocol::{
-    Container, ContainerId, EnvState, Goal, Gripper, Location, Object, Pose, RobotId, V1,
-};
+use proact_protocol::{ContainerId, EnvState, Goal, Gripper, Location, Object, RobotId, V1};
 
-use crate::objects::ObjectKind;
-use crate::panda::{self, Joints};
 use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget, Scenario, When};
+use proact_model::objects::ObjectKind;
+use proact_model::panda::{self, Joints};
 
 /// How close (metres, horizontally) the TCP must be to an object's centre
 /// for a closing gripper to grasp it.
@@ -379,20 +377,7 @@ impl World {
                 .iter()
                 .zip(&self.present)
                 .filter(|(_, here)| **here)
-                .map(|(c, _)| Container {
-                    id: c.id.clone(),
-                    label: c.kind.kind.to_owned(),
-                    min: [
-                        c.center[0] - c.size[0] / 2.0,
-                        c.center[1] - c.size[1] / 2.0,
-                        0.0,
-                    ],
-                    max: [
-                        c.center[0] + c.size[0] / 2.0,
-                        c.center[1] + c.size[1] / 2.0,
-                        c.size[2],
-                    ],
-                })
+                .map(|(c, _)| c.to_protocol())
                 .collect(),
             gripper: Gripper {
                 holding: self.held(),
@@ -401,15 +386,7 @@ impl World {
     }
 }
 
-/// An isometry as a wire `Pose`.
-pub fn pose_of(p: &Isometry3<f64>) -> Pose {
-    let t = p.translation.vector;
-    let q = p.rotation.quaternion();
-    Pose {
-        p: [t.x, t.y, t.z],
-        q: [q.i, q.j, q.k, q.w],
-    }
-}
+use proact_model::pose_of;
 
 #[cfg(test)]
 mod tests {
@@ -418,7 +395,7 @@ mod tests {
     use proact_protocol::encode;
 
     use super::*;
-    use crate::ik;
+    use proact_model::ik;
 
     fn scenario(name: &str) -> Scenario {
         let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))

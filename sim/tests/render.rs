@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use proact_sim::camera::Camera;
-use proact_sim::ik;
-use proact_sim::panda;
+use proact_model::camera::Camera;
+use proact_model::ik;
+use proact_model::panda;
 use proact_sim::render::{Frame, Instance, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;

@@ -7,9 +7,10 @@ use base64::engine::general_purpose::STANDARD as BASE64;
 use proact_runtime::Secret;
 use serde_json::{Value, json};
 
+use super::ProviderSettings;
+use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
 use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
-use crate::config::{HttpRaw, ProviderRaw};
 
 /// The API version this backend speaks.
 const ANTHROPIC_VERSION: &str = "2023-06-01";
@@ -26,7 +27,7 @@ pub struct AnthropicBackend {
 }
 
 impl AnthropicBackend {
-    pub fn new(p: &ProviderRaw, http: &HttpRaw, key: Secret) -> Result<Self, String> {
+    pub fn new(p: &ProviderSettings, http: &HttpSettings, key: Secret) -> Result<Self, String> {
         Ok(Self {
             http: HttpClient::new(http)?,
             url: format!("{}/messages", p.base_url.trim_end_matches('/')),

@@ -7,9 +7,10 @@ use base64::engine::general_purpose::STANDARD as BASE64;
 use proact_runtime::Secret;
 use serde_json::{Value, json};
 
+use super::ProviderSettings;
+use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
 use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
-use crate::config::{HttpRaw, ProviderRaw};
 
 #[derive(Debug)]
 pub struct GeminiBackend {
@@ -24,7 +25,7 @@ pub struct GeminiBackend {
 }
 
 impl GeminiBackend {
-    pub fn new(p: &ProviderRaw, http: &HttpRaw, key: Secret) -> Result<Self, String> {
+    pub fn new(p: &ProviderSettings, http: &HttpSettings, key: Secret) -> Result<Self, String> {
         Ok(Self {
             http: HttpClient::new(http)?,
             url: format!(

@@ -13,7 +13,7 @@ use reqwest::header::{HeaderMap, HeaderName, HeaderValue, RETRY_AFTER};
 use serde_json::Value;
 
 use crate::backend::BackendError;
-use crate::config::HttpRaw;
+use serde::Deserialize;
 
 /// How much of an error body an error message quotes.
 const BODY_QUOTE: usize = 300;
@@ -70,7 +70,7 @@ pub fn install_crypto() {
 }
 
 impl HttpClient {
-    pub fn new(cfg: &HttpRaw) -> Result<Self, String> {
+    pub fn new(cfg: &HttpSettings) -> Result<Self, String> {
         install_crypto();
         let client = reqwest::Client::builder()
             .connect_timeout(Duration::from_millis(cfg.connect_timeout_ms))
@@ -276,5 +276,30 @@ mod tests {
             HeaderValue::from_static("Wed, 21 Oct 2015 07:28:00 GMT"),
         );
         assert_eq!(retry_after(&h), None);
+    }
+}
+
+/// How the HTTP backends call their APIs (`[planner.http]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HttpSettings {
+    pub connect_timeout_ms: u64,
+    pub request_timeout_ms: u64,
+    pub max_retries: u32,
+    pub backoff_initial_ms: u64,
+    pub backoff_max_ms: u64,
+    pub max_concurrency: usize,
+}
+
+impl Default for HttpSettings {
+    fn default() -> Self {
+        Self {
+            connect_timeout_ms: 5_000,
+            request_timeout_ms: 60_000,
+            max_retries: 4,
+            backoff_initial_ms: 500,
+            backoff_max_ms: 8_000,
+            max_concurrency: 8,
+        }
     }
 }

@@ -16,12 +16,11 @@ pub mod scripted;
 
 use std::future::Future;
 use std::pin::Pin;
-use std::sync::Arc;
 
 use proact_protocol::{Action, PlanRequest, Strategy};
 
-use crate::config::{BackendKind, PlannerConfig};
 use crate::prompt::Prompt;
+use serde::Deserialize;
 
 /// A boxed future, so that backends can be trait objects.
 pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
@@ -97,48 +96,58 @@ pub trait VlmBackend: Send + Sync {
     ) -> BoxFuture<'a, Result<Answer, BackendError>>;
 }
 
-/// The backend the config names. API keys are read here, from the
-/// environment variables the config names.
-pub fn from_config(config: &PlannerConfig) -> Result<Arc<dyn VlmBackend>, String> {
-    let raw = &config.raw;
-    let key = |p: &crate::config::ProviderRaw, name: &str| {
-        proact_runtime::Secret::require(
-            &p.api_key_env,
-            &format!("planner.{name}.api_key_env"),
-            name,
-        )
-        .map_err(|e| e.to_string())
-    };
-    Ok(match &config.backend {
-        BackendKind::Builtin => Arc::new(builtin::BuiltinBackend),
-        BackendKind::OpenAi => {
-            let p = &raw.openai;
-            let secret = proact_runtime::Secret::from_env(&p.api_key_env);
-            if secret.is_none() && p.base_url.contains("api.openai.com") {
-                key(p, "openai")?;
-            }
-            if secret.is_none() {
-                tracing::warn!(
-                    "{} is not set; calling {} without an API key",
-                    p.api_key_env,
-                    p.base_url
-                );
-            }
-            Arc::new(openai::OpenAiBackend::new(p, &raw.http, secret)?)
+/// One provider's endpoint, model and key variable (`[planner.openai]`,
+/// `[planner.gemini]`, `[planner.anthropic]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProviderSettings {
+    pub base_url: String,
+    pub model: String,
+    pub api_key_env: String,
+    pub temperature: f64,
+    pub max_tokens: u32,
+    pub json_mode: bool,
+}
+
+impl ProviderSettings {
+    fn with(base_url: &str, model: &str, api_key_env: &str) -> Self {
+        Self {
+            base_url: base_url.into(),
+            model: model.into(),
+            api_key_env: api_key_env.into(),
+            temperature: 0.0,
+            max_tokens: 1024,
+            json_mode: true,
         }
-        BackendKind::Gemini => Arc::new(gemini::GeminiBackend::new(
-            &raw.gemini,
-            &raw.http,
-            key(&raw.gemini, "gemini")?,
-        )?),
-        BackendKind::Anthropic => Arc::new(anthropic::AnthropicBackend::new(
-            &raw.anthropic,
-            &raw.http,
-            key(&raw.anthropic, "anthropic")?,
-        )?),
-        BackendKind::Replay(path) => Arc::new(
-            replay::ReplayBackend::load(path)
-                .map_err(|e| format!("planner.backend replay: {e}"))?,
-        ),
-    })
+    }
+
+    pub fn openai() -> Self {
+        Self::with("https://api.openai.com/v1", "gpt-4o", "OPENAI_API_KEY")
+    }
+
+    pub fn gemini() -> Self {
+        Self::with(
+            "https://generativelanguage.googleapis.com/v1beta",
+            "gemini-2.5-pro",
+            "GEMINI_API_KEY",
+        )
+    }
+
+    pub fn anthropic() -> Self {
+        Self {
+            // The messages API has no JSON response format.
+            json_mode: false,
+            ..Self::with(
+                "https://api.anthropic.com/v1",
+                "claude-opus-4-20250514",
+                "ANTHROPIC_API_KEY",
+            )
+        }
+    }
+}
+
+impl Default for ProviderSettings {
+    fn default() -> Self {
+        Self::openai()
+    }
 }

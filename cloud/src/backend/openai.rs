@@ -9,9 +9,10 @@ use base64::engine::general_purpose::STANDARD as BASE64;
 use proact_runtime::Secret;
 use serde_json::{Value, json};
 
+use super::ProviderSettings;
+use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
 use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
-use crate::config::{HttpRaw, ProviderRaw};
 
 #[derive(Debug)]
 pub struct OpenAiBackend {
@@ -28,7 +29,11 @@ pub struct OpenAiBackend {
 
 impl OpenAiBackend {
     /// `key` may be absent for local servers that need none.
-    pub fn new(p: &ProviderRaw, http: &HttpRaw, key: Option<Secret>) -> Result<Self, String> {
+    pub fn new(
+        p: &ProviderSettings,
+        http: &HttpSettings,
+        key: Option<Secret>,
+    ) -> Result<Self, String> {
         Ok(Self {
             http: HttpClient::new(http)?,
             url: format!("{}/chat/completions", p.base_url.trim_end_matches('/')),

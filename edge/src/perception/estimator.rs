@@ -28,8 +28,8 @@
 use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Translation3};
+use proact_model::camera::Camera;
 use proact_protocol::{Container, ContainerId, EnvState, Gripper, Location, Object, RobotId, V1};
-use proact_sim::camera::Camera;
 
 use crate::perception::assign::{self, FORBIDDEN};
 use crate::perception::cmr::{self, CmrParams};
@@ -229,6 +229,11 @@ impl<S: Segmenter> Estimator<S> {
             last_t: None,
             seq: 0,
         }
+    }
+
+    /// Gives the segmenter back.
+    pub fn into_segmenter(self) -> S {
+        self.segmenter
     }
 
     pub fn tracks(&self) -> &[Track] {
@@ -578,7 +583,7 @@ impl<S: Segmenter> Estimator<S> {
             .map(|tr| Object {
                 id: tr.id,
                 label: tr.label().to_owned(),
-                pose: proact_sim::world::pose_of(&tr.pose),
+                pose: proact_model::pose_of(&tr.pose),
                 location: self.location(tr),
                 confidence: tr.confidence(),
             })

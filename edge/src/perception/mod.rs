@@ -4,8 +4,8 @@
 //! labels, seeded error model, no identities leaked), masks and label maps
 //! ([`mask`]), optimal assignment ([`assign`]), the paper's CMR new-object
 //! test ([`cmr`]), model-based poses ([`pose`], [`kdtree`]: ICP against CAD
-//! samples), the augmented image ([`augment`]) and the simulated camera as
-//! a sensor ([`sim_sensor`]).
+//! samples) and the augmented image ([`augment`]). The simulated camera
+//! lives with the rest of the simulation in `crate::sim`.
 
 pub mod assign;
 pub mod augment;
@@ -16,4 +16,3 @@ pub mod mask;
 pub mod onnx;
 pub mod pose;
 pub mod segment;
-pub mod sim_sensor;

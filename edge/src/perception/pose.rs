@@ -22,8 +22,8 @@
 use nalgebra::{
     Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
 };
-use proact_sim::camera::Camera;
-use proact_sim::objects::ObjectKind;
+use proact_model::camera::Camera;
+use proact_model::objects::ObjectKind;
 
 use crate::perception::kdtree::KdTree;
 use crate::perception::mask::Mask;
@@ -109,7 +109,7 @@ pub fn library() -> &'static std::collections::HashMap<String, Model> {
     LIBRARY.get_or_init(|| {
         // Building a model (samples, k-d tree, nearest-sample grid,
         // symmetries) takes ~0.1 s; the models are built on all cores.
-        let kinds = proact_sim::objects::OBJECTS;
+        let kinds = proact_model::objects::OBJECTS;
         let workers = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
             .min(kinds.len())
@@ -175,7 +175,7 @@ impl Model {
             .clamp(MODEL_POINTS.0, MODEL_POINTS.1);
         let (points, normals) = mesh.sample_surface_with_normals(n).into_iter().unzip();
         let size = kind.size();
-        let rotation_free = matches!(kind.shape, proact_sim::objects::Shape::Sphere { .. });
+        let rotation_free = matches!(kind.shape, proact_model::objects::Shape::Sphere { .. });
         let spacing = (area / n as f64).sqrt();
         let mut model = Self::new(kind.label, points, normals, size, rotation_free, spacing);
         // Symmetries are decided on a denser sampling than ICP needs.
@@ -613,10 +613,10 @@ pub fn add_s(model: &Model, estimate: &Isometry3<f64>, truth: &Isometry3<f64>) -
     total / model.points.len().max(1) as f64
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
-    use proact_sim::camera::Camera;
-    use proact_sim::objects;
+    use proact_model::camera::Camera;
+    use proact_model::objects;
     use proact_sim::render::{Frame, Instance, Renderer};
     use proact_sim::scenario::Scenario;
     use proact_sim::world::World;

@@ -2,7 +2,7 @@
 //! role in the paper. The trait lives here, with its consumer; backends sit
 //! beside it.
 //!
-//! The `sim` backend reads the simulator's instance buffer: the stand-in for
+//! The `sim` backend reads a simulated frame's instance buffer: the stand-in for
 //! a detector on simulated frames. It reports what a detector would — a
 //! mask, a label and a score per visible object — and never the simulator's
 //! identities, so the tracker must earn its IDs as it would on a real camera.
@@ -10,8 +10,6 @@
 //! between look-alikes and mask erosion or dilation.
 
 use std::collections::HashMap;
-
-use proact_sim::render::Instance;
 
 use crate::perception::mask::Mask;
 
@@ -39,6 +37,9 @@ pub struct SimTruth<'a> {
     /// instance buffer shows no object (the renderer knows); `None`: the
     /// whole frame.
     pub region: Option<[u32; 4]>,
+    /// The object uid an instance-buffer value shows, if it shows an
+    /// object (the renderer's encoding).
+    pub object_uid: fn(u32) -> Option<u32>,
 }
 
 /// One detected object.
@@ -155,7 +156,7 @@ impl Segmenter for SimSegmenter {
             let mut last: Option<(u32, usize)> = None;
             let (a, b) = (row + x0.min(w), row + (x1 + 1).min(w));
             for (i, &v) in truth.instance[a..b].iter().enumerate() {
-                let Some(uid) = Instance::object_uid(v) else {
+                let Some(uid) = (truth.object_uid)(v) else {
                     last = None;
                     continue;
                 };
@@ -249,11 +250,11 @@ pub fn morph(mask: &Mask, r: i32) -> Mask {
     Mask::from_indices(mask.width, mask.height, out)
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
     use std::path::PathBuf;
 
-    use proact_sim::camera::Camera;
+    use proact_model::camera::Camera;
     use proact_sim::render::{Frame, Renderer};
     use proact_sim::scenario::Scenario;
     use proact_sim::world::World;
@@ -279,6 +280,7 @@ mod tests {
                 instance: &f.instance,
                 labels,
                 region: f.moving_region(),
+                object_uid: proact_sim::render::Instance::object_uid,
             }),
         }
     }

@@ -1,0 +1,480 @@
+//! The executor: where the agent is with its plan, and how one action runs
+//! through the robot port — each motion segment a trajectory the driver
+//! follows, each gripper segment a command whose result is checked, a
+//! disturbance answered by a controlled stop — and the inspection of a held
+//! object that the hand hides at the start.
+
+use std::sync::Arc;
+
+use proact_protocol::{Action, Disturbance, EnvState, EventBody, Reason};
+
+use super::{Agent, Io, Outbound};
+use crate::driver::{GripStatus, MotionStatus};
+use crate::monitor::Moment;
+use crate::motion::{self, Grip, JointPath, Motion, Segment};
+
+/// Where the TCP shows a held object to the camera when the hand hides it.
+const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
+
+/// Where the executor is.
+#[derive(Debug, Clone)]
+pub enum Exec {
+    /// No episode yet (waiting for a goal).
+    Idle,
+    /// Bringing a held object that the hand hides into view, before the
+    /// first plan request.
+    Inspecting {
+        /// The move (none once it ended or could not be planned).
+        path: Option<Arc<JointPath>>,
+        /// A controlled stop is in progress (the object was seen).
+        stopping: bool,
+        /// Frames left to look after the move.
+        settle: u32,
+    },
+    /// Waiting for the reply to the newest request, holding still.
+    Waiting {
+        since: f64,
+        next_retry: f64,
+        backoff: f64,
+        warned: bool,
+    },
+    /// Running `plan[index]`: segment `segment` of `motion`, whose command
+    /// has gone to the robot when `sent`; `elapsed` seconds of the motion's
+    /// nominal time are behind (for progress). Shared, so that the per-tick
+    /// copy of this state does not copy trajectories.
+    Running {
+        index: usize,
+        motion: Arc<Motion>,
+        segment: usize,
+        sent: bool,
+        /// Nominal seconds of the segments before this one.
+        elapsed: f64,
+        /// Seconds into this segment.
+        t: f64,
+        /// A controlled stop in progress, then a replan for these.
+        stopping: Option<Vec<Disturbance>>,
+    },
+    /// Between actions (the next one is planned on the next tick).
+    Between {
+        index: usize,
+    },
+    Finished,
+}
+
+impl Exec {
+    /// The plan index being executed or next.
+    pub fn index(&self) -> Option<usize> {
+        match self {
+            Exec::Running { index, .. } | Exec::Between { index } => Some(*index),
+            _ => None,
+        }
+    }
+
+    /// The running action's progress, 0–1.
+    pub fn progress(&self) -> Option<f64> {
+        match self {
+            Exec::Running {
+                motion, elapsed, t, ..
+            } => Some(((elapsed + t) / motion.duration().max(1e-9)).clamp(0.0, 1.0)),
+            _ => None,
+        }
+    }
+}
+
+impl Agent {
+    /// The executor's share of a tick, after Φ found `disturbances`.
+    pub(super) fn execute(
+        &mut self,
+        io: &mut Io<'_>,
+        state: &EnvState,
+        disturbances: Vec<Disturbance>,
+    ) {
+        match self.exec.clone() {
+            Exec::Idle | Exec::Finished | Exec::Inspecting { .. } => {}
+            Exec::Waiting { .. } => self.wait_tick(io.link, state, disturbances),
+            Exec::Between { index } => {
+                if !disturbances.is_empty() {
+                    self.send_request(io.link, state, Reason::Replan, disturbances);
+                    return;
+                }
+                self.begin_action(io, index, state);
+            }
+            Exec::Running {
+                index,
+                motion,
+                segment,
+                sent,
+                elapsed,
+                t,
+                stopping,
+            } => {
+                if let Some(why) = stopping {
+                    self.stop_tick(io, index, why);
+                    return;
+                }
+                if !disturbances.is_empty() {
+                    self.interrupt(io, index, &motion, segment, sent, disturbances, state);
+                    return;
+                }
+                self.advance(io, index, motion, segment, sent, elapsed, t);
+            }
+        }
+    }
+
+    /// Stops a running action for `disturbances`: a moving arm within its
+    /// deceleration limit (then a replan); a gripper finishes its stroke
+    /// first (never left half-closed); an arm at rest at once.
+    #[allow(clippy::too_many_arguments)]
+    fn interrupt(
+        &mut self,
+        io: &mut Io<'_>,
+        index: usize,
+        motion: &Arc<Motion>,
+        segment: usize,
+        sent: bool,
+        disturbances: Vec<Disturbance>,
+        state: &EnvState,
+    ) {
+        match motion.segments.get(segment) {
+            Some(Segment::Move(path)) if sent => {
+                let t = match io.driver.motion_status() {
+                    Ok(MotionStatus::Following { t }) => Some(t),
+                    Ok(_) => None,
+                    Err(e) => {
+                        tracing::error!("motion status while stopping: {e}");
+                        None
+                    }
+                };
+                if let Some(t) = t {
+                    let stop = Arc::new(path.stopping_from(t));
+                    match self.guard.stop(io.driver, stop) {
+                        Ok(()) => {
+                            if let Exec::Running { stopping, .. } = &mut self.exec {
+                                *stopping = Some(disturbances);
+                            }
+                            return;
+                        }
+                        Err(e) => tracing::error!("controlled stop refused: {e}"),
+                    }
+                }
+                self.abort(io, index, "the scene changed", disturbances, state);
+            }
+            Some(Segment::Grip(_)) if sent => {
+                // The stroke is short: let it end, then stop.
+                if let Exec::Running { stopping, .. } = &mut self.exec {
+                    *stopping = Some(disturbances);
+                }
+            }
+            _ => self.abort(io, index, "the scene changed", disturbances, state),
+        }
+    }
+
+    /// A controlled stop in progress: when the arm is at rest, report the
+    /// aborted action and ask for a new plan.
+    fn stop_tick(&mut self, io: &mut Io<'_>, index: usize, why: Vec<Disturbance>) {
+        let moving = match io.driver.motion_status() {
+            Ok(MotionStatus::Following { .. }) => true,
+            Ok(_) => false,
+            Err(e) => {
+                tracing::error!("controlled stop: {e}");
+                false
+            }
+        };
+        let gripping = matches!(io.driver.grip_status(), Ok(GripStatus::Moving));
+        if moving || gripping {
+            return;
+        }
+        let state = self.state_now();
+        self.abort(
+            io,
+            index,
+            "the scene changed: replanning before acting on a stale plan",
+            why,
+            &state,
+        );
+    }
+
+    fn abort(
+        &mut self,
+        io: &mut Io<'_>,
+        index: usize,
+        reason: &str,
+        why: Vec<Disturbance>,
+        state: &EnvState,
+    ) {
+        let action = self.plan[index].clone();
+        self.outcome.aborted_actions += 1;
+        self.event(
+            io.link,
+            EventBody::ActionAborted {
+                step: self.done.len() as u32 + 1,
+                action,
+                reason: reason.into(),
+            },
+        );
+        let mut all = std::mem::take(&mut self.carry);
+        all.extend(why);
+        self.send_request(io.link, state, Reason::Replan, all);
+    }
+
+    pub(super) fn begin_action(&mut self, io: &mut Io<'_>, index: usize, state: &EnvState) {
+        if index >= self.plan.len() {
+            self.plan_done(io.link, state);
+            return;
+        }
+        let before = self.look(io.link, Moment::BeforeAction, state);
+        if !before.is_empty() {
+            self.send_request(io.link, state, Reason::Replan, before);
+            return;
+        }
+        let action = self.plan[index].clone();
+        let step = self.done.len() as u32 + 1;
+        self.event(
+            io.link,
+            EventBody::ActionStarted {
+                step,
+                action: action.clone(),
+            },
+        );
+        let q = self.joints;
+        let motion = match &action {
+            Action::Pick { object } => self.planner.pick(&q, state, *object),
+            Action::Place { object, target } => {
+                let label = state
+                    .object(*object)
+                    .map(|o| o.label.clone())
+                    .unwrap_or_default();
+                match state.container(target.as_str()) {
+                    Some(c) => self
+                        .planner
+                        .place(&q, state, &label, motion::hang_of(&label), c),
+                    None => Err(motion::MotionError::UnknownContainer(target.to_string())),
+                }
+            }
+        };
+        match motion {
+            Ok(m) => {
+                self.exec = Exec::Running {
+                    index,
+                    motion: Arc::new(m),
+                    segment: 0,
+                    sent: false,
+                    elapsed: 0.0,
+                    t: 0.0,
+                    stopping: None,
+                };
+                if let Exec::Running { motion, .. } = self.exec.clone() {
+                    self.advance(io, index, motion, 0, false, 0.0, 0.0);
+                }
+            }
+            Err(e) => self.action_failed(io, index, e.to_string(), state),
+        }
+    }
+
+    /// Drives the action's segments through the robot: sends each one's
+    /// command, follows its status, moves on when it is done, fails the
+    /// action on a fault, a refused trajectory or an empty grasp.
+    #[allow(clippy::too_many_arguments)]
+    fn advance(
+        &mut self,
+        io: &mut Io<'_>,
+        index: usize,
+        motion: Arc<Motion>,
+        mut segment: usize,
+        mut sent: bool,
+        mut elapsed: f64,
+        mut t: f64,
+    ) {
+        let fail = |agent: &mut Agent, io: &mut Io<'_>, why: String| {
+            let state = agent.state_now();
+            agent.action_failed(io, index, why, &state);
+        };
+        loop {
+            let Some(seg) = motion.segments.get(segment) else {
+                self.finish_action(io.link, index);
+                return;
+            };
+            match seg {
+                Segment::Move(path) => {
+                    if !sent {
+                        if let Err(e) = self.guard.follow(io.driver, Arc::new(path.clone())) {
+                            fail(self, io, format!("driver: {e}"));
+                            return;
+                        }
+                        sent = true;
+                        t = 0.0;
+                        break;
+                    }
+                    match io.driver.motion_status() {
+                        Ok(MotionStatus::Following { t: now }) => {
+                            t = now.min(path.duration());
+                            break;
+                        }
+                        Ok(MotionStatus::Done) => {}
+                        Ok(MotionStatus::Idle) => {
+                            fail(self, io, "driver: the robot stopped the trajectory".into());
+                            return;
+                        }
+                        Err(e) => {
+                            fail(self, io, format!("driver: {e}"));
+                            return;
+                        }
+                    }
+                }
+                Segment::Grip(g) => {
+                    if !sent {
+                        if let Err(e) = io.driver.grip(*g) {
+                            fail(self, io, format!("gripper: {e}"));
+                            return;
+                        }
+                        sent = true;
+                        t = 0.0;
+                        break;
+                    }
+                    match io.driver.grip_status() {
+                        Ok(GripStatus::Moving) => {
+                            t = (t + 1.0 / self.cfg.tick_hz).min(motion::GRIP_TIME);
+                            break;
+                        }
+                        Ok(GripStatus::Done { grasped }) => {
+                            if *g == Grip::Close && !grasped {
+                                fail(self, io, "grasp failed: nothing between the fingers".into());
+                                return;
+                            }
+                        }
+                        Ok(GripStatus::Idle) => {
+                            fail(self, io, "gripper: no result for the command".into());
+                            return;
+                        }
+                        Err(e) => {
+                            fail(self, io, format!("gripper: {e}"));
+                            return;
+                        }
+                    }
+                }
+            }
+            // This segment is done: on to the next one in the same tick.
+            elapsed += seg.duration();
+            segment += 1;
+            sent = false;
+            t = 0.0;
+        }
+        let stopping = match &self.exec {
+            Exec::Running { stopping, .. } => stopping.clone(),
+            _ => None,
+        };
+        self.exec = Exec::Running {
+            index,
+            motion,
+            segment,
+            sent,
+            elapsed,
+            t,
+            stopping,
+        };
+    }
+
+    fn finish_action(&mut self, link: &mut dyn super::PlanLink, index: usize) {
+        let action = self.plan[index].clone();
+        let step = self.done.len() as u32 + 1;
+        self.event(
+            link,
+            EventBody::ActionFinished {
+                step,
+                action: action.clone(),
+            },
+        );
+        self.done.push(action);
+        self.outcome.steps += 1;
+        self.repeated = None;
+        self.exec = Exec::Between { index: index + 1 };
+    }
+
+    /// The gripper is closed on something the camera cannot see (the hand
+    /// hides it): bring it into view below the hand, as an operator would
+    /// have the robot do, until perception has it.
+    pub(super) fn begin_inspect(&mut self, io: &mut Io<'_>, state: &EnvState) {
+        let scene = crate::collision::Scene::from_state(state, &[]);
+        let path = match self.planner.move_to(
+            &self.joints,
+            INSPECT_AT.into(),
+            "show the held object",
+            &scene,
+            None,
+        ) {
+            Ok(m) => m.segments.into_iter().find_map(|s| match s {
+                Segment::Move(p) => Some(Arc::new(p)),
+                Segment::Grip(_) => None,
+            }),
+            Err(e) => {
+                tracing::warn!("showing the held object: {e}");
+                None
+            }
+        };
+        let path = match path {
+            Some(p) => match self.guard.follow(io.driver, p.clone()) {
+                Ok(()) => Some(p),
+                Err(e) => {
+                    tracing::warn!("showing the held object: {e}");
+                    None
+                }
+            },
+            None => None,
+        };
+        self.exec = Exec::Inspecting {
+            path,
+            stopping: false,
+            settle: self.cfg.perception.update_every.max(1) * 2,
+        };
+    }
+
+    /// One tick of the inspection: stop once the held object is seen, look
+    /// a few more frames after the move, then ask for the first plan.
+    pub(super) fn inspect_step(&mut self, io: &mut Io<'_>, state: &EnvState) {
+        let Exec::Inspecting {
+            path,
+            stopping,
+            settle,
+        } = self.exec.clone()
+        else {
+            return;
+        };
+        let seen = state.gripper.holding.is_some();
+        let status = match io.driver.motion_status() {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("showing the held object: {e}");
+                MotionStatus::Idle
+            }
+        };
+        let moving = matches!(status, MotionStatus::Following { .. });
+        if moving {
+            if seen
+                && !stopping
+                && let (Some(p), MotionStatus::Following { t }) = (&path, status)
+            {
+                let stop = Arc::new(p.stopping_from(t));
+                if let Err(e) = self.guard.stop(io.driver, stop) {
+                    tracing::warn!("showing the held object: {e}");
+                }
+                self.exec = Exec::Inspecting {
+                    path,
+                    stopping: true,
+                    settle,
+                };
+            }
+            return;
+        }
+        if !seen && settle > 0 {
+            self.estimator.request_update();
+            self.exec = Exec::Inspecting {
+                path: None,
+                stopping,
+                settle: settle - 1,
+            };
+            return;
+        }
+        io.link.publish(Outbound::State(state));
+        self.send_request(io.link, state, Reason::Initial, Vec::new());
+    }
+}

@@ -1,0 +1,28 @@
+//! What an episode came to.
+
+/// The counts of one episode. The agent fills in what it can know; a
+/// simulated rig adds what only the simulator's truth can tell (success on
+/// the true scene, wasted actions, detection latencies).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Outcome {
+    /// The goal was reached (as perceived by the agent; on the
+    /// simulator's truth once a rig has scored it).
+    pub success: bool,
+    /// Actions executed to the end.
+    pub steps: u32,
+    pub replans: u32,
+    pub planner_calls: u32,
+    /// Actions a perfect observer would not have started (scored by a rig).
+    pub wasted_actions: u32,
+    pub aborted_actions: u32,
+    pub failed_actions: u32,
+    /// Seconds from each disturbance happening to Φ reporting it (scored by
+    /// a rig, which knows when it happened).
+    pub detection_latency_s: Vec<f64>,
+    /// Seconds the episode took on the agent's clock.
+    pub time_s: f64,
+    /// Replans the relevance filter saved.
+    pub filtered: u32,
+    /// The plan length of the first adopted plan.
+    pub first_plan_len: u32,
+}

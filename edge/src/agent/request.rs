@@ -1,0 +1,243 @@
+//! Plan requests and replies: the paper's P′ (reason, disturbances, state,
+//! image, actions done), the hold while the newest request waits, re-sends
+//! with backoff (at once when a planner's liveliness comes back),
+//! `planner_unreachable`, and adopting only the newest request's reply.
+
+use proact_protocol::{
+    Base64Bytes, Disturbance, EnvState, EventBody, ImageData, ImageEncoding, Plan, PlanRequest,
+    Reason, ReplyStatus, Strategy, V1,
+};
+
+use super::{Agent, Exec, Outbound, PlanLink};
+use crate::perception::augment::{self, Encoding};
+
+/// Seconds without any planner alive before the agent reports
+/// `planner_unreachable` without waiting for the full timeout (liveliness
+/// discovery takes a moment after start).
+const NO_PLANNER_GRACE_S: f64 = 1.0;
+
+impl Agent {
+    /// The image for the planner: augmented (IDs drawn) for the strategies
+    /// that ground by ID, the raw frame for the baselines that do not
+    /// (llm3-image, vila). None without a frame.
+    pub(super) fn image(&self) -> Option<ImageData> {
+        if self.external || self.rgb.is_empty() {
+            return None;
+        }
+        let raw = matches!(self.cfg.strategy, Strategy::Llm3Image | Strategy::Vila);
+        let rgb = if raw {
+            self.rgb.clone()
+        } else {
+            self.estimator.augmented(&self.rgb)
+        };
+        let c = self.estimator.camera();
+        let bytes = augment::encode(&rgb, c.width, c.height, self.cfg.image).ok()?;
+        Some(ImageData {
+            encoding: match self.cfg.image {
+                Encoding::Jpeg { .. } => ImageEncoding::Jpeg,
+                Encoding::Png => ImageEncoding::Png,
+            },
+            data: Base64Bytes(bytes),
+        })
+    }
+
+    pub(super) fn send_request(
+        &mut self,
+        link: &mut dyn PlanLink,
+        state: &EnvState,
+        reason: Reason,
+        disturbances: Vec<Disturbance>,
+    ) {
+        if self.frozen && reason == Reason::Replan {
+            // Plan level: the plan under test has run as far as it goes.
+            let success = self.perceived_goal_reached(state);
+            self.finish(link, success);
+            return;
+        }
+        let Some(goal) = self.goal.clone() else {
+            return;
+        };
+        self.seq += 1;
+        let image = if link.wants_images() {
+            self.image()
+        } else {
+            None
+        };
+        let req = PlanRequest {
+            v: V1,
+            robot: self.cfg.robot.clone(),
+            request_id: format!("{}-{}", self.cfg.robot, self.seq),
+            seq: self.seq,
+            reason,
+            disturbances: disturbances.clone(),
+            goal: goal.clone(),
+            state: state.clone(),
+            image,
+            done: self.done.clone(),
+            strategy: Some(self.cfg.strategy),
+            deadline_ms: None,
+            failure: self.failure.take(),
+        };
+        self.event(
+            link,
+            EventBody::ReplanRequested {
+                request_id: req.request_id.clone(),
+                seq: req.seq,
+                reason,
+                disturbances,
+            },
+        );
+        link.request(&req);
+        self.outcome.planner_calls += 1;
+        if reason == Reason::Replan {
+            self.outcome.replans += 1;
+        }
+        self.monitor.rebase(state, &goal);
+        self.pending = Some(req);
+        self.planners_seen = link.planners_alive();
+        let t = self.now;
+        self.exec = Exec::Waiting {
+            since: t,
+            next_retry: t + self.cfg.retry.0,
+            backoff: self.cfg.retry.0,
+            warned: false,
+        };
+    }
+
+    /// A tick while waiting: a disturbance asks again; a reply for the
+    /// newest request is adopted; otherwise re-send on the backoff (or at
+    /// once when a planner came back) and report `planner_unreachable`.
+    pub(super) fn wait_tick(
+        &mut self,
+        link: &mut dyn PlanLink,
+        state: &EnvState,
+        disturbances: Vec<Disturbance>,
+    ) {
+        let Exec::Waiting {
+            since,
+            mut next_retry,
+            mut backoff,
+            mut warned,
+        } = self.exec
+        else {
+            return;
+        };
+        if !disturbances.is_empty() {
+            // The world changed while we waited: ask again.
+            let mut all = self
+                .pending
+                .as_ref()
+                .map(|p| p.disturbances.clone())
+                .unwrap_or_default();
+            all.extend(disturbances);
+            self.send_request(link, state, Reason::Replan, all);
+            return;
+        }
+        self.poll(link, state);
+        if !self.waiting() {
+            return;
+        }
+        let t = self.now;
+        // A planner came (back) up: its queryable did not see what was sent
+        // while it was away; ask now instead of at the next backoff step.
+        let alive = link.planners_alive();
+        let back = matches!((self.planners_seen, alive), (Some(0), Some(n)) if n > 0);
+        self.planners_seen = alive;
+        if back && let Some(req) = &self.pending {
+            link.request(req);
+            next_retry = t + self.cfg.retry.0;
+            backoff = self.cfg.retry.0;
+        } else if t >= next_retry
+            && let Some(req) = &self.pending
+        {
+            link.request(req);
+            backoff = (backoff * 2.0).min(self.cfg.retry.1);
+            next_retry = t + backoff;
+        }
+        let nobody =
+            alive == Some(0) && t - since >= NO_PLANNER_GRACE_S.min(self.cfg.planner_timeout_s);
+        if !warned && (t - since >= self.cfg.planner_timeout_s || nobody) {
+            let seq = self.seq;
+            self.event(
+                link,
+                EventBody::PlannerUnreachable {
+                    seq,
+                    waited_ms: ((t - since) * 1e3) as u64,
+                },
+            );
+            warned = true;
+        }
+        self.exec = Exec::Waiting {
+            since,
+            next_retry,
+            backoff,
+            warned,
+        };
+    }
+
+    /// Takes the link's replies: adopts one for the newest request, reports
+    /// older ones, keeps holding after an error (asking again on the backoff).
+    fn poll(&mut self, link: &mut dyn PlanLink, state: &EnvState) {
+        let reply = loop {
+            let Some(reply) = link.poll() else {
+                return;
+            };
+            if reply.seq == self.seq {
+                break reply;
+            }
+            self.event(
+                link,
+                EventBody::ReplyIgnored {
+                    seq: reply.seq,
+                    newest_seq: self.seq,
+                    status: reply.status,
+                },
+            );
+        };
+        match reply.status {
+            ReplyStatus::Ok => {
+                self.event(
+                    link,
+                    EventBody::PlanAdopted {
+                        seq: reply.seq,
+                        actions: reply.plan.clone(),
+                        backend: reply.backend.clone(),
+                        latency_ms: reply.latency_ms,
+                    },
+                );
+                let plan = Plan {
+                    v: V1,
+                    robot: self.cfg.robot.clone(),
+                    seq: reply.seq,
+                    actions: reply.plan.clone(),
+                };
+                link.publish(Outbound::Plan(&plan));
+                if self.outcome.first_plan_len == 0 {
+                    self.outcome.first_plan_len = reply.plan.len() as u32;
+                }
+                self.pending = None;
+                self.plan = reply.plan;
+                self.exec = Exec::Between { index: 0 };
+                if self.plan.is_empty() {
+                    self.plan_done(link, state);
+                }
+            }
+            ReplyStatus::Superseded => {}
+            ReplyStatus::Error => {
+                let (code, message) = reply
+                    .error
+                    .map(|e| (e.code, e.message))
+                    .unwrap_or((proact_protocol::ErrorCode::Internal, "no detail".into()));
+                self.event(
+                    link,
+                    EventBody::PlanFailed {
+                        seq: reply.seq,
+                        code,
+                        message: message.clone(),
+                    },
+                );
+                tracing::warn!("plan {} failed: {message}", reply.seq);
+            }
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! [`SimRig`]: the simulated work cell around one hardware-free agent. Each
+//! tick it moves the world on (the scenario's disturbances fire: at a time,
+//! or at a point of an action from the progress the agent reports; goal
+//! changes reach the agent through `set_goal`, as an operator's goal would),
+//! moves the simulated arm along its trajectory, renders a camera frame
+//! when one is due, steps the agent with the simulated ports, and scores
+//! the episode on the simulator's truth: success, wasted actions (what a
+//! perfect observer would not have started) and detection latencies.
+
+use proact_model::Workcell;
+use proact_protocol::{Action, EnvState, EventBody, Location, RobotId};
+use proact_sim::scenario::Scenario;
+use proact_sim::world::{Fired, Where, World};
+
+use super::camera::SimCamera;
+use super::driver::SimArm;
+use crate::agent::{Agent, AgentConfig, Io, Outcome, PlanLink};
+use crate::perception::segment::Segmenter;
+use crate::runner::Cell;
+
+/// What the simulation adds to the agent's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigConfig {
+    /// A camera frame every this many ticks.
+    pub camera_every: u32,
+    /// Depth noise of the simulated camera, metres (σ).
+    pub depth_noise_m: f64,
+    pub seed: u64,
+}
+
+impl RigConfig {
+    pub fn from_edge(cfg: &crate::EdgeConfig) -> Self {
+        let tick_hz = cfg.sim.tick_hz;
+        Self {
+            camera_every: ((tick_hz / cfg.sim.camera.fps.max(1e-3)).round() as u32).max(1),
+            depth_noise_m: cfg.sim.depth_noise_m,
+            seed: cfg.sim.seed,
+        }
+    }
+}
+
+impl Default for RigConfig {
+    fn default() -> Self {
+        Self {
+            camera_every: 2,
+            depth_noise_m: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+/// What only the simulator's truth can tell about an episode.
+#[derive(Debug, Clone, Default)]
+struct Score {
+    /// Disturbances fired and not yet reported by Φ: (time, what).
+    undetected: Vec<(f64, Fired)>,
+    latency_s: Vec<f64>,
+    wasted: u32,
+    /// Set when the agent finished: the goal in force holds in the truth.
+    success: Option<bool>,
+}
+
+/// One simulated robot cell with its edge agent.
+#[derive(Debug)]
+pub struct SimRig {
+    world: World,
+    arm: SimArm,
+    camera: SimCamera,
+    agent: Agent,
+    cfg: AgentConfig,
+    rig: RigConfig,
+    scenario: Scenario,
+    /// A perfect observer: the camera hands over the ground truth.
+    ground_truth: bool,
+    tick: u64,
+    score: Score,
+}
+
+impl SimRig {
+    /// `scenario` simulated around an agent with `segmenter`.
+    pub fn new(
+        cfg: AgentConfig,
+        rig: RigConfig,
+        scenario: &Scenario,
+        segmenter: Box<dyn Segmenter>,
+    ) -> Self {
+        let workcell: Workcell = scenario.workcell();
+        let mut agent = Agent::new(cfg.clone(), &workcell, segmenter);
+        agent.set_goal(scenario.goal.clone());
+        Self {
+            world: World::new(scenario, cfg.tick_hz),
+            arm: SimArm::default(),
+            camera: SimCamera::new(*agent.camera(), rig.depth_noise_m, rig.seed),
+            agent,
+            cfg,
+            rig,
+            scenario: scenario.clone(),
+            ground_truth: false,
+            tick: 0,
+            score: Score::default(),
+        }
+    }
+
+    /// The sim segmenter with a perfect detector.
+    pub fn perfect_detector(seed: u64) -> Box<dyn Segmenter> {
+        Box::new(crate::perception::segment::SimSegmenter::new(
+            crate::perception::segment::ErrorModel::default(),
+            60,
+            seed,
+        ))
+    }
+
+    /// A perfect observer: the state is the simulator's ground truth (IDs
+    /// are its uids), available at once every tick; no estimator.
+    pub fn with_ground_truth(mut self) -> Self {
+        self.ground_truth = true;
+        self
+    }
+
+    /// The next episode on `scenario` with the same settings and the same
+    /// segmenter (an ONNX session or a noisy detector stays as configured).
+    pub fn next_episode(self, scenario: &Scenario) -> Self {
+        let ground_truth = self.ground_truth;
+        let (cfg, rig) = (self.cfg.clone(), self.rig);
+        let segmenter = self.agent.into_segmenter();
+        let mut next = Self::new(cfg, rig, scenario, segmenter);
+        next.ground_truth = ground_truth;
+        next
+    }
+
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    pub fn agent_mut(&mut self) -> &mut Agent {
+        &mut self.agent
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The simulated arm (what it followed, how often it stopped).
+    pub fn arm(&self) -> &SimArm {
+        &self.arm
+    }
+
+    /// Disturbances that fired and that Φ has not reported yet.
+    pub fn undetected(&self) -> usize {
+        self.score.undetected.len()
+    }
+
+    /// The episode's outcome: the agent's counts, scored on the truth.
+    pub fn outcome(&self) -> Outcome {
+        let mut o = self.agent.outcome().clone();
+        o.success = self.score.success.unwrap_or(false);
+        o.wasted_actions = self.score.wasted;
+        o.detection_latency_s = self.score.latency_s.clone();
+        o
+    }
+
+    /// Runs the episode to its end as fast as it goes (for in-process
+    /// planners that answer at once); returns the outcome.
+    pub fn run(&mut self, link: &mut dyn PlanLink) -> Outcome {
+        self.start(link);
+        while !self.agent.finished() {
+            self.step(link);
+        }
+        self.outcome()
+    }
+
+    fn capture(&mut self) {
+        if self.ground_truth {
+            self.camera
+                .observe_truth(&self.world, &self.agent.config().robot);
+        } else {
+            self.camera.capture(&self.world);
+        }
+    }
+
+    /// One tick; `idle`: after the episode (the world goes on, new goals
+    /// start planning again).
+    fn tick(&mut self, link: &mut dyn PlanLink, idle: bool) {
+        for f in self.world.tick() {
+            if f == Fired::GoalChanged {
+                self.agent.set_goal(self.world.goal.clone());
+            }
+            self.score.undetected.push((self.world.time, f));
+        }
+        self.arm.advance(&mut self.world, 1.0 / self.cfg.tick_hz);
+        self.tick += 1;
+        if self.ground_truth || self.tick.is_multiple_of(u64::from(self.rig.camera_every)) {
+            self.capture();
+        }
+        let now = self.world.time;
+        let mut driver = self.arm.driver(&mut self.world);
+        let mut io = Io {
+            driver: &mut driver,
+            camera: &mut self.camera,
+            link,
+        };
+        if idle {
+            self.agent.idle(now, &mut io);
+        } else {
+            self.agent.step(now, &mut io);
+        }
+        self.after_step();
+    }
+
+    /// Scores what the agent did this step and feeds the world what it
+    /// needs: the action's progress, the goal in force.
+    fn after_step(&mut self) {
+        let now = self.world.time;
+        let events = self.agent.step_events().to_vec();
+        for e in &events {
+            match &e.body {
+                EventBody::Disturbance { .. } if !self.score.undetected.is_empty() => {
+                    let (fired_at, _) = self.score.undetected.remove(0);
+                    self.score.latency_s.push(now - fired_at);
+                }
+                EventBody::ActionStarted { step, action } => {
+                    if self.wasted(action) {
+                        self.score.wasted += 1;
+                    }
+                    self.world.set_action(*step, 0.0);
+                }
+                EventBody::ActionFinished { step, .. } => self.world.set_action(*step, 1.0),
+                EventBody::EpisodeFinished { .. } => {
+                    self.score.success = Some(self.world.goal_reached());
+                }
+                EventBody::EpisodeStarted { .. } => self.score.success = None,
+                _ => {}
+            }
+        }
+        if let Some((step, progress)) = self.agent.action_progress() {
+            self.world.set_action(step, progress);
+        }
+        // An operator's goal (from the goal key) is the goal in force.
+        if let Some(g) = self.agent.goal()
+            && *g != self.world.goal
+        {
+            self.world.goal = g.clone();
+        }
+    }
+
+    /// Whether a perfect observer would not have started `action` now.
+    fn wasted(&self, action: &Action) -> bool {
+        let Some(state) = self.agent.latest_state() else {
+            return true;
+        };
+        let Some(uid) = truth_of(&self.world, state, action.object()) else {
+            return true;
+        };
+        let Some(o) = self.world.object(uid) else {
+            return true;
+        };
+        let target = self.world.goal.target_for_label(o.kind.label).cloned();
+        match action {
+            Action::Pick { .. } => {
+                let in_target = matches!(o.at, Where::In(i) if Some(&self.world.containers[i].id) == target.as_ref());
+                in_target || target.is_none()
+            }
+            Action::Place { target: t, .. } => {
+                self.world.held() != Some(uid) || target.as_ref() != Some(t)
+            }
+        }
+    }
+}
+
+/// The simulator object a perceived ID stands for: the held one for a held
+/// ID, else the nearest true object with the same label within 5 cm.
+fn truth_of(world: &World, state: &EnvState, id: proact_protocol::ObjectId) -> Option<u32> {
+    let o = state.object(id)?;
+    if o.location == Location::Gripper {
+        return world.held();
+    }
+    let p = nalgebra::Vector3::from(o.pose.p);
+    world
+        .objects
+        .iter()
+        .filter(|t| t.kind.label == o.label)
+        .map(|t| (t.uid, (t.pose.translation.vector - p).norm()))
+        .filter(|&(_, d)| d < 0.05)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(u, _)| u)
+}
+
+impl Cell for SimRig {
+    fn start(&mut self, link: &mut dyn PlanLink) {
+        self.capture();
+        let now = self.world.time;
+        let mut driver = self.arm.driver(&mut self.world);
+        let mut io = Io {
+            driver: &mut driver,
+            camera: &mut self.camera,
+            link,
+        };
+        self.agent.start(now, &mut io);
+        self.after_step();
+    }
+
+    fn step(&mut self, link: &mut dyn PlanLink) {
+        if !self.agent.finished() {
+            self.tick(link, false);
+        }
+    }
+
+    fn idle(&mut self, link: &mut dyn PlanLink) {
+        self.tick(link, true);
+    }
+
+    fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    fn tick_s(&self) -> f64 {
+        1.0 / self.cfg.tick_hz
+    }
+
+    fn robot(&self) -> &RobotId {
+        &self.cfg.robot
+    }
+
+    fn outcome(&self) -> Outcome {
+        SimRig::outcome(self)
+    }
+}

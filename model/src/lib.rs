@@ -1,0 +1,33 @@
+//! # proact-model
+//!
+//! What is true of the robot and the work cell whether they are simulated
+//! or real. The simulator (`proact-sim`) and the edge agent (`proact-edge`)
+//! both build on it; it imports no simulator code.
+//!
+//! Layout:
+//! - [`panda`]: the Panda/FR3's official modified-DH kinematics, joint
+//!   limits, the ready pose, the TCP;
+//! - [`ik`]: damped-least-squares inverse kinematics within the limits;
+//! - [`camera`]: the pinhole RGB-D camera model and its extrinsics;
+//! - [`mesh`]: triangle meshes generated in code (box, sphere, cylinder,
+//!   banana, mug, basket) — the CAD models pose estimation fits;
+//! - [`objects`]: the object and container libraries (sizes, shapes,
+//!   colours, categories);
+//! - [`table`]: the table top the robot stands at;
+//! - [`pose`]: protocol `Pose` ↔ isometry, both directions;
+//! - [`workcell`]: workcell files (contract §9) — the containers, camera
+//!   and table of a site — and the file/line/field errors shared with
+//!   scenario files.
+
+pub mod camera;
+pub mod ik;
+pub mod mesh;
+pub mod objects;
+pub mod panda;
+pub mod pose;
+pub mod table;
+pub mod workcell;
+
+pub use camera::Camera;
+pub use pose::{isometry, pose_of};
+pub use workcell::{ContainerSpec, FileError, Workcell};
