@@ -192,6 +192,54 @@ pub fn render(config: &Value, robots: &[String]) -> anyhow::Result<String> {
     ))
 }
 
+/// Write the secure router's Zenoh config for a fleet: TLS with mutual
+/// authentication and access control, one rule set per robot (the
+/// rules of config/zenoh/router-secure.json5; docs/deployment.md).
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The fleet's robot IDs (each robot's certificate has CN = its ID).
+    #[arg(long, required = true, num_args = 1.., value_name = "ID")]
+    pub robots: Vec<String>,
+    /// Where the router listens.
+    #[arg(long, default_value = "tls/0.0.0.0:7447", value_name = "ENDPOINT")]
+    pub listen: String,
+    /// Folder of ca.crt, router.crt and router.key on the router host.
+    #[arg(long, default_value = "/etc/proact-tls", value_name = "DIR")]
+    pub tls_dir: String,
+    /// Write it here (default: standard output).
+    #[arg(long, value_name = "FILE.json5")]
+    pub out: Option<std::path::PathBuf>,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        robots,
+        listen,
+        tls_dir,
+        out,
+    } = args;
+    if let Err(e) = std::str::FromStr::from_str(&listen).map(|_: zenoh::config::EndPoint| ()) {
+        return crate::fail(crate::BAD_INPUT, &format!("--listen {listen:?}: {e}"));
+    }
+    let site = Site { listen, tls_dir };
+    let text =
+        match router_config(&config.edge.keys, &robots, &site).and_then(|c| render(&c, &robots)) {
+            Ok(t) => t,
+            Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+        };
+    match out {
+        Some(path) => match std::fs::write(&path, text) {
+            Ok(()) => std::process::ExitCode::SUCCESS,
+            Err(e) => crate::fail(1, &format!("--out {}: {e}", path.display())),
+        },
+        None => {
+            print!("{text}");
+            std::process::ExitCode::SUCCESS
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

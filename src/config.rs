@@ -44,3 +44,13 @@ impl ProactConfig {
         })
     }
 }
+
+/// Validate the configuration and print the merged config document.
+pub fn command(config: &ProactConfig, doc: &ConfigDoc) -> std::process::ExitCode {
+    print!("{}", doc.to_toml());
+    eprintln!(
+        "proact: config valid (prefix {}, robot {}, monitor {}, planner backend {})",
+        config.edge.keys, config.edge.robot, config.edge.edge.monitor, config.planner.backend
+    );
+    std::process::ExitCode::SUCCESS
+}

@@ -346,3 +346,106 @@ fn parse_addr(addr: &str) -> anyhow::Result<(String, u16)> {
     })?;
     Ok((host, port))
 }
+
+/// The embedded default: planner (builtin) + one simulated edge agent
+/// over Zenoh in one process; one closed-loop episode with its
+/// disturbances. Exit 0 when the goal is reached.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// An embedded scenario name (S1 to S7) or a scenario file.
+    #[arg(long, default_value = "S7", value_name = "NAME_OR_FILE")]
+    pub scenario: String,
+    /// Seed of the simulator's random choices (overrides sim.seed).
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Run at wall-clock speed instead of as fast as possible.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Record the episode to this MCAP file (opens in Foxglove).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<std::path::PathBuf>,
+    /// Serve the episode live over the Foxglove WebSocket protocol.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<String>,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        scenario,
+        seed,
+        realtime,
+        record,
+        foxglove,
+    } = args;
+    let scenario = match load_scenario(&scenario) {
+        Ok(s) => s,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    if let Some(path) = &record {
+        let made = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .map_or(Ok(()), std::fs::create_dir_all)
+            .and_then(|()| std::fs::File::create(path).map(|_| ()));
+        if let Err(e) = made {
+            return crate::fail(
+                crate::BAD_INPUT,
+                &anyhow::anyhow!("--record {}: {e}", path.display()),
+            );
+        }
+    }
+    let outputs = Outputs {
+        record: record.clone(),
+        foxglove,
+    };
+    match run(config, &scenario, seed, realtime, &outputs) {
+        Ok(s) => {
+            let o = &s.outcome;
+            let lat: Vec<f64> = o.detection_latency_s.iter().map(|x| x * 1e3).collect();
+            let max = lat.iter().copied().fold(0.0, f64::max);
+            println!();
+            println!(
+                "{}: {}",
+                scenario.name,
+                if o.success {
+                    "goal reached"
+                } else {
+                    "goal NOT reached"
+                }
+            );
+            let executed = o.steps + o.failed_actions;
+            let efficiency = crate::eval::oracle_steps(config, &scenario)
+                .filter(|_| o.success)
+                .map(|min| {
+                    format!(
+                        ", efficiency {:.0} % ({min} needed)",
+                        (100.0 * f64::from(min) / f64::from(executed.max(1))).min(100.0)
+                    )
+                })
+                .unwrap_or_default();
+            println!(
+                "  actions executed {executed}{efficiency}, replans {}, planner calls {}, wasted actions {}, stopped actions {}",
+                o.replans, o.planner_calls, o.wasted_actions, o.aborted_actions
+            );
+            if !lat.is_empty() {
+                println!(
+                    "  disturbance detection latency: max {max:.0} ms over {} disturbances",
+                    lat.len()
+                );
+            }
+            println!(
+                "  simulated {:.1} s in {:.1} s wall ({:.1}x real time)",
+                o.time_s,
+                s.wall.as_secs_f64(),
+                o.time_s / s.wall.as_secs_f64().max(1e-9)
+            );
+            if o.success {
+                std::process::ExitCode::SUCCESS
+            } else {
+                std::process::ExitCode::from(1)
+            }
+        }
+        Err(e) => crate::fail(1, &e),
+    }
+}

@@ -707,3 +707,156 @@ pub fn to_markdown(reports: &[Report]) -> String {
     md.push('\n');
     md
 }
+
+/// Run scenarios × strategies × monitor modes × trials and write the
+/// results: JSON (contract §5) and a Markdown table like the paper's.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenario files, folders of them, or embedded names (S1 to S7).
+    #[arg(long, required = true, num_args = 1.., value_name = "PATH")]
+    pub scenarios: Vec<String>,
+    /// episode: the whole closed loop; plan: the paper's Tables II/III
+    /// (one plan from the moment the last disturbance is detected).
+    #[arg(long, value_enum, default_value = "episode")]
+    pub level: Level,
+    /// Planner backend under test (overrides planner.backend).
+    #[arg(long, value_name = "B")]
+    pub backend: Option<String>,
+    /// Model of the backend (overrides planner.<backend>.model).
+    #[arg(long, value_name = "M")]
+    pub model: Option<String>,
+    /// Prompting strategies, comma-separated (default: planner.strategy).
+    #[arg(long, value_delimiter = ',', value_name = "S")]
+    pub strategy: Vec<String>,
+    /// Monitor modes, comma-separated (default: edge.monitor).
+    #[arg(long, value_delimiter = ',', value_name = "M")]
+    pub monitor: Vec<String>,
+    /// Trials per scenario and combination; trial k uses seed + k.
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub trials: u32,
+    /// First seed (default: sim.seed).
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Trials run at once (default: the number of cores).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Write the results as JSON here.
+    #[arg(long, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
+    /// Write the Markdown table here.
+    #[arg(long, value_name = "FILE.md")]
+    pub markdown: Option<PathBuf>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        scenarios,
+        level,
+        strategy,
+        monitor,
+        trials,
+        seed,
+        jobs,
+        out,
+        markdown,
+        quiet,
+        ..
+    } = args;
+    let opts = match options(
+        config, &scenarios, level, &strategy, &monitor, trials, seed, jobs, quiet,
+    ) {
+        Ok(o) => o,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    let reports = match run(config, &opts) {
+        Ok(r) => r,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    let md = to_markdown(&reports);
+    println!("{md}");
+    if let Some(r) = reports.first() {
+        let sim: f64 = reports.iter().map(|r| r.simulated_s).sum();
+        println!(
+            "{} trials, {sim:.0} s simulated in {:.1} s wall ({:.0}x real time, {} jobs)",
+            reports
+                .iter()
+                .map(|r| r.scenarios.iter().map(|s| s.trials).sum::<u32>())
+                .sum::<u32>(),
+            r.wall_s,
+            sim / r.wall_s.max(1e-9),
+            opts.jobs
+        );
+    }
+    let written = (|| -> anyhow::Result<()> {
+        if let Some(path) = &out {
+            std::fs::write(path, to_json(&reports)? + "\n")
+                .map_err(|e| anyhow::anyhow!("--out {}: {e}", path.display()))?;
+        }
+        if let Some(path) = &markdown {
+            std::fs::write(path, &md)
+                .map_err(|e| anyhow::anyhow!("--markdown {}: {e}", path.display()))?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = written {
+        return crate::fail(1, &e);
+    }
+    let all = reports
+        .iter()
+        .all(|r| r.scenarios.iter().all(|s| s.errors.is_empty()));
+    if all {
+        std::process::ExitCode::SUCCESS
+    } else {
+        std::process::ExitCode::from(1)
+    }
+}
+
+/// `proact eval`'s options from its arguments and the config.
+#[allow(clippy::too_many_arguments)]
+pub fn options(
+    config: &ProactConfig,
+    scenarios: &[String],
+    level: Level,
+    strategy: &[String],
+    monitor: &[String],
+    trials: u32,
+    seed: Option<u64>,
+    jobs: Option<usize>,
+    quiet: bool,
+) -> anyhow::Result<Options> {
+    use std::str::FromStr as _;
+    let strategies = if strategy.is_empty() {
+        vec![config.edge.edge.strategy]
+    } else {
+        strategy
+            .iter()
+            .map(|s| Strategy::from_str(s).map_err(|e| anyhow::anyhow!("--strategy: {e}")))
+            .collect::<anyhow::Result<_>>()?
+    };
+    let monitors = if monitor.is_empty() {
+        vec![config.edge.edge.monitor]
+    } else {
+        monitor
+            .iter()
+            .map(|m| MonitorMode::from_str(m).map_err(|e| anyhow::anyhow!("--monitor: {e}")))
+            .collect::<anyhow::Result<_>>()?
+    };
+    if trials == 0 {
+        anyhow::bail!("--trials must be at least 1");
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Ok(Options {
+        scenarios: load_scenarios(scenarios)?,
+        level,
+        strategies,
+        monitors,
+        trials,
+        seed: seed.unwrap_or(config.edge.sim.seed),
+        jobs: jobs.unwrap_or(cores).max(1),
+        progress: !quiet,
+    })
+}

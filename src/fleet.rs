@@ -436,6 +436,102 @@ pub fn summary(r: &FleetReport) -> String {
     s
 }
 
+/// N simulated edge agents against one planner (its own Zenoh session
+/// on loopback; every robot has its own); per-robot outcomes and the
+/// planner's stats.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// How many robots (r1 … rN); robot i runs scenario i mod count.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub robots: usize,
+    /// Scenario files, folders of them, or embedded names (S1 to S7).
+    #[arg(long, required = true, num_args = 1.., value_name = "PATH")]
+    pub scenarios: Vec<String>,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "FILE.json")]
+    pub out: Option<std::path::PathBuf>,
+    /// Soak test: every robot runs episode after episode in real time
+    /// for this many seconds; the report adds requests, re-sends,
+    /// unanswered requests and the process's memory over time.
+    #[arg(long, value_name = "SECONDS")]
+    pub soak: Option<f64>,
+    /// camera: render and run the estimator (default); truth: perceive
+    /// the simulator's ground truth (for large fleets on small hosts).
+    #[arg(long, value_enum, default_value = "camera")]
+    pub observer: Observer,
+    /// Run the robots against a deployed planner: the Zenoh endpoint of
+    /// its router (or of the planner itself), e.g. tcp/10.0.0.5:7447.
+    /// Default: the planner runs in this process.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub planner_at: Option<String>,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        robots,
+        scenarios,
+        out,
+        soak,
+        observer,
+        planner_at,
+    } = args;
+    if let Some(ep) = &planner_at
+        && let Err(e) = ep.parse::<zenoh::config::EndPoint>()
+    {
+        return crate::fail(
+            crate::BAD_INPUT,
+            &format!("--planner-at {ep:?}: not a Zenoh endpoint like tcp/10.0.0.5:7447: {e}"),
+        );
+    }
+    if robots == 0 {
+        return crate::fail(
+            crate::BAD_INPUT,
+            &anyhow::anyhow!("--robots must be at least 1"),
+        );
+    }
+    let soak = match soak {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => {
+            return crate::fail(
+                crate::BAD_INPUT,
+                &anyhow::anyhow!("--soak {s}: expected seconds > 0"),
+            );
+        }
+    };
+    let opts = Options {
+        soak,
+        ground_truth: observer == Observer::Truth,
+        planner_at,
+    };
+    let scenarios = match crate::eval::load_scenarios(&scenarios) {
+        Ok(s) => s,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    let report = match run(config, robots, &scenarios, &opts) {
+        Ok(r) => r,
+        Err(e) => return crate::fail(1, &e),
+    };
+    println!("{}", summary(&report));
+    if let Some(path) = &out {
+        let written = serde_json::to_string_pretty(&report)
+            .map_err(anyhow::Error::from)
+            .and_then(|j| {
+                std::fs::write(path, j + "\n")
+                    .map_err(|e| anyhow::anyhow!("--out {}: {e}", path.display()))
+            });
+        if let Err(e) = written {
+            return crate::fail(1, &e);
+        }
+    }
+    if report.robots.iter().all(|r| r.success) {
+        std::process::ExitCode::SUCCESS
+    } else {
+        std::process::ExitCode::from(1)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::slope;

@@ -93,3 +93,74 @@ async fn robot_alive(session: &zenoh::Session, key: &str, wait: Duration) -> any
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
+
+/// Send a new instruction to a running robot (a goal change).
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The robot to instruct.
+    #[arg(long, value_name = "ID")]
+    pub robot: String,
+    /// Machine-readable form of the goal for the builtin planner and the
+    /// success check: CATEGORY=CONTAINER, repeatable; "*" is every other
+    /// category (e.g. --assign '*=white_basket').
+    #[arg(long, value_name = "CATEGORY=CONTAINER")]
+    pub assign: Vec<String>,
+    /// Seconds to wait for the robot's liveliness token.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    pub wait: f64,
+    /// The instruction, e.g. "Put everything in the white_basket."
+    pub text: String,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        robot,
+        assign,
+        wait,
+        text,
+    } = args;
+    let robot = match RobotId::new(robot.as_str()) {
+        Ok(r) => r,
+        Err(e) => {
+            return crate::fail(
+                crate::BAD_INPUT,
+                &format!("--robot {robot:?}: robot ID {e}"),
+            );
+        }
+    };
+    let goal = match build_goal(&text, &assign) {
+        Ok(g) => g,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    if !(wait.is_finite() && wait >= 0.0) {
+        return crate::fail(
+            crate::BAD_INPUT,
+            &format!("--wait {wait}: expected seconds >= 0"),
+        );
+    }
+    let mut zenoh = config.edge.zenoh.clone();
+    if zenoh.connect.is_none() && zenoh.config_file.is_none() {
+        zenoh.connect = DEFAULT_CONNECT.parse().ok().map(|ep| vec![ep]);
+        zenoh.listen = Some(Vec::new());
+    }
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(r) => r,
+        Err(e) => return crate::fail(1, &format!("cannot start the async runtime: {e}")),
+    };
+    let keys = config.edge.keys.clone();
+    let sent = runtime.block_on(send(
+        &zenoh,
+        &keys,
+        &robot,
+        &goal,
+        Duration::from_secs_f64(wait),
+    ));
+    match sent {
+        Ok(()) => {
+            println!("goal sent to {robot} on {}", keys.goal(&robot));
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => crate::fail(1, &e),
+    }
+}

@@ -100,3 +100,61 @@ fn write_json(path: &Path, state: &EnvState) -> anyhow::Result<()> {
     text.push('\n');
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
+
+/// Run the environment state estimator on the simulated camera: writes
+/// state.json (perceived), augmented.jpg/.png and truth.json.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenario file (see docs/scenarios.md).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// Output folder (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Simulated seconds to run first (time-based disturbances fire).
+    #[arg(long, default_value_t = 0.0, value_name = "T")]
+    pub at_time: f64,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args {
+        scenario,
+        out,
+        at_time,
+    } = args;
+    let scenario = match crate::scenario_at(&scenario, at_time) {
+        Ok(s) => s,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    match run(&scenario, &out, at_time, &config.edge) {
+        Ok(p) => {
+            println!(
+                "{} at t = {at_time} s: perceived {} objects (truth {}) in {} frames; wrote {}/state.json, truth.json, {}",
+                scenario.name,
+                p.state.objects.len(),
+                p.truth.objects.len(),
+                p.frames,
+                out.display(),
+                p.image
+                    .file_name()
+                    .map(|n| n.to_string_lossy())
+                    .unwrap_or_default()
+            );
+            for o in &p.state.objects {
+                println!(
+                    "  {:>3} {:<15} {:<13} at [{:.3}, {:.3}, {:.3}]  confidence {:.2}",
+                    o.id,
+                    o.label,
+                    o.location.as_str(),
+                    o.pose.p[0],
+                    o.pose.p[1],
+                    o.pose.p[2],
+                    o.confidence
+                );
+            }
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => crate::fail(1, &e),
+    }
+}

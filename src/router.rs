@@ -74,6 +74,35 @@ pub async fn run(zenoh: &ZenohSettings) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A Zenoh router for a site: edge agents, planner instances and tools
+/// connect to it as clients (instead of a separate zenohd). Runs until
+/// SIGINT/SIGTERM. TLS, access control and limits come from the Zenoh
+/// json5 file named by zenoh.config_file (e.g. config/zenoh/router.json5).
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Endpoints to listen on (repeatable; default: zenoh.listen from
+    /// the config, else tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+}
+
+/// Runs the command; its exit code.
+pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
+    let Args { listen } = args;
+    let zenoh = match settings(&config.edge.zenoh, &listen) {
+        Ok(z) => z,
+        Err(e) => return crate::fail(crate::BAD_INPUT, &e),
+    };
+    let runtime = match crate::runtime() {
+        Ok(r) => r,
+        Err(e) => return crate::fail(1, &e),
+    };
+    match runtime.block_on(run(&zenoh)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => crate::fail(1, &e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,273 @@
+//! Motion planning M (paper §III): pick and place as sequences of straight
+//! tool-centre-point lines, solved by IK at closely spaced waypoints (each
+//! seeded by the previous solution, so the arm takes the configuration
+//! nearest the one it is in), and time-parameterised within the Franka's
+//! published joint velocity and acceleration limits.
+//!
+//! - `pick`: over the object at transit height → descend to the grasp →
+//!   close → lift back to transit height;
+//! - `place`: over the container at transit height → descend until the held
+//!   object is just above the rim → open → retreat up.
+//!
+//! Transit height clears every known object and container with the held
+//! object hanging below the fingers. A line with a waypoint IK cannot reach
+//! fails the action with a reason (`MotionError`), which the next plan
+//! request carries.
+
+//!
+//! Layout: [`trajectory`] (joint paths, their speed profiles and controlled
+//! stops, an action's segments), [`planner`] (pick, place and free moves as
+//! IK'd TCP lines, collision-checked), [`placement`] (where to release an
+//! object in a container, how far a held object hangs below the hand).
+
+pub mod placement;
+pub mod planner;
+pub mod trajectory;
+
+use proact_model::ik;
+use proact_protocol::ObjectId;
+
+pub use placement::hang_of;
+pub use planner::Planner;
+pub use trajectory::{GRIP_TIME, Grip, JointPath, MAX_JOINT_STEP, Motion, Profile, Segment};
+
+/// Motion knobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionParams {
+    /// Fraction of the published joint velocity and acceleration limits used.
+    pub speed_scale: f64,
+    /// Distance between IK waypoints along a line, metres.
+    pub waypoint_step: f64,
+    /// Lowest transit height of the TCP, metres above the table.
+    pub min_transit: f64,
+    /// Clearance kept above everything in transit, and above the rim when
+    /// releasing, metres.
+    pub clearance: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            speed_scale: 0.5,
+            waypoint_step: 0.02,
+            min_transit: 0.30,
+            clearance: 0.05,
+        }
+    }
+}
+
+/// Why an action cannot be executed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MotionError {
+    #[error("object {0} is not in the current state")]
+    UnknownObject(ObjectId),
+    #[error("container {0} is not in the current state")]
+    UnknownContainer(String),
+    #[error("no continuous joint path for {what}: IK jumped {jump:.2} rad between waypoints")]
+    Discontinuous { what: String, jump: f64 },
+    #[error("collision on {what}: {hit}")]
+    Collision { what: String, hit: String },
+    #[error("unreachable: {what} ({source})")]
+    Unreachable {
+        what: String,
+        #[source]
+        source: ik::NoSolution,
+    },
+}
+
+impl MotionError {
+    /// The failure code a plan request carries.
+    pub fn code(&self) -> &'static str {
+        match self {
+            MotionError::UnknownObject(_) | MotionError::UnknownContainer(_) => "unknown_target",
+            MotionError::Unreachable { .. } | MotionError::Discontinuous { .. } => "unreachable",
+            MotionError::Collision { .. } => "collision",
+        }
+    }
+}
+
+#[cfg(all(test, feature = "sim"))]
+mod tests {
+    use super::*;
+    use crate::collision::Scene;
+    use nalgebra::Vector3;
+    use proact_model::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
+    use proact_protocol::EnvState;
+
+    #[test]
+    fn profiles_reach_the_end_at_rest_within_limits() {
+        for p in [
+            Profile {
+                length: 10.0,
+                v0: 0.0,
+                vmax: 2.0,
+                a: 1.0,
+            },
+            Profile {
+                length: 1.0,
+                v0: 0.0,
+                vmax: 5.0,
+                a: 1.0,
+            },
+            Profile {
+                length: 0.5,
+                v0: 1.0,
+                vmax: 1.0,
+                a: 1.0,
+            },
+        ] {
+            let d = p.duration();
+            let (s, v) = p.at(d);
+            assert!((s - p.length).abs() < 1e-9, "{p:?}: ends at {s}");
+            assert!(v.abs() < 1e-9);
+            let dt = d / 1000.0;
+            let mut prev = p.at(0.0);
+            for k in 1..=1000 {
+                let cur = p.at(k as f64 * dt);
+                assert!(cur.1 <= p.vmax.max(p.v0) + 1e-9);
+                assert!(((cur.1 - prev.1) / dt).abs() <= p.a * 1.0001 + 1e-6);
+                prev = cur;
+            }
+        }
+    }
+
+    #[test]
+    fn a_stop_decelerates_within_the_limit() {
+        let q0 = panda::READY;
+        let mut q1 = q0;
+        q1[0] += 1.0;
+        q1[3] += 0.5;
+        let points: Vec<Joints> = (0..=50)
+            .map(|k| std::array::from_fn(|j| q0[j] + (q1[j] - q0[j]) * k as f64 / 50.0))
+            .collect();
+        let path = JointPath::timed(points, 0.5);
+        let t = path.duration() / 2.0;
+        let stop = path.stopping_from(t);
+        assert_eq!(stop.at(0.0).0, path.at(t).0, "starts where the motion was");
+        assert!(stop.duration() > 0.0 && stop.duration() < path.duration() / 2.0);
+        let (end, v) = stop.at(stop.duration());
+        assert!(v.abs() < 1e-9);
+        assert!(end[0] < q1[0], "stops before the end");
+    }
+
+    /// S1's initial world and its true state.
+    fn s1() -> (proact_sim::world::World, EnvState) {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        (w, state)
+    }
+
+    #[test]
+    fn pick_and_place_motions_stay_within_the_joint_limits() {
+        let (w, state) = s1();
+        let planner = Planner::default();
+        let scale = planner.params.speed_scale;
+        for o in &state.objects {
+            let pick = planner.pick(&w.q, &state, o.id).expect("pick plans");
+            let bin = &state.containers[0];
+            let place = planner
+                .place(&pick.end, &state, &o.label, hang_of(&o.label), bin)
+                .expect("place plans");
+            for seg in pick.segments.iter().chain(&place.segments) {
+                let Segment::Move(path) = seg else { continue };
+                let dt = 1e-3;
+                let steps = (path.duration() / dt).ceil() as usize;
+                let qs: Vec<Joints> = (0..=steps).map(|k| path.at(k as f64 * dt).0).collect();
+                for k in 1..qs.len() {
+                    for j in 0..DOF {
+                        let v = (qs[k][j] - qs[k - 1][j]) / dt;
+                        assert!(
+                            v.abs() <= DQ_MAX[j] * scale * 1.01 + 1e-6,
+                            "{}: joint {j} at {v}",
+                            o.label
+                        );
+                        if k >= 2 {
+                            let a = (qs[k][j] - 2.0 * qs[k - 1][j] + qs[k - 2][j]) / (dt * dt);
+                            assert!(
+                                a.abs() <= DDQ_MAX[j] * 1.5,
+                                "{}: joint {j} accelerates at {a}",
+                                o.label
+                            );
+                        }
+                    }
+                    assert!(
+                        panda::limit_violation(&qs[k]).is_none(),
+                        "{}: inside the joint limits",
+                        o.label
+                    );
+                }
+            }
+            assert!(
+                pick.duration() < 10.0,
+                "{}: a pick takes {:.1} s",
+                o.label,
+                pick.duration()
+            );
+        }
+    }
+
+    #[test]
+    fn unreachable_targets_fail_with_a_reason() {
+        let (w, mut state) = s1();
+        state.objects[0].pose.p = [2.5, 0.0, 0.03];
+        let err = Planner::default()
+            .pick(&w.q, &state, state.objects[0].id)
+            .expect_err("too far");
+        assert_eq!(err.code(), "unreachable");
+        assert!(err.to_string().contains("object"), "{err}");
+        assert!(matches!(
+            Planner::default().pick(&w.q, &state, 999),
+            Err(MotionError::UnknownObject(999))
+        ));
+    }
+
+    #[test]
+    fn a_path_through_a_basket_wall_is_rejected() {
+        let (w, state) = s1();
+        let planner = Planner::default();
+        let scene = Scene::from_state(&state, &[]);
+        let c = &state.containers[0];
+        let (cx, cy) = ((c.min[0] + c.max[0]) / 2.0, (c.min[1] + c.max[1]) / 2.0);
+        // Down into the basket: free.
+        let inside = planner
+            .move_to(
+                &w.q,
+                Vector3::new(cx, cy, 0.06),
+                "into the basket",
+                &scene,
+                None,
+            )
+            .expect("free");
+        // Sideways out through the wall at 6 cm: refused, naming the wall.
+        let err = planner
+            .move_to(
+                &inside.end,
+                Vector3::new(c.min[0] - 0.08, cy, 0.06),
+                "out through the wall",
+                &scene,
+                None,
+            )
+            .expect_err("through the wall");
+        assert_eq!(err.code(), "collision");
+        assert!(err.to_string().contains("wall of red_basket"), "{err}");
+        // Over the rim instead: free.
+        let up = planner
+            .move_to(&inside.end, Vector3::new(cx, cy, 0.30), "up", &scene, None)
+            .expect("free");
+        assert!(
+            planner
+                .move_to(
+                    &up.end,
+                    Vector3::new(c.min[0] - 0.08, cy, 0.30),
+                    "over the rim",
+                    &scene,
+                    None
+                )
+                .is_ok()
+        );
+    }
+}
