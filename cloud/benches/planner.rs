@@ -15,7 +15,7 @@ use proact_cloud::planner::Planner;
 use proact_cloud::scheduler::{Limits, Scheduler, Ticket};
 use proact_cloud::testkit::fixtures::s2_replan;
 use proact_cloud::{builtin, fingerprint, parse, prompt};
-use proact_protocol::{PlanReply, PlanRequest, ReplyStatus, RobotId, Strategy, V1, decode, encode};
+use proact_protocol::{PlanRequest, RobotId, Strategy, decode, encode};
 
 fn benches(c: &mut Criterion) {
     let req = s2_replan(Strategy::Proact);
@@ -47,19 +47,13 @@ fn benches(c: &mut Criterion) {
             let received = Instant::now();
             let req: PlanRequest = decode(black_box(&bytes)).expect("decodes");
             let outcome = runtime.block_on(planner.plan(&req));
-            let reply = PlanReply {
-                v: V1,
-                robot: req.robot.clone(),
-                request_id: req.request_id.clone(),
-                seq: req.seq,
-                status: ReplyStatus::Ok,
-                plan: outcome.result.expect("plans"),
-                backend: "builtin".into(),
-                model: None,
-                latency_ms: received.elapsed().as_secs_f64() * 1e3,
-                attempts: 1,
-                error: None,
-            };
+            let reply = proact_cloud::reply::planned(
+                &req,
+                proact_cloud::reply::Answerer::BUILTIN,
+                received.elapsed().as_secs_f64() * 1e3,
+                1,
+                Ok(outcome.result.expect("plans")),
+            );
             encode(&reply).expect("encodes")
         })
     });

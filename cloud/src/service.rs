@@ -23,8 +23,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use proact_protocol::{
-    Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyError, ReplyStatus,
-    RobotId, V1, decode, encode,
+    Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyStatus, RobotId, decode,
+    encode,
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::{AbortHandle, JoinHandle};
@@ -34,6 +34,7 @@ use zenoh::query::Query;
 use crate::metrics::Metrics;
 use crate::planner::{Outcome, Planner};
 use crate::record::PlannerRecorder;
+use crate::reply;
 use crate::scheduler::{Decision, JobId, Limits, Scheduler, Ticket};
 
 /// How many decoded requests may wait to reach the driver before new ones
@@ -318,27 +319,12 @@ fn check(query: &Query, key_robot: Option<&RobotId>) -> Result<PlanRequest, (Rob
     Ok(req)
 }
 
-fn base_reply(
-    s: &Shared,
-    robot: RobotId,
-    request_id: &str,
-    seq: u64,
-    received: Instant,
-) -> PlanReply {
-    let backend = s.planner.backend();
-    PlanReply {
-        v: V1,
-        robot,
-        request_id: request_id.to_owned(),
-        seq,
-        status: ReplyStatus::Ok,
-        plan: vec![],
-        backend: backend.name().to_owned(),
-        model: backend.model().map(str::to_owned),
-        latency_ms: received.elapsed().as_secs_f64() * 1e3,
-        attempts: 0,
-        error: None,
-    }
+fn answerer(s: &Shared) -> reply::Answerer<'_> {
+    reply::Answerer::of(&s.planner)
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// The reply to a planned request; counts it.
@@ -349,21 +335,14 @@ fn planned_reply(
     result: Result<Vec<Action>, (ErrorCode, String)>,
     attempts: u32,
 ) -> PlanReply {
-    let mut reply = base_reply(s, req.robot.clone(), &req.request_id, req.seq, received);
-    reply.attempts = attempts;
-    match result {
-        Ok(plan) => {
+    match &result {
+        Ok(_) => {
             s.metrics.replies_ok.inc();
-            s.metrics.ok_latency(reply.latency_ms);
-            reply.plan = plan;
+            s.metrics.ok_latency(ms_since(received));
         }
-        Err((code, message)) => {
-            s.metrics.replies_error.inc();
-            reply.status = ReplyStatus::Error;
-            reply.error = Some(ReplyError { code, message });
-        }
+        Err(_) => s.metrics.replies_error.inc(),
     }
-    reply
+    reply::planned(req, answerer(s), ms_since(received), attempts, result)
 }
 
 /// Plans `req` at once if the backend is instant (no I/O): its future is
@@ -388,11 +367,15 @@ fn error_reply(
     code: ErrorCode,
     message: String,
 ) -> PlanReply {
-    PlanReply {
-        status: ReplyStatus::Error,
-        error: Some(ReplyError { code, message }),
-        ..base_reply(s, robot, request_id, seq, received)
-    }
+    reply::refused(
+        robot,
+        request_id,
+        seq,
+        answerer(s),
+        ms_since(received),
+        code,
+        message,
+    )
 }
 
 /// A job the driver knows about: queued, running, or waiting on a flight.
@@ -658,12 +641,12 @@ impl Driver {
             if status == ReplyStatus::Superseded {
                 self.s.metrics.superseded.inc();
             }
-            let mut reply = base_reply(
-                &self.s,
+            let mut reply = reply::to(
                 job.req.robot.clone(),
                 &job.req.request_id,
                 job.req.seq,
-                job.received,
+                answerer(&self.s),
+                ms_since(job.received),
             );
             reply.status = status;
             let _ = job.reply.send(reply);

@@ -13,7 +13,7 @@ use proact_edge::perception::estimator::EstimatorParams;
 use proact_edge::runner::Cell;
 use proact_edge::sim::{RigConfig, SimRig};
 use proact_model::camera::Camera;
-use proact_protocol::{Event, PlanReply, PlanRequest, ReplyStatus, RobotId, Strategy, V1};
+use proact_protocol::{Event, PlanReply, PlanRequest, RobotId, Strategy};
 use proact_sim::scenario::Scenario;
 
 fn scenario(name: &str) -> Scenario {
@@ -32,19 +32,13 @@ struct Instant {
 impl PlanLink for Instant {
     fn request(&mut self, req: &PlanRequest) {
         let plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable");
-        self.replies.push_back(PlanReply {
-            v: V1,
-            robot: req.robot.clone(),
-            request_id: req.request_id.clone(),
-            seq: req.seq,
-            status: ReplyStatus::Ok,
-            plan,
-            backend: "builtin".into(),
-            model: None,
-            latency_ms: 0.0,
-            attempts: 1,
-            error: None,
-        });
+        self.replies.push_back(proact_cloud::reply::planned(
+            req,
+            proact_cloud::reply::Answerer::BUILTIN,
+            0.0,
+            1,
+            Ok(plan),
+        ));
     }
     fn poll(&mut self) -> Option<PlanReply> {
         self.replies.pop_front()
@@ -150,30 +144,14 @@ impl PlanLink for Service {
         let answer = req.validate().map_err(|e| e.to_string()).and_then(|()| {
             proact_cloud::builtin::plan(&req.state, &req.goal).map_err(|e| e.to_string())
         });
-        let (status, plan, error) = match answer {
-            Ok(plan) => (ReplyStatus::Ok, plan, None),
-            Err(message) => (
-                ReplyStatus::Error,
-                Vec::new(),
-                Some(proact_protocol::ReplyError {
-                    code: proact_protocol::ErrorCode::BadRequest,
-                    message,
-                }),
-            ),
-        };
-        self.replies.push_back(PlanReply {
-            v: V1,
-            robot: req.robot.clone(),
-            request_id: req.request_id.clone(),
-            seq: req.seq,
-            status,
-            plan,
-            backend: "builtin".into(),
-            model: None,
-            latency_ms: 0.0,
-            attempts: 1,
-            error,
-        });
+        let answer = answer.map_err(|m| (proact_protocol::ErrorCode::BadRequest, m));
+        self.replies.push_back(proact_cloud::reply::planned(
+            req,
+            proact_cloud::reply::Answerer::BUILTIN,
+            0.0,
+            1,
+            answer,
+        ));
     }
     fn poll(&mut self) -> Option<PlanReply> {
         self.replies.pop_front()

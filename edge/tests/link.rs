@@ -18,8 +18,7 @@ use proact_edge::runner::Cell;
 use proact_edge::sim::{RigConfig, SimRig};
 use proact_model::camera::Camera;
 use proact_protocol::{
-    Event, EventBody, KeySpace, PlanReply, PlanRequest, ReplyStatus, RobotId, Strategy, V1, decode,
-    encode,
+    Event, EventBody, KeySpace, PlanReply, PlanRequest, RobotId, Strategy, decode, encode,
 };
 use proact_sim::scenario::Scenario;
 
@@ -68,19 +67,12 @@ impl PlanLink for Recording {
 }
 
 fn reply_to(req: &PlanRequest) -> PlanReply {
-    PlanReply {
-        v: V1,
-        robot: req.robot.clone(),
-        request_id: req.request_id.clone(),
-        seq: req.seq,
-        status: ReplyStatus::Ok,
-        plan: proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable"),
-        backend: "test".into(),
+    let by = proact_cloud::reply::Answerer {
+        backend: "test",
         model: None,
-        latency_ms: 1.0,
-        attempts: 1,
-        error: None,
-    }
+    };
+    let plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable");
+    proact_cloud::reply::planned(req, by, 1.0, 1, Ok(plan))
 }
 
 #[test]

@@ -23,7 +23,7 @@ use proact_model::camera::Camera;
 use proact_model::panda::{self, DDQ_MAX, DOF, Joints};
 use proact_protocol::{
     Action, EnvState, Event, EventBody, Goal, Gripper, Location, Object, PlanReply, PlanRequest,
-    Pose, ReplyStatus, RobotId, Strategy, V1,
+    Pose, RobotId, Strategy, V1,
 };
 
 const DT: f64 = 1.0 / 30.0;
@@ -239,19 +239,13 @@ impl PlanLink for Planner {
     fn request(&mut self, req: &PlanRequest) {
         self.requests.push(req.clone());
         let plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable");
-        self.replies.push_back(PlanReply {
-            v: V1,
-            robot: req.robot.clone(),
-            request_id: req.request_id.clone(),
-            seq: req.seq,
-            status: ReplyStatus::Ok,
-            plan,
-            backend: "builtin".into(),
-            model: None,
-            latency_ms: 0.0,
-            attempts: 1,
-            error: None,
-        });
+        self.replies.push_back(proact_cloud::reply::planned(
+            req,
+            proact_cloud::reply::Answerer::BUILTIN,
+            0.0,
+            1,
+            Ok(plan),
+        ));
     }
     fn poll(&mut self) -> Option<PlanReply> {
         self.replies.pop_front()

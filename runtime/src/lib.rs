@@ -8,7 +8,12 @@
 //!   `--set`), the key and what was expected;
 //! - [`zenoh_section`]: the shared `[zenoh]` and `prefix` keys and the Zenoh
 //!   session they open;
-//! - [`logging`]: the tracing subscriber.
+//! - [`check`]: [`Checker`], the stage-two helper that validates keys;
+//! - [`cli`]: [`ConfigArgs`], `--config FILE` and `--set KEY=VALUE`;
+//! - [`secrets`]: API keys from the environment variables config names
+//!   ([`Secret`], never in `Debug` or `Serialize`);
+//! - [`record`]: the MCAP writer settings shared by recordings;
+//! - [`logging`]: the tracing subscriber (colour only on a terminal).
 //!
 //! Each crate owns the config sections of what it runs (`[edge]` in
 //! proact-edge, `[planner]` in proact-cloud) and validates them in its own

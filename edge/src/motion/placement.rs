@@ -50,7 +50,7 @@ pub(crate) fn release_spot(state: &EnvState, target: &Container, label: &str) ->
 }
 
 /// How far below the TCP a held object of `label` reaches, when grasped by
-/// [`Planner::pick`] (fingertips 3 cm below its top).
+/// [`Planner::pick`](super::Planner::pick) (fingertips 3 cm below its top).
 pub fn hang_of(label: &str) -> f64 {
     let h = half_height(label);
     (2.0 * h - 0.03).max(h)
