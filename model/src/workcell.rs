@@ -673,6 +673,21 @@ center = [0.45, -0.40]
     }
 
     #[test]
+    fn the_shipped_example_parses_and_states_the_defaults() {
+        let p =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/workcell.toml");
+        let w = Workcell::load(&p).expect("config/workcell.toml is valid");
+        assert_eq!(w.name, "tabletop");
+        assert_eq!(w.table, TableSpec::default());
+        let c = w.camera.camera(Camera::default_tabletop());
+        assert_eq!(
+            c,
+            Camera::default_tabletop(),
+            "the example's camera is the default one"
+        );
+    }
+
+    #[test]
     fn a_scenario_file_is_a_workcell() {
         let text = format!(
             "name = \"S9\"\ndescription = \"d\"\ngoal = {{ text = \"sort\" }}\n{TWO}\n[[object]]\nkind = \"cube\"\nat = [0.3, 0.0]\n"
