@@ -391,3 +391,43 @@ fn the_next_episode_keeps_the_configured_segmenter() {
     );
     assert_eq!(r.scenario().name, "S3");
 }
+
+#[test]
+fn an_object_held_at_the_start_is_shown_to_the_camera_before_the_first_plan() {
+    // The hand hides what it holds at the ready pose: the agent moves it
+    // into view first (an executor state, on the simulated arm like any
+    // motion), then asks for its first plan with the object as held.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[object]]\nkind = \"tennis_ball\"\nat = \"gripper\"\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S1-held.toml")).expect("valid");
+    let mut rig = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let o = rig.run(&mut link);
+    assert!(o.success, "{o:?}");
+    let asked_ms = link
+        .events
+        .iter()
+        .find(|e| e.body.kind() == "replan_requested")
+        .map(|e| e.stamp_ms)
+        .expect("a request");
+    assert!(
+        asked_ms >= 300,
+        "the arm moved to show the object before planning (asked at {asked_ms} ms)"
+    );
+    let first = link
+        .events
+        .iter()
+        .find_map(|e| match &e.body {
+            proact_protocol::EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+        .expect("a plan");
+    // Held and seen: the first plan places it without picking it.
+    assert!(
+        matches!(first.first(), Some(proact_protocol::Action::Place { .. })),
+        "{first:?}"
+    );
+}
