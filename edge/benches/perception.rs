@@ -49,7 +49,7 @@ fn bench(c: &mut Criterion) {
             instance: &frame.instance,
             labels: &labels,
             region: None,
-            object_uid: Instance::object_uid,
+            object_base: proact_sim::render::OBJECT_BASE,
         }),
     };
     let robot = Proprioception {
@@ -109,7 +109,7 @@ fn bench(c: &mut Criterion) {
                 instance: &five.instance,
                 labels: &labels,
                 region: None,
-                object_uid: Instance::object_uid,
+                object_base: proact_sim::render::OBJECT_BASE,
             }),
             ..view
         };

@@ -166,7 +166,7 @@ impl Rig {
                 instance: &self.frame.instance,
                 labels: &labels,
                 region: None,
-                object_uid: proact_sim::render::Instance::object_uid,
+                object_base: proact_sim::render::OBJECT_BASE,
             }),
         };
         let robot = Proprioception {

@@ -674,8 +674,7 @@ center = [0.45, -0.40]
 
     #[test]
     fn the_shipped_example_parses_and_states_the_defaults() {
-        let p =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/workcell.toml");
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/workcell.toml");
         let w = Workcell::load(&p).expect("config/workcell.toml is valid");
         assert_eq!(w.name, "tabletop");
         assert_eq!(w.table, TableSpec::default());

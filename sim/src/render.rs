@@ -30,7 +30,8 @@ pub enum Instance {
     Object(u32),
 }
 
-const OBJECT_BASE: u32 = 0x1_0000;
+/// Pixels showing simulated object `uid` hold `OBJECT_BASE + uid`.
+pub const OBJECT_BASE: u32 = 0x1_0000;
 const CONTAINER_BASE: u32 = 0x1000;
 const ARM_BASE: u32 = 0x2000;
 const GRIPPER: u32 = 0x3000;

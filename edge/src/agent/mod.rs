@@ -389,8 +389,12 @@ impl Agent {
                 if let Err(e) = self.estimator.step(&f.view, &robot, f.stamp_s) {
                     tracing::error!("perception: {e}");
                 }
+                // Kept for the augmented image only when someone reads
+                // images (a frame is ~1 MB: not copied for nothing).
                 self.rgb.clear();
-                self.rgb.extend_from_slice(f.view.rgb);
+                if io.link.wants_images() {
+                    self.rgb.extend_from_slice(f.view.rgb);
+                }
                 self.latest = Some(self.estimator.state(&self.cfg.robot, stamp));
             }
             None => {}

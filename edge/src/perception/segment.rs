@@ -37,9 +37,9 @@ pub struct SimTruth<'a> {
     /// instance buffer shows no object (the renderer knows); `None`: the
     /// whole frame.
     pub region: Option<[u32; 4]>,
-    /// The object uid an instance-buffer value shows, if it shows an
-    /// object (the renderer's encoding).
-    pub object_uid: fn(u32) -> Option<u32>,
+    /// Pixels showing an object hold `object_base + uid` (the renderer's
+    /// encoding); smaller values show no object.
+    pub object_base: u32,
 }
 
 /// One detected object.
@@ -156,7 +156,7 @@ impl Segmenter for SimSegmenter {
             let mut last: Option<(u32, usize)> = None;
             let (a, b) = (row + x0.min(w), row + (x1 + 1).min(w));
             for (i, &v) in truth.instance[a..b].iter().enumerate() {
-                let Some(uid) = (truth.object_uid)(v) else {
+                let Some(uid) = v.checked_sub(truth.object_base) else {
                     last = None;
                     continue;
                 };
@@ -280,7 +280,7 @@ mod tests {
                 instance: &f.instance,
                 labels,
                 region: f.moving_region(),
-                object_uid: proact_sim::render::Instance::object_uid,
+                object_base: proact_sim::render::OBJECT_BASE,
             }),
         }
     }

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 
 use proact_model::camera::Camera;
 use proact_protocol::{EnvState, RobotId};
-use proact_sim::render::{Frame, Instance, Renderer};
+use proact_sim::render::{Frame, OBJECT_BASE, Renderer};
 use proact_sim::world::World;
 
 use crate::camera::{CameraSource, Capture, Frame as CameraFrame};
@@ -74,7 +74,7 @@ impl SimCamera {
                 instance: &self.frame.instance,
                 labels: &self.labels,
                 region: self.frame.moving_region(),
-                object_uid: Instance::object_uid,
+                object_base: OBJECT_BASE,
             }),
         }
     }
