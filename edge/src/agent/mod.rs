@@ -69,6 +69,29 @@ pub trait PlanLink {
     }
 }
 
+/// A borrowed link is a link (so that runners generic over the link take
+/// `&mut dyn PlanLink` too).
+impl<T: PlanLink + ?Sized> PlanLink for &mut T {
+    fn request(&mut self, req: &PlanRequest) {
+        (**self).request(req);
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        (**self).poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        (**self).publish(out);
+    }
+    fn goal(&mut self) -> Option<Goal> {
+        (**self).goal()
+    }
+    fn planners_alive(&self) -> Option<usize> {
+        (**self).planners_alive()
+    }
+    fn wants_images(&self) -> bool {
+        (**self).wants_images()
+    }
+}
+
 /// What the agent publishes.
 #[derive(Debug, Clone, Copy)]
 pub enum Outbound<'a> {

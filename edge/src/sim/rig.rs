@@ -166,10 +166,14 @@ impl SimRig {
     /// Runs the episode to its end as fast as it goes (for in-process
     /// planners that answer at once); returns the outcome.
     pub fn run(&mut self, link: &mut dyn PlanLink) -> Outcome {
-        self.start(link);
-        while !self.agent.finished() {
-            self.step(link);
-        }
+        let mut link = link;
+        crate::runner::run(
+            self,
+            &mut link,
+            crate::runner::Pacing::Fastest,
+            &crate::runner::Until::EpisodeEnd,
+            |_, _| {},
+        );
         self.outcome()
     }
 
