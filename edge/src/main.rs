@@ -241,10 +241,12 @@ fn empty_cell(w: &Workcell) -> proact_sim::scenario::Scenario {
     proact_sim::scenario::Scenario {
         name: w.name.clone(),
         description: format!("the work cell {w}"),
+        // Nothing to sort yet: the first episode is done at once; goals
+        // then come on the goal key.
         goal: proact_protocol::Goal {
             v: proact_protocol::V1,
-            text: "Wait for an instruction.".into(),
-            assign: None,
+            text: "Nothing to do until an instruction arrives.".into(),
+            assign: Some(Default::default()),
         },
         containers: w.containers.clone(),
         objects: Vec::new(),

@@ -191,3 +191,39 @@ fn bad_workcell_files_exit_2_naming_file_line_and_field() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("lab-2"));
 }
+
+#[test]
+fn a_workcell_without_a_scenario_runs_an_empty_cell_once() {
+    // The site's fixtures alone: nothing to sort, one (empty) plan, done.
+    let rt = runtime();
+    let port = free_port();
+    let (session, handle) = rt.block_on(planner("peer", port));
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = Command::new(env!("CARGO_BIN_EXE_proact-edge"))
+        .args(["--config", &format!("{root}/../config/edge.toml")])
+        .args(["--workcell", &format!("{root}/../config/workcell.toml")])
+        .arg("--once")
+        .args(["--set", "zenoh.mode=peer", "--set", "zenoh.listen=[]"])
+        .args([
+            "--set",
+            &format!("zenoh.connect=[\"tcp/127.0.0.1:{port}\"]"),
+        ])
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("tabletop: goal reached"), "{stdout}");
+    assert!(
+        handle.metrics().requests.get() >= 1,
+        "the planner was asked"
+    );
+    rt.block_on(async {
+        handle.shutdown().await;
+        let _ = session.close().await;
+    });
+}
