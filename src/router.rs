@@ -52,6 +52,10 @@ pub async fn run(zenoh: &ZenohSettings) -> anyhow::Result<()> {
     let listen = config
         .get_json("listen/endpoints")
         .unwrap_or_else(|_| "?".into());
+    // Signals first: a SIGTERM that arrives while the router starts (or
+    // right after it listens) still ends it cleanly.
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("cannot watch SIGTERM")?;
     let session = zenoh::open(config)
         .await
         .map_err(|e| anyhow::anyhow!("cannot open the router (listen {listen}): {e}"))?;
@@ -60,8 +64,6 @@ pub async fn run(zenoh: &ZenohSettings) -> anyhow::Result<()> {
     {
         println!("proact router {zid} listening on {listen}");
     }
-    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .context("cannot watch SIGTERM")?;
     tokio::select! {
         _ = tokio::signal::ctrl_c() => {}
         _ = term.recv() => {}

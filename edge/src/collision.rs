@@ -93,6 +93,20 @@ pub fn half_extents(label: &str) -> [f64; 3] {
     proact_model::objects::object(label).map_or([0.025; 3], |k| k.size().map(|s| s / 2.0))
 }
 
+/// The pose of an object's bounding box: its perceived pose, upright for a
+/// ball (its orientation is arbitrary, and a tilted box around it would
+/// reach below the table it rests on).
+pub fn box_pose(label: &str, pose: &proact_protocol::Pose) -> Isometry3<f64> {
+    let iso = crate::isometry(pose);
+    let ball = proact_model::objects::object(label)
+        .is_some_and(|k| matches!(k.shape, proact_model::objects::Shape::Sphere { .. }));
+    if ball {
+        Isometry3::from_parts(iso.translation, nalgebra::UnitQuaternion::identity())
+    } else {
+        iso
+    }
+}
+
 impl Scene {
     /// The table, the containers and every object of `state` except those
     /// in `ignore` and the one in the gripper.
@@ -137,7 +151,7 @@ impl Scene {
             }
             obstacles.push(Obstacle::new(
                 format!("object {} ({})", o.id, o.label),
-                pose(&crate::isometry(&o.pose)),
+                pose(&box_pose(&o.label, &o.pose)),
                 cuboid(half_extents(&o.label)),
                 true,
                 None,

@@ -162,6 +162,31 @@ mod tests {
     }
 
     #[test]
+    fn a_ball_perceived_tilted_is_still_picked() {
+        // A ball's orientation is arbitrary: its box stays upright, or a
+        // tilted box would reach below the table and every lift "collides".
+        let (w, mut state) = s1();
+        let r = proact_model::objects::object("tennis_ball").map_or(0.033, |k| k.size()[2] / 2.0);
+        // A box corner straight down: its box would reach √3 r below the centre.
+        let axis = nalgebra::Unit::new_normalize(Vector3::new(1.0, -1.0, 0.0));
+        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&axis, (1.0f64 / 3f64.sqrt()).acos());
+        let q = tilt.quaternion();
+        state.objects.push(proact_protocol::Object {
+            id: 99,
+            label: "tennis_ball".into(),
+            pose: proact_protocol::Pose {
+                p: [0.33, 0.22, r],
+                q: [q.i, q.j, q.k, q.w],
+            },
+            location: proact_protocol::Location::Table,
+            confidence: 1.0,
+        });
+        Planner::default()
+            .pick(&w.q, &state, 99)
+            .expect("the tilted ball is picked");
+    }
+
+    #[test]
     fn pick_and_place_motions_stay_within_the_joint_limits() {
         let (w, state) = s1();
         let planner = Planner::default();

@@ -195,7 +195,7 @@ impl Planner {
         let name = format!("object {object}");
         let scene = Scene::from_state(state, &[object]);
         let half = crate::collision::half_extents(&o.label);
-        let obj_pose = Isometry3::from_parts(Translation3::from(c), rot);
+        let obj_pose = crate::collision::box_pose(&o.label, &o.pose);
         let (lift_scene, cleared) = scene
             .lifting_out_of(o.location.container().map(|c| c.as_str()))
             .clearing(&obj_pose, half);
