@@ -151,15 +151,31 @@ fn main() -> ExitCode {
     }
 }
 
-/// The scenario file and `--at-time` of `render` and `perceive`, checked.
-pub(crate) fn scenario_at(
-    path: &std::path::Path,
-    at_time: f64,
-) -> Result<proact_sim::scenario::Scenario, String> {
-    if !(at_time.is_finite() && at_time >= 0.0) {
-        return Err(format!("--at-time {at_time}: expected seconds >= 0"));
+/// `--scenario FILE --out DIR [--at-time T]` of `render` and `perceive`.
+#[derive(Debug, clap::Args)]
+pub struct SceneAt {
+    /// Scenario file (see docs/scenarios.md).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: std::path::PathBuf,
+    /// Output folder (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: std::path::PathBuf,
+    /// Simulated seconds to run first (time-based disturbances fire).
+    #[arg(long, default_value_t = 0.0, value_name = "T")]
+    pub at_time: f64,
+}
+
+impl SceneAt {
+    /// The scenario file at `--at-time`, checked.
+    pub(crate) fn load(
+        path: &std::path::Path,
+        at_time: f64,
+    ) -> Result<proact_sim::scenario::Scenario, String> {
+        if !(at_time.is_finite() && at_time >= 0.0) {
+            return Err(format!("--at-time {at_time}: expected seconds >= 0"));
+        }
+        proact_sim::scenario::Scenario::load(path).map_err(|e| e.to_string())
     }
-    proact_sim::scenario::Scenario::load(path).map_err(|e| e.to_string())
 }
 
 pub(crate) fn fail(code: u8, e: &dyn std::fmt::Display) -> ExitCode {

@@ -91,18 +91,9 @@ fn colour_ids(f: &Frame) -> Vec<u8> {
 }
 
 /// Write what the simulated camera sees: rgb.png, depth.png, ids.png.
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// Scenario file (see docs/scenarios.md).
-    #[arg(long, value_name = "FILE")]
-    pub scenario: std::path::PathBuf,
-    /// Output folder (created if needed).
-    #[arg(long, value_name = "DIR")]
-    pub out: std::path::PathBuf,
-    /// Simulated seconds to advance first (time-based disturbances fire).
-    #[arg(long, default_value_t = 0.0, value_name = "T")]
-    pub at_time: f64,
-}
+/// A scenario, an output folder and a moment (shared with `render` /
+/// `perceive`).
+pub type Args = crate::SceneAt;
 
 /// Runs the command; its exit code.
 pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
@@ -111,7 +102,7 @@ pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process
         out,
         at_time,
     } = args;
-    let scenario = match crate::scenario_at(&scenario, at_time) {
+    let scenario = match crate::SceneAt::load(&scenario, at_time) {
         Ok(s) => s,
         Err(e) => return crate::fail(crate::BAD_INPUT, &e),
     };
