@@ -166,15 +166,13 @@ pub struct SceneAt {
 }
 
 impl SceneAt {
-    /// The scenario file at `--at-time`, checked.
-    pub(crate) fn load(
-        path: &std::path::Path,
-        at_time: f64,
-    ) -> Result<proact_sim::scenario::Scenario, String> {
-        if !(at_time.is_finite() && at_time >= 0.0) {
-            return Err(format!("--at-time {at_time}: expected seconds >= 0"));
+    /// The scenario file, with `--at-time` checked.
+    pub(crate) fn load(&self) -> Result<proact_sim::scenario::Scenario, String> {
+        let t = self.at_time;
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(format!("--at-time {t}: expected seconds >= 0"));
         }
-        proact_sim::scenario::Scenario::load(path).map_err(|e| e.to_string())
+        proact_sim::scenario::Scenario::load(&self.scenario).map_err(|e| e.to_string())
     }
 }
 

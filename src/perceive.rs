@@ -101,23 +101,17 @@ fn write_json(path: &Path, state: &EnvState) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Run the environment state estimator on the simulated camera: writes
-/// state.json (perceived), augmented.jpg/.png and truth.json.
-/// A scenario, an output folder and a moment (shared with `render` /
-/// `perceive`).
+/// `--scenario FILE --out DIR [--at-time T]`, shared with the other
+/// simulated-camera command.
 pub type Args = crate::SceneAt;
 
 /// Runs the command; its exit code.
 pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
-    let Args {
-        scenario,
-        out,
-        at_time,
-    } = args;
-    let scenario = match crate::SceneAt::load(&scenario, at_time) {
+    let scenario = match args.load() {
         Ok(s) => s,
         Err(e) => return crate::fail(crate::BAD_INPUT, &e),
     };
+    let Args { out, at_time, .. } = args;
     match run(&scenario, &out, at_time, &config.edge) {
         Ok(p) => {
             println!(

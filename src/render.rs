@@ -90,22 +90,17 @@ fn colour_ids(f: &Frame) -> Vec<u8> {
         .collect()
 }
 
-/// Write what the simulated camera sees: rgb.png, depth.png, ids.png.
-/// A scenario, an output folder and a moment (shared with `render` /
-/// `perceive`).
+/// `--scenario FILE --out DIR [--at-time T]`, shared with the other
+/// simulated-camera command.
 pub type Args = crate::SceneAt;
 
 /// Runs the command; its exit code.
 pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process::ExitCode {
-    let Args {
-        scenario,
-        out,
-        at_time,
-    } = args;
-    let scenario = match crate::SceneAt::load(&scenario, at_time) {
+    let scenario = match args.load() {
         Ok(s) => s,
         Err(e) => return crate::fail(crate::BAD_INPUT, &e),
     };
+    let Args { out, at_time, .. } = args;
     match run(&scenario, &out, at_time, &config.edge.sim) {
         Ok(_) => {
             println!(
