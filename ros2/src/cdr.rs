@@ -28,7 +28,10 @@ pub enum CdrError {
         have: usize,
     },
     #[error("`{field}` is not a valid string: {why}")]
-    BadString { field: &'static str, why: &'static str },
+    BadString {
+        field: &'static str,
+        why: &'static str,
+    },
     #[error("`{field}` = {value}: {why}")]
     Invalid {
         field: &'static str,
@@ -279,10 +282,7 @@ impl<'a> Reader<'a> {
         (0..n).map(|_| self.f64(field)).collect()
     }
     /// `float64[N]`.
-    pub fn f64_array<const N: usize>(
-        &mut self,
-        field: &'static str,
-    ) -> Result<[f64; N], CdrError> {
+    pub fn f64_array<const N: usize>(&mut self, field: &'static str) -> Result<[f64; N], CdrError> {
         let mut a = [0.0; N];
         for x in &mut a {
             *x = self.f64(field)?;
@@ -340,14 +340,23 @@ mod tests {
         let b = w.finish();
         let err = Reader::new(&b).and_then(|mut r| r.f64s("Image.data"));
         assert!(
-            matches!(err, Err(CdrError::Truncated { field: "Image.data", .. })),
+            matches!(
+                err,
+                Err(CdrError::Truncated {
+                    field: "Image.data",
+                    ..
+                })
+            ),
             "{err:?}"
         );
         assert!(matches!(
             Reader::new(&[0, 0, 0, 0]),
             Err(CdrError::Encapsulation([0, 0]))
         ));
-        assert!(matches!(Reader::new(&[0, 1]), Err(CdrError::NoHeader { len: 2 })));
+        assert!(matches!(
+            Reader::new(&[0, 1]),
+            Err(CdrError::NoHeader { len: 2 })
+        ));
     }
 
     #[test]

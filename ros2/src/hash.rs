@@ -351,12 +351,18 @@ fn build() -> BTreeMap<String, Vec<Field>> {
                 "multi_dof_trajectory",
                 Ty::Nested("trajectory_msgs/msg/MultiDOFJointTrajectory"),
             ),
-            seq("path_tolerance", Ty::Nested("control_msgs/msg/JointTolerance")),
+            seq(
+                "path_tolerance",
+                Ty::Nested("control_msgs/msg/JointTolerance"),
+            ),
             seq(
                 "component_path_tolerance",
                 Ty::Nested("control_msgs/msg/JointComponentTolerance"),
             ),
-            seq("goal_tolerance", Ty::Nested("control_msgs/msg/JointTolerance")),
+            seq(
+                "goal_tolerance",
+                Ty::Nested("control_msgs/msg/JointTolerance"),
+            ),
             seq(
                 "component_goal_tolerance",
                 Ty::Nested("control_msgs/msg/JointComponentTolerance"),

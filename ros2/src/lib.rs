@@ -8,3 +8,6 @@
 
 pub mod cdr;
 pub mod hash;
+pub mod keys;
+pub mod msg;
+pub mod node;
