@@ -5,7 +5,7 @@
 use proact_cloud::PlannerConfig;
 use proact_cloud::config::PlannerRaw;
 use proact_edge::EdgeConfig;
-use proact_edge::config::{EdgeRaw, PerceptionRaw, SimRaw};
+use proact_edge::config::{EdgeRaw, PerceptionRaw, Ros2Raw, SimRaw};
 use proact_runtime::{ConfigDoc, ConfigError, ZenohRaw};
 use serde::Deserialize;
 
@@ -18,6 +18,7 @@ struct ProactFile {
     edge: EdgeRaw,
     perception: PerceptionRaw,
     sim: SimRaw,
+    ros2: Ros2Raw,
     planner: PlannerRaw,
 }
 
@@ -39,6 +40,7 @@ impl ProactConfig {
                 f.edge,
                 f.perception,
                 f.sim,
+                f.ros2,
             )?,
             planner: PlannerConfig::from_parts(doc, f.prefix, f.zenoh, f.planner)?,
         })

@@ -21,6 +21,7 @@ pub struct EdgeRaw {
     pub relevance_filter: bool,
     pub strategy: Strategy,
     pub driver: DriverKind,
+    pub camera: CameraKind,
     pub planner_timeout_ms: u64,
     pub retry_initial_ms: u64,
     pub retry_max_ms: u64,
@@ -39,6 +40,7 @@ impl Default for EdgeRaw {
             relevance_filter: false,
             strategy: Strategy::Proact,
             driver: DriverKind::Sim,
+            camera: CameraKind::Sim,
             planner_timeout_ms: 30_000,
             retry_initial_ms: 250,
             retry_max_ms: 4_000,
@@ -58,6 +60,171 @@ pub enum DriverKind {
     /// The simulated Franka tabletop.
     #[default]
     Sim,
+    /// A franka_ros2-style robot on the ROS 2 graph (`[ros2]`).
+    Ros2,
+}
+
+/// Which `CameraSource` feeds perception.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraKind {
+    /// The simulated camera of the sim driver's world.
+    #[default]
+    Sim,
+    /// realsense2_camera-style topics on the ROS 2 graph (`[ros2]`).
+    Ros2,
+}
+
+/// `[ros2]`, stage one (contract §8; docs/ros2.md).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ros2Raw {
+    pub domain_id: u32,
+    /// `"rihs01"` or `"none"`.
+    pub type_hash: String,
+    /// `"rmw_zenoh"` or `"bridge"` (zenoh-bridge-ros2dds).
+    pub mapping: String,
+    pub node_name: String,
+    pub joint_prefix: String,
+    /// The robot's base frame (default `{joint_prefix}_link0`).
+    pub base_frame: String,
+    pub color_topic: String,
+    pub depth_topic: String,
+    pub camera_info_topic: String,
+    pub joint_states_topic: String,
+    pub trajectory_action: String,
+    pub grasp_action: String,
+    pub move_action: String,
+    /// Joint states older than this hold the robot.
+    pub stale_ms: u64,
+    /// Colour and depth stamps further apart than this do not pair.
+    pub sync_tolerance_ms: u64,
+    /// An action server that does not answer a goal within this fails it.
+    pub goal_timeout_ms: u64,
+    /// Trajectory points are this far apart.
+    pub trajectory_dt_ms: u64,
+    /// A grasp succeeds with the fingers between these widths (metres).
+    pub grasp_width_min: f64,
+    pub grasp_width_max: f64,
+    pub grasp_speed: f64,
+    pub grasp_force: f64,
+    pub open_width: f64,
+    /// How long `proact-edge` waits for CameraInfo before it starts.
+    pub startup_timeout_s: f64,
+}
+
+impl Default for Ros2Raw {
+    fn default() -> Self {
+        Self {
+            domain_id: 0,
+            type_hash: "rihs01".into(),
+            mapping: "rmw_zenoh".into(),
+            node_name: "proact_edge".into(),
+            joint_prefix: "fr3".into(),
+            base_frame: String::new(),
+            color_topic: "/camera/camera/color/image_raw".into(),
+            depth_topic: "/camera/camera/aligned_depth_to_color/image_raw".into(),
+            camera_info_topic: "/camera/camera/color/camera_info".into(),
+            joint_states_topic: "/joint_states".into(),
+            trajectory_action: "/fr3_arm_controller/follow_joint_trajectory".into(),
+            grasp_action: "/franka_gripper/grasp".into(),
+            move_action: "/franka_gripper/move".into(),
+            stale_ms: 100,
+            sync_tolerance_ms: 20,
+            goal_timeout_ms: 2_000,
+            trajectory_dt_ms: 50,
+            grasp_width_min: 0.005,
+            grasp_width_max: 0.08,
+            grasp_speed: 0.1,
+            grasp_force: 20.0,
+            open_width: 0.08,
+            startup_timeout_s: 30.0,
+        }
+    }
+}
+
+impl Ros2Raw {
+    /// The joint names, `{prefix}_joint1..7`.
+    pub fn joint_names(&self) -> Vec<String> {
+        (1..=7)
+            .map(|i| format!("{}_joint{i}", self.joint_prefix))
+            .collect()
+    }
+    /// The finger joints, `{prefix}_finger_joint1..2`.
+    pub fn finger_names(&self) -> [String; 2] {
+        [1, 2].map(|i| format!("{}_finger_joint{i}", self.joint_prefix))
+    }
+    pub fn base_frame(&self) -> String {
+        if self.base_frame.is_empty() {
+            format!("{}_link0", self.joint_prefix)
+        } else {
+            self.base_frame.clone()
+        }
+    }
+    /// The node settings of `[ros2]`.
+    pub fn node(&self, name: &str) -> proact_ros2::node::NodeConfig {
+        proact_ros2::node::NodeConfig {
+            domain: self.domain_id,
+            name: name.into(),
+            namespace: "/".into(),
+            hash: if self.type_hash == "none" {
+                proact_ros2::keys::HashMode::None
+            } else {
+                proact_ros2::keys::HashMode::Rihs01
+            },
+            mapping: if self.mapping == "bridge" {
+                proact_ros2::keys::Mapping::Bridge
+            } else {
+                proact_ros2::keys::Mapping::RmwZenoh
+            },
+        }
+    }
+
+    fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
+        if !matches!(self.type_hash.as_str(), "rihs01" | "none") {
+            return Err(c.fail("ros2.type_hash", "\"rihs01\" or \"none\""));
+        }
+        if !matches!(self.mapping.as_str(), "rmw_zenoh" | "bridge") {
+            return Err(c.fail("ros2.mapping", "\"rmw_zenoh\" or \"bridge\""));
+        }
+        for (key, v) in [
+            ("ros2.node_name", &self.node_name),
+            ("ros2.joint_prefix", &self.joint_prefix),
+        ] {
+            if v.is_empty() || v.contains(['/', ' ']) {
+                return Err(c.fail(key, "a name without `/` or spaces"));
+            }
+        }
+        for (key, v) in [
+            ("ros2.color_topic", &self.color_topic),
+            ("ros2.depth_topic", &self.depth_topic),
+            ("ros2.camera_info_topic", &self.camera_info_topic),
+            ("ros2.joint_states_topic", &self.joint_states_topic),
+            ("ros2.trajectory_action", &self.trajectory_action),
+            ("ros2.grasp_action", &self.grasp_action),
+            ("ros2.move_action", &self.move_action),
+        ] {
+            if !v.starts_with('/') || v.ends_with('/') || v.contains("//") || v.contains(' ') {
+                return Err(c.fail(key, "an absolute ROS name such as /joint_states"));
+            }
+        }
+        c.range("ros2.stale_ms", self.stale_ms, 1, 10_000)?;
+        c.range("ros2.sync_tolerance_ms", self.sync_tolerance_ms, 0, 1_000)?;
+        c.range("ros2.goal_timeout_ms", self.goal_timeout_ms, 10, 600_000)?;
+        c.range("ros2.trajectory_dt_ms", self.trajectory_dt_ms, 1, 1_000)?;
+        c.range("ros2.grasp_width_min", self.grasp_width_min, 0.0, 0.08)?;
+        c.range(
+            "ros2.grasp_width_max",
+            self.grasp_width_max,
+            self.grasp_width_min,
+            0.08,
+        )?;
+        c.positive("ros2.grasp_speed", self.grasp_speed)?;
+        c.positive("ros2.grasp_force", self.grasp_force)?;
+        c.range("ros2.open_width", self.open_width, 0.0, 0.08)?;
+        c.positive("ros2.startup_timeout_s", self.startup_timeout_s)?;
+        Ok(())
+    }
 }
 
 /// How the augmented image is encoded on the wire.
@@ -283,6 +450,7 @@ pub struct EdgeFile {
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
     pub sim: SimRaw,
+    pub ros2: Ros2Raw,
 }
 
 /// The validated edge configuration.
@@ -294,6 +462,7 @@ pub struct EdgeConfig {
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
     pub sim: SimRaw,
+    pub ros2: Ros2Raw,
 }
 
 impl EdgeConfig {
@@ -307,6 +476,7 @@ impl EdgeConfig {
             file.edge,
             file.perception,
             file.sim,
+            file.ros2,
         )
     }
 
@@ -318,8 +488,25 @@ impl EdgeConfig {
         edge: EdgeRaw,
         perception: PerceptionRaw,
         sim: SimRaw,
+        ros2: Ros2Raw,
     ) -> Result<Self, ConfigError> {
         let c = Checker::new(doc);
+        ros2.check(&c)?;
+        match (edge.driver, edge.camera) {
+            (DriverKind::Sim, CameraKind::Sim) | (DriverKind::Ros2, CameraKind::Ros2) => {}
+            (DriverKind::Sim, _) => {
+                return Err(c.fail(
+                    "edge.camera",
+                    "\"sim\" with edge.driver = \"sim\" (the simulated camera sees the simulated world)",
+                ));
+            }
+            (DriverKind::Ros2, _) => {
+                return Err(c.fail(
+                    "edge.camera",
+                    "\"ros2\" with edge.driver = \"ros2\" (a real arm needs a real camera)",
+                ));
+            }
+        }
         let robot = c.parse("edge.robot", &edge.robot, |s| {
             RobotId::new(s).map_err(|e| format!("expected a robot ID; {s:?} {e}"))
         })?;
@@ -410,6 +597,7 @@ impl EdgeConfig {
             edge,
             perception,
             sim,
+            ros2,
         })
     }
 }

@@ -34,6 +34,7 @@ pub mod link;
 pub mod monitor;
 pub mod motion;
 pub mod perception;
+pub mod ros2;
 pub mod runner;
 #[cfg(feature = "sim")]
 pub mod sim;

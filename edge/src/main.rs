@@ -120,10 +120,13 @@ fn run(
         .enable_all()
         .build()
         .map_err(|e| Failure::Run(e.into()))?;
-    let mut cell = cell(config, cli, workcell)?;
     let session = rt
         .block_on(config.zenoh.open())
         .map_err(|e| Failure::Run(anyhow::anyhow!("cannot open the Zenoh session: {e}")))?;
+    let mut cell = match config.edge.driver {
+        proact_edge::config::DriverKind::Ros2 => ros2_cell(config, workcell, &session)?,
+        proact_edge::config::DriverKind::Sim => cell(config, cli, workcell)?,
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     rt.spawn(async move {
@@ -151,11 +154,12 @@ fn run(
         None => Journal::none(link),
     };
     let once = cli.once || cli.scenario.is_some();
-    let pacing = if config.sim.realtime {
-        proact_edge::runner::Pacing::Realtime
-    } else {
-        proact_edge::runner::Pacing::Simulated
-    };
+    let pacing =
+        if config.sim.realtime || config.edge.driver != proact_edge::config::DriverKind::Sim {
+            proact_edge::runner::Pacing::Realtime
+        } else {
+            proact_edge::runner::Pacing::Simulated
+        };
     let until = if once {
         proact_edge::runner::Until::EpisodeEndOr(stop.clone())
     } else {
@@ -209,6 +213,9 @@ fn cell(config: &EdgeConfig, cli: &Cli, workcell: Option<Workcell>) -> Result<Ed
         (None, None) => proact_sim::builtin("S7").map_err(|e| Failure::Run(e.into()))?,
     };
     match config.edge.driver {
+        DriverKind::Ros2 => Err(Failure::Input(anyhow::anyhow!(
+            "edge.driver = \"ros2\" has no simulator cell"
+        ))),
         DriverKind::Sim => {
             let segmenter = config
                 .perception
@@ -224,15 +231,107 @@ fn cell(config: &EdgeConfig, cli: &Cli, workcell: Option<Workcell>) -> Result<Ed
     }
 }
 
-/// The cell `edge.driver` names: this build has no simulator, and no
-/// hardware driver is built in yet.
+/// The cell `edge.driver = "sim"` names: this build has no simulator.
 #[cfg(not(feature = "sim"))]
-fn cell(config: &EdgeConfig, _cli: &Cli, _workcell: Option<Workcell>) -> Result<EdgeCell, Failure> {
+fn cell(
+    _config: &EdgeConfig,
+    _cli: &Cli,
+    _workcell: Option<Workcell>,
+) -> Result<EdgeCell, Failure> {
     Err(Failure::Input(anyhow::anyhow!(
-        "edge.driver = {:?}: this proact-edge was built without the simulator (feature `sim`), \
-         and no hardware driver is built in",
-        config.edge.driver
+        "edge.driver = \"sim\": this proact-edge was built without the simulator (feature `sim`); \
+         use edge.driver = \"ros2\""
     )))
+}
+
+/// The agent on a franka_ros2-style robot and a RealSense-style camera on
+/// the ROS 2 graph: waits (up to `ros2.startup_timeout_s`) for CameraInfo
+/// and a joint state, takes the camera from CameraInfo and `/tf_static`
+/// (else the workcell's pose), then builds the agent.
+fn ros2_cell(
+    config: &EdgeConfig,
+    workcell: Option<Workcell>,
+    session: &zenoh::Session,
+) -> Result<EdgeCell, Failure> {
+    use proact_edge::driver::RobotDriver;
+    use proact_edge::ros2::{Ros2Camera, Ros2Driver};
+    use proact_edge::runner::{Clock, SystemClock};
+    let r = &config.ros2;
+    let Some(mut workcell) = workcell else {
+        return Err(Failure::Input(anyhow::anyhow!(
+            "edge.driver = \"ros2\" needs --workcell FILE: the containers, and the camera pose \
+             unless /tf_static publishes it"
+        )));
+    };
+    let node = proact_ros2::node::Node::new(session, r.node(&r.node_name))
+        .map_err(|e| Failure::Run(anyhow::anyhow!("ROS 2 node: {e}")))?;
+    let clock = SystemClock::default();
+    let configured = workcell.camera.camera(config.sim.camera.camera());
+    let mut camera = Ros2Camera::new(&node, r, configured, clock)
+        .map_err(|e| Failure::Run(anyhow::anyhow!("camera topics: {e}")))?;
+    let driver = Ros2Driver::new(&node, r, clock)
+        .map_err(|e| Failure::Run(anyhow::anyhow!("robot interfaces: {e}")))?;
+    let t0 = clock.now();
+    let mut told = 0.0;
+    let cam = loop {
+        let ready = camera.camera();
+        let joints = driver.joint_state();
+        if let (Some(c), Ok(_)) = (&ready, &joints) {
+            break c.clone();
+        }
+        let waited = clock.now() - t0;
+        if waited > r.startup_timeout_s {
+            let why = match (ready, joints) {
+                (None, _) => format!("no CameraInfo on {}", r.camera_info_topic),
+                (_, Err(e)) => e.to_string(),
+                _ => "?".into(),
+            };
+            return Err(Failure::Run(anyhow::anyhow!(
+                "the robot is not on the ROS 2 graph (domain {}): {why} within {:.0} s",
+                r.domain_id,
+                r.startup_timeout_s
+            )));
+        }
+        if waited - told >= 5.0 {
+            told = waited;
+            tracing::info!(
+                "waiting for CameraInfo on {} and joint states on {} ({waited:.0} s)",
+                r.camera_info_topic,
+                r.joint_states_topic
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let (cam, from_tf) = cam;
+    tracing::info!(
+        "camera {}×{} fx {:.1}, pose from {}",
+        cam.width,
+        cam.height,
+        cam.fx,
+        if from_tf {
+            "/tf_static"
+        } else {
+            "the workcell"
+        }
+    );
+    workcell.camera.intrinsics = Some((cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy));
+    workcell.camera.base_from_camera = Some(cam.base_from_camera);
+    camera.set_camera(cam);
+    let segmenter = config
+        .perception
+        .segmenter(config.sim.seed)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    let agent = proact_edge::Agent::new(
+        proact_edge::AgentConfig::from_edge(config),
+        &workcell,
+        segmenter,
+    );
+    Ok(Box::new(proact_edge::runner::HardwareCell {
+        agent,
+        driver: Box::new(driver),
+        camera: Box::new(camera),
+        clock: Box::new(clock),
+    }))
 }
 
 /// A simulated cell of the workcell's fixtures with nothing on the table.
