@@ -277,7 +277,7 @@ fn ros2_cell(
         let ready = camera.camera();
         let joints = driver.joint_state();
         if let (Some(c), Ok(_)) = (&ready, &joints) {
-            break c.clone();
+            break *c;
         }
         let waited = clock.now() - t0;
         if waited > r.startup_timeout_s {

@@ -321,8 +321,10 @@ impl std::fmt::Debug for Subscription {
 
 /// Calls a one-shot callback exactly once: with the first reply, or with
 /// "no reply" when the query ends without one.
+type OnceFn<T> = Box<dyn FnOnce(Result<T, String>) + Send>;
+
 struct Once<T> {
-    f: Mutex<Option<Box<dyn FnOnce(Result<T, String>) + Send>>>,
+    f: Mutex<Option<OnceFn<T>>>,
     what: String,
 }
 

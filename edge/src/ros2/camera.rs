@@ -342,9 +342,7 @@ impl CameraSource for Ros2Camera {
         let tol = self.cfg.sync_tolerance_ms as i64 * 1_000_000;
         let (colour, depth) = {
             let mut ib = self.inbox.lock().ok()?;
-            if ib.info.is_none() {
-                return None;
-            }
+            ib.info.as_ref()?;
             // The newest colour frame with a depth frame within tolerance.
             let pick = ib.colour.iter().enumerate().rev().find_map(|(ci, c)| {
                 ib.depth
@@ -359,8 +357,8 @@ impl CameraSource for Ros2Camera {
                 return None;
             }
             let dropped = ci as u64;
-            let colour = ib.colour.drain(..=ci).last()?;
-            let depth = ib.depth.drain(..=di).last()?;
+            let colour = ib.colour.drain(..=ci).next_back()?;
+            let depth = ib.depth.drain(..=di).next_back()?;
             self.stats.dropped.fetch_add(dropped, Ordering::Relaxed);
             (colour, depth)
         };
