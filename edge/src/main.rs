@@ -120,12 +120,26 @@ fn run(
         .enable_all()
         .build()
         .map_err(|e| Failure::Run(e.into()))?;
+    // Bad input is refused before the session opens (which may wait for
+    // a router).
+    let (sim_cell, ros2_workcell) = match config.edge.driver {
+        proact_edge::config::DriverKind::Sim => (Some(cell(config, cli, workcell)?), None),
+        proact_edge::config::DriverKind::Ros2 => match workcell {
+            Some(w) => (None, Some(w)),
+            None => {
+                return Err(Failure::Input(anyhow::anyhow!(
+                    "edge.driver = \"ros2\" needs --workcell FILE: the containers, and the \
+                     camera pose unless /tf_static publishes it"
+                )));
+            }
+        },
+    };
     let session = rt
         .block_on(config.zenoh.open())
         .map_err(|e| Failure::Run(anyhow::anyhow!("cannot open the Zenoh session: {e}")))?;
-    let mut cell = match config.edge.driver {
-        proact_edge::config::DriverKind::Ros2 => ros2_cell(config, workcell, &session)?,
-        proact_edge::config::DriverKind::Sim => cell(config, cli, workcell)?,
+    let mut cell = match (sim_cell, ros2_workcell) {
+        (Some(c), _) => c,
+        (None, w) => ros2_cell(config, w, &session)?,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
