@@ -75,15 +75,35 @@ pub enum CameraKind {
     Ros2,
 }
 
+/// What the type-hash part of a ROS 2 key holds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TypeHashKind {
+    /// `RIHS01_…` (Jazzy and later).
+    #[default]
+    Rihs01,
+    /// `TypeHashNotSupported` (Humble-era peers).
+    None,
+}
+
+/// How ROS 2 topics map onto Zenoh keys.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MappingKind {
+    /// rmw_zenoh: typed keys, liveliness tokens, attachments.
+    #[default]
+    RmwZenoh,
+    /// zenoh-bridge-ros2dds: the topic name as the key.
+    Bridge,
+}
+
 /// `[ros2]`, stage one (contract §8; docs/ros2.md).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ros2Raw {
     pub domain_id: u32,
-    /// `"rihs01"` or `"none"`.
-    pub type_hash: String,
-    /// `"rmw_zenoh"` or `"bridge"` (zenoh-bridge-ros2dds).
-    pub mapping: String,
+    pub type_hash: TypeHashKind,
+    pub mapping: MappingKind,
     pub node_name: String,
     pub joint_prefix: String,
     /// The robot's base frame (default `{joint_prefix}_link0`).
@@ -117,8 +137,8 @@ impl Default for Ros2Raw {
     fn default() -> Self {
         Self {
             domain_id: 0,
-            type_hash: "rihs01".into(),
-            mapping: "rmw_zenoh".into(),
+            type_hash: TypeHashKind::Rihs01,
+            mapping: MappingKind::RmwZenoh,
             node_name: "proact_edge".into(),
             joint_prefix: "fr3".into(),
             base_frame: String::new(),
@@ -167,26 +187,18 @@ impl Ros2Raw {
             domain: self.domain_id,
             name: name.into(),
             namespace: "/".into(),
-            hash: if self.type_hash == "none" {
-                proact_ros2::keys::HashMode::None
-            } else {
-                proact_ros2::keys::HashMode::Rihs01
+            hash: match self.type_hash {
+                TypeHashKind::Rihs01 => proact_ros2::keys::HashMode::Rihs01,
+                TypeHashKind::None => proact_ros2::keys::HashMode::None,
             },
-            mapping: if self.mapping == "bridge" {
-                proact_ros2::keys::Mapping::Bridge
-            } else {
-                proact_ros2::keys::Mapping::RmwZenoh
+            mapping: match self.mapping {
+                MappingKind::RmwZenoh => proact_ros2::keys::Mapping::RmwZenoh,
+                MappingKind::Bridge => proact_ros2::keys::Mapping::Bridge,
             },
         }
     }
 
     fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
-        if !matches!(self.type_hash.as_str(), "rihs01" | "none") {
-            return Err(c.fail("ros2.type_hash", "\"rihs01\" or \"none\""));
-        }
-        if !matches!(self.mapping.as_str(), "rmw_zenoh" | "bridge") {
-            return Err(c.fail("ros2.mapping", "\"rmw_zenoh\" or \"bridge\""));
-        }
         for (key, v) in [
             ("ros2.node_name", &self.node_name),
             ("ros2.joint_prefix", &self.joint_prefix),
@@ -664,6 +676,37 @@ mod tests {
         assert!(e.contains("key `planner`: unknown key"), "{e}");
         let e = load(&["prefix=a/*"]).expect_err("bad prefix").to_string();
         assert!(e.contains("key `prefix`"), "{e}");
+    }
+
+    #[test]
+    fn ros2_keys_are_checked() {
+        let c = load(&[
+            "edge.driver=\"ros2\"",
+            "edge.camera=\"ros2\"",
+            "ros2.type_hash=\"none\"",
+            "ros2.mapping=\"bridge\"",
+            "ros2.joint_prefix=\"panda\"",
+        ])
+        .expect("valid");
+        let node = c.ros2.node("n");
+        assert_eq!(node.hash, proact_ros2::keys::HashMode::None);
+        assert_eq!(node.mapping, proact_ros2::keys::Mapping::Bridge);
+        assert_eq!(c.ros2.joint_names()[6], "panda_joint7");
+        assert_eq!(c.ros2.base_frame(), "panda_link0");
+        for (set, key) in [
+            (&["ros2.type_hash=\"rihs02\""][..], "ros2.type_hash"),
+            (&["ros2.mapping=\"dds\""][..], "ros2.mapping"),
+            (
+                &["ros2.joint_states_topic=\"joint_states\""][..],
+                "ros2.joint_states_topic",
+            ),
+            (&["ros2.stale_ms=0"][..], "ros2.stale_ms"),
+            (&["edge.camera=\"ros2\""][..], "edge.camera"),
+            (&["edge.driver=\"ros2\""][..], "edge.camera"),
+        ] {
+            let e = load(set).expect_err("refused").to_string();
+            assert!(e.contains(&format!("key `{key}`")), "{set:?}: {e}");
+        }
     }
 }
 

@@ -122,10 +122,10 @@ fn run(
         .map_err(|e| Failure::Run(e.into()))?;
     // Bad input is refused before the session opens (which may wait for
     // a router).
-    let (sim_cell, ros2_workcell) = match config.edge.driver {
-        proact_edge::config::DriverKind::Sim => (Some(cell(config, cli, workcell)?), None),
+    let planned = match config.edge.driver {
+        proact_edge::config::DriverKind::Sim => Planned::Sim(cell(config, cli, workcell)?),
         proact_edge::config::DriverKind::Ros2 => match workcell {
-            Some(w) => (None, Some(w)),
+            Some(w) => Planned::Ros2(w),
             None => {
                 return Err(Failure::Input(anyhow::anyhow!(
                     "edge.driver = \"ros2\" needs --workcell FILE: the containers, and the \
@@ -137,9 +137,9 @@ fn run(
     let session = rt
         .block_on(config.zenoh.open())
         .map_err(|e| Failure::Run(anyhow::anyhow!("cannot open the Zenoh session: {e}")))?;
-    let mut cell = match (sim_cell, ros2_workcell) {
-        (Some(c), _) => c,
-        (None, w) => ros2_cell(config, w, &session)?,
+    let mut cell = match planned {
+        Planned::Sim(c) => c,
+        Planned::Ros2(w) => ros2_cell(config, w, &session)?,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -216,33 +216,33 @@ fn run(
 /// What the configured driver and camera run on.
 type EdgeCell = Box<dyn proact_edge::Cell>;
 
-/// The cell `edge.driver` names.
+/// The cell as far as it can be made before the Zenoh session opens.
+enum Planned {
+    Sim(EdgeCell),
+    /// A ROS 2 cell needs the session; its workcell is checked.
+    Ros2(Workcell),
+}
+
+/// The simulated cell (`edge.driver = "sim"`): the scenario, or the
+/// workcell with an empty table, or S7.
 #[cfg(feature = "sim")]
 fn cell(config: &EdgeConfig, cli: &Cli, workcell: Option<Workcell>) -> Result<EdgeCell, Failure> {
-    use proact_edge::config::DriverKind;
     use proact_sim::scenario::Scenario;
     let scenario = match (&cli.scenario, workcell) {
         (Some(path), _) => Scenario::load(path).map_err(|e| Failure::Input(e.into()))?,
         (None, Some(w)) => empty_cell(&w),
         (None, None) => proact_sim::builtin("S7").map_err(|e| Failure::Run(e.into()))?,
     };
-    match config.edge.driver {
-        DriverKind::Ros2 => Err(Failure::Input(anyhow::anyhow!(
-            "edge.driver = \"ros2\" has no simulator cell"
-        ))),
-        DriverKind::Sim => {
-            let segmenter = config
-                .perception
-                .segmenter(config.sim.seed)
-                .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
-            Ok(Box::new(proact_edge::sim::SimRig::new(
-                proact_edge::AgentConfig::from_edge(config),
-                proact_edge::sim::RigConfig::from_edge(config),
-                &scenario,
-                segmenter,
-            )))
-        }
-    }
+    let segmenter = config
+        .perception
+        .segmenter(config.sim.seed)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    Ok(Box::new(proact_edge::sim::SimRig::new(
+        proact_edge::AgentConfig::from_edge(config),
+        proact_edge::sim::RigConfig::from_edge(config),
+        &scenario,
+        segmenter,
+    )))
 }
 
 /// The cell `edge.driver = "sim"` names: this build has no simulator.
@@ -264,19 +264,13 @@ fn cell(
 /// (else the workcell's pose), then builds the agent.
 fn ros2_cell(
     config: &EdgeConfig,
-    workcell: Option<Workcell>,
+    mut workcell: Workcell,
     session: &zenoh::Session,
 ) -> Result<EdgeCell, Failure> {
     use proact_edge::driver::RobotDriver;
     use proact_edge::ros2::{Ros2Camera, Ros2Driver};
     use proact_edge::runner::{Clock, SystemClock};
     let r = &config.ros2;
-    let Some(mut workcell) = workcell else {
-        return Err(Failure::Input(anyhow::anyhow!(
-            "edge.driver = \"ros2\" needs --workcell FILE: the containers, and the camera pose \
-             unless /tf_static publishes it"
-        )));
-    };
     let node = proact_ros2::node::Node::new(session, r.node(&r.node_name))
         .map_err(|e| Failure::Run(anyhow::anyhow!("ROS 2 node: {e}")))?;
     let clock = SystemClock::default();

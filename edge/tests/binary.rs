@@ -7,12 +7,9 @@ use std::time::Duration;
 
 use proact_cloud::service;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
+#[allow(dead_code)]
+mod common;
+use common::free_port;
 
 /// The builtin planner service on a session in `mode` listening on `port`.
 async fn planner(mode: &str, port: u16) -> (zenoh::Session, service::ServiceHandle) {

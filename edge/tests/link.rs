@@ -22,28 +22,9 @@ use proact_protocol::{
 };
 use proact_sim::scenario::Scenario;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
-
-fn config(endpoint: &str, listen: bool) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").expect("mode");
-    let (key, other) = if listen {
-        ("listen/endpoints", "connect/endpoints")
-    } else {
-        ("connect/endpoints", "listen/endpoints")
-    };
-    c.insert_json5(key, &format!("[\"{endpoint}\"]"))
-        .expect("endpoint");
-    c.insert_json5(other, "[]").expect("none");
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    c
-}
+#[allow(dead_code)]
+mod common;
+use common::{free_port, peer_config as config};
 
 /// Keeps the events while passing everything to the Zenoh link.
 struct Recording {

@@ -22,28 +22,15 @@ use proact_ros2::msg::{
 };
 use proact_ros2::node::{Node, ServerRequest};
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
+#[allow(dead_code)]
+mod common;
+use common::{free_port, peer_config};
 
 fn session(endpoint: &str, listen: bool) -> zenoh::Session {
     use zenoh::Wait;
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").expect("mode");
-    let (key, other) = if listen {
-        ("listen/endpoints", "connect/endpoints")
-    } else {
-        ("connect/endpoints", "listen/endpoints")
-    };
-    c.insert_json5(key, &format!("[\"{endpoint}\"]"))
-        .expect("endpoint");
-    c.insert_json5(other, "[]").expect("none");
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    zenoh::open(c).wait().expect("session")
+    zenoh::open(peer_config(endpoint, listen))
+        .wait()
+        .expect("session")
 }
 
 /// The fake robot's settings and what it saw.

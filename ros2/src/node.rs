@@ -424,7 +424,7 @@ impl<A: Action> ActionClient<A> {
         f: impl FnOnce(Result<SendGoalResponse, String>) + Send + 'static,
     ) {
         let req = SendGoalRequest { goal_id: id, goal };
-        self.call(&self.send_goal.clone(), "send_goal", &req, timeout, f);
+        self.call(&self.send_goal, "send_goal", &req, timeout, f);
     }
 
     /// Asks for goal `id`'s result; `f` gets it when the goal ends.
@@ -435,7 +435,7 @@ impl<A: Action> ActionClient<A> {
         f: impl FnOnce(Result<GetResultResponse<A::Result>, String>) + Send + 'static,
     ) {
         let req = GetResultRequest { goal_id: id };
-        self.call(&self.get_result.clone(), "get_result", &req, timeout, f);
+        self.call(&self.get_result, "get_result", &req, timeout, f);
     }
 
     /// Asks the server to cancel goal `id`.
@@ -451,7 +451,7 @@ impl<A: Action> ActionClient<A> {
                 ..Default::default()
             },
         };
-        self.call(&self.cancel.clone(), "cancel_goal", &req, timeout, f);
+        self.call(&self.cancel, "cancel_goal", &req, timeout, f);
     }
 }
 

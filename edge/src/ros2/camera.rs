@@ -92,7 +92,8 @@ pub struct Ros2Camera {
     camera: Camera,
     rgb: Vec<u8>,
     depth: Vec<f32>,
-    stamp_s: f64,
+    /// The stamp of the last frame handed out (an older one arriving late
+    /// is not handed out).
     last_ns: i64,
     reported: Option<String>,
 }
@@ -198,7 +199,6 @@ impl Ros2Camera {
             camera,
             rgb: Vec::new(),
             depth: Vec::new(),
-            stamp_s: 0.0,
             last_ns: i64::MIN,
             reported: None,
         })
@@ -340,9 +340,9 @@ impl Ros2Camera {
 impl CameraSource for Ros2Camera {
     fn next(&mut self) -> Option<Capture<'_>> {
         let tol = self.cfg.sync_tolerance_ms as i64 * 1_000_000;
-        let (colour, depth) = {
+        let (colour, depth, info_size) = {
             let mut ib = self.inbox.lock().ok()?;
-            ib.info.as_ref()?;
+            let info_size = ib.info.as_ref().map(|i| (i.width, i.height))?;
             // The newest colour frame with a depth frame within tolerance.
             let pick = ib.colour.iter().enumerate().rev().find_map(|(ci, c)| {
                 ib.depth
@@ -360,16 +360,14 @@ impl CameraSource for Ros2Camera {
             let colour = ib.colour.drain(..=ci).next_back()?;
             let depth = ib.depth.drain(..=di).next_back()?;
             self.stats.dropped.fetch_add(dropped, Ordering::Relaxed);
-            (colour, depth)
+            (colour, depth, info_size)
         };
-        if let Some(info) = self.inbox.lock().ok().and_then(|ib| ib.info.clone())
-            && (info.width, info.height) != (self.camera.width, self.camera.height)
-        {
+        if info_size != (self.camera.width, self.camera.height) {
             self.report(format!(
                 "{} says {}×{}, the camera is {}×{}",
                 self.cfg.camera_info_topic,
-                info.width,
-                info.height,
+                info_size.0,
+                info_size.1,
                 self.camera.width,
                 self.camera.height
             ));
@@ -381,10 +379,9 @@ impl CameraSource for Ros2Camera {
         }
         self.reported = None;
         self.last_ns = colour.ns;
-        self.stamp_s = colour.agent_s;
         self.stats.handed_out.fetch_add(1, Ordering::Relaxed);
         Some(Capture::Frame(Frame {
-            stamp_s: self.stamp_s,
+            stamp_s: colour.agent_s,
             camera: &self.camera,
             view: FrameView {
                 width: self.camera.width,

@@ -12,8 +12,9 @@ use std::time::Duration;
 use proact_model::panda::{DOF, Joints};
 use proact_ros2::keys::Qos;
 use proact_ros2::msg::{
-    FollowJointTrajectory, FollowJointTrajectoryGoal, Grasp, GraspGoal, JointState as RosJoints,
-    JointTrajectory, JointTrajectoryPoint, Move, MoveGoal, Time, Uuid, fjt, status,
+    Action, FollowJointTrajectory, FollowJointTrajectoryGoal, FollowJointTrajectoryResult,
+    GetResultResponse, Grasp, GraspGoal, GripperResult, JointState as RosJoints, JointTrajectory,
+    JointTrajectoryPoint, Move, MoveGoal, Time, Uuid, fjt, status,
 };
 use proact_ros2::node::{ActionClient, Node, Subscription};
 
@@ -22,7 +23,7 @@ use crate::driver::{DriverError, GripStatus, JointState, MotionStatus, RobotDriv
 use crate::motion::{Grip, JointPath};
 use crate::runner::{Clock, SystemClock};
 
-/// The latest joint state: positions, finger width, receive time.
+/// The latest joint state: the arm's positions and when they arrived.
 #[derive(Debug, Clone, Copy)]
 struct Latest {
     q: Joints,
@@ -61,6 +62,79 @@ fn set(slot: &Slot, id: Uuid, phase: Phase) {
         && goal.id == id
     {
         goal.phase = phase;
+    }
+}
+
+/// Sends goal `id` on `client`; its acceptance and then its result (the
+/// phase `phase_of` reads from it) land in `slot`.
+#[allow(clippy::too_many_arguments)]
+fn run_goal<A: Action>(
+    client: &Arc<ActionClient<A>>,
+    slot: Slot,
+    id: Uuid,
+    goal: A::Goal,
+    clock: SystemClock,
+    timeout: Duration,
+    result_timeout: Duration,
+    what: &'static str,
+    phase_of: fn(GetResultResponse<A::Result>) -> Phase,
+) {
+    let c = client.clone();
+    client.send_goal(id, goal, timeout, move |r| match r {
+        Ok(resp) if resp.accepted => {
+            set(&slot, id, Phase::Accepted { at: clock.now() });
+            c.get_result(id, result_timeout, move |r| {
+                let phase = match r {
+                    Ok(res) => phase_of(res),
+                    Err(e) => Phase::Failed(DriverError::Fault(format!("no {what} result: {e}"))),
+                };
+                set(&slot, id, phase);
+            });
+        }
+        Ok(_) => set(
+            &slot,
+            id,
+            Phase::Failed(DriverError::Rejected(format!(
+                "the {what} server rejected the goal"
+            ))),
+        ),
+        Err(e) => set(
+            &slot,
+            id,
+            Phase::Failed(DriverError::Fault(format!("{what} goal: {e}"))),
+        ),
+    });
+}
+
+/// A trajectory's end: succeeded, or a fault in the controller's words.
+fn trajectory_phase(res: GetResultResponse<FollowJointTrajectoryResult>) -> Phase {
+    if res.status == status::SUCCEEDED && res.result.error_code == fjt::SUCCESSFUL {
+        return Phase::Succeeded;
+    }
+    Phase::Failed(DriverError::Fault(format!(
+        "the trajectory ended {} ({} {}{})",
+        status::name(res.status),
+        fjt::name(res.result.error_code),
+        res.result.error_code,
+        if res.result.error_string.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", res.result.error_string)
+        }
+    )))
+}
+
+/// A Grasp or Move's end: done, the hand's `success = false` (a grasp
+/// on nothing), or a fault.
+fn hand_phase(res: GetResultResponse<GripperResult>) -> Phase {
+    match res.status {
+        status::SUCCEEDED if res.result.success => Phase::Succeeded,
+        status::SUCCEEDED | status::ABORTED => Phase::Unsuccessful(res.result.error),
+        st => Phase::Failed(DriverError::Fault(format!(
+            "the gripper goal ended {}: {}",
+            status::name(st),
+            res.result.error
+        ))),
     }
 }
 
@@ -219,52 +293,17 @@ impl Ros2Driver {
             trajectory: trajectory_of(path, &self.names, self.cfg.trajectory_dt_ms as f64 * 1e-3),
             ..Default::default()
         };
-        let (slot, arm, clock) = (self.motion.clone(), self.arm.clone(), self.clock);
-        let timeout = Duration::from_millis(self.cfg.goal_timeout_ms);
-        let result_timeout = Duration::from_secs_f64(duration + 30.0);
-        self.arm.send_goal(id, goal, timeout, move |r| match r {
-            Ok(resp) if resp.accepted => {
-                set(&slot, id, Phase::Accepted { at: clock.now() });
-                let slot = slot.clone();
-                arm.get_result(id, result_timeout, move |r| {
-                    let phase = match r {
-                        Ok(res)
-                            if res.status == status::SUCCEEDED
-                                && res.result.error_code == fjt::SUCCESSFUL =>
-                        {
-                            Phase::Succeeded
-                        }
-                        Ok(res) => Phase::Failed(DriverError::Fault(format!(
-                            "the trajectory ended {} ({} {}{})",
-                            status::name(res.status),
-                            fjt::name(res.result.error_code),
-                            res.result.error_code,
-                            if res.result.error_string.is_empty() {
-                                String::new()
-                            } else {
-                                format!(": {}", res.result.error_string)
-                            }
-                        ))),
-                        Err(e) => {
-                            Phase::Failed(DriverError::Fault(format!("no trajectory result: {e}")))
-                        }
-                    };
-                    set(&slot, id, phase);
-                });
-            }
-            Ok(_) => set(
-                &slot,
-                id,
-                Phase::Failed(DriverError::Rejected(
-                    "the trajectory controller rejected the goal".into(),
-                )),
-            ),
-            Err(e) => set(
-                &slot,
-                id,
-                Phase::Failed(DriverError::Fault(format!("trajectory goal: {e}"))),
-            ),
-        });
+        run_goal(
+            &self.arm,
+            self.motion.clone(),
+            id,
+            goal,
+            self.clock,
+            Duration::from_millis(self.cfg.goal_timeout_ms),
+            Duration::from_secs_f64(duration + 30.0),
+            "trajectory",
+            trajectory_phase,
+        );
         Ok(id)
     }
 
@@ -279,49 +318,8 @@ impl Ros2Driver {
             });
         }
         self.grip_is_close = g == Grip::Close;
-        let timeout = Duration::from_millis(self.cfg.goal_timeout_ms);
         let (slot, clock) = (self.grip.clone(), self.clock);
-        let on_result =
-            move |slot: Slot, r: Result<(i8, proact_ros2::msg::GripperResult), String>| {
-                let phase = match r {
-                    Ok((st, res)) if st == status::SUCCEEDED && res.success => Phase::Succeeded,
-                    Ok((st, res)) if st == status::SUCCEEDED || st == status::ABORTED => {
-                        Phase::Unsuccessful(res.error)
-                    }
-                    Ok((st, res)) => Phase::Failed(DriverError::Fault(format!(
-                        "the gripper goal ended {}: {}",
-                        status::name(st),
-                        res.error
-                    ))),
-                    Err(e) => Phase::Failed(DriverError::Fault(format!("gripper: {e}"))),
-                };
-                set(&slot, id, phase);
-            };
-        let accepted =
-            move |slot: &Slot, r: Result<proact_ros2::msg::SendGoalResponse, String>| match r {
-                Ok(resp) if resp.accepted => {
-                    set(slot, id, Phase::Accepted { at: clock.now() });
-                    true
-                }
-                Ok(_) => {
-                    set(
-                        slot,
-                        id,
-                        Phase::Failed(DriverError::Rejected(
-                            "the gripper rejected the goal".into(),
-                        )),
-                    );
-                    false
-                }
-                Err(e) => {
-                    set(
-                        slot,
-                        id,
-                        Phase::Failed(DriverError::Fault(format!("gripper goal: {e}"))),
-                    );
-                    false
-                }
-            };
+        let timeout = Duration::from_millis(self.cfg.goal_timeout_ms);
         let result_timeout = Duration::from_secs(30);
         match g {
             Grip::Close => {
@@ -333,30 +331,34 @@ impl Ros2Driver {
                     speed: self.cfg.grasp_speed,
                     force: self.cfg.grasp_force,
                 };
-                let client = self.grasp.clone();
-                self.grasp.send_goal(id, goal, timeout, move |r| {
-                    if accepted(&slot, r) {
-                        let s = slot.clone();
-                        client.get_result(id, result_timeout, move |r| {
-                            on_result(s, r.map(|x| (x.status, x.result)));
-                        });
-                    }
-                });
+                run_goal(
+                    &self.grasp,
+                    slot,
+                    id,
+                    goal,
+                    clock,
+                    timeout,
+                    result_timeout,
+                    "gripper",
+                    hand_phase,
+                );
             }
             Grip::Open => {
                 let goal = MoveGoal {
                     width: self.cfg.open_width,
                     speed: self.cfg.grasp_speed,
                 };
-                let client = self.hand_move.clone();
-                self.hand_move.send_goal(id, goal, timeout, move |r| {
-                    if accepted(&slot, r) {
-                        let s = slot.clone();
-                        client.get_result(id, result_timeout, move |r| {
-                            on_result(s, r.map(|x| (x.status, x.result)));
-                        });
-                    }
-                });
+                run_goal(
+                    &self.hand_move,
+                    slot,
+                    id,
+                    goal,
+                    clock,
+                    timeout,
+                    result_timeout,
+                    "gripper",
+                    hand_phase,
+                );
             }
         }
         Ok(())
