@@ -3,7 +3,9 @@
 
   ros2_rosbags.py golden           print `name hex` for fixed messages
   ros2_rosbags.py decode TYPE FILE  decode FILE as TYPE, print it as JSON
-  ros2_rosbags.py mcap OUT.mcap     write a rosbag2 MCAP of camera topics
+  ros2_rosbags.py bag OUT_DIR FRAMES_DIR
+                                    write a rosbag2 bag (MCAP storage) of the
+                                    camera topics from raw frames (meta.json)
 """
 import json
 import sys
@@ -102,8 +104,82 @@ def plain(m):
     return m
 
 
+def bag(out, frames_dir):
+    """A rosbag2 bag with MCAP storage, as `ros2 bag record -s mcap` writes
+    it: colour (bgr8, to exercise the conversion), aligned depth (16UC1 mm),
+    CameraInfo, /tf_static once, and the simulator's instance buffer
+    (32SC1) with its labels, from the raw frames listed in meta.json."""
+    import os
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.enums import StoragePlugin
+
+    with open(os.path.join(frames_dir, 'meta.json')) as f:
+        meta = json.load(f)
+    w, h = meta['width'], meta['height']
+    fx, fy, cx, cy = meta['fx'], meta['fy'], meta['cx'], meta['cy']
+    frame_id = 'camera_color_optical_frame'
+    Image = T['sensor_msgs/msg/Image']
+    raw = lambda name, dtype: np.fromfile(os.path.join(frames_dir, name), dtype=dtype)
+    t0 = 1_700_000_000 * 10**9
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for topic, msgtype in [
+            ('/camera/camera/color/image_raw', 'sensor_msgs/msg/Image'),
+            ('/camera/camera/aligned_depth_to_color/image_raw', 'sensor_msgs/msg/Image'),
+            ('/camera/camera/color/camera_info', 'sensor_msgs/msg/CameraInfo'),
+            ('/tf_static', 'tf2_msgs/msg/TFMessage'),
+            ('/proact_sim/instance', 'sensor_msgs/msg/Image'),
+            ('/proact_sim/instance/labels', 'std_msgs/msg/String'),
+            ('/rosout_unrelated', 'std_msgs/msg/String'),
+        ]:
+            conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+
+        def put(topic, msg, ns):
+            writer.write(conns[topic], ns, ts.serialize_cdr(msg, msg.__msgtype__))
+
+        p, q = meta['pose']['p'], meta['pose']['q']
+        tf = T['tf2_msgs/msg/TFMessage'](transforms=[T['geometry_msgs/msg/TransformStamped'](
+            header=header(t0 // 10**9, 0, meta['base_frame']),
+            child_frame_id=frame_id,
+            transform=T['geometry_msgs/msg/Transform'](
+                translation=T['geometry_msgs/msg/Vector3'](x=p[0], y=p[1], z=p[2]),
+                rotation=T['geometry_msgs/msg/Quaternion'](x=q[0], y=q[1], z=q[2], w=q[3])))])
+        put('/tf_static', tf, t0)
+        put('/rosout_unrelated', T['std_msgs/msg/String'](data='not a camera topic'), t0)
+        for k, fr in enumerate(meta['frames']):
+            ns = t0 + int(round(fr['t'] * 1e9))
+            hd = header(ns // 10**9, ns % 10**9, frame_id)
+            rgb = raw(fr['rgb'], np.uint8).reshape(h, w, 3)
+            bgr = np.ascontiguousarray(rgb[:, :, ::-1]).reshape(-1)
+            put('/camera/camera/color/image_raw', Image(
+                header=hd, height=h, width=w, encoding='bgr8', is_bigendian=0,
+                step=w * 3, data=bgr), ns)
+            depth_mm = np.round(raw(fr['depth'], '<f4') * 1000.0).astype('<u2')
+            put('/camera/camera/aligned_depth_to_color/image_raw', Image(
+                header=hd, height=h, width=w, encoding='16UC1', is_bigendian=0,
+                step=w * 2, data=depth_mm.view(np.uint8)), ns + 1000)
+            put('/camera/camera/color/camera_info', T['sensor_msgs/msg/CameraInfo'](
+                header=hd, height=h, width=w, distortion_model='plumb_bob',
+                d=f64(0, 0, 0, 0, 0),
+                k=f64(fx, 0, cx, 0, fy, cy, 0, 0, 1),
+                r=f64(1, 0, 0, 0, 1, 0, 0, 0, 1),
+                p=f64(fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0),
+                binning_x=0, binning_y=0,
+                roi=T['sensor_msgs/msg/RegionOfInterest'](
+                    x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)), ns + 2000)
+            inst = raw(fr['instance'], '<u4').astype('<i4')
+            put('/proact_sim/instance/labels', T['std_msgs/msg/String'](data=json.dumps(
+                {'object_base': meta['object_base'], 'labels': fr['labels']})), ns + 3000)
+            put('/proact_sim/instance', Image(
+                header=hd, height=h, width=w, encoding='32SC1', is_bigendian=0,
+                step=w * 4, data=inst.view(np.uint8)), ns + 4000)
+
+
 def main():
     cmd = sys.argv[1]
+    if cmd == 'bag':
+        bag(sys.argv[2], sys.argv[3])
+        return
     if cmd == 'golden':
         for name, m in goldens().items():
             print(name, ts.serialize_cdr(m, name).hex())

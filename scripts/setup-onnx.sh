@@ -8,6 +8,8 @@ cd "$(dirname "$0")/.."
 
 ORT_VERSION=1.31.1
 ONNX_VERSION=1.23.2
+# An outside ROS 2 codec and rosbag2 writer for the ROS 2 tests.
+ROSBAGS_VERSION=0.11.9
 VENV=.venv
 
 if [ ! -x "$VENV/bin/python" ]; then
@@ -16,6 +18,9 @@ fi
 if ! "$VENV/bin/python" -c "import onnxruntime, onnx, sys; sys.exit(onnxruntime.__version__ != '$ORT_VERSION')" 2>/dev/null; then
     "$VENV/bin/pip" install --quiet --disable-pip-version-check \
         "onnxruntime==$ORT_VERSION" "onnx==$ONNX_VERSION" numpy >&2
+fi
+if ! "$VENV/bin/python" -c "import importlib.metadata as m, sys; sys.exit(m.version('rosbags') != '$ROSBAGS_VERSION')" 2>/dev/null; then
+    "$VENV/bin/pip" install --quiet --disable-pip-version-check "rosbags==$ROSBAGS_VERSION" >&2
 fi
 LIB=$("$VENV/bin/python" - <<'PY'
 import glob, os, onnxruntime

@@ -9,6 +9,8 @@ cd "$(dirname "$0")/.."
 # ONNX segmenter's tests run instead of skipping.
 eval "$(scripts/setup-onnx.sh)"
 export PROACT_REQUIRE_ONNX=1
+# The rosbag2 replay test needs rosbags from .venv: fail, do not skip.
+export PROACT_REQUIRE_ROSBAGS=1
 
 if cargo nextest --version >/dev/null 2>&1; then
     cargo nextest run --workspace --no-fail-fast "$@"

@@ -5,7 +5,7 @@
 use proact_cloud::PlannerConfig;
 use proact_cloud::config::PlannerRaw;
 use proact_edge::EdgeConfig;
-use proact_edge::config::{EdgeRaw, PerceptionRaw, Ros2Raw, SimRaw};
+use proact_edge::config::{EdgeFile, EdgeRaw, McapRaw, PerceptionRaw, Ros2Raw, SimRaw};
 use proact_runtime::{ConfigDoc, ConfigError, ZenohRaw};
 use serde::Deserialize;
 
@@ -19,6 +19,7 @@ struct ProactFile {
     perception: PerceptionRaw,
     sim: SimRaw,
     ros2: Ros2Raw,
+    mcap: McapRaw,
     planner: PlannerRaw,
 }
 
@@ -35,12 +36,15 @@ impl ProactConfig {
         Ok(Self {
             edge: EdgeConfig::from_parts(
                 doc,
-                f.prefix.clone(),
-                f.zenoh.clone(),
-                f.edge,
-                f.perception,
-                f.sim,
-                f.ros2,
+                EdgeFile {
+                    prefix: f.prefix.clone(),
+                    zenoh: f.zenoh.clone(),
+                    edge: f.edge,
+                    perception: f.perception,
+                    sim: f.sim,
+                    ros2: f.ros2,
+                    mcap: f.mcap,
+                },
             )?,
             planner: PlannerConfig::from_parts(doc, f.prefix, f.zenoh, f.planner)?,
         })

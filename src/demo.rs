@@ -156,7 +156,7 @@ impl<L: PlanLink> PlanLink for Progress<L> {
                     self.status();
                     self.say(format!("[{t:7.2} s] Φ: {}{what}", disturbance.as_str()));
                 }
-                EventBody::ActionStarted { step, action } => {
+                EventBody::ActionStarted { step, action, .. } => {
                     self.say(format!("[{t:7.2} s] action {step}: {}", describe(action)));
                 }
                 EventBody::ActionFinished { .. } => self.bar.inc(1),

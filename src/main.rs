@@ -10,6 +10,8 @@ mod goal;
 mod perceive;
 mod render;
 mod router;
+mod scenarios;
+mod sim_robot;
 
 use std::process::ExitCode;
 
@@ -58,6 +60,15 @@ enum Command {
     /// Run the environment state estimator on the simulated camera: writes
     /// state.json (perceived), augmented.jpg/.png and truth.json.
     Perceive(perceive::Args),
+    /// The simulator as a separate ROS 2 robot (franka_ros2 + realsense2_camera
+    /// interfaces over rmw_zenoh): joint states, camera topics, trajectory and
+    /// gripper actions, the scenario's goal and disturbances. Exit 0 when the
+    /// edge finishes and the goal holds in the simulator's truth.
+    SimRobot(sim_robot::Args),
+    /// Write random valid scenario files for sweeps: layouts anywhere on
+    /// the table, 2–10 objects of every kind, 0–4 disturbances of every
+    /// kind (`--generate N --seed S --out DIR`).
+    Scenarios(scenarios::Args),
     /// Validate the configuration and print the merged config document.
     Config,
 }
@@ -147,6 +158,8 @@ fn main() -> ExitCode {
         Command::Goal(args) => goal::command(&config, args),
         Command::Render(args) => render::command(&config, args),
         Command::Perceive(args) => perceive::command(&config, args),
+        Command::SimRobot(args) => sim_robot::command(&config, &args),
+        Command::Scenarios(args) => scenarios::command(&config, args),
         Command::Config => config::command(&config, &doc),
     }
 }
@@ -173,6 +186,13 @@ impl SceneAt {
             return Err(format!("--at-time {t}: expected seconds >= 0"));
         }
         proact_sim::scenario::Scenario::load(&self.scenario).map_err(|e| e.to_string())
+    }
+
+    /// A scenario file by path.
+    pub(crate) fn load_path(
+        path: &std::path::Path,
+    ) -> Result<proact_sim::scenario::Scenario, String> {
+        proact_sim::scenario::Scenario::load(path).map_err(|e| e.to_string())
     }
 }
 

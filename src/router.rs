@@ -117,6 +117,7 @@ mod tests {
             connect: None,
             config_file: None,
             multicast_scouting: None,
+            shared_memory: None,
         };
         let z = settings(&base, &[]).expect("defaults");
         assert_eq!(z.mode, Some(ZenohMode::Router));

@@ -748,6 +748,7 @@ fn the_safety_check_catches_a_stale_action() {
         ev(EventBody::ActionStarted {
             step: 1,
             action: Action::Pick { object: 1 },
+            motion_ms: None,
         })
     };
     assert!(check_safety(&[req(1), adopt(1), start()]).is_ok());

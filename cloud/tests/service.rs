@@ -379,6 +379,18 @@ async fn traffic_is_recorded_and_replays() {
         .await;
     assert_eq!(bad.status, ReplyStatus::Error);
     rig.stop().await;
+    // A query's own task may still be letting go of the service state (and
+    // its recorder) just after its reply went out: the recording is
+    // finished when the last handle is dropped.
+    let t0 = std::time::Instant::now();
+    while Arc::strong_count(&recorder) > 1 && t0.elapsed() < Duration::from_secs(5) {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(
+        Arc::strong_count(&recorder),
+        1,
+        "the service let go of the recorder"
+    );
     drop(recorder);
 
     let bytes = std::fs::read(&path).expect("recording");

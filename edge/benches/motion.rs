@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use proact_edge::collision::Scene;
+use proact_edge::collision::{Hand, Scene};
 use proact_edge::monitor::{Moment, Monitor, MonitorMode};
 use proact_edge::motion::{Planner, hang_of};
 use proact_model::{ik, panda};
@@ -62,7 +62,7 @@ fn bench(c: &mut Criterion) {
     });
     let scene = Scene::from_state(&state, &[]);
     c.bench_function("collision check of one configuration", |b| {
-        b.iter(|| black_box(scene.collision(&w.q, None)))
+        b.iter(|| black_box(scene.collision(&w.q, Hand::OPEN)))
     });
 
     c.bench_function("monitor tick (continuous, 4 objects)", |b| {

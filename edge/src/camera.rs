@@ -33,4 +33,9 @@ pub trait CameraSource {
     /// The newest capture not yet handed out, if one arrived since the
     /// last call.
     fn next(&mut self) -> Option<Capture<'_>>;
+    /// No frame will ever come again (a recording that ended). Live
+    /// cameras never are.
+    fn exhausted(&self) -> bool {
+        false
+    }
 }

@@ -79,6 +79,57 @@ pub struct Held {
     pub in_tcp: Isometry3<f64>,
 }
 
+impl Held {
+    /// How far apart the fingers are when closed on it: its box's extent
+    /// along the TCP's y axis (the axis the fingers close on).
+    pub fn across(&self) -> f64 {
+        extent_along(&self.in_tcp.rotation, self.half, &nalgebra::Vector3::y())
+    }
+}
+
+/// The extent of a box of half extents `half`, turned by `rot`, along the
+/// unit vector `axis` (all in one frame).
+pub fn extent_along(
+    rot: &nalgebra::UnitQuaternion<f64>,
+    half: [f64; 3],
+    axis: &nalgebra::Vector3<f64>,
+) -> f64 {
+    (0..3)
+        .map(|k| 2.0 * half[k] * (rot * nalgebra::Vector3::ith(k, 1.0)).dot(axis).abs())
+        .sum()
+}
+
+/// What the hand is doing, for the finger box: empty with the fingers
+/// `Open(m)` apart, or closed on a held object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hand<'a> {
+    Open(f64),
+    Holding(&'a Held),
+}
+
+impl Hand<'_> {
+    /// Empty, the fingers as far apart as they go.
+    pub const OPEN: Hand<'static> = Hand::Open(2.0 * panda::FINGER_MAX);
+
+    fn held(&self) -> Option<&Held> {
+        match self {
+            Hand::Open(_) => None,
+            Hand::Holding(h) => Some(h),
+        }
+    }
+
+    /// The distance between the fingers, metres.
+    pub fn opening(&self) -> f64 {
+        match self {
+            Hand::Open(w) => w.clamp(0.0, 2.0 * panda::FINGER_MAX),
+            Hand::Holding(h) => h.across().min(2.0 * panda::FINGER_MAX),
+        }
+    }
+}
+
+/// How thick a finger is in the finger box, beyond the opening, metres.
+pub const FINGER_THICKNESS: f64 = 0.005;
+
 /// The obstacles of one planning problem.
 #[derive(Debug, Clone, Default)]
 pub struct Scene {
@@ -204,8 +255,9 @@ impl Scene {
         )
     }
 
-    /// What the arm at `q` (with `held`, if any) touches, if anything.
-    pub fn collision(&self, q: &Joints, held: Option<&Held>) -> Option<String> {
+    /// What the arm at `q`, its hand as `hand`, touches, if anything.
+    pub fn collision(&self, q: &Joints, hand: Hand) -> Option<String> {
+        let held = hand.held();
         let frames = panda::link_frames(q);
         let tcp = panda::tcp(q);
         // Links 3 to 7 and the wrist as capsules between neighbouring frame
@@ -222,12 +274,17 @@ impl Scene {
             );
             parts.push((format!("link {}", i + 1), Pose::IDENTITY, Box::new(cap)));
         }
-        // The fingers (open: 9 cm across, 4.4 cm long above the TCP).
+        // The fingers: 2 cm wide, 4.4 cm long above the TCP, across the
+        // opening plus their thickness (9 cm when fully open).
         let fingers = tcp * Isometry3::translation(0.0, 0.0, -0.022);
         parts.push((
             "the fingers".into(),
             pose(&fingers),
-            Box::new(cuboid([0.01, 0.045, 0.022])),
+            Box::new(cuboid([
+                0.01,
+                hand.opening() / 2.0 + FINGER_THICKNESS,
+                0.022,
+            ])),
         ));
         if let Some(h) = held {
             parts.push((
@@ -286,7 +343,7 @@ mod tests {
     fn the_ready_pose_is_free_and_a_hand_in_a_basket_wall_is_not() {
         let (w, st) = s1();
         let scene = Scene::from_state(&st, &[]);
-        assert_eq!(scene.collision(&w.q, None), None);
+        assert_eq!(scene.collision(&w.q, Hand::OPEN), None);
         // Fingers down at the red basket's near wall, 5 cm above the table.
         let c = &st.containers[0];
         let wall_x = c.min[0] + WALL / 2.0;
@@ -298,7 +355,7 @@ mod tests {
             ),
         );
         let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
-        let hit = scene.collision(&q, None).expect("collides");
+        let hit = scene.collision(&q, Hand::OPEN).expect("collides");
         assert!(hit.contains("red_basket"), "{hit}");
         // An object in the way.
         let o = &st.objects[0];
@@ -309,13 +366,13 @@ mod tests {
         let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
         assert!(
             scene
-                .collision(&q, None)
+                .collision(&q, Hand::OPEN)
                 .expect("collides")
                 .contains(&format!("object {}", o.id))
         );
         let without = Scene::from_state(&st, &[o.id]);
         assert_eq!(
-            without.collision(&q, None),
+            without.collision(&q, Hand::OPEN),
             None,
             "the object being picked is ignored"
         );

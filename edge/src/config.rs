@@ -73,6 +73,18 @@ pub enum CameraKind {
     Sim,
     /// realsense2_camera-style topics on the ROS 2 graph (`[ros2]`).
     Ros2,
+    /// Those topics from a rosbag2 MCAP recording (`[mcap]`).
+    Mcap,
+}
+
+/// `[mcap]`: the recording `edge.camera = "mcap"` replays.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct McapRaw {
+    /// The `.mcap` file (or the rosbag2 folder holding one).
+    pub file: String,
+    /// `"recorded"` (default) or `"fastest"`.
+    pub pace: crate::ros2::Pace,
 }
 
 /// What the type-hash part of a ROS 2 key holds.
@@ -131,6 +143,10 @@ pub struct Ros2Raw {
     pub open_width: f64,
     /// How long `proact-edge` waits for CameraInfo before it starts.
     pub startup_timeout_s: f64,
+    /// Simulated robots only (`proact sim-robot`): the instance-buffer
+    /// image (`32SC1`) the sim segmenter reads, with its labels on
+    /// `{topic}/labels`. Empty: a real camera, no truth.
+    pub sim_truth_topic: String,
 }
 
 impl Default for Ros2Raw {
@@ -159,6 +175,7 @@ impl Default for Ros2Raw {
             grasp_force: 20.0,
             open_width: 0.08,
             startup_timeout_s: 30.0,
+            sim_truth_topic: String::new(),
         }
     }
 }
@@ -215,7 +232,12 @@ impl Ros2Raw {
             ("ros2.trajectory_action", &self.trajectory_action),
             ("ros2.grasp_action", &self.grasp_action),
             ("ros2.move_action", &self.move_action),
-        ] {
+        ]
+        .into_iter()
+        .chain(
+            (!self.sim_truth_topic.is_empty())
+                .then_some(("ros2.sim_truth_topic", &self.sim_truth_topic)),
+        ) {
             if !v.starts_with('/') || v.ends_with('/') || v.contains("//") || v.contains(' ') {
                 return Err(c.fail(key, "an absolute ROS name such as /joint_states"));
             }
@@ -463,6 +485,7 @@ pub struct EdgeFile {
     pub perception: PerceptionRaw,
     pub sim: SimRaw,
     pub ros2: Ros2Raw,
+    pub mcap: McapRaw,
 }
 
 /// The validated edge configuration.
@@ -475,37 +498,34 @@ pub struct EdgeConfig {
     pub perception: PerceptionRaw,
     pub sim: SimRaw,
     pub ros2: Ros2Raw,
+    pub mcap: McapRaw,
 }
 
 impl EdgeConfig {
     /// Both stages on a `proact-edge` config document.
     pub fn load(doc: &ConfigDoc) -> Result<Self, ConfigError> {
         let file: EdgeFile = doc.deserialize()?;
-        Self::from_parts(
-            doc,
-            file.prefix,
-            file.zenoh,
-            file.edge,
-            file.perception,
-            file.sim,
-            file.ros2,
-        )
+        Self::from_parts(doc, file)
     }
 
-    /// Stage two, from sections that may sit in a larger file (`proact`'s).
-    pub fn from_parts(
-        doc: &ConfigDoc,
-        prefix: Option<String>,
-        zenoh: ZenohRaw,
-        edge: EdgeRaw,
-        perception: PerceptionRaw,
-        sim: SimRaw,
-        ros2: Ros2Raw,
-    ) -> Result<Self, ConfigError> {
+    /// Stage two, from the edge's sections (which may sit in a larger
+    /// file: `proact`'s).
+    pub fn from_parts(doc: &ConfigDoc, file: EdgeFile) -> Result<Self, ConfigError> {
+        let EdgeFile {
+            prefix,
+            zenoh,
+            edge,
+            perception,
+            sim,
+            ros2,
+            mcap,
+        } = file;
         let c = Checker::new(doc);
         ros2.check(&c)?;
         match (edge.driver, edge.camera) {
-            (DriverKind::Sim, CameraKind::Sim) | (DriverKind::Ros2, CameraKind::Ros2) => {}
+            (DriverKind::Sim, CameraKind::Sim)
+            | (DriverKind::Ros2, CameraKind::Ros2)
+            | (_, CameraKind::Mcap) => {}
             (DriverKind::Sim, _) => {
                 return Err(c.fail(
                     "edge.camera",
@@ -518,6 +538,23 @@ impl EdgeConfig {
                     "\"ros2\" with edge.driver = \"ros2\" (a real arm needs a real camera)",
                 ));
             }
+        }
+        if edge.camera == CameraKind::Mcap && mcap.file.is_empty() {
+            return Err(c.fail(
+                "mcap.file",
+                "the rosbag2 MCAP recording to replay (edge.camera is \"mcap\")",
+            ));
+        }
+        if matches!(edge.camera, CameraKind::Ros2 | CameraKind::Mcap)
+            && perception.segmenter == SegmenterKind::Sim
+            && ros2.sim_truth_topic.is_empty()
+        {
+            return Err(c.fail(
+                "perception.segmenter",
+                "\"onnx\" with a ROS 2 camera (live or recorded): the sim segmenter reads a simulator's \
+                 instance buffer, which a real camera does not have (against `proact sim-robot`, \
+                 set ros2.sim_truth_topic = \"/proact_sim/instance\" instead)",
+            ));
         }
         let robot = c.parse("edge.robot", &edge.robot, |s| {
             RobotId::new(s).map_err(|e| format!("expected a robot ID; {s:?} {e}"))
@@ -610,6 +647,7 @@ impl EdgeConfig {
             perception,
             sim,
             ros2,
+            mcap,
         })
     }
 }
@@ -686,6 +724,7 @@ mod tests {
             "ros2.type_hash=\"none\"",
             "ros2.mapping=\"bridge\"",
             "ros2.joint_prefix=\"panda\"",
+            "ros2.sim_truth_topic=\"/proact_sim/instance\"",
         ])
         .expect("valid");
         let node = c.ros2.node("n");
@@ -703,6 +742,18 @@ mod tests {
             (&["ros2.stale_ms=0"][..], "ros2.stale_ms"),
             (&["edge.camera=\"ros2\""][..], "edge.camera"),
             (&["edge.driver=\"ros2\""][..], "edge.camera"),
+            (
+                &["edge.driver=\"ros2\"", "edge.camera=\"ros2\""][..],
+                "perception.segmenter",
+            ),
+            (
+                &[
+                    "edge.driver=\"ros2\"",
+                    "edge.camera=\"ros2\"",
+                    "ros2.sim_truth_topic=\"proact_sim\"",
+                ][..],
+                "ros2.sim_truth_topic",
+            ),
         ] {
             let e = load(set).expect_err("refused").to_string();
             assert!(e.contains(&format!("key `{key}`")), "{set:?}: {e}");

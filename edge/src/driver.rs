@@ -101,6 +101,15 @@ pub trait RobotDriver {
     fn grip_status(&mut self) -> Result<GripStatus, DriverError>;
     /// Whether the gripper is closed on an object now.
     fn grasped(&self) -> bool;
+    /// The arm's joint positions and whether the hand held an object at
+    /// `stamp_s` (agent clock) — a camera frame's time, so that perception
+    /// pairs a frame with the arm that is in it, not with the arm as it is
+    /// when the frame is processed. `None`: the driver keeps no history
+    /// (its frames are taken at the current state).
+    fn state_at(&self, stamp_s: f64) -> Option<(Joints, bool)> {
+        let _ = stamp_s;
+        None
+    }
 }
 
 /// Slack on the velocity check for rounding in the trajectory sampling.

@@ -122,7 +122,9 @@ fn run(
         .map_err(|e| Failure::Run(e.into()))?;
     // Bad input is refused before the session opens (which may wait for
     // a router).
+    let replay = config.edge.camera == proact_edge::config::CameraKind::Mcap;
     let planned = match config.edge.driver {
+        _ if replay => Planned::Replay(workcell),
         proact_edge::config::DriverKind::Sim => Planned::Sim(cell(config, cli, workcell)?),
         proact_edge::config::DriverKind::Ros2 => match workcell {
             Some(w) => Planned::Ros2(w),
@@ -140,6 +142,7 @@ fn run(
     let mut cell = match planned {
         Planned::Sim(c) => c,
         Planned::Ros2(w) => ros2_cell(config, w, &session)?,
+        Planned::Replay(w) => replay_cell(config, w)?,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -168,12 +171,16 @@ fn run(
         None => Journal::none(link),
     };
     let once = cli.once || cli.scenario.is_some();
-    let pacing =
-        if config.sim.realtime || config.edge.driver != proact_edge::config::DriverKind::Sim {
-            proact_edge::runner::Pacing::Realtime
-        } else {
-            proact_edge::runner::Pacing::Simulated
-        };
+    let pacing = if replay {
+        match config.mcap.pace {
+            proact_edge::ros2::Pace::Recorded => proact_edge::runner::Pacing::Realtime,
+            proact_edge::ros2::Pace::Fastest => proact_edge::runner::Pacing::Fastest,
+        }
+    } else if config.sim.realtime || config.edge.driver != proact_edge::config::DriverKind::Sim {
+        proact_edge::runner::Pacing::Realtime
+    } else {
+        proact_edge::runner::Pacing::Simulated
+    };
     let until = if once {
         proact_edge::runner::Until::EpisodeEndOr(stop.clone())
     } else {
@@ -209,8 +216,9 @@ fn run(
     rt.block_on(async {
         let _ = session.close().await;
     });
-    // Stopped by a signal while running until stopped: a clean exit.
-    Ok(once.then_some(o.success))
+    // A replayed recording is not an episode; stopped by a signal while
+    // running until stopped: a clean exit.
+    Ok((once && !replay).then_some(o.success))
 }
 
 /// What the configured driver and camera run on.
@@ -221,6 +229,43 @@ enum Planned {
     Sim(EdgeCell),
     /// A ROS 2 cell needs the session; its workcell is checked.
     Ros2(Workcell),
+    /// A recording replayed (`edge.camera = "mcap"`), the fixtures of the
+    /// workcell if one was given.
+    Replay(Option<Workcell>),
+}
+
+/// The agent on a replayed rosbag2 MCAP recording: perception, the monitor
+/// and the publications run on its frames; there is no arm (the agent
+/// holds when it has a goal). Ends when the recording does.
+fn replay_cell(config: &EdgeConfig, workcell: Option<Workcell>) -> Result<EdgeCell, Failure> {
+    use proact_edge::ros2::{McapCamera, NoArm};
+    use proact_edge::runner::SystemClock;
+    let path = std::path::Path::new(&config.mcap.file);
+    let workcell = workcell.unwrap_or_else(|| Workcell::new("recording", Vec::new()));
+    let clock = SystemClock::default();
+    let fallback = workcell.camera.camera(config.sim.camera.camera());
+    let mut camera = McapCamera::open(path, &config.ros2, fallback, config.mcap.pace, clock)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("mcap.file {e}")))?;
+    let (cam, from_tf) = camera
+        .camera()
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    tracing::info!(
+        "replaying {} ({:?} pace): camera {}×{}, pose from {}; edge.driver is not used",
+        path.display(),
+        config.mcap.pace,
+        cam.width,
+        cam.height,
+        pose_source(from_tf)
+    );
+    camera.set_camera(cam);
+    hardware_cell(
+        config,
+        workcell,
+        cam,
+        Box::new(NoArm::new(path)),
+        Box::new(camera),
+        clock,
+    )
 }
 
 /// The simulated cell (`edge.driver = "sim"`): the scenario, or the
@@ -264,7 +309,7 @@ fn cell(
 /// (else the workcell's pose), then builds the agent.
 fn ros2_cell(
     config: &EdgeConfig,
-    mut workcell: Workcell,
+    workcell: Workcell,
     session: &zenoh::Session,
 ) -> Result<EdgeCell, Failure> {
     use proact_edge::driver::RobotDriver;
@@ -316,15 +361,41 @@ fn ros2_cell(
         cam.width,
         cam.height,
         cam.fx,
-        if from_tf {
-            "/tf_static"
-        } else {
-            "the workcell"
-        }
+        pose_source(from_tf)
     );
+    camera.set_camera(cam);
+    hardware_cell(
+        config,
+        workcell,
+        cam,
+        Box::new(driver),
+        Box::new(camera),
+        clock,
+    )
+}
+
+/// Where the camera pose came from, for the log.
+fn pose_source(from_tf: bool) -> &'static str {
+    if from_tf {
+        "/tf_static"
+    } else {
+        "the workcell"
+    }
+}
+
+/// The agent on `workcell` with the camera `cam` the graph or the
+/// recording described (intrinsics and pose written into the workcell),
+/// on these ports.
+fn hardware_cell(
+    config: &EdgeConfig,
+    mut workcell: Workcell,
+    cam: proact_model::camera::Camera,
+    driver: Box<dyn proact_edge::driver::RobotDriver + Send>,
+    camera: Box<dyn proact_edge::camera::CameraSource + Send>,
+    clock: proact_edge::runner::SystemClock,
+) -> Result<EdgeCell, Failure> {
     workcell.camera.intrinsics = Some((cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy));
     workcell.camera.base_from_camera = Some(cam.base_from_camera);
-    camera.set_camera(cam);
     let segmenter = config
         .perception
         .segmenter(config.sim.seed)
@@ -336,8 +407,8 @@ fn ros2_cell(
     );
     Ok(Box::new(proact_edge::runner::HardwareCell {
         agent,
-        driver: Box::new(driver),
-        camera: Box::new(camera),
+        driver,
+        camera,
         clock: Box::new(clock),
     }))
 }

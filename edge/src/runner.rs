@@ -31,6 +31,11 @@ pub trait Cell {
     fn outcome(&self) -> Outcome {
         self.agent().outcome().clone()
     }
+    /// Nothing more will come from the cell's camera (a recording ended):
+    /// the runner returns.
+    fn exhausted(&self) -> bool {
+        false
+    }
 }
 
 /// How the runner spends the time between ticks.
@@ -54,7 +59,9 @@ pub enum Until {
     /// When the flag is raised; after the episode the cell idles (new goals
     /// on the goal key start planning again) in real time.
     Stopped(Arc<AtomicBool>),
-    /// The episode's end or the flag, whichever comes first.
+    /// The episode's end or the flag, whichever comes first. An agent
+    /// with no goal yet idles until one arrives on the goal key and its
+    /// episode ends.
     EpisodeEndOr(Arc<AtomicBool>),
 }
 
@@ -76,8 +83,12 @@ pub fn run<C: Cell + ?Sized, L: PlanLink>(
             Until::Stopped(f) | Until::EpisodeEndOr(f) => f.load(Ordering::SeqCst),
         };
         let idle = cell.agent().finished();
-        let done = idle && !matches!(until, Until::Stopped(_));
-        if stopped || done {
+        let done = match until {
+            Until::EpisodeEnd => idle,
+            Until::EpisodeEndOr(_) => cell.agent().episode_over(),
+            Until::Stopped(_) => false,
+        };
+        if stopped || done || cell.exhausted() {
             break;
         }
         let t0 = Instant::now();
@@ -178,5 +189,9 @@ impl Cell for HardwareCell {
 
     fn robot(&self) -> &RobotId {
         &self.agent.config().robot
+    }
+
+    fn exhausted(&self) -> bool {
+        self.camera.exhausted()
     }
 }

@@ -431,3 +431,59 @@ fn an_object_held_at_the_start_is_shown_to_the_camera_before_the_first_plan() {
         "{first:?}"
     );
 }
+
+/// The builtin planner, except that its first answer picks an object that
+/// does not exist; requests kept.
+#[derive(Default)]
+struct FirstAnswerBad {
+    inner: Instant,
+    requests: Vec<PlanRequest>,
+}
+
+impl PlanLink for FirstAnswerBad {
+    fn request(&mut self, req: &PlanRequest) {
+        self.requests.push(req.clone());
+        if self.requests.len() == 1 {
+            self.inner.replies.push_back(proact_cloud::reply::planned(
+                req,
+                proact_cloud::reply::Answerer::BUILTIN,
+                0.0,
+                1,
+                Ok(vec![proact_protocol::Action::Pick { object: 999 }]),
+            ));
+        } else {
+            self.inner.request(req);
+        }
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.inner.poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        self.inner.publish(out);
+    }
+}
+
+#[test]
+fn a_failed_action_is_looked_at_again_before_the_replan() {
+    let s = scenario("S1");
+    let mut agent = rig(config(MonitorMode::Continuous), &s);
+    let mut link = FirstAnswerBad::default();
+    let outcome = agent.run(&mut link);
+    assert!(outcome.success, "{outcome:?}");
+    let failed = link
+        .inner
+        .events
+        .iter()
+        .find(|e| e.body.kind() == "action_failed")
+        .expect("the bad pick failed");
+    let replan = &link.requests[1];
+    assert!(replan.failure.is_some(), "the replan carries the failure");
+    // Not the estimate the failure came from: the state of a later frame,
+    // after the full update the failure asked for (within a second).
+    assert!(
+        replan.state.stamp_ms > failed.stamp_ms && replan.state.stamp_ms <= failed.stamp_ms + 1000,
+        "failed at {} ms, replan state of {} ms",
+        failed.stamp_ms,
+        replan.state.stamp_ms
+    );
+}

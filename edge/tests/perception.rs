@@ -96,6 +96,12 @@ struct Rig {
     occluded_frames: HashMap<u32, u64>,
     /// The first frame each uid showed at least the CMR minimum area.
     first_visible: HashMap<u32, u64>,
+    /// The arm pose given `lag` ticks late on every other frame (frames
+    /// paired with joint states of uneven age); the arm states of the last
+    /// ticks, newest last.
+    lag: usize,
+    arm: std::collections::VecDeque<(panda::Joints, bool)>,
+    held_log: std::collections::VecDeque<Option<u32>>,
 }
 
 impl Rig {
@@ -116,6 +122,9 @@ impl Rig {
             containers_removed_at: HashMap::new(),
             occluded_frames: HashMap::new(),
             first_visible: HashMap::new(),
+            lag: 0,
+            arm: std::collections::VecDeque::new(),
+            held_log: std::collections::VecDeque::new(),
         }
     }
 
@@ -169,8 +178,21 @@ impl Rig {
                 object_base: proact_sim::render::OBJECT_BASE,
             }),
         };
+        self.arm
+            .push_back((self.world.q, self.world.held().is_some()));
+        self.held_log.push_back(self.world.held());
+        while self.arm.len() > self.lag + 1 {
+            self.arm.pop_front();
+            self.held_log.pop_front();
+        }
+        // Every other frame on time, the others `lag` ticks late: jitter.
+        let paired = if self.frames.is_multiple_of(2) {
+            0
+        } else {
+            self.arm.len() - 1
+        };
         let robot = Proprioception {
-            tcp: panda::tcp(&self.world.q),
+            tcp: panda::tcp(&self.arm[paired].0),
             grasped: self.world.held().is_some(),
         };
         let report = self
@@ -209,6 +231,14 @@ impl Rig {
                 panic!("frame {}: track {} but no object", self.frames, o.id);
             };
             let matched = d < 0.04 && truth.kind.label == o.label;
+            // Told late, the estimator holds on for `lag` frames to what the
+            // hand just let go.
+            if o.location == Location::Gripper
+                && self.world.held().is_none()
+                && self.ids.get(&o.id).is_some_and(|u| self.held_lately(*u))
+            {
+                continue;
+            }
             let held_ok = o.location == Location::Gripper && self.world.held() == Some(truth.uid);
             if !(matched || held_ok) {
                 // A track whose object just left keeps its last pose until
@@ -244,6 +274,11 @@ impl Rig {
                 }
             }
         }
+    }
+
+    /// Whether the world's gripper held `uid` within the last `lag` ticks.
+    fn held_lately(&self, uid: u32) -> bool {
+        self.held_log.iter().any(|h| *h == Some(uid))
     }
 
     fn run(&mut self, cmds: &[Cmd], step: u32) {
@@ -537,6 +572,38 @@ fn an_object_hidden_by_the_hand_for_longer_than_the_timeout_is_kept() {
         .find(|t| t.id == id)
         .expect("same ID");
     assert_eq!(t.seen, Seen::Detected);
+}
+
+#[test]
+fn a_held_object_seen_away_from_its_predicted_place_is_no_new_object() {
+    // The joint state paired with every other frame is 8 ticks (8 cm of TCP
+    // motion) old — a camera and a joint-state stream paired unevenly. The
+    // banana is long: lifted out of the basket, the part the camera sees
+    // (and its centroid) changes too. Neither may make the banana in the
+    // hand a second object (a phantom the planner then avoids).
+    let mut rig = Rig::new(
+        &scenario("S7"),
+        EstimatorParams::default(),
+        ErrorModel::default(),
+    );
+    rig.lag = 8;
+    rig.idle(3 + rig.lag);
+    assert_eq!(rig.est.tracks().len(), 4);
+    let mut q = rig.world.q;
+    let (pick, place) = pick_place(&mut q, rig.centre_of("banana"), rig.bin("red_basket"));
+    rig.run(&pick, 1);
+    rig.run(&place, 2);
+    rig.idle(5 + rig.lag);
+    // check_identities ran on every frame (no second track for one object);
+    // the cube S7 adds during the first action is the one new track.
+    let tracks: Vec<(u32, &str)> = rig.est.tracks().iter().map(|t| (t.id, t.label())).collect();
+    assert_eq!(tracks.len(), rig.world.objects.len(), "{tracks:?}");
+    let state = rig.est.state(&rig.robot, 0);
+    let banana = state.objects.iter().find(|o| o.label == "banana");
+    assert_eq!(
+        banana.map(|o| o.location.as_str().to_owned()),
+        Some("red_basket".to_owned())
+    );
 }
 
 #[test]

@@ -12,6 +12,8 @@ pub const POSITION_TOLERANCE: f64 = 1e-4;
 pub const ORIENTATION_TOLERANCE: f64 = 1e-3;
 
 const MAX_ITERATIONS: usize = 200;
+/// Iterations over which a search must improve by 1 % to go on.
+const STALL: usize = 25;
 const DAMPING: f64 = 0.05;
 /// The largest joint step per iteration, radians.
 const MAX_STEP: f64 = 0.3;
@@ -61,9 +63,35 @@ const RESTARTS: [[f64; DOF]; 4] = [
     [-0.6, -0.3, 0.6, -0.5, -0.6, -0.3, 0.6],
 ];
 
+/// The ready pose and a folded one (elbow and wrist bent further, for a
+/// target close to the base) turned to face `target`, the wrist turned to
+/// each of [`WRIST_TURNS`]: starts for a target that the seed's posture
+/// cannot reach (joint 7 near a limit, the arm folded under itself).
+fn facing(target: &Isometry3<f64>) -> impl Iterator<Item = Joints> {
+    let p = target.translation.vector;
+    let base = p.y.atan2(p.x).clamp(Q_MIN[0], Q_MAX[0]);
+    [(panda::READY[3], panda::READY[5]), (-2.7, 2.5), (-3.0, 3.0)]
+        .into_iter()
+        .flat_map(move |(elbow, wrist)| {
+            WRIST_TURNS.into_iter().map(move |w| {
+                let mut q = panda::READY;
+                q[0] = base;
+                q[3] = elbow;
+                q[5] = wrist;
+                q[6] = w;
+                q
+            })
+        })
+}
+
+/// Joint 7 angles of the [`facing`] starts, radians.
+const WRIST_TURNS: [f64; 5] = [-2.5, -1.5, 0.0, 1.5, 2.5];
+
 /// A configuration whose TCP is at `target`: the one found from `seed` (the
 /// current configuration), else the solution nearest the seed among a few
-/// deterministic restarts around it and the ready pose.
+/// deterministic restarts around it and the ready pose; failing those, the
+/// first found from the ready and folded poses turned to face the target,
+/// the wrist turned five ways.
 pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> {
     let mut closest = match search(target, seed) {
         Ok(q) => return Ok(q),
@@ -80,6 +108,13 @@ pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolutio
             q
         })
         .chain(std::iter::once(panda::READY));
+    let keep_closest = |e: NoSolution, closest: &mut NoSolution| {
+        if e.position_error + e.orientation_error
+            < closest.position_error + closest.orientation_error
+        {
+            *closest = e;
+        }
+    };
     for start in starts {
         match search(target, &start) {
             Ok(q) => {
@@ -88,26 +123,39 @@ pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolutio
                     best = Some((d, q));
                 }
             }
-            Err(e)
-                if e.position_error + e.orientation_error
-                    < closest.position_error + closest.orientation_error =>
-            {
-                closest = e;
-            }
-            Err(_) => {}
+            Err(e) => keep_closest(e, &mut closest),
         }
     }
-    best.map(|(_, q)| q).ok_or(closest)
+    if let Some((_, q)) = best {
+        return Ok(q);
+    }
+    // Nothing near the seed: the first of the postures facing the target.
+    for start in facing(target) {
+        match search(target, &start) {
+            Ok(q) => return Ok(q),
+            Err(e) => keep_closest(e, &mut closest),
+        }
+    }
+    Err(closest)
 }
 
 fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> {
     let mut q = clamp(*seed);
     let mut best = (f64::INFINITY, f64::INFINITY);
-    for _ in 0..MAX_ITERATIONS {
+    // The best error STALL iterations ago: a search that has not improved
+    // on it by 1 % since is stuck (against a limit, at a singularity).
+    let mut mark = f64::INFINITY;
+    for it in 0..MAX_ITERATIONS {
         let e = pose_error(target, &panda::tcp(&q));
         let (ep, eo) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
         if ep + eo < best.0 + best.1 {
             best = (ep, eo);
+        }
+        if it % STALL == 0 {
+            if it > 0 && best.0 + best.1 > 0.99 * mark {
+                break;
+            }
+            mark = best.0 + best.1;
         }
         if ep < POSITION_TOLERANCE && eo < ORIENTATION_TOLERANCE {
             return Ok(q);

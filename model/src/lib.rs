@@ -14,6 +14,8 @@
 //! - [`objects`]: the object and container libraries (sizes, shapes,
 //!   colours, categories);
 //! - [`table`]: the table top the robot stands at;
+//! - [`reach`]: where a top-down hand reaches, at the height objects are
+//!   carried at (what the scenario validator checks);
 //! - [`pose`]: protocol `Pose` ↔ isometry, both directions;
 //! - [`workcell`]: workcell files (contract §9) — the containers, camera
 //!   and table of a site — and the file/line/field errors shared with
@@ -25,6 +27,7 @@ pub mod mesh;
 pub mod objects;
 pub mod panda;
 pub mod pose;
+pub mod reach;
 pub mod table;
 pub mod workcell;
 

@@ -154,6 +154,13 @@ pub struct RawContainer {
     size: Option<Spanned<[f64; 3]>>,
 }
 
+impl RawContainer {
+    /// Where the file gives the centre (for errors found later).
+    pub fn center_span(&self) -> Range<usize> {
+        self.center.span()
+    }
+}
+
 /// The default basket colours when a file gives none.
 fn default_color(id: &str, kind: &ContainerKind) -> [u8; 3] {
     if id.contains("red") {

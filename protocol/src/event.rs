@@ -78,6 +78,10 @@ pub enum EventBody {
     ActionStarted {
         step: u32,
         action: Action,
+        /// The planned length of the action's motion (arm and gripper),
+        /// milliseconds: progress through the action is elapsed / this.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        motion_ms: Option<u64>,
     },
     ActionFinished {
         step: u32,
@@ -101,6 +105,15 @@ pub enum EventBody {
         replans: u32,
         wasted_actions: u32,
     },
+    /// The robot cannot be commanded (no fresh joint state, a driver
+    /// fault): the agent holds, sends nothing to the arm, and waits.
+    RobotHolding {
+        reason: String,
+    },
+    /// The robot is back (a fresh joint state): the agent goes on.
+    RobotResumed {
+        held_ms: u64,
+    },
 }
 
 impl EventBody {
@@ -119,6 +132,8 @@ impl EventBody {
             EventBody::ActionAborted { .. } => "action_aborted",
             EventBody::ActionFailed { .. } => "action_failed",
             EventBody::EpisodeFinished { .. } => "episode_finished",
+            EventBody::RobotHolding { .. } => "robot_holding",
+            EventBody::RobotResumed { .. } => "robot_resumed",
         }
     }
 }
@@ -148,7 +163,9 @@ impl Validate for Event {
             EventBody::PlanFailed { message, .. } => {
                 text(at.field("message"), message, MAX_MESSAGE, true)
             }
-            EventBody::ActionAborted { reason, .. } | EventBody::ActionFailed { reason, .. } => {
+            EventBody::ActionAborted { reason, .. }
+            | EventBody::ActionFailed { reason, .. }
+            | EventBody::RobotHolding { reason } => {
                 text(at.field("reason"), reason, MAX_MESSAGE, false)
             }
             EventBody::Disturbance { .. }
@@ -156,7 +173,8 @@ impl Validate for Event {
             | EventBody::PlannerUnreachable { .. }
             | EventBody::ActionStarted { .. }
             | EventBody::ActionFinished { .. }
-            | EventBody::EpisodeFinished { .. } => Ok(()),
+            | EventBody::EpisodeFinished { .. }
+            | EventBody::RobotResumed { .. } => Ok(()),
         }
     }
 }

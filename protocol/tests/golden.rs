@@ -236,7 +236,8 @@ fn events() {
             action: Action::Place {
                 object: 1,
                 target: cid("red_basket")
-            }
+            },
+            motion_ms: None,
         }
     );
     let f: Event = golden("event_episode_finished.json");
@@ -308,6 +309,7 @@ fn every_event_kind_round_trips() {
         EventBody::ActionStarted {
             step: 1,
             action: a.clone(),
+            motion_ms: Some(5400),
         },
         EventBody::ActionFinished {
             step: 1,

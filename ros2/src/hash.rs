@@ -143,6 +143,7 @@ fn build() -> BTreeMap<String, Vec<Field>> {
         "builtin_interfaces/msg/Duration",
         vec![f("sec", Ty::I32), f("nanosec", Ty::U32)],
     );
+    msg("std_msgs/msg/String", vec![f("data", Ty::Str)]);
     msg(
         "std_msgs/msg/Header",
         vec![f("stamp", TIME), f("frame_id", Ty::Str)],
@@ -598,6 +599,10 @@ mod tests {
         (
             "sensor_msgs/msg/JointState",
             "a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+        ),
+        (
+            "std_msgs/msg/String",
+            "df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
         ),
         (
             "tf2_msgs/msg/TFMessage",

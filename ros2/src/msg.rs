@@ -280,6 +280,28 @@ impl Payload for TransformStamped {
     }
 }
 
+/// std_msgs/msg/String.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct StringMsg {
+    pub data: String,
+}
+
+impl Payload for StringMsg {
+    fn write(&self, w: &mut Writer) {
+        w.string(&self.data);
+    }
+    fn read(r: &mut Reader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            data: r.string("String.data")?,
+        })
+    }
+    fn size_hint(&self) -> usize {
+        8 + self.data.len()
+    }
+}
+
+message!(StringMsg, "std_msgs/msg/String");
+
 /// tf2_msgs/msg/TFMessage (`/tf`, `/tf_static`).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TfMessage {

@@ -7,6 +7,13 @@
 //! three services (`_action/send_goal`, `_action/cancel_goal`,
 //! `_action/get_result`) and the `_action/status` topic.
 //!
+//! Transient-local topics (`/tf_static`, [`Qos::LATCHED`]) are what
+//! rmw_zenoh makes them: an advanced publisher with a cache of `depth`
+//! samples that late subscribers can query, and an advanced subscriber
+//! that queries the history of every publisher it detects — also those
+//! that published before it joined (zenoh-ext). The cache is ordered by
+//! sequence numbers, so the session needs no timestamping.
+//!
 //! Everything here is synchronous and never waits on the network: queries
 //! answer through callbacks, servers queue requests for their owner to
 //! poll. Callbacks run on Zenoh's threads and must be short.
@@ -22,10 +29,15 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Query, QueryTarget};
 use zenoh::{Session, pubsub};
+use zenoh_ext::{
+    AdvancedPublisher, AdvancedPublisherBuilderExt, AdvancedSubscriber,
+    AdvancedSubscriberBuilderExt, CacheConfig, HistoryConfig, MissDetectionConfig,
+};
 
 use crate::cdr::CdrError;
 use crate::keys::{
-    self, Attachment, EntityKind, HashMode, Mapping, NodeName, Qos, TopicPart, gid_of, now_ns,
+    self, Attachment, Durability, EntityKind, HashMode, Mapping, NodeName, Qos, TopicPart, gid_of,
+    now_ns,
 };
 use crate::msg::{
     Action, CancelGoalRequest, CancelGoalResponse, GetResultRequest, GetResultResponse, GoalInfo,
@@ -50,6 +62,19 @@ pub struct NodeConfig {
     pub namespace: String,
     pub hash: HashMode,
     pub mapping: Mapping,
+}
+
+impl Default for NodeConfig {
+    /// Domain 0, the root namespace, RIHS01 hashes, rmw_zenoh keys.
+    fn default() -> Self {
+        Self {
+            domain: 0,
+            name: "proact".into(),
+            namespace: "/".into(),
+            hash: HashMode::Rihs01,
+            mapping: Mapping::RmwZenoh,
+        }
+    }
 }
 
 /// One ROS 2 node on a Zenoh session.
@@ -151,12 +176,25 @@ impl Node {
     /// A publisher of `M` on `topic`.
     pub fn publisher<M: Message>(&self, topic: &str, qos: Qos) -> Result<Publisher<M>, Ros2Error> {
         let (_, gid, token) = self.entity(EntityKind::Publisher, topic, M::NAME, qos)?;
-        let publisher = self
+        let builder = self
             .session
             .declare_publisher(self.key(topic, M::NAME))
-            .congestion_control(CongestionControl::Drop)
-            .wait()
-            .map_err(zerr)?;
+            .congestion_control(CongestionControl::Drop);
+        let publisher = if qos.durability == Durability::TransientLocal {
+            let depth = qos.depth.max(1) as usize;
+            // Sequence numbers order the cache (no timestamping needed in
+            // the session, as with Timestamp sequencing).
+            Pub::Cached(
+                builder
+                    .sample_miss_detection(MissDetectionConfig::default())
+                    .cache(CacheConfig::default().max_samples(depth))
+                    .publisher_detection()
+                    .wait()
+                    .map_err(zerr)?,
+            )
+        } else {
+            Pub::Plain(builder.wait().map_err(zerr)?)
+        };
         Ok(Publisher {
             publisher,
             gid,
@@ -176,15 +214,36 @@ impl Node {
         f: impl Fn(Result<M, CdrError>) + Send + Sync + 'static,
     ) -> Result<Subscription, Ros2Error> {
         let (_, _, token) = self.entity(EntityKind::Subscription, topic, M::NAME, qos)?;
-        let sub = self
-            .session
-            .declare_subscriber(self.key(topic, M::NAME))
-            .callback(move |sample| {
-                let bytes = sample.payload().to_bytes();
-                f(decode::<M>(&bytes));
-            })
-            .wait()
-            .map_err(zerr)?;
+        let builder = self.session.declare_subscriber(self.key(topic, M::NAME));
+        let sub = if qos.durability == Durability::TransientLocal {
+            // The history of every publisher, including those that
+            // published before this subscription existed.
+            let depth = qos.depth.max(1) as usize;
+            Sub::History(
+                builder
+                    .history(
+                        HistoryConfig::default()
+                            .detect_late_publishers()
+                            .max_samples(depth),
+                    )
+                    .callback(move |sample| {
+                        let bytes = sample.payload().to_bytes();
+                        f(decode::<M>(&bytes));
+                    })
+                    .wait()
+                    .map_err(zerr)?,
+            )
+        } else {
+            Sub::Plain(
+                builder
+                    .callback(move |sample| {
+                        let bytes = sample.payload().to_bytes();
+                        f(decode::<M>(&bytes));
+                    })
+                    .wait()
+                    .map_err(zerr)?,
+            )
+        };
         Ok(Subscription {
             _sub: sub,
             _token: token,
@@ -267,9 +326,25 @@ impl Node {
     }
 }
 
+/// A plain publisher, or a cached one for transient-local topics.
+enum Pub {
+    Plain(pubsub::Publisher<'static>),
+    Cached(AdvancedPublisher<'static>),
+}
+
+/// A plain subscriber, or one that also queries publishers' history.
+#[allow(
+    dead_code,
+    reason = "held, never read: dropping it undeclares the subscriber"
+)]
+enum Sub {
+    Plain(pubsub::Subscriber<()>),
+    History(AdvancedSubscriber<()>),
+}
+
 /// Publishes `M` on one topic.
 pub struct Publisher<M> {
-    publisher: pubsub::Publisher<'static>,
+    publisher: Pub,
     gid: [u8; 16],
     seq: AtomicI64,
     attach: bool,
@@ -279,8 +354,12 @@ pub struct Publisher<M> {
 
 impl<M> std::fmt::Debug for Publisher<M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let key = match &self.publisher {
+            Pub::Plain(p) => p.key_expr().as_str(),
+            Pub::Cached(p) => p.key_expr().as_str(),
+        };
         f.debug_struct("Publisher")
-            .field("key", &self.publisher.key_expr().as_str())
+            .field("key", &key)
             .finish_non_exhaustive()
     }
 }
@@ -293,23 +372,25 @@ impl<M: Message> Publisher<M> {
 
     /// Publishes an encoded `M`.
     pub fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), Ros2Error> {
-        let put = self.publisher.put(bytes);
-        if self.attach {
-            let a = Attachment {
+        let attachment = self.attach.then(|| {
+            Attachment {
                 sequence: self.seq.fetch_add(1, Ordering::Relaxed),
                 stamp_ns: now_ns(),
                 gid: self.gid,
-            };
-            put.attachment(a.encode().to_vec()).wait().map_err(zerr)
-        } else {
-            put.wait().map_err(zerr)
+            }
+            .encode()
+            .to_vec()
+        });
+        match &self.publisher {
+            Pub::Plain(p) => p.put(bytes).attachment(attachment).wait().map_err(zerr),
+            Pub::Cached(p) => p.put(bytes).attachment(attachment).wait().map_err(zerr),
         }
     }
 }
 
 /// A live subscription; dropping it ends it.
 pub struct Subscription {
-    _sub: pubsub::Subscriber<()>,
+    _sub: Sub,
     _token: Option<LivelinessToken>,
 }
 
@@ -483,6 +564,13 @@ impl Responder {
             .attachment()
             .and_then(|a| Attachment::decode(&a.to_bytes()).ok());
         Self { query, attachment }
+    }
+
+    /// When the client sent the request, nanoseconds since the Unix epoch
+    /// on the client's clock (its attachment's source timestamp); `None`
+    /// for a request without the rmw_zenoh attachment.
+    pub fn sent_ns(&self) -> Option<i64> {
+        self.attachment.map(|a| a.stamp_ns)
     }
 
     /// Replies `p`.

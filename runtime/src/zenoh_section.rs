@@ -8,6 +8,7 @@
 //! connect = []
 //! config_file = "zenoh/client.json5"   # optional; the keys above override it
 //! multicast_scouting = false
+//! shared_memory = true                 # same-host peers pass large payloads in /dev/shm
 //! ```
 
 use std::path::PathBuf;
@@ -52,6 +53,7 @@ pub struct ZenohRaw {
     pub connect: Option<Vec<String>>,
     pub config_file: Option<String>,
     pub multicast_scouting: Option<bool>,
+    pub shared_memory: Option<bool>,
 }
 
 /// Stage two: validated `[zenoh]`. `None` means "not set here": the json5
@@ -63,6 +65,7 @@ pub struct ZenohSettings {
     pub connect: Option<Vec<EndPoint>>,
     pub config_file: Option<PathBuf>,
     pub multicast_scouting: Option<bool>,
+    pub shared_memory: Option<bool>,
 }
 
 impl ZenohRaw {
@@ -109,6 +112,7 @@ impl ZenohRaw {
             connect: endpoints("zenoh.connect", self.connect)?,
             config_file,
             multicast_scouting: self.multicast_scouting,
+            shared_memory: self.shared_memory,
         })
     }
 }
@@ -143,6 +147,26 @@ impl ZenohSettings {
             cfg.insert_json5(
                 "scouting/multicast/enabled",
                 if on { "true" } else { "false" },
+            )?;
+        }
+        // Shared memory: peers on one host that both enable it exchange
+        // payloads of 3 KB and more through /dev/shm instead of the socket
+        // (camera images: one copy instead of a TCP round of 1.5 MB); others
+        // fall back to the network by themselves. ProAct's default applies
+        // it to publications only: queries and replies stay on the socket
+        // (zenoh's advice against an in-transit invalidation race under high
+        // CPU load, eclipse-zenoh/zenoh#2628).
+        let shm = self.shared_memory.or(defaults.then_some(true));
+        if let Some(on) = shm {
+            cfg.insert_json5(
+                "transport/shared_memory/enabled",
+                if on { "true" } else { "false" },
+            )?;
+        }
+        if defaults {
+            cfg.insert_json5(
+                "transport/shared_memory/transport_optimization/messages",
+                "[\"put\"]",
             )?;
         }
         Ok(cfg)

@@ -38,6 +38,13 @@ fn every_shipped_json5_loads() {
                 "{}: multicast scouting must be off",
                 path.display()
             );
+            assert_eq!(
+                cfg.get_json("transport/shared_memory/transport_optimization/messages")
+                    .expect("key"),
+                "[\"put\"]",
+                "{}: shared memory for publications only",
+                path.display()
+            );
             n += 1;
         }
     }
@@ -76,6 +83,37 @@ fn defaults_are_a_loopback_peer_without_multicast() {
             .expect("scouting"),
         "false"
     );
+}
+
+#[test]
+fn shared_memory_is_on_for_publications_unless_switched_off() {
+    let shm = |cfg: &zenoh::Config| {
+        (
+            cfg.get_json("transport/shared_memory/enabled")
+                .expect("enabled"),
+            cfg.get_json("transport/shared_memory/transport_optimization/messages")
+                .expect("messages"),
+        )
+    };
+    let on = settings(&ConfigDoc::default())
+        .to_zenoh_config()
+        .expect("config");
+    assert_eq!(shm(&on), ("true".into(), "[\"put\"]".into()));
+    let doc = ConfigDoc::from_toml(
+        "[zenoh]\nshared_memory = false\n",
+        &config_dir().join("x.toml"),
+    )
+    .expect("toml");
+    let off = settings(&doc).to_zenoh_config().expect("config");
+    assert_eq!(shm(&off).0, "false");
+    // Over a shipped file, the key still wins.
+    let doc = ConfigDoc::from_toml(
+        "[zenoh]\nconfig_file = \"zenoh/client.json5\"\nshared_memory = false\n",
+        &config_dir().join("edge.toml"),
+    )
+    .expect("toml");
+    let off = settings(&doc).to_zenoh_config().expect("config");
+    assert_eq!(shm(&off).0, "false");
 }
 
 #[test]

@@ -213,6 +213,8 @@ impl Scenario {
 
         // Objects.
         let mut objects: Vec<ObjectSpec> = Vec::new();
+        // Every table position a pick starts from: (span, field, spec).
+        let mut on_table: Vec<(std::ops::Range<usize>, String, ObjectSpec)> = Vec::new();
         let mut in_gripper = false;
         for (i, o) in raw.object.iter().enumerate() {
             let field = format!("object[{}]", i + 1);
@@ -245,6 +247,9 @@ impl Scenario {
                     }
                 }
                 Placement::Container(_) => {}
+            }
+            if matches!(spec.at, Placement::Table { .. }) {
+                on_table.push((o.get_ref().at.span(), format!("{field}.at"), spec.clone()));
             }
             objects.push(spec);
         }
@@ -289,6 +294,9 @@ impl Scenario {
                 }
                 present.push(Some(spec.kind));
                 adds += 1;
+                if matches!(spec.at, Placement::Table { .. }) {
+                    on_table.push((a.span(), format!("{field}.add.at"), spec.clone()));
+                }
                 Change::Add(spec)
             } else if let Some(r) = &d.remove {
                 let rr = r.get_ref();
@@ -391,6 +399,15 @@ impl Scenario {
             disturbances.push(Disturbance { when, change });
         }
 
+        check_reach(
+            &cx,
+            &raw.container,
+            &containers,
+            &objects,
+            &disturbances,
+            &on_table,
+        )?;
+
         Ok(Scenario {
             name: raw.name.into_inner(),
             description: raw.description,
@@ -400,6 +417,71 @@ impl Scenario {
             disturbances,
         })
     }
+}
+
+/// Whatever the file accepts the arm can attempt: every table position an
+/// object starts from, and every container's middle, within reach of a
+/// top-down hand at the height the planner carries objects at in this
+/// scenario (and at grasp height).
+fn check_reach(
+    cx: &Ctx<'_>,
+    raw: &[Spanned<RawContainer>],
+    containers: &[ContainerSpec],
+    objects: &[ObjectSpec],
+    disturbances: &[Disturbance],
+    on_table: &[(std::ops::Range<usize>, String, ObjectSpec)],
+) -> Result<(), ScenarioError> {
+    use proact_model::reach;
+    let kinds: Vec<&ObjectKind> = objects
+        .iter()
+        .map(|o| o.kind)
+        .chain(disturbances.iter().filter_map(|d| match &d.change {
+            Change::Add(o) => Some(o.kind),
+            _ => None,
+        }))
+        .collect();
+    let floor = objects::container("basket").map_or(0.0, |k| k.wall);
+    let highest = kinds
+        .iter()
+        .map(|k| k.size()[2] + floor)
+        .chain(containers.iter().map(|c| c.size[2]))
+        .fold(0.0, f64::max);
+    let longest = kinds.iter().map(|k| reach::hang(k)).fold(0.0, f64::max);
+    let carry = reach::carry_height(highest, longest);
+    let refuse = |span: std::ops::Range<usize>, field: &str, [x, y]: [f64; 2], z: f64| {
+        cx.err(
+            span,
+            field,
+            format!(
+                "[{x}, {y}] is out of the arm's reach: a top-down hand there must be at {z:.2} m, \
+                 where the arm reaches {:.2} m from its base in that direction (this point is \
+                 {:.2} m away; docs/scenarios.md)",
+                reach::reach_towards(x, y, z),
+                x.hypot(y)
+            ),
+        )
+    };
+    for (span, field, spec) in on_table {
+        let Placement::Table { x, y } = spec.at else {
+            continue;
+        };
+        let grasp = spec.kind.size()[2] - reach::GRASP_BELOW_TOP;
+        for z in [carry, grasp.max(spec.kind.size()[2] / 2.0)] {
+            if !reach::reachable(x, y, z) {
+                return Err(refuse(span.clone(), field, [x, y], z));
+            }
+        }
+    }
+    for (i, c) in containers.iter().enumerate() {
+        let span = raw.get(i).map_or(0..0, |r| r.get_ref().center_span());
+        let field = format!("container[{}].center", i + 1);
+        for z in [carry, c.size[2] + longest] {
+            if !reach::reachable(c.center[0], c.center[1], z) {
+                return Err(refuse(span, &field, c.center, z));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn unknown_kind(kind: &str) -> String {

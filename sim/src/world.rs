@@ -224,6 +224,14 @@ impl World {
         }
     }
 
+    /// Moves the fingers to `width` apart (clamped to the stroke), holding
+    /// nothing: what was held is released as by [`World::open_gripper`].
+    pub fn open_gripper_to(&mut self, width: f64) -> Option<(u32, Where)> {
+        let released = self.open_gripper();
+        self.gripper_width = width.clamp(0.0, 2.0 * panda::FINGER_MAX);
+        released
+    }
+
     /// Opens the gripper: the held object drops and settles into the
     /// container below it, or onto the table. Returns its uid and where.
     pub fn open_gripper(&mut self) -> Option<(u32, Where)> {

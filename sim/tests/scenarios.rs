@@ -214,6 +214,35 @@ fn objects_off_the_table_or_overlapping() {
         "container[3].center",
         "overlaps container red_basket",
     );
+    // On the table but out of the arm's reach: a far corner.
+    refused(
+        "\n[[object]]\nkind = \"apple\"\nat = [0.70, 0.52]\n",
+        "0.70, 0.52",
+        "object[3].at",
+        "out of the arm's reach",
+    );
+    // Reachable low, not at the height a tall object is carried at.
+    let tall = "\n[[object]]\nkind = \"mustard_bottle\"\nat = \"red_basket\"\n";
+    assert!(parse("\n[[object]]\nkind = \"apple\"\nat = [0.74, 0.2]\n").is_ok());
+    let err = parse(&format!(
+        "{tall}\n[[object]]\nkind = \"apple\"\nat = [0.74, 0.2]\n"
+    ))
+    .expect_err("out of reach when carrying high");
+    assert!(err.to_string().contains("out of the arm's reach"), "{err}");
+    assert_eq!(err.field, "object[4].at", "{err}");
+    // An added object is held to the same rule.
+    let err = parse(
+        "\n[[disturbance]]\nwhen = { time_s = 1.0 }\nadd = { kind = \"cube\", at = [0.70, -0.45] }\n",
+    )
+    .expect_err("added out of reach");
+    assert_eq!(err.field, "disturbance[1].add.at", "{err}");
+    // A container whose middle the hand cannot reach.
+    refused(
+        "\n[[container]]\nid = \"blue_basket\"\nkind = \"basket\"\ncenter = [0.70, 0.50]\nsize = [0.20, 0.18, 0.10]\n",
+        "[0.70, 0.50]",
+        "container[3].center",
+        "out of the arm's reach",
+    );
     refused_below(
         "\n[[object]]\nkind = \"apple\"\nat = \"gripper\"\n\n[[object]]\nkind = \"mug\"\nat = \"gripper\"\n",
         "kind = \"mug\"",

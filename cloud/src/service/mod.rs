@@ -78,9 +78,16 @@ impl ServiceHandle {
     }
 
     /// Stops serving: queryables undeclared, token withdrawn, jobs aborted.
+    /// Returns once the service's tasks are gone, so that what they held
+    /// (the recorder, the session's queryables) is released: a recording is
+    /// finished when the caller drops its own handle to it.
     pub async fn shutdown(self) {
         for t in &self.tasks {
             t.abort();
+        }
+        for t in self.tasks {
+            // Cancelled (or already ended): either way it no longer runs.
+            let _ = t.await;
         }
         let _ = self.token.undeclare().await;
     }

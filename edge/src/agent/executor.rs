@@ -54,6 +54,13 @@ pub enum Exec {
         /// A controlled stop in progress, then a replan for these.
         stopping: Option<Vec<Disturbance>>,
     },
+    /// After `plan[index]` failed: holding still until the full environment
+    /// update asked for has run (or until `until`), so that the replan
+    /// request carries a fresh look, not the estimate the failure came from.
+    Reobserving {
+        index: usize,
+        until: f64,
+    },
     /// Between actions (the next one is planned on the next tick).
     Between {
         index: usize,
@@ -92,9 +99,21 @@ impl Agent {
         match self.exec.clone() {
             Exec::Idle | Exec::Finished | Exec::Inspecting { .. } => {}
             Exec::Waiting { .. } => self.wait_tick(io.link, state, disturbances),
+            Exec::Reobserving { index, until } => {
+                if self.reobserved() || self.now >= until {
+                    self.after_failure(io.link, index, state, disturbances);
+                } else {
+                    self.carry.extend(disturbances);
+                }
+            }
             Exec::Between { index } => {
                 if !disturbances.is_empty() {
                     self.send_request(io.link, state, Reason::Replan, disturbances);
+                    return;
+                }
+                if self.holding.is_some() {
+                    // No fresh joint state: nothing is begun until the
+                    // robot is back.
                     return;
                 }
                 self.begin_action(io, index, state);
@@ -229,13 +248,6 @@ impl Agent {
         }
         let action = self.plan[index].clone();
         let step = self.done.len() as u32 + 1;
-        self.event(
-            io.link,
-            EventBody::ActionStarted {
-                step,
-                action: action.clone(),
-            },
-        );
         let q = self.joints;
         let motion = match &action {
             Action::Pick { object } => self.planner.pick(&q, state, *object),
@@ -252,6 +264,20 @@ impl Agent {
                 }
             }
         };
+        // The motion's planned length goes with the event: a robot
+        // simulator elsewhere reads the action's progress from it.
+        let motion_ms = motion
+            .as_ref()
+            .ok()
+            .map(|m| (m.duration() * 1e3).round() as u64);
+        self.event(
+            io.link,
+            EventBody::ActionStarted {
+                step,
+                action: action.clone(),
+                motion_ms,
+            },
+        );
         match motion {
             Ok(m) => {
                 self.exec = Exec::Running {

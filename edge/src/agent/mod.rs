@@ -168,6 +168,11 @@ impl AgentConfig {
 /// planner keeps proposing what the robot cannot do).
 const MAX_REPEATED_FAILURES: u32 = 3;
 
+/// The longest a failed action waits for the fresh look it asked for
+/// before the replan request goes out anyway (a camera that stopped),
+/// seconds.
+const REOBSERVE_S: f64 = 1.0;
+
 /// One robot's edge agent.
 #[derive(Debug)]
 pub struct Agent {
@@ -213,6 +218,9 @@ pub struct Agent {
     joints: Joints,
     /// A driver fault already logged (not every tick).
     driver_fault: Option<String>,
+    /// Since when (agent clock) the robot cannot be commanded (no fresh
+    /// joint state): the agent holds and begins nothing.
+    holding: Option<f64>,
     /// This step's events (for the host: scoring, progress lines).
     events: Vec<Event>,
 }
@@ -254,6 +262,7 @@ impl Agent {
             started: 0.0,
             joints: panda::READY,
             driver_fault: None,
+            holding: None,
             events: Vec::new(),
             cfg,
         }
@@ -364,6 +373,12 @@ impl Agent {
         matches!(self.exec, Exec::Finished | Exec::Idle)
     }
 
+    /// An episode ran and is over (not: none has started yet, as for an
+    /// agent still waiting for its first goal on the goal key).
+    pub fn episode_over(&self) -> bool {
+        matches!(self.exec, Exec::Finished)
+    }
+
     fn now_ms(&self) -> u64 {
         (self.now.max(0.0) * 1e3).round() as u64
     }
@@ -386,12 +401,29 @@ impl Agent {
             Ok(js) => {
                 self.joints = js.q;
                 self.driver_fault = None;
+                if let Some(since) = self.holding.take() {
+                    let held_ms = ((self.now - since).max(0.0) * 1e3).round() as u64;
+                    tracing::info!("the robot is back after {held_ms} ms; going on");
+                    self.estimator.request_update();
+                    self.event(io.link, EventBody::RobotResumed { held_ms });
+                }
             }
             Err(e) => {
                 let msg = e.to_string();
-                if self.driver_fault.as_ref() != Some(&msg) {
+                // Logged once per kind of fault (a stale state's age
+                // changes every tick).
+                let kind = |m: &str| {
+                    m.split(|c: char| c.is_ascii_digit())
+                        .next()
+                        .map(str::to_owned)
+                };
+                if self.driver_fault.as_deref().map(kind) != Some(kind(&msg)) {
                     tracing::error!("joint state: {msg}");
-                    self.driver_fault = Some(msg);
+                }
+                self.driver_fault = Some(msg.clone());
+                if self.holding.is_none() && !self.finished() {
+                    self.holding = Some(self.now);
+                    self.event(io.link, EventBody::RobotHolding { reason: msg });
                 }
             }
         }
@@ -409,6 +441,14 @@ impl Agent {
             }
             Some(Capture::Frame(f)) => {
                 self.external = false;
+                // The arm as it was when the frame was taken.
+                let robot = match io.driver.state_at(f.stamp_s) {
+                    Some((q, grasped)) => Proprioception {
+                        tcp: panda::tcp(&q),
+                        grasped,
+                    },
+                    None => robot,
+                };
                 if let Err(e) = self.estimator.step(&f.view, &robot, f.stamp_s) {
                     tracing::error!("perception: {e}");
                 }
@@ -646,11 +686,16 @@ impl Agent {
                 reason: reason.clone(),
             },
         );
+        // An action the robot could not take because it went away is not
+        // an attempt that failed: it is tried again once the robot is back.
         let times = match &self.repeated {
+            _ if self.holding.is_some() => self.repeated.as_ref().map_or(0, |(_, n)| *n),
             Some((a, n)) if *a == action => n + 1,
             _ => 1,
         };
-        self.repeated = Some((action.clone(), times));
+        if self.holding.is_none() {
+            self.repeated = Some((action.clone(), times));
+        }
         // Look again properly before trying anything else: the failure may
         // come from a stale or poor estimate.
         self.estimator.request_update();
@@ -660,13 +705,39 @@ impl Agent {
             return;
         }
         self.failure = Some(ActionFailure { action, reason });
-        let found = self.look(io.link, Moment::ActionFailed, state);
+        if self.reobserved() {
+            self.after_failure(io.link, index, state, Vec::new());
+        } else {
+            self.exec = Exec::Reobserving {
+                index,
+                until: self.now + REOBSERVE_S,
+            };
+        }
+    }
+
+    /// Whether the state is fresh since the last failure: the full update
+    /// asked for has run, or states come from outside perception.
+    pub(super) fn reobserved(&self) -> bool {
+        self.external || !self.estimator.update_pending()
+    }
+
+    /// What follows a failed `plan[index]` once it has been looked at again
+    /// (`found`: disturbances seen meanwhile).
+    pub(super) fn after_failure(
+        &mut self,
+        link: &mut dyn PlanLink,
+        index: usize,
+        state: &EnvState,
+        found: Vec<Disturbance>,
+    ) {
+        let mut found = found;
+        found.extend(self.look(link, Moment::ActionFailed, state));
         // A failed action always calls for a new plan, except in the
         // post-execution baseline, which by definition looks only at the end.
         if self.cfg.monitor != MonitorMode::PostExecution || !found.is_empty() {
             let mut all = std::mem::take(&mut self.carry);
             all.extend(found);
-            self.send_request(io.link, state, Reason::Replan, all);
+            self.send_request(link, state, Reason::Replan, all);
         } else {
             // Modes that do not replan on failure go on with the plan.
             self.failure = None;

@@ -187,6 +187,56 @@ mod tests {
     }
 
     #[test]
+    fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
+        // Two sugar boxes side by side along their narrow (4.5 cm) side,
+        // 2 cm apart: too long across x for the hand, so the fingers must
+        // close across y, and fully open (4.5 cm out from the centre) they
+        // would come down on the neighbour.
+        let (w, mut state) = s1();
+        let sugar = |id, y: f64| proact_protocol::Object {
+            id,
+            label: "sugar_box".into(),
+            pose: proact_protocol::Pose {
+                p: [0.5, y, 0.0875],
+                q: [0.0, 0.0, 0.0, 1.0],
+            },
+            location: proact_protocol::Location::Table,
+            confidence: 1.0,
+        };
+        state.objects = vec![sugar(1, 0.0), sugar(2, 0.065)];
+        let planner = Planner::default();
+        let pick = planner.pick(&w.q, &state, 1).expect("a narrow grasp plans");
+        let preshape: Vec<_> = pick
+            .segments
+            .iter()
+            .filter_map(|s| match s {
+                Segment::Grip(Grip::Preshape { mm }) => Some(*mm),
+                _ => None,
+            })
+            .collect();
+        // 4.5 cm of box and the margin on each side.
+        let want = ((0.045 + 2.0 * planner::PRESHAPE_MARGIN) * 1e3).round() as u16;
+        assert_eq!(preshape, vec![want], "{:?}", pick.segments);
+        // The neighbour 3 cm further away: fully open fingers fit.
+        state.objects[1].pose.p[1] = 0.095;
+        let pick = planner.pick(&w.q, &state, 1).expect("plans");
+        assert!(
+            !pick
+                .segments
+                .iter()
+                .any(|s| matches!(s, Segment::Grip(Grip::Preshape { .. }))),
+            "{:?}",
+            pick.segments
+        );
+        // Closer than the fingers' thickness and the margin: no grasp.
+        state.objects[1].pose.p[1] = 0.052;
+        let err = planner
+            .pick(&w.q, &state, 1)
+            .expect_err("no room for a finger");
+        assert_eq!(err.code(), "collision", "{err}");
+    }
+
+    #[test]
     fn pick_and_place_motions_stay_within_the_joint_limits() {
         let (w, state) = s1();
         let planner = Planner::default();

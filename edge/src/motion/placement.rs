@@ -9,8 +9,15 @@ use super::planner::half_height;
 /// Where in `target` to release an object of `label`: of a 5 × 5 grid of
 /// spots over the floor (keeping the object's footprint off the walls),
 /// the one farthest from the objects already inside, nearest the centre
-/// among equals — so that later picks have room around each object.
-pub(crate) fn release_spot(state: &EnvState, target: &Container, label: &str) -> Vector3<f64> {
+/// among equals — so that later picks have room around each object. Spots
+/// the hand cannot reach at `carry` (the transit height) are skipped: a
+/// basket near the edge of the arm's reach fills from its near side.
+pub(crate) fn release_spot(
+    state: &EnvState,
+    target: &Container,
+    label: &str,
+    carry: f64,
+) -> Vector3<f64> {
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
     let r = proact_model::objects::object(label).map_or(0.03, |k| k.footprint_radius());
@@ -41,7 +48,9 @@ pub(crate) fn release_spot(state: &EnvState, target: &Container, label: &str) ->
                 .map(|&(ox, oy, or)| ((x - ox).powi(2) + (y - oy).powi(2)).sqrt() - or)
                 .fold(f64::INFINITY, f64::min);
             let off = (x - centre.x).hypot(y - centre.y);
-            if room > best.0 + 1e-9 || ((room - best.0).abs() <= 1e-9 && off < best.1) {
+            let better = room > best.0 + 1e-9 || ((room - best.0).abs() <= 1e-9 && off < best.1);
+            // (Reach is asked only of a spot that would win.)
+            if better && proact_model::reach::reachable(x, y, carry) {
                 best = (room, off, Vector3::new(x, y, 0.0));
             }
         }

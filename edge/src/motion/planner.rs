@@ -11,12 +11,24 @@ use proact_protocol::{Container, EnvState, ObjectId};
 use super::placement::release_spot;
 use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
 use super::{MotionError, MotionParams};
-use crate::collision::{Held, Scene};
+use crate::collision::{Hand, Held, Scene};
 
 /// Half heights of library objects by label (0.05 m for unknown labels).
 pub(crate) fn half_height(label: &str) -> f64 {
     proact_model::objects::object(label).map_or(0.05, |k| k.size()[2] / 2.0)
 }
+
+/// Room left on each side of an object between pre-shaped fingers,
+/// metres: more than the pose error of a clean estimate and the stroke
+/// the grasp needs to centre it.
+pub const PRESHAPE_MARGIN: f64 = 0.012;
+
+/// Largest joint change between the samples of a joint-space move,
+/// radians (1.6 cm of TCP travel for the base joint at full reach).
+const JOINT_SAMPLE: f64 = 0.02;
+
+/// How far the hand may tilt from pointing down on a joint-space move.
+const MAX_TILT: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
 /// The TCP pointing down, fingers closing across `yaw`.
 fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
@@ -64,7 +76,7 @@ impl Planner {
         yaw0: f64,
         yaw1: f64,
         what: &str,
-        check: (&Scene, Option<&Held>),
+        check: (&Scene, Hand),
     ) -> Result<Segment, MotionError> {
         let dyaw = panda::wrap(yaw1 - yaw0);
         let n = ((to - from).norm() / self.params.waypoint_step)
@@ -135,6 +147,79 @@ impl Planner {
         )))
     }
 
+    /// A move at transit height from `from` to `to`, the finger yaw turning
+    /// from `yaw0` to `yaw1`: the straight TCP line where IK follows it;
+    /// where it cannot (an IK branch change, a point on the way out of
+    /// reach) a straight line in joint space to an IK solution at `to`,
+    /// sampled at most [`JOINT_SAMPLE`] apart in every joint (under 2 cm of
+    /// TCP travel), each sample collision-checked, the hand kept above
+    /// half the clearance below the lower end and within [`MAX_TILT`] of
+    /// pointing down.
+    #[allow(clippy::too_many_arguments)]
+    fn travel(
+        &self,
+        q: &mut Joints,
+        from: Vector3<f64>,
+        to: Vector3<f64>,
+        yaw0: f64,
+        yaw1: f64,
+        what: &str,
+        check: (&Scene, Hand),
+    ) -> Result<Segment, MotionError> {
+        let q0 = *q;
+        let line_error = match self.line(q, from, to, yaw0, yaw1, what, check) {
+            Ok(seg) => return Ok(seg),
+            Err(e @ (MotionError::Discontinuous { .. } | MotionError::Unreachable { .. })) => e,
+            Err(e) => return Err(e),
+        };
+        *q = q0;
+        let target = down(to, yaw1);
+        let mut facing = panda::READY;
+        facing[0] = to.y.atan2(to.x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
+        let floor = from.z.min(to.z) - self.params.clearance * 0.5;
+        for seed in [q0, facing] {
+            let Ok(goal) = ik::solve(&target, &seed) else {
+                continue;
+            };
+            if let Some(points) = Self::joint_line(&q0, &goal, floor, check) {
+                *q = goal;
+                return Ok(Segment::Move(JointPath::timed(
+                    points,
+                    self.params.speed_scale,
+                )));
+            }
+        }
+        Err(line_error)
+    }
+
+    /// The samples of the joint-space line from `a` to `b`, or `None` when
+    /// one of them collides, dips below `floor` or tilts the hand.
+    fn joint_line(
+        a: &Joints,
+        b: &Joints,
+        floor: f64,
+        check: (&Scene, Hand),
+    ) -> Option<Vec<Joints>> {
+        let span = (0..DOF).map(|j| (b[j] - a[j]).abs()).fold(0.0, f64::max);
+        let n = (span / JOINT_SAMPLE).ceil().max(1.0) as usize;
+        let mut points = Vec::with_capacity(n + 1);
+        points.push(*a);
+        for k in 1..=n {
+            let f = k as f64 / n as f64;
+            let q: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f);
+            let tcp = panda::tcp(&q);
+            let pointing = tcp.rotation * Vector3::z();
+            if tcp.translation.vector.z < floor
+                || pointing.dot(&-Vector3::z()) < MAX_TILT.cos()
+                || check.0.collision(&q, check.1).is_some()
+            {
+                return None;
+            }
+            points.push(q);
+        }
+        Some(points)
+    }
+
     /// Finger yaws to try for an object of orientation `q` and `label`,
     /// the ones that turn the wrist least from `current` first: across its
     /// y side (two, half a turn apart), across its x side too when that fits
@@ -169,7 +254,21 @@ impl Planner {
         x.y.atan2(x.x)
     }
 
-    /// Pick `object` from where `state` says it is.
+    /// The pre-grasp opening for fingers closing across `yaw` on a box of
+    /// half extents `half` at `obj`: its extent between the fingers plus
+    /// [`PRESHAPE_MARGIN`] on each side, `None` when that is no narrower
+    /// than fully open.
+    fn preshape(obj: &Isometry3<f64>, half: [f64; 3], yaw: f64) -> Option<f64> {
+        let across = down(Vector3::zeros(), yaw).rotation * Vector3::y();
+        let w =
+            crate::collision::extent_along(&obj.rotation, half, &across) + 2.0 * PRESHAPE_MARGIN;
+        (w < Hand::OPEN.opening() - 0.004).then_some(w)
+    }
+
+    /// Pick `object` from where `state` says it is: the grasps that turn
+    /// the wrist least first, each with the fingers fully open, then those
+    /// with the fingers opened just wide enough (a neighbour or a wall close
+    /// beside the object).
     pub fn pick(
         &self,
         q0: &Joints,
@@ -207,9 +306,15 @@ impl Planner {
         }
         let mut first_error = None;
         // The wrist may reach one of the two equivalent grasps and not the other.
-        for yaw in Self::grasp_yaws(&rot, &o.label, yaw0) {
+        let yaws = Self::grasp_yaws(&rot, &o.label, yaw0);
+        let open = yaws.iter().map(|&y| (y, None));
+        let narrow = yaws
+            .iter()
+            .filter_map(|&y| Self::preshape(&obj_pose, half, y).map(|w| (y, Some(w))));
+        for (yaw, preshape) in open.chain(narrow).collect::<Vec<_>>() {
             let mut q = *q0;
-            let free = (&scene, None);
+            let free = (&scene, Hand::OPEN);
+            let descending = (&scene, preshape.map_or(Hand::OPEN, Hand::Open));
             let attempt = (|| {
                 let mut segments = Vec::new();
                 if (up - start).norm() > 1e-3 {
@@ -223,7 +328,7 @@ impl Planner {
                         free,
                     )?);
                 }
-                segments.push(self.line(
+                segments.push(self.travel(
                     &mut q,
                     up,
                     over,
@@ -232,6 +337,11 @@ impl Planner {
                     &format!("over {name}"),
                     free,
                 )?);
+                if let Some(w) = preshape {
+                    segments.push(Segment::Grip(Grip::Preshape {
+                        mm: (w * 1e3).round() as u16,
+                    }));
+                }
                 segments.push(self.line(
                     &mut q,
                     over,
@@ -239,7 +349,7 @@ impl Planner {
                     yaw,
                     yaw,
                     &format!("down to {name}"),
-                    free,
+                    descending,
                 )?);
                 segments.push(Segment::Grip(Grip::Close));
                 let held = Held {
@@ -253,7 +363,7 @@ impl Planner {
                     yaw,
                     yaw,
                     &format!("lift {name}"),
-                    (&lift_scene, Some(&held)),
+                    (&lift_scene, Hand::Holding(&held)),
                 )?);
                 Ok::<_, MotionError>(segments)
             })();
@@ -280,7 +390,8 @@ impl Planner {
         let mut q = *q0;
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
-        let seg = self.line(&mut q, start, to, yaw, yaw, what, (scene, held))?;
+        let hand = held.map_or(Hand::OPEN, Hand::Holding);
+        let seg = self.line(&mut q, start, to, yaw, yaw, what, (scene, hand))?;
         Ok(Motion {
             segments: vec![seg],
             end: q,
@@ -299,7 +410,8 @@ impl Planner {
         target: &Container,
     ) -> Result<Motion, MotionError> {
         let held_obj = state.gripper.holding.and_then(|id| state.object(id));
-        let centre = release_spot(state, target, label);
+        let transit = self.transit(state, hang);
+        let centre = release_spot(state, target, label, transit);
         let scene = Scene::from_state(
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
@@ -314,14 +426,13 @@ impl Planner {
             .filter(|o| o.location.container() == Some(&target.id))
             .map(|o| o.pose.p[2] + half_height(&o.label))
             .fold(target.max[2], f64::max);
-        let transit = self.transit(state, hang);
         let release = inside_top + hang + self.params.clearance * 0.5;
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         let over = Vector3::new(centre.x, centre.y, transit);
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
-        let carrying = (&scene, held.as_ref());
+        let carrying = (&scene, held.as_ref().map_or(Hand::OPEN, Hand::Holding));
         let name = target.id.as_str();
         // The gripper is symmetric and where the object faces in the basket
         // does not matter: when the carried wrist angle cannot be kept all
@@ -345,7 +456,7 @@ impl Planner {
                         carrying,
                     )?);
                 }
-                segments.push(self.line(
+                segments.push(self.travel(
                     &mut q,
                     up,
                     over,
@@ -371,7 +482,7 @@ impl Planner {
                     to_yaw,
                     to_yaw,
                     &format!("retreat from {name}"),
-                    (&scene, None),
+                    (&scene, Hand::OPEN),
                 )?);
                 Ok::<_, MotionError>(segments)
             })();

@@ -204,8 +204,14 @@ impl JointPath {
 /// Gripper commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Grip {
+    /// Close on whatever is between the fingers.
     Close,
+    /// Open all the way (releasing what is held).
     Open,
+    /// Open or close to `mm` millimetres between the fingers, holding
+    /// nothing: the pre-grasp opening when fully open fingers would touch
+    /// a neighbour on the way down.
+    Preshape { mm: u16 },
 }
 
 /// One part of an action's motion.

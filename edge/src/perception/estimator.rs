@@ -294,6 +294,12 @@ impl<S: Segmenter> Estimator<S> {
         self.force_update = true;
     }
 
+    /// Whether a full update asked for by [`Estimator::request_update`] has
+    /// yet to run.
+    pub fn update_pending(&self) -> bool {
+        self.force_update
+    }
+
     /// One frame at time `t` (seconds).
     pub fn step(
         &mut self,
@@ -379,6 +385,13 @@ impl<S: Segmenter> Estimator<S> {
             }
             for (di, o) in observed.iter().enumerate() {
                 if used[di] || !cmr::is_new(&self.labels, &o.det.mask, self.params.cmr) {
+                    continue;
+                }
+                if self.is_held_object(o) {
+                    tracing::debug!(
+                        "a {} where the held object is: taken as the held object, not a new one",
+                        o.det.label
+                    );
                     continue;
                 }
                 let Some(model) = self.models.get(&o.det.label) else {
@@ -477,16 +490,50 @@ impl<S: Segmenter> Estimator<S> {
         let predicted =
             tr.centroid + (tr.pose.translation.vector - tr.pose_at_centroid.translation.vector);
         let dist = o.centroid.map_or(f64::INFINITY, |c| (c - predicted).norm());
-        let iou = if tr.held.is_some() {
-            0.0
+        let (iou, gate) = if tr.held.is_some() {
+            // Between the fingers the visible part changes as the hand and
+            // the basket walls hide and uncover it: the centroid of what is
+            // seen can lie anywhere within the object's extent.
+            (0.0, self.params.gate_m + self.held_reach(tr))
         } else {
-            tr.mask.iou(&o.det.mask)
+            (tr.mask.iou(&o.det.mask), self.params.gate_m)
         };
-        if iou < 0.05 && dist > self.params.gate_m {
+        if iou < 0.05 && dist > gate {
             return FORBIDDEN;
         }
         let label = if o.det.label == tr.label() { 0.0 } else { 0.5 };
         (1.0 - iou) + dist.min(self.params.gate_m * 4.0) / self.params.gate_m + label
+    }
+
+    /// How far from its centre a held object's surface reaches.
+    /// (Unknown labels: a generous 10 cm.)
+    fn held_reach(&self, tr: &Track) -> f64 {
+        self.models.get(tr.label()).map_or(0.1, |m| m.radius)
+    }
+
+    /// Whether `o` is the held object seen again: most of its points lie in
+    /// the held object's bounding box (plus `HELD_MARGIN_M`) at the pose the
+    /// hand carries it at. Nothing else can be there, so it is never a new
+    /// object.
+    fn is_held_object(&self, o: &Observed) -> bool {
+        if o.points.is_empty() {
+            return false;
+        }
+        self.tracks.iter().any(|t| {
+            let (Some(_), Some(m)) = (t.held, self.models.get(t.label())) else {
+                return false;
+            };
+            let to_obj = t.pose.inverse();
+            let inside = o
+                .points
+                .iter()
+                .filter(|p| {
+                    let q = to_obj * *p;
+                    (0..3).all(|k| q[k].abs() <= m.half_extents[k] + HELD_MARGIN_M)
+                })
+                .count();
+            inside * 2 >= o.points.len()
+        })
     }
 
     /// A track continues with detection `o`; returns the ICP runs made.
@@ -628,6 +675,10 @@ fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
         )
     })
 }
+
+/// How far outside the held object's box (pose error of the grasp, the arm
+/// and the camera) points still count as the held object's.
+const HELD_MARGIN_M: f64 = 0.03;
 
 /// Model points facing the camera used by the visibility test.
 const VISIBILITY_POINTS: usize = 300;

@@ -159,6 +159,11 @@ pub struct Model {
     pub min_half_extent: f64,
     /// Half the bounding box's height (z side).
     pub half_height: f64,
+    /// Half the bounding box's diagonal: no surface point lies farther
+    /// from the centre.
+    pub radius: f64,
+    /// Half the bounding box's sides (object frame).
+    pub half_extents: [f64; 3],
     /// Whether orientation is unobservable from shape (a sphere).
     pub rotation_free: bool,
     /// Rotations that map the model onto itself (identity first): the
@@ -211,6 +216,8 @@ impl Model {
             grid,
             min_half_extent: size.iter().copied().fold(f64::INFINITY, f64::min) / 2.0,
             half_height: size[2] / 2.0,
+            radius: size.iter().map(|s| s * s).sum::<f64>().sqrt() / 2.0,
+            half_extents: size.map(|s| s / 2.0),
             rotation_free,
             symmetries: vec![UnitQuaternion::identity()],
         };

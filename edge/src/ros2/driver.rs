@@ -4,8 +4,10 @@
 //! gripper through franka_gripper Grasp and Move. Every reply arrives on a
 //! Zenoh thread and lands in shared state; the agent's calls only read it
 //! and never wait. Goals are never sent on a joint state older than
-//! `ros2.stale_ms`.
+//! `ros2.stale_ms`, its age counted from what its stamp says (not from its
+//! arrival: a sample that waited in a queue is old), see [`Lag`].
 
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -23,11 +25,136 @@ use crate::driver::{DriverError, GripStatus, JointState, MotionStatus, RobotDriv
 use crate::motion::{Grip, JointPath};
 use crate::runner::{Clock, SystemClock};
 
-/// The latest joint state: the arm's positions and when they arrived.
+/// The latest joint state: the arm's positions and the agent-clock time
+/// they describe (see [`Lag`]).
 #[derive(Debug, Clone, Copy)]
 struct Latest {
     q: Joints,
-    received_s: f64,
+    seen_s: f64,
+    /// The distance between the fingers, when the message carries them.
+    width: Option<f64>,
+}
+
+/// How far back the driver remembers the arm and the hand, seconds: more
+/// than any camera frame is late.
+const HISTORY_S: f64 = 2.0;
+
+/// What the arm and the hand were, by time on the agent clock: joint
+/// states by their header stamps, the hand by when its results arrived.
+#[derive(Debug, Default)]
+struct History {
+    joints: VecDeque<(f64, Joints)>,
+    /// (when, holding after): each gripper result.
+    hand: VecDeque<(f64, bool)>,
+    /// Holding before the oldest entry of `hand`.
+    hand_before: bool,
+}
+
+impl History {
+    fn push_joints(&mut self, t: f64, q: Joints) {
+        if self.joints.back().is_some_and(|(last, _)| t < *last) {
+            // Out of order (a reordered sample): not history.
+            return;
+        }
+        self.joints.push_back((t, q));
+        while self
+            .joints
+            .front()
+            .is_some_and(|(t0, _)| t - t0 > HISTORY_S)
+        {
+            self.joints.pop_front();
+        }
+    }
+
+    fn push_hand(&mut self, t: f64, holding: bool) {
+        self.hand.push_back((t, holding));
+        while self.hand.len() > 1 && self.hand.front().is_some_and(|(t0, _)| t - t0 > HISTORY_S) {
+            if let Some((_, h)) = self.hand.pop_front() {
+                self.hand_before = h;
+            }
+        }
+    }
+
+    /// Joint positions at `t`, interpolated between the samples around it
+    /// (`None` outside the history).
+    fn joints_at(&self, t: f64) -> Option<Joints> {
+        let k = self.joints.partition_point(|(s, _)| *s <= t);
+        if k == 0 || k == self.joints.len() {
+            // Before the oldest or after the newest: the newest if `t` is
+            // just past it (the next sample is on its way).
+            let (s, q) = self.joints.back()?;
+            return (k == self.joints.len() && t - s <= 0.05).then_some(*q);
+        }
+        let (t0, a) = self.joints[k - 1];
+        let (t1, b) = self.joints[k];
+        let u = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+        Some(std::array::from_fn(|j| a[j] + u * (b[j] - a[j])))
+    }
+
+    fn holding_at(&self, t: f64) -> bool {
+        self.hand
+            .iter()
+            .rev()
+            .find(|(s, _)| *s <= t)
+            .map_or(self.hand_before, |(_, h)| *h)
+    }
+}
+
+/// Agent-clock seconds of a ROS stamp: its age on the system clock taken
+/// from `now` (a stamp from the future or older than 5 s counts as now:
+/// the clocks disagree).
+fn agent_time(clock: &SystemClock, stamp: Time) -> f64 {
+    let ns = i64::from(stamp.sec) * 1_000_000_000 + i64::from(stamp.nanosec);
+    let age = (proact_ros2::keys::now_ns() - ns) as f64 * 1e-9;
+    clock.now() - if (0.0..5.0).contains(&age) { age } else { 0.0 }
+}
+
+/// How long the arrival lags the sender's stamp beyond the least lag seen:
+/// what makes a joint state that waited in a queue (a stalled link, a busy
+/// host) as old as it is, not as fresh as its arrival.
+///
+/// The sender's clock and ours may be offset by any constant, so the stamp
+/// is not compared with our clock directly: the smallest `arrival − stamp`
+/// seen is that offset plus the least transport delay, and a sample's
+/// excess over it is how long it waited. The minimum creeps up by
+/// [`Lag::DRIFT`] so that clocks which drift apart are followed; a sender
+/// clock that jumps back by more than [`Lag::JUMP_S`] re-anchors it.
+/// Unstamped samples (stamp 0) count from their arrival.
+#[derive(Debug, Default, Clone, Copy)]
+struct Lag {
+    /// (least lag, arrival it was updated at), seconds.
+    min: Option<(f64, f64)>,
+}
+
+impl Lag {
+    /// How fast the least lag may grow, seconds per second (100 ppm: more
+    /// than unsynchronised quartz clocks drift).
+    const DRIFT: f64 = 1e-4;
+    /// An excess lag above this is a clock jump, not a queue, seconds.
+    const JUMP_S: f64 = 5.0;
+
+    /// The agent-clock time a sample stamped `stamp` and arriving at
+    /// `arrival` describes.
+    fn seen(&mut self, arrival: f64, stamp: Time) -> f64 {
+        if stamp.sec == 0 && stamp.nanosec == 0 {
+            return arrival;
+        }
+        let stamp_s = f64::from(stamp.sec) + f64::from(stamp.nanosec) * 1e-9;
+        let lag = arrival - stamp_s;
+        let least = match self.min {
+            Some((m, at)) => {
+                let m = m + Self::DRIFT * (arrival - at).max(0.0);
+                if lag - m > Self::JUMP_S {
+                    lag
+                } else {
+                    m.min(lag)
+                }
+            }
+            None => lag,
+        };
+        self.min = Some((least, arrival));
+        arrival - (lag - least)
+    }
 }
 
 /// Where one goal is.
@@ -78,6 +205,7 @@ fn run_goal<A: Action>(
     result_timeout: Duration,
     what: &'static str,
     phase_of: fn(GetResultResponse<A::Result>) -> Phase,
+    on_end: impl FnOnce(&Phase, f64) + Send + 'static,
 ) {
     let c = client.clone();
     client.send_goal(id, goal, timeout, move |r| match r {
@@ -88,6 +216,7 @@ fn run_goal<A: Action>(
                     Ok(res) => phase_of(res),
                     Err(e) => Phase::Failed(DriverError::Fault(format!("no {what} result: {e}"))),
                 };
+                on_end(&phase, clock.now());
                 set(&slot, id, phase);
             });
         }
@@ -172,12 +301,16 @@ pub fn trajectory_of(path: &JointPath, names: &[String], dt: f64) -> JointTrajec
 
 /// A franka_ros2-style arm and hand on the ROS 2 graph.
 pub struct Ros2Driver {
+    /// How old the newest joint state was (by its stamp) each time a goal
+    /// went out, ms: the age a command is based on (logged at the end).
+    command_age_ms: Vec<f64>,
     _node: Arc<Node>,
     cfg: Ros2Raw,
     clock: SystemClock,
     latest: Arc<Mutex<Option<Latest>>>,
     /// Why the last joint-state message was refused, if it was.
     bad_joints: Arc<Mutex<Option<String>>>,
+    history: Arc<Mutex<History>>,
     _joints: Subscription,
     arm: Arc<ActionClient<FollowJointTrajectory>>,
     grasp: Arc<ActionClient<Grasp>>,
@@ -185,7 +318,9 @@ pub struct Ros2Driver {
     motion: Slot,
     grip: Slot,
     grip_is_close: bool,
-    grasped: bool,
+    /// Holding after the last gripper result; `None` before the first
+    /// (then read from the finger width: see [`Ros2Driver::grasped`]).
+    grasped: Option<bool>,
     names: Vec<String>,
 }
 
@@ -204,19 +339,38 @@ impl Ros2Driver {
         let names = cfg.joint_names();
         let latest = Arc::new(Mutex::new(None));
         let bad = Arc::new(Mutex::new(None));
-        let (l, b, n) = (latest.clone(), bad.clone(), names.clone());
+        let history = Arc::new(Mutex::new(History::default()));
+        let (l, b, n, h) = (latest.clone(), bad.clone(), names.clone(), history.clone());
+        let fingers = cfg.finger_names();
+        let holds = {
+            let cfg = cfg.clone();
+            move |w: f64| holding_width(&cfg, w)
+        };
         let topic = cfg.joint_states_topic.clone();
+        let lag = Mutex::new(Lag::default());
         let joints = node
             .subscribe::<RosJoints>(&cfg.joint_states_topic, Qos::SENSOR, move |m| {
-                let r = m
-                    .map_err(|e| format!("{topic}: {e}"))
-                    .and_then(|m| arm_joints(&m, &n).map_err(|e| format!("{topic}: {e}")));
+                let r = m.map_err(|e| format!("{topic}: {e}")).and_then(|m| {
+                    let q = arm_joints(&m, &n).map_err(|e| format!("{topic}: {e}"))?;
+                    Ok((q, m.header.stamp, finger_width(&m, &fingers)))
+                });
                 match r {
-                    Ok(q) => {
+                    Ok((q, stamp, width)) => {
+                        if let Ok(mut h) = h.lock() {
+                            h.push_joints(agent_time(&clock, stamp), q);
+                            if h.hand.is_empty()
+                                && let Some(w) = width
+                            {
+                                h.hand_before = holds(w);
+                            }
+                        }
                         if let Ok(mut g) = l.lock() {
                             *g = Some(Latest {
                                 q,
-                                received_s: clock.now(),
+                                seen_s: lag
+                                    .lock()
+                                    .map_or(clock.now(), |mut a| a.seen(clock.now(), stamp)),
+                                width,
                             });
                         }
                     }
@@ -230,6 +384,7 @@ impl Ros2Driver {
             .map_err(|e| e.to_string())?;
         let err = |e: proact_ros2::node::Ros2Error| e.to_string();
         Ok(Self {
+            command_age_ms: Vec::new(),
             _node: node.clone(),
             arm: Arc::new(node.action_client(&cfg.trajectory_action).map_err(err)?),
             grasp: Arc::new(node.action_client(&cfg.grasp_action).map_err(err)?),
@@ -238,11 +393,12 @@ impl Ros2Driver {
             clock,
             latest,
             bad_joints: bad,
+            history,
             _joints: joints,
             motion: Arc::new(Mutex::new(None)),
             grip: Arc::new(Mutex::new(None)),
             grip_is_close: false,
-            grasped: false,
+            grasped: None,
             names,
         })
     }
@@ -257,13 +413,13 @@ impl Ros2Driver {
         let now = self.clock.now();
         match latest {
             Some(l) => {
-                let age_ms = (now - l.received_s) * 1e3;
+                let age_ms = (now - l.seen_s) * 1e3;
                 if age_ms > self.cfg.stale_ms as f64 {
                     return Err(DriverError::Stale { age_ms });
                 }
                 Ok(JointState {
                     q: l.q,
-                    stamp_s: l.received_s,
+                    stamp_s: l.seen_s,
                 })
             }
             None => {
@@ -281,6 +437,15 @@ impl Ros2Driver {
         self.fresh()?;
         let id = Uuid::random();
         let now = self.clock.now();
+        if let Some(t) = self
+            .history
+            .lock()
+            .ok()
+            .and_then(|h| h.joints.back().map(|(t, _)| *t))
+            && self.command_age_ms.len() < 100_000
+        {
+            self.command_age_ms.push((now - t).max(0.0) * 1e3);
+        }
         let duration = path.duration();
         if let Ok(mut g) = self.motion.lock() {
             *g = Some(Goal {
@@ -303,6 +468,7 @@ impl Ros2Driver {
             Duration::from_secs_f64(duration + 30.0),
             "trajectory",
             trajectory_phase,
+            |_, _| {},
         );
         Ok(id)
     }
@@ -319,6 +485,15 @@ impl Ros2Driver {
         }
         self.grip_is_close = g == Grip::Close;
         let (slot, clock) = (self.grip.clone(), self.clock);
+        // The hand's history: holding after a grasp that succeeded, empty
+        // after anything else (a failed grasp, an opening).
+        let history = self.history.clone();
+        let close = g == Grip::Close;
+        let on_end = move |phase: &Phase, t: f64| {
+            if let Ok(mut h) = history.lock() {
+                h.push_hand(t, close && *phase == Phase::Succeeded);
+            }
+        };
         let timeout = Duration::from_millis(self.cfg.goal_timeout_ms);
         let result_timeout = Duration::from_secs(30);
         match g {
@@ -341,11 +516,16 @@ impl Ros2Driver {
                     result_timeout,
                     "gripper",
                     hand_phase,
+                    on_end,
                 );
             }
-            Grip::Open => {
+            Grip::Open | Grip::Preshape { .. } => {
+                let width = match g {
+                    Grip::Preshape { mm } => (f64::from(mm) * 1e-3).min(self.cfg.open_width),
+                    _ => self.cfg.open_width,
+                };
                 let goal = MoveGoal {
-                    width: self.cfg.open_width,
+                    width,
                     speed: self.cfg.grasp_speed,
                 };
                 run_goal(
@@ -358,11 +538,33 @@ impl Ros2Driver {
                     result_timeout,
                     "gripper",
                     hand_phase,
+                    on_end,
                 );
             }
         }
         Ok(())
     }
+}
+
+/// Whether fingers `w` apart hold something: stopped inside the grasp
+/// window, short of fully open.
+fn holding_width(cfg: &Ros2Raw, w: f64) -> bool {
+    w >= cfg.grasp_width_min && w <= cfg.grasp_width_max.min(cfg.open_width - 0.005)
+}
+
+/// The distance between the fingers (the sum of both finger joints), when
+/// the message names them.
+fn finger_width(m: &RosJoints, fingers: &[String; 2]) -> Option<f64> {
+    let mut w = 0.0;
+    for f in fingers {
+        let i = m.name.iter().position(|n| n == f)?;
+        let x = *m.position.get(i)?;
+        if !x.is_finite() {
+            return None;
+        }
+        w += x;
+    }
+    Some(w)
 }
 
 /// The arm's seven positions from a JointState, by name (the message may
@@ -486,14 +688,14 @@ impl RobotDriver for Ros2Driver {
             Phase::Sent { .. } | Phase::Accepted { .. } => Ok(GripStatus::Moving),
             Phase::Succeeded => {
                 clear(&self.grip);
-                self.grasped = self.grip_is_close;
+                self.grasped = Some(self.grip_is_close);
                 Ok(GripStatus::Done {
-                    grasped: self.grasped,
+                    grasped: self.grip_is_close,
                 })
             }
             Phase::Unsuccessful(why) => {
                 clear(&self.grip);
-                self.grasped = false;
+                self.grasped = Some(false);
                 if self.grip_is_close {
                     // A grasp that caught nothing (the Franka hand then
                     // reports failure): an empty hand, not a fault.
@@ -512,12 +714,50 @@ impl RobotDriver for Ros2Driver {
         }
     }
 
+    /// After a gripper result, what it said; before the first (the edge
+    /// started with something in the hand, or not), the finger width: the
+    /// fingers stopped between fully closed and fully open hold something.
     fn grasped(&self) -> bool {
-        self.grasped
+        self.grasped.unwrap_or_else(|| {
+            let width = self
+                .latest
+                .lock()
+                .ok()
+                .and_then(|g| g.and_then(|l| l.width));
+            width.is_some_and(|w| self.holding_width(w))
+        })
+    }
+
+    fn state_at(&self, stamp_s: f64) -> Option<(Joints, bool)> {
+        let h = self.history.lock().ok()?;
+        Some((h.joints_at(stamp_s)?, h.holding_at(stamp_s)))
+    }
+}
+
+impl Drop for Ros2Driver {
+    fn drop(&mut self) {
+        let mut a = std::mem::take(&mut self.command_age_ms);
+        if a.is_empty() {
+            return;
+        }
+        a.sort_by(f64::total_cmp);
+        let at = |q: f64| a[((a.len() - 1) as f64 * q).round() as usize];
+        tracing::info!(
+            "joint-state age at command time over {} trajectory goals: p50 {:.1} ms, p99 {:.1} ms, \
+             max {:.1} ms",
+            a.len(),
+            at(0.5),
+            at(0.99),
+            a[a.len() - 1]
+        );
     }
 }
 
 impl Ros2Driver {
+    fn holding_width(&self, w: f64) -> bool {
+        holding_width(&self.cfg, w)
+    }
+
     /// Forgets goal `id` (it failed or timed out).
     fn clear(&self, id: Uuid) {
         if let Ok(mut g) = self.motion.lock()
@@ -525,5 +765,83 @@ impl Ros2Driver {
         {
             *g = None;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_joint_state_that_waited_in_a_queue_is_as_old_as_its_stamp() {
+        let at = |s: f64| Time {
+            sec: s.floor() as i32,
+            nanosec: ((s - s.floor()) * 1e9).round() as u32,
+        };
+        let mut lag = Lag::default();
+        // The sender's clock is 1,000.25 s ahead of ours; 1 ms transport.
+        let off = 1000.25;
+        for k in 0..100 {
+            let sent = k as f64 * 0.01;
+            let seen = lag.seen(sent + 0.001, at(sent + off));
+            assert!((seen - (sent + 0.001)).abs() < 1e-6, "{k}: {seen}");
+        }
+        // A sample that waited 300 ms arrives as old as it is.
+        let seen = lag.seen(1.3, at(1.0 + off));
+        assert!((seen - 1.001).abs() < 1e-3, "{seen}");
+        // Later prompt samples are fresh again.
+        let seen = lag.seen(1.311, at(1.31 + off));
+        assert!((seen - 1.311).abs() < 1e-3, "{seen}");
+        // Unstamped samples count from their arrival.
+        assert_eq!(lag.seen(2.0, Time::default()), 2.0);
+        // The sender's clock jumps back 60 s: re-anchored, not stale forever.
+        let seen = lag.seen(2.01, at(2.01 + off - 60.0));
+        assert!((seen - 2.01).abs() < 1e-6, "{seen}");
+        // Drift of 50 ppm for an hour is followed.
+        let mut lag = Lag::default();
+        for k in 0..3600 {
+            let t = k as f64;
+            let seen = lag.seen(t + 0.001, at(t * (1.0 - 50e-6) + off));
+            assert!(t + 0.001 - seen < 0.01, "{k}: {}", t - seen);
+        }
+    }
+
+    #[test]
+    fn the_arm_at_a_frames_time_is_interpolated_from_the_joint_states_around_it() {
+        let mut h = History::default();
+        let q = |x: f64| -> Joints { [x; DOF] };
+        for k in 0..=10 {
+            h.push_joints(k as f64 * 0.01, q(k as f64));
+        }
+        // Halfway between the samples at 30 and 40 ms.
+        let at = h.joints_at(0.035).expect("inside the history");
+        assert!((at[0] - 3.5).abs() < 1e-9, "{at:?}");
+        // Just past the newest sample: the newest; long past or before the
+        // oldest: unknown.
+        assert_eq!(h.joints_at(0.12), Some(q(10.0)));
+        assert_eq!(h.joints_at(0.5), None);
+        assert_eq!(h.joints_at(-0.1), None);
+        // A reordered sample does not rewrite history.
+        h.push_joints(0.02, q(99.0));
+        assert_eq!(h.joints_at(0.1), Some(q(10.0)));
+        // Old samples are forgotten.
+        h.push_joints(5.0, q(0.0));
+        assert_eq!(h.joints.len(), 1);
+    }
+
+    #[test]
+    fn the_hand_at_a_frames_time_is_what_the_last_result_before_it_left() {
+        let mut h = History::default();
+        assert!(!h.holding_at(1.0));
+        h.push_hand(1.0, true);
+        h.push_hand(2.0, false);
+        assert!(!h.holding_at(0.5));
+        assert!(h.holding_at(1.5));
+        assert!(!h.holding_at(2.5));
+        // Forgetting keeps what the hand held before the oldest kept result.
+        h.push_hand(3.5, true);
+        h.push_hand(10.0, false);
+        assert!(h.holding_at(9.0));
+        assert!(!h.holding_at(11.0));
     }
 }

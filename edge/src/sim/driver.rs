@@ -57,6 +57,10 @@ impl SimArm {
                         world.open_gripper();
                         false
                     }
+                    Grip::Preshape { mm } => {
+                        world.open_gripper_to(f64::from(mm) * 1e-3);
+                        false
+                    }
                 });
             }
         }

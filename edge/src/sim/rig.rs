@@ -226,7 +226,7 @@ impl SimRig {
                     let (fired_at, _) = self.score.undetected.remove(0);
                     self.score.latency_s.push(now - fired_at);
                 }
-                EventBody::ActionStarted { step, action } => {
+                EventBody::ActionStarted { step, action, .. } => {
                     if self.wasted(action) {
                         self.score.wasted += 1;
                     }
