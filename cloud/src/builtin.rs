@@ -42,15 +42,17 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
 
     let mut actions = Vec::new();
     let held = state.gripper.holding.and_then(|id| state.object(id));
-    // Objects to move, other than the one in hand: table ones first, then
-    // those in a wrong container; by ID within each group, so that plans are
-    // deterministic.
+    // Objects to move, other than the one in hand: those in a wrong
+    // container first (taken out before more goes in, so that nothing put
+    // into a container later stands in the fingers' way), then table ones;
+    // by ID within each group, so that plans are deterministic. Every order
+    // has the same length: this one only makes the motions easier.
     let mut to_move: Vec<&Object> = state
         .objects
         .iter()
         .filter(|o| o.location != Location::Gripper && misplaced(o))
         .collect();
-    to_move.sort_by_key(|o| (o.location != Location::Table, o.id));
+    to_move.sort_by_key(|o| (o.location == Location::Table, o.id));
 
     if let Some(h) = held {
         match target(h) {
@@ -133,10 +135,10 @@ mod tests {
         assert_eq!(
             shown,
             [
-                "pick(4)",
-                "place(4, white_basket)",
                 "pick(5)",
-                "place(5, red_basket)"
+                "place(5, red_basket)",
+                "pick(4)",
+                "place(4, white_basket)"
             ]
         );
     }

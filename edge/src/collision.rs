@@ -22,6 +22,8 @@ use proact_protocol::{EnvState, Location, ObjectId};
 /// Radii of the capsules standing for links 3–7 and the wrist (link 7 to
 /// the flange), metres.
 pub const LINK_RADII: [f64; 5] = [0.06, 0.06, 0.055, 0.05, 0.045];
+/// The capsules' names, in [`LINK_RADII`]'s order.
+const LINK_NAMES: [&str; 5] = ["link 3", "link 4", "link 5", "link 6", "link 7"];
 /// Thickness assumed for container walls and floors, metres.
 pub const WALL: f64 = 0.008;
 
@@ -257,13 +259,35 @@ impl Scene {
 
     /// What the arm at `q`, its hand as `hand`, touches, if anything.
     pub fn collision(&self, q: &Joints, hand: Hand) -> Option<String> {
+        self.first_hit(q, hand)
+            .map(|(part, k)| format!("{part} would hit {}", self.obstacles[k].what))
+    }
+
+    /// The same scene without the objects the arm at `q` already touches,
+    /// and what they were: the way out of a motion stopped part way down to
+    /// one (rising straight up from it). Tables and walls stay.
+    pub fn leaving(&self, q: &Joints, hand: Hand) -> (Self, Vec<String>) {
+        let mut out = self.clone();
+        let mut left = Vec::new();
+        while let Some((_, k)) = out.first_hit(q, hand) {
+            if !out.obstacles[k].object {
+                break;
+            }
+            left.push(out.obstacles.remove(k).what);
+        }
+        (out, left)
+    }
+
+    /// The first part of the arm that touches something, and the index of
+    /// what it touches.
+    fn first_hit(&self, q: &Joints, hand: Hand) -> Option<(&'static str, usize)> {
         let held = hand.held();
         let frames = panda::link_frames(q);
         let tcp = panda::tcp(q);
         // Links 3 to 7 and the wrist as capsules between neighbouring frame
         // origins, thinner towards the hand (the base links stand on the
         // table and never come near anything).
-        let mut parts: Vec<(String, Pose, Box<dyn Shape>)> = Vec::with_capacity(9);
+        let mut parts: Vec<(&'static str, Pose, Box<dyn Shape>)> = Vec::with_capacity(9);
         for i in 2..frames.len() - 1 {
             let a: Point3<f64> = frames[i].translation.vector.into();
             let b: Point3<f64> = frames[i + 1].translation.vector.into();
@@ -272,13 +296,13 @@ impl Scene {
                 Vector::new(b.x as f32, b.y as f32, b.z as f32),
                 LINK_RADII[i - 2] as f32,
             );
-            parts.push((format!("link {}", i + 1), Pose::IDENTITY, Box::new(cap)));
+            parts.push((LINK_NAMES[i - 2], Pose::IDENTITY, Box::new(cap)));
         }
         // The fingers: 2 cm wide, 4.4 cm long above the TCP, across the
         // opening plus their thickness (9 cm when fully open).
         let fingers = tcp * Isometry3::translation(0.0, 0.0, -0.022);
         parts.push((
-            "the fingers".into(),
+            "the fingers",
             pose(&fingers),
             Box::new(cuboid([
                 0.01,
@@ -288,16 +312,16 @@ impl Scene {
         ));
         if let Some(h) = held {
             parts.push((
-                "the held object".into(),
+                "the held object",
                 pose(&(tcp * h.in_tcp)),
                 Box::new(cuboid(h.half)),
             ));
         }
         for (name, p, shape) in &parts {
             let is_link = name.starts_with("link");
-            let is_held = name == "the held object";
+            let is_held = *name == "the held object";
             let part_box = shape.compute_aabb(p);
-            for ob in &self.obstacles {
+            for (k, ob) in self.obstacles.iter().enumerate() {
                 // Boxes apart: shapes apart (most pairs end here).
                 if !part_box.intersects(&ob.aabb) {
                     continue;
@@ -316,7 +340,7 @@ impl Scene {
                     .map(|r| r.intersecting)
                     .unwrap_or(false);
                 if hit {
-                    return Some(format!("{name} would hit {}", ob.what));
+                    return Some((name, k));
                 }
             }
         }

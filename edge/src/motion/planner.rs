@@ -304,6 +304,12 @@ impl Planner {
                 cleared.join(", ")
             );
         }
+        // Stopped part way down to something (a replan mid-motion): rising
+        // straight up out of it is the way out.
+        let (rise_scene, left) = scene.leaving(q0, Hand::OPEN);
+        if !left.is_empty() {
+            tracing::debug!("rising from {}: not checked against them", left.join(", "));
+        }
         let mut first_error = None;
         // The wrist may reach one of the two equivalent grasps and not the other.
         let yaws = Self::grasp_yaws(&rot, &o.label, yaw0);
@@ -314,6 +320,7 @@ impl Planner {
         for (yaw, preshape) in open.chain(narrow).collect::<Vec<_>>() {
             let mut q = *q0;
             let free = (&scene, Hand::OPEN);
+            let rising = (&rise_scene, Hand::OPEN);
             let descending = (&scene, preshape.map_or(Hand::OPEN, Hand::Open));
             let attempt = (|| {
                 let mut segments = Vec::new();
@@ -325,7 +332,7 @@ impl Planner {
                         yaw0,
                         yaw0,
                         "rise to transit height",
-                        free,
+                        rising,
                     )?);
                 }
                 segments.push(self.travel(
@@ -432,7 +439,10 @@ impl Planner {
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         let over = Vector3::new(centre.x, centre.y, transit);
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
-        let carrying = (&scene, held.as_ref().map_or(Hand::OPEN, Hand::Holding));
+        let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
+        let carrying = (&scene, hand);
+        let (rise_scene, _) = scene.leaving(q0, hand);
+        let rising = (&rise_scene, hand);
         let name = target.id.as_str();
         // The gripper is symmetric and where the object faces in the basket
         // does not matter: when the carried wrist angle cannot be kept all
@@ -453,7 +463,7 @@ impl Planner {
                         yaw,
                         yaw,
                         "rise to transit height",
-                        carrying,
+                        rising,
                     )?);
                 }
                 segments.push(self.travel(
