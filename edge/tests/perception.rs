@@ -8,8 +8,11 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::perception::estimator::{Estimator, EstimatorParams, Proprioception, Seen};
+use proact_edge::perception::mask::Mask;
 use proact_edge::perception::pose::{self, Model};
-use proact_edge::perception::segment::{ErrorModel, FrameView, SimSegmenter, SimTruth};
+use proact_edge::perception::segment::{
+    Detection, ErrorModel, FrameView, SegmentError, Segmenter, SimSegmenter, SimTruth,
+};
 use proact_model::camera::Camera;
 use proact_model::{ik, objects, panda};
 use proact_protocol::{Location, RobotId};
@@ -702,4 +705,125 @@ fn the_augmented_image_numbers_every_object() {
         }
         assert!(white > 20, "track {}: number drawn ({white} px)", t.id);
     }
+}
+
+/// The sim segmenter, the mug seen only in one edge band of its mask — the
+/// left 15 %, then the right 15 %, switching every `every` frames —
+/// as when the arm hides the rest of it.
+#[derive(Debug)]
+struct Pieces {
+    inner: SimSegmenter,
+    frame: u64,
+    every: u64,
+}
+
+impl Segmenter for Pieces {
+    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
+        let left = (self.frame / self.every).is_multiple_of(2);
+        self.frame += 1;
+        let mut out = self.inner.segment(frame)?;
+        for d in out.iter_mut().filter(|d| d.label == "mug") {
+            let w = d.mask.width;
+            let cols: Vec<u32> = d.mask.pixels().iter().map(|p| p % w).collect();
+            let (lo, hi) = (
+                cols.iter().copied().min().unwrap_or(0),
+                cols.iter().copied().max().unwrap_or(0),
+            );
+            let band = (hi - lo) * 3 / 20;
+            let keep: Vec<u32> = d
+                .mask
+                .pixels()
+                .iter()
+                .copied()
+                .filter(|p| {
+                    let c = p % w;
+                    if left { c <= lo + band } else { c >= hi - band }
+                })
+                .collect();
+            d.mask = Mask::from_indices(w, d.mask.height, keep);
+        }
+        Ok(out)
+    }
+}
+
+#[test]
+fn a_partly_hidden_object_seen_in_pieces_keeps_its_one_id() {
+    // A mug whose visible part jumps from one side to the other (the arm
+    // in front of it; in a generated scenario this made a phantom mug
+    // that every later pick then avoided): the pieces' masks do not
+    // overlap and their centroids lie farther apart than the tracker's
+    // gate. Each lies inside the mug's box: it is the mug, never a second
+    // one.
+    let text = r#"
+name = "a mug"
+goal = { text = "Put the mug into the red_basket.", assign = { "mug" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.6, -0.367]
+size = [0.22, 0.239, 0.091]
+
+[[object]]
+kind = "mug"
+at = [0.45, 0.1]
+yaw_deg = 159
+
+[[object]]
+kind = "sugar_box"
+at = [0.6, 0.2]
+yaw_deg = 93
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("mug.toml")).expect("valid");
+    let world = World::new(&s, 30.0);
+    let mug = world
+        .objects
+        .iter()
+        .find(|o| o.kind.label == "mug")
+        .map(|o| o.uid);
+    assert!(mug.is_some());
+    let camera = Camera::default_tabletop();
+    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
+    let pieces = Pieces {
+        inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
+        frame: 0,
+        every: 10,
+    };
+    let mut est = Estimator::new(EstimatorParams::default(), pieces, camera, containers);
+    let mut renderer = Renderer::new(camera, 0.0, 1);
+    let mut frame = Frame::new(camera.width, camera.height);
+    renderer.render(&world, &mut frame);
+    let labels: HashMap<u32, &'static str> = world
+        .objects
+        .iter()
+        .map(|o| (o.uid, o.kind.label))
+        .collect();
+    let robot = Proprioception {
+        tcp: panda::tcp(&world.q),
+        grasped: false,
+    };
+    for k in 0..60 {
+        let view = FrameView {
+            width: frame.width,
+            height: frame.height,
+            rgb: &frame.rgb,
+            depth: &frame.depth,
+            sim: Some(SimTruth {
+                instance: &frame.instance,
+                labels: &labels,
+                region: None,
+                object_base: proact_sim::render::OBJECT_BASE,
+            }),
+        };
+        let report = est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+        assert!(
+            k == 0 || report.added.is_empty(),
+            "frame {k}: {:?} added",
+            report.added
+        );
+    }
+    let mugs = est.tracks().iter().filter(|t| t.label() == "mug").count();
+    assert_eq!(mugs, 1);
+    assert_eq!(est.tracks().len(), world.objects.len());
 }

@@ -139,6 +139,43 @@ pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolutio
     Err(closest)
 }
 
+/// Distinct configurations whose TCP is at `target` (no two within
+/// [`DISTINCT`] rad in every joint), nearest `seed` first: what the search
+/// finds from the seed, the restarts around it, the ready pose and every
+/// [`facing`] start. For planning a motion backwards from its goal, where
+/// the solution nearest the current configuration may be on a branch that
+/// cannot move on from there.
+pub fn solutions(target: &Isometry3<f64>, seed: &Joints) -> Vec<Joints> {
+    let restarts = RESTARTS.iter().map(|d| {
+        let mut q = *seed;
+        for i in 0..DOF {
+            q[i] += d[i];
+        }
+        q
+    });
+    let starts = std::iter::once(*seed)
+        .chain(restarts)
+        .chain(std::iter::once(panda::READY))
+        .chain(facing(target));
+    let mut found: Vec<(f64, Joints)> = Vec::new();
+    for start in starts {
+        let Ok(q) = search(target, &start) else {
+            continue;
+        };
+        let apart = |p: &Joints| (0..DOF).any(|i| (p[i] - q[i]).abs() > DISTINCT);
+        if found.iter().all(|(_, p)| apart(p)) {
+            let d: f64 = (0..DOF).map(|i| (q[i] - seed[i]).powi(2)).sum();
+            found.push((d, q));
+        }
+    }
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
+    found.into_iter().map(|(_, q)| q).collect()
+}
+
+/// Joint distance beyond which two solutions of [`solutions`] count as
+/// different, radians.
+pub const DISTINCT: f64 = 0.2;
+
 fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> {
     let mut q = clamp(*seed);
     let mut best = (f64::INFINITY, f64::INFINITY);
@@ -251,6 +288,26 @@ mod tests {
                     < POSITION_TOLERANCE
             );
         }
+    }
+
+    #[test]
+    fn solutions_are_distinct_reach_the_pose_and_start_nearest_the_seed() {
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let target = Isometry3::from_parts(Translation3::new(0.5, 0.2, 0.1), down);
+        let all = solutions(&target, &READY);
+        assert!(all.len() >= 2, "{} solutions", all.len());
+        let dist = |q: &Joints| (0..DOF).map(|i| (q[i] - READY[i]).powi(2)).sum::<f64>();
+        for (k, q) in all.iter().enumerate() {
+            let e = pose_error(&target, &panda::tcp(q));
+            assert!(e.fixed_rows::<3>(0).norm() < POSITION_TOLERANCE);
+            assert!(e.fixed_rows::<3>(3).norm() < ORIENTATION_TOLERANCE);
+            assert_eq!(panda::limit_violation(q), None);
+            for p in &all[..k] {
+                assert!((0..DOF).any(|i| (p[i] - q[i]).abs() > DISTINCT));
+                assert!(dist(p) <= dist(q));
+            }
+        }
+        assert!(solutions(&Isometry3::translation(1.5, 0.0, 0.3), &READY).is_empty());
     }
 
     #[test]

@@ -20,6 +20,7 @@
 //! IK'd TCP lines, collision-checked), [`placement`] (where to release an
 //! object in a container, how far a held object hangs below the hand).
 
+pub mod pick;
 pub mod placement;
 pub mod planner;
 pub mod trajectory;
@@ -184,6 +185,46 @@ mod tests {
         Planner::default()
             .pick(&w.q, &state, 99)
             .expect("the tilted ball is picked");
+    }
+
+    #[test]
+    fn a_mug_close_in_front_of_the_base_is_picked_from_over_either_basket() {
+        // The arm folds over itself there (joint 4 at its limit, joints 1
+        // and 3 nearly in line): going up from the grasp the redundant
+        // joints swing far for millimetres of TCP travel. A generated
+        // scenario failed here on "IK jumped 1.77 rad"; the line is now
+        // followed in halved steps.
+        let (_, mut state) = s1();
+        let q = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 159f64.to_radians());
+        let q = q.quaternion();
+        state.objects.push(proact_protocol::Object {
+            id: 99,
+            label: "mug".into(),
+            pose: proact_protocol::Pose {
+                p: [0.269, -0.027, 0.04],
+                q: [q.i, q.j, q.k, q.w],
+            },
+            location: proact_protocol::Location::Table,
+            confidence: 1.0,
+        });
+        let planner = Planner::default();
+        for (x, y) in [(0.6, -0.367), (0.633, 0.376), (0.45, 0.0)] {
+            let over = planner::down(Vector3::new(x, y, 0.35), 0.3);
+            let q0 = ik::solve(&over, &panda::READY).expect("start");
+            let pick = planner
+                .pick(&q0, &state, 99)
+                .unwrap_or_else(|e| panic!("from over ({x}, {y}): {e}"));
+            for seg in &pick.segments {
+                if let Segment::Move(path) = seg {
+                    for w in path.points.windows(2) {
+                        let step = (0..DOF)
+                            .map(|j| (w[1][j] - w[0][j]).abs())
+                            .fold(0.0, f64::max);
+                        assert!(step <= MAX_JOINT_STEP + 1e-9, "{step}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_model::ik;
 use proact_model::panda::{self, DOF, Joints};
-use proact_protocol::{Container, EnvState, ObjectId};
+use proact_protocol::{Container, EnvState};
 
 use super::placement::release_spot;
 use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
@@ -27,11 +27,20 @@ pub const PRESHAPE_MARGIN: f64 = 0.012;
 /// radians (1.6 cm of TCP travel for the base joint at full reach).
 const JOINT_SAMPLE: f64 = 0.02;
 
+/// How many times a waypoint step may be halved to follow a steep stretch
+/// of a line (a 2 cm step down to 0.3 mm).
+const BISECTIONS: u32 = 6;
+
+/// The largest joint difference between `a` and `b`, radians.
+pub(super) fn max_step(a: &Joints, b: &Joints) -> f64 {
+    (0..DOF).map(|j| (a[j] - b[j]).abs()).fold(0.0, f64::max)
+}
+
 /// How far the hand may tilt from pointing down on a joint-space move.
 const MAX_TILT: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
 /// The TCP pointing down, fingers closing across `yaw`.
-fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
+pub(super) fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
         Translation3::from(p),
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
@@ -52,7 +61,7 @@ impl Planner {
 
     /// TCP height that clears every object and container top, with
     /// `hang` metres of held object below the fingers.
-    fn transit(&self, state: &EnvState, hang: f64) -> f64 {
+    pub(super) fn transit(&self, state: &EnvState, hang: f64) -> f64 {
         let objects = state
             .objects
             .iter()
@@ -68,7 +77,7 @@ impl Planner {
     /// `waypoint_step` and 3° apart. A solution that jumps (an IK branch
     /// change) is refused: the arm would leave the line between waypoints.
     #[allow(clippy::too_many_arguments)]
-    fn line(
+    pub(super) fn line(
         &self,
         q: &mut Joints,
         from: Vector3<f64>,
@@ -78,6 +87,25 @@ impl Planner {
         what: &str,
         check: (&Scene, Hand),
     ) -> Result<Segment, MotionError> {
+        let points = self.line_points(q, from, to, yaw0, yaw1, what, check)?;
+        Ok(Segment::Move(JointPath::timed(
+            points,
+            self.params.speed_scale,
+        )))
+    }
+
+    /// The waypoints of [`Planner::line`], the first one `q`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn line_points(
+        &self,
+        q: &mut Joints,
+        from: Vector3<f64>,
+        to: Vector3<f64>,
+        yaw0: f64,
+        yaw1: f64,
+        what: &str,
+        check: (&Scene, Hand),
+    ) -> Result<Vec<Joints>, MotionError> {
         let dyaw = panda::wrap(yaw1 - yaw0);
         let n = ((to - from).norm() / self.params.waypoint_step)
             .max(dyaw.abs() / 3f64.to_radians())
@@ -89,62 +117,105 @@ impl Planner {
             let f = k as f64 / n as f64;
             let p = from + (to - from) * f;
             let target = down(p, yaw0 + dyaw * f);
-            let mut next = ik::solve(&target, q).map_err(|source| MotionError::Unreachable {
+            let next = ik::solve(&target, q).map_err(|source| MotionError::Unreachable {
                 what: what.to_owned(),
                 source,
             })?;
-            let mut jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
+            let mut steps = vec![next];
+            let jump = max_step(&next, q);
             if jump > MAX_JOINT_STEP {
-                // Creep towards the waypoint in small steps, each seeded by
-                // the last, before calling it a jump.
-                let prev_p = from + (to - from) * ((k - 1) as f64 / n as f64);
-                let prev_yaw = yaw0 + dyaw * ((k - 1) as f64 / n as f64);
-                let mut cur = *q;
-                let mut ok = true;
-                for m in 1..=8 {
-                    let g = f64::from(m) / 8.0;
-                    let t = down(
-                        prev_p + (p - prev_p) * g,
-                        prev_yaw + (yaw0 + dyaw * f - prev_yaw) * g,
-                    );
-                    match ik::solve(&t, &cur) {
-                        Ok(c) if (0..DOF).all(|j| (c[j] - cur[j]).abs() <= MAX_JOINT_STEP) => {
-                            cur = c
-                        }
-                        _ => {
-                            ok = false;
-                            break;
-                        }
+                // A steep stretch (near a singularity the redundant joints
+                // swing far for a small TCP move) or a branch change: follow
+                // it in halved steps, each seeded by the last, before
+                // calling it a jump.
+                let g = (k - 1) as f64 / n as f64;
+                let a = (from + (to - from) * g, yaw0 + dyaw * g);
+                steps = Self::bisect(q, a, (p, yaw0 + dyaw * f), BISECTIONS).ok_or_else(|| {
+                    MotionError::Discontinuous {
+                        what: what.to_owned(),
+                        jump,
                     }
+                })?;
+            }
+            for next in steps {
+                if let Some(hit) = check.0.collision(&next, check.1) {
+                    return Err(MotionError::Collision {
+                        what: what.to_owned(),
+                        hit,
+                    });
                 }
-                if ok {
-                    next = cur;
-                    jump = (0..DOF).map(|j| (next[j] - q[j]).abs()).fold(0.0, f64::max);
-                    if jump > MAX_JOINT_STEP {
-                        // Fine steps moved a long way: keep them as waypoints.
-                        jump = 0.0;
-                    }
-                }
+                *q = next;
+                points.push(next);
             }
-            if jump > MAX_JOINT_STEP {
-                return Err(MotionError::Discontinuous {
-                    what: what.to_owned(),
-                    jump,
-                });
-            }
-            if let Some(hit) = check.0.collision(&next, check.1) {
-                return Err(MotionError::Collision {
-                    what: what.to_owned(),
-                    hit,
-                });
-            }
-            *q = next;
-            points.push(*q);
         }
-        Ok(Segment::Move(JointPath::timed(
-            points,
-            self.params.speed_scale,
-        )))
+        Ok(points)
+    }
+
+    /// The configurations from `q` (at TCP position and yaw `a`) to `b`
+    /// along the straight line, none more than [`MAX_JOINT_STEP`] from the
+    /// one before, halving the line up to `depth` times; `None` where even
+    /// the finest step jumps (a branch change, not a steep stretch).
+    fn bisect(
+        q: &Joints,
+        a: (Vector3<f64>, f64),
+        b: (Vector3<f64>, f64),
+        depth: u32,
+    ) -> Option<Vec<Joints>> {
+        let end = ik::solve(&down(b.0, b.1), q).ok()?;
+        if max_step(&end, q) <= MAX_JOINT_STEP {
+            return Some(vec![end]);
+        }
+        if depth == 0 {
+            return None;
+        }
+        let mid = ((a.0 + b.0) / 2.0, a.1 + (b.1 - a.1) / 2.0);
+        let mut left = Self::bisect(q, a, mid, depth - 1)?;
+        let at_mid = *left.last()?;
+        left.extend(Self::bisect(&at_mid, mid, b, depth - 1)?);
+        Some(left)
+    }
+
+    /// Up from `start` to `up` (transit height) where the arm is below it:
+    /// the straight TCP line, pushed onto `segments`, checked against
+    /// `scenes.1` (the scene less what the hand already touches). Where IK
+    /// cannot follow that line (out of reach above a far point) the rise is
+    /// left out and the travel that follows starts from `start` — in joint
+    /// space, checked against `scenes.1`. Returns where the travel starts
+    /// and what it is checked against.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn rise<'s>(
+        &self,
+        q: &mut Joints,
+        segments: &mut Vec<Segment>,
+        start: Vector3<f64>,
+        up: Vector3<f64>,
+        yaw: f64,
+        hand: Hand<'s>,
+        scenes: (&'s Scene, &'s Scene),
+    ) -> Result<(Vector3<f64>, (&'s Scene, Hand<'s>)), MotionError> {
+        if (up - start).norm() <= 1e-3 {
+            return Ok((start, (scenes.0, hand)));
+        }
+        let q0 = *q;
+        match self.line(
+            q,
+            start,
+            up,
+            yaw,
+            yaw,
+            "rise to transit height",
+            (scenes.1, hand),
+        ) {
+            Ok(seg) => {
+                segments.push(seg);
+                Ok((up, (scenes.0, hand)))
+            }
+            Err(MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }) => {
+                *q = q0;
+                Ok((start, (scenes.1, hand)))
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// A move at transit height from `from` to `to`, the finger yaw turning
@@ -156,7 +227,7 @@ impl Planner {
     /// half the clearance below the lower end and within [`MAX_TILT`] of
     /// pointing down.
     #[allow(clippy::too_many_arguments)]
-    fn travel(
+    pub(super) fn travel(
         &self,
         q: &mut Joints,
         from: Vector3<f64>,
@@ -194,7 +265,7 @@ impl Planner {
 
     /// The samples of the joint-space line from `a` to `b`, or `None` when
     /// one of them collides, dips below `floor` or tilts the hand.
-    fn joint_line(
+    pub(super) fn joint_line(
         a: &Joints,
         b: &Joints,
         floor: f64,
@@ -220,168 +291,10 @@ impl Planner {
         Some(points)
     }
 
-    /// Finger yaws to try for an object of orientation `q` and `label`,
-    /// the ones that turn the wrist least from `current` first: across its
-    /// y side (two, half a turn apart), across its x side too when that fits
-    /// between the fingers, and every 45° for a ball.
-    fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
-        let (_, _, yaw) = object.euler_angles();
-        let kind = proact_model::objects::object(label);
-        let steps: Vec<f64> = match kind.map(|k| k.shape) {
-            Some(proact_model::objects::Shape::Sphere { .. }) => (0..8)
-                .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
-                .collect(),
-            _ => {
-                let fits_x = kind.is_some_and(|k| k.size()[0] <= 2.0 * panda::FINGER_MAX - 0.005);
-                let mut v = vec![0.0, std::f64::consts::PI];
-                if fits_x {
-                    v.extend([std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2]);
-                }
-                v
-            }
-        };
-        let mut yaws: Vec<f64> = steps
-            .into_iter()
-            .map(|d| current + panda::wrap(yaw + d - current))
-            .collect();
-        yaws.sort_by(|a, b| (a - current).abs().total_cmp(&(b - current).abs()));
-        yaws
-    }
-
-    fn tcp_yaw(q: &Joints) -> f64 {
+    pub(super) fn tcp_yaw(q: &Joints) -> f64 {
         let t = panda::tcp(q);
         let x = t.rotation * Vector3::x();
         x.y.atan2(x.x)
-    }
-
-    /// The pre-grasp opening for fingers closing across `yaw` on a box of
-    /// half extents `half` at `obj`: its extent between the fingers plus
-    /// [`PRESHAPE_MARGIN`] on each side, `None` when that is no narrower
-    /// than fully open.
-    fn preshape(obj: &Isometry3<f64>, half: [f64; 3], yaw: f64) -> Option<f64> {
-        let across = down(Vector3::zeros(), yaw).rotation * Vector3::y();
-        let w =
-            crate::collision::extent_along(&obj.rotation, half, &across) + 2.0 * PRESHAPE_MARGIN;
-        (w < Hand::OPEN.opening() - 0.004).then_some(w)
-    }
-
-    /// Pick `object` from where `state` says it is: the grasps that turn
-    /// the wrist least first, each with the fingers fully open, then those
-    /// with the fingers opened just wide enough (a neighbour or a wall close
-    /// beside the object).
-    pub fn pick(
-        &self,
-        q0: &Joints,
-        state: &EnvState,
-        object: ObjectId,
-    ) -> Result<Motion, MotionError> {
-        let o = state
-            .objects
-            .iter()
-            .find(|o| o.id == object)
-            .ok_or(MotionError::UnknownObject(object))?;
-        let c = Vector3::from(o.pose.p);
-        let rot = crate::isometry(&o.pose).rotation;
-        let h = half_height(&o.label);
-        // Fingertips 3 cm below the top (not below the centre).
-        let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
-        let hang = grasp.z - (c.z - h);
-        let transit = self.transit(state, hang);
-        let start = panda::tcp(q0).translation.vector;
-        let over = Vector3::new(c.x, c.y, transit);
-        let up = Vector3::new(start.x, start.y, transit.max(start.z));
-        let yaw0 = Self::tcp_yaw(q0);
-        let name = format!("object {object}");
-        let scene = Scene::from_state(state, &[object]);
-        let half = crate::collision::half_extents(&o.label);
-        let obj_pose = crate::collision::box_pose(&o.label, &o.pose);
-        let (lift_scene, cleared) = scene
-            .lifting_out_of(o.location.container().map(|c| c.as_str()))
-            .clearing(&obj_pose, half);
-        if !cleared.is_empty() {
-            tracing::debug!(
-                "lifting {name}: {} already overlap it as perceived; not checked",
-                cleared.join(", ")
-            );
-        }
-        // Stopped part way down to something (a replan mid-motion): rising
-        // straight up out of it is the way out.
-        let (rise_scene, left) = scene.leaving(q0, Hand::OPEN);
-        if !left.is_empty() {
-            tracing::debug!("rising from {}: not checked against them", left.join(", "));
-        }
-        let mut first_error = None;
-        // The wrist may reach one of the two equivalent grasps and not the other.
-        let yaws = Self::grasp_yaws(&rot, &o.label, yaw0);
-        let open = yaws.iter().map(|&y| (y, None));
-        let narrow = yaws
-            .iter()
-            .filter_map(|&y| Self::preshape(&obj_pose, half, y).map(|w| (y, Some(w))));
-        for (yaw, preshape) in open.chain(narrow).collect::<Vec<_>>() {
-            let mut q = *q0;
-            let free = (&scene, Hand::OPEN);
-            let rising = (&rise_scene, Hand::OPEN);
-            let descending = (&scene, preshape.map_or(Hand::OPEN, Hand::Open));
-            let attempt = (|| {
-                let mut segments = Vec::new();
-                if (up - start).norm() > 1e-3 {
-                    segments.push(self.line(
-                        &mut q,
-                        start,
-                        up,
-                        yaw0,
-                        yaw0,
-                        "rise to transit height",
-                        rising,
-                    )?);
-                }
-                segments.push(self.travel(
-                    &mut q,
-                    up,
-                    over,
-                    yaw0,
-                    yaw,
-                    &format!("over {name}"),
-                    free,
-                )?);
-                if let Some(w) = preshape {
-                    segments.push(Segment::Grip(Grip::Preshape {
-                        mm: (w * 1e3).round() as u16,
-                    }));
-                }
-                segments.push(self.line(
-                    &mut q,
-                    over,
-                    grasp,
-                    yaw,
-                    yaw,
-                    &format!("down to {name}"),
-                    descending,
-                )?);
-                segments.push(Segment::Grip(Grip::Close));
-                let held = Held {
-                    half,
-                    in_tcp: panda::tcp(&q).inverse() * obj_pose,
-                };
-                segments.push(self.line(
-                    &mut q,
-                    grasp,
-                    over,
-                    yaw,
-                    yaw,
-                    &format!("lift {name}"),
-                    (&lift_scene, Hand::Holding(&held)),
-                )?);
-                Ok::<_, MotionError>(segments)
-            })();
-            match attempt {
-                Ok(segments) => return Ok(Motion { segments, end: q }),
-                Err(e) => {
-                    first_error.get_or_insert(e);
-                }
-            }
-        }
-        Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
     }
 
     /// A straight TCP move to `to`, pointing down, keeping the wrist's yaw,
@@ -440,9 +353,7 @@ impl Planner {
         let over = Vector3::new(centre.x, centre.y, transit);
         let low = Vector3::new(centre.x, centre.y, release.min(transit));
         let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
-        let carrying = (&scene, hand);
         let (rise_scene, _) = scene.leaving(q0, hand);
-        let rising = (&rise_scene, hand);
         let name = target.id.as_str();
         // The gripper is symmetric and where the object faces in the basket
         // does not matter: when the carried wrist angle cannot be kept all
@@ -455,20 +366,18 @@ impl Planner {
             let mut q = *q0;
             let attempt = (|| {
                 let mut segments = Vec::new();
-                if (up - start).norm() > 1e-3 {
-                    segments.push(self.line(
-                        &mut q,
-                        start,
-                        up,
-                        yaw,
-                        yaw,
-                        "rise to transit height",
-                        rising,
-                    )?);
-                }
+                let (from, carrying) = self.rise(
+                    &mut q,
+                    &mut segments,
+                    start,
+                    up,
+                    yaw,
+                    hand,
+                    (&scene, &rise_scene),
+                )?;
                 segments.push(self.travel(
                     &mut q,
-                    up,
+                    from,
                     over,
                     yaw,
                     to_yaw,
@@ -482,7 +391,7 @@ impl Planner {
                     to_yaw,
                     to_yaw,
                     &format!("down into {name}"),
-                    carrying,
+                    (&scene, hand),
                 )?);
                 segments.push(Segment::Grip(Grip::Open));
                 segments.push(self.line(

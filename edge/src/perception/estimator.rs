@@ -368,6 +368,12 @@ impl<S: Segmenter> Estimator<S> {
                 None => self.unseen(ti, frame.depth, dt),
             }
         }
+        let paired: Vec<u32> = matches
+            .iter()
+            .zip(&self.tracks)
+            .filter(|(m, _)| m.is_some())
+            .map(|(_, t)| t.id)
+            .collect();
         let timeout = self.params.removal_timeout_s;
         self.tracks.retain(|tr| {
             let gone = tr.held.is_none() && tr.absent_s >= timeout - 1e-9;
@@ -387,11 +393,26 @@ impl<S: Segmenter> Estimator<S> {
                 if used[di] || !cmr::is_new(&self.labels, &o.det.mask, self.params.cmr) {
                     continue;
                 }
-                if self.is_held_object(o) {
-                    tracing::debug!(
-                        "a {} where the held object is: taken as the held object, not a new one",
-                        o.det.label
-                    );
+                // Where a tracked object is, a mask the tracker did not pair
+                // with it (a part of it seen past the arm, the held object
+                // past the fingers) is that object, never a new one.
+                if let Some(ti) = self.track_containing(o) {
+                    let tr = &self.tracks[ti];
+                    if tr.held.is_none() && !paired.contains(&tr.id) {
+                        tracing::debug!(
+                            "a {} inside object {}'s box: taken as object {}, not a new one",
+                            o.det.label,
+                            tr.id,
+                            tr.id
+                        );
+                        report.icp_runs += self.continue_track(ti, o);
+                    } else {
+                        tracing::debug!(
+                            "a {} inside object {}'s box: part of it, not a new object",
+                            o.det.label,
+                            tr.id
+                        );
+                    }
                     continue;
                 }
                 let Some(model) = self.models.get(&o.det.label) else {
@@ -511,18 +532,23 @@ impl<S: Segmenter> Estimator<S> {
         self.models.get(tr.label()).map_or(0.1, |m| m.radius)
     }
 
-    /// Whether `o` is the held object seen again: most of its points lie in
-    /// the held object's bounding box (plus `HELD_MARGIN_M`) at the pose the
-    /// hand carries it at. Nothing else can be there, so it is never a new
-    /// object.
-    fn is_held_object(&self, o: &Observed) -> bool {
+    /// The track `o` is a view of, if any: most of its points lie in a
+    /// tracked object's bounding box (plus `HELD_MARGIN_M`) at its pose —
+    /// the pose the hand carries it at for the held object (which nothing
+    /// else can be), the last estimate for one of the same label elsewhere.
+    /// An object of another label where a tracked one was is a swap: the
+    /// removal test decides about the old one.
+    fn track_containing(&self, o: &Observed) -> Option<usize> {
         if o.points.is_empty() {
-            return false;
+            return None;
         }
-        self.tracks.iter().any(|t| {
-            let (Some(_), Some(m)) = (t.held, self.models.get(t.label())) else {
+        self.tracks.iter().position(|t| {
+            let Some(m) = self.models.get(t.label()) else {
                 return false;
             };
+            if t.held.is_none() && t.label() != o.det.label {
+                return false;
+            }
             let to_obj = t.pose.inverse();
             let inside = o
                 .points

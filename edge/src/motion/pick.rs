@@ -1,0 +1,298 @@
+//! Picking: over the object, down to the grasp, close, lift — planned
+//! forwards from where the arm is and, where that cannot follow the line
+//! down (an IK branch change, a joint limit on the way), backwards from the
+//! grasp.
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use proact_model::ik;
+use proact_model::panda::{self, Joints};
+use proact_protocol::{EnvState, ObjectId};
+
+use super::MotionError;
+use super::planner::{PRESHAPE_MARGIN, Planner, down, half_height, max_step};
+use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
+use crate::collision::{Hand, Held, Scene};
+
+/// How far the "over" point above an object is lowered at a time when the
+/// hand cannot point down there at transit height (far out, a tall load),
+/// metres.
+const OVER_STEP: f64 = 0.04;
+
+/// What a pick's attempts share.
+struct Pick<'a> {
+    q0: Joints,
+    start: Vector3<f64>,
+    yaw0: f64,
+    transit: f64,
+    grasp: Vector3<f64>,
+    name: String,
+    scene: &'a Scene,
+    rise_scene: &'a Scene,
+    lift_scene: &'a Scene,
+    half: [f64; 3],
+    obj_pose: Isometry3<f64>,
+}
+
+/// One way to pick: the finger yaw, the pre-shaped opening (none: fully
+/// open), the point above the object the descent starts from, and whether
+/// the descent is planned from the grasp up.
+#[derive(Debug, Clone, Copy)]
+struct Way {
+    yaw: f64,
+    preshape: Option<f64>,
+    over: Vector3<f64>,
+    backwards: bool,
+}
+
+impl Planner {
+    /// Finger yaws to try for an object of orientation `q` and `label`,
+    /// the ones that turn the wrist least from `current` first: across its
+    /// y side (two, half a turn apart), across its x side too when that fits
+    /// between the fingers, and every 45° for a ball.
+    fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
+        let (_, _, yaw) = object.euler_angles();
+        let kind = proact_model::objects::object(label);
+        let steps: Vec<f64> = match kind.map(|k| k.shape) {
+            Some(proact_model::objects::Shape::Sphere { .. }) => (0..8)
+                .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
+                .collect(),
+            _ => {
+                let fits_x = kind.is_some_and(|k| k.size()[0] <= 2.0 * panda::FINGER_MAX - 0.005);
+                let mut v = vec![0.0, std::f64::consts::PI];
+                if fits_x {
+                    v.extend([std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2]);
+                }
+                v
+            }
+        };
+        let mut yaws: Vec<f64> = steps
+            .into_iter()
+            .map(|d| current + panda::wrap(yaw + d - current))
+            .collect();
+        yaws.sort_by(|a, b| (a - current).abs().total_cmp(&(b - current).abs()));
+        yaws
+    }
+
+    /// The pre-grasp opening for fingers closing across `yaw` on a box of
+    /// half extents `half` at `obj`: its extent between the fingers plus
+    /// [`PRESHAPE_MARGIN`] on each side, `None` when that is no narrower
+    /// than fully open.
+    fn preshape(obj: &Isometry3<f64>, half: [f64; 3], yaw: f64) -> Option<f64> {
+        let across = down(Vector3::zeros(), yaw).rotation * Vector3::y();
+        let w =
+            crate::collision::extent_along(&obj.rotation, half, &across) + 2.0 * PRESHAPE_MARGIN;
+        (w < Hand::OPEN.opening() - 0.004).then_some(w)
+    }
+
+    /// Pick `object` from where `state` says it is: the grasps that turn
+    /// the wrist least first, each with the fingers fully open, then those
+    /// with the fingers opened just wide enough (a neighbour or a wall close
+    /// beside the object). Each is planned forwards from the arm, then, when
+    /// IK cannot follow the line down or up, backwards from the grasp; where
+    /// the hand cannot point down over the object at transit height, the
+    /// descent starts lower (never below 2.5 cm over the object's top).
+    pub fn pick(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        object: ObjectId,
+    ) -> Result<Motion, MotionError> {
+        let o = state
+            .objects
+            .iter()
+            .find(|o| o.id == object)
+            .ok_or(MotionError::UnknownObject(object))?;
+        let c = Vector3::from(o.pose.p);
+        let rot = crate::isometry(&o.pose).rotation;
+        let h = half_height(&o.label);
+        // Fingertips 3 cm below the top (not below the centre).
+        let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
+        let hang = grasp.z - (c.z - h);
+        let transit = self.transit(state, hang);
+        let yaw0 = Self::tcp_yaw(q0);
+        let name = format!("object {object}");
+        let scene = Scene::from_state(state, &[object]);
+        let half = crate::collision::half_extents(&o.label);
+        let obj_pose = crate::collision::box_pose(&o.label, &o.pose);
+        let (lift_scene, cleared) = scene
+            .lifting_out_of(o.location.container().map(|c| c.as_str()))
+            .clearing(&obj_pose, half);
+        if !cleared.is_empty() {
+            tracing::debug!(
+                "lifting {name}: {} already overlap it as perceived; not checked",
+                cleared.join(", ")
+            );
+        }
+        // Stopped part way down to something (a replan mid-motion): rising
+        // straight up out of it is the way out.
+        let (rise_scene, left) = scene.leaving(q0, Hand::OPEN);
+        if !left.is_empty() {
+            tracing::debug!("rising from {}: not checked against them", left.join(", "));
+        }
+        let pick = Pick {
+            q0: *q0,
+            start: panda::tcp(q0).translation.vector,
+            yaw0,
+            transit,
+            grasp,
+            name,
+            scene: &scene,
+            rise_scene: &rise_scene,
+            lift_scene: &lift_scene,
+            half,
+            obj_pose,
+        };
+        // The lowest start of the descent: 2.5 cm over the object's top
+        // with the hand fully open.
+        let lowest = c.z + h + self.params.clearance * 0.5;
+        let mut first_error = None;
+        // The wrist may reach one of the two equivalent grasps and not the other.
+        let yaws = Self::grasp_yaws(&rot, &o.label, yaw0);
+        let open = yaws.iter().map(|&y| (y, None));
+        let narrow = yaws
+            .iter()
+            .filter_map(|&y| Self::preshape(&obj_pose, half, y).map(|w| (y, Some(w))));
+        for (yaw, preshape) in open.chain(narrow).collect::<Vec<_>>() {
+            let mut z = transit;
+            while z > lowest + OVER_STEP
+                && ik::solve(&down(Vector3::new(c.x, c.y, z), yaw), q0).is_err()
+            {
+                z -= OVER_STEP;
+            }
+            let over = Vector3::new(c.x, c.y, z.max(lowest));
+            for backwards in [false, true] {
+                let way = Way {
+                    yaw,
+                    preshape,
+                    over,
+                    backwards,
+                };
+                match self.pick_by(&pick, way) {
+                    Ok(motion) => return Ok(motion),
+                    Err(e) => {
+                        let ik_failed = matches!(
+                            e,
+                            MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }
+                        );
+                        first_error.get_or_insert(e);
+                        if !ik_failed {
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
+    }
+
+    /// The pick of `p` done `way`.
+    fn pick_by(&self, p: &Pick, way: Way) -> Result<Motion, MotionError> {
+        let mut q = p.q0;
+        let mut segments = Vec::new();
+        let up = Vector3::new(p.start.x, p.start.y, p.transit.max(p.start.z));
+        let (from, free) = self.rise(
+            &mut q,
+            &mut segments,
+            p.start,
+            up,
+            p.yaw0,
+            Hand::OPEN,
+            (p.scene, p.rise_scene),
+        )?;
+        let over_name = format!("over {}", p.name);
+        let down_name = format!("down to {}", p.name);
+        let descending = (p.scene, way.preshape.map_or(Hand::OPEN, Hand::Open));
+        let (travel, descent) = if way.backwards {
+            self.approach_backwards(&mut q, from, way, p, &down_name, free, descending)?
+        } else {
+            let travel = self.travel(&mut q, from, way.over, p.yaw0, way.yaw, &over_name, free)?;
+            let descent = self.line(
+                &mut q, way.over, p.grasp, way.yaw, way.yaw, &down_name, descending,
+            )?;
+            (travel, descent)
+        };
+        segments.push(travel);
+        if let Some(w) = way.preshape {
+            segments.push(Segment::Grip(Grip::Preshape {
+                mm: (w * 1e3).round() as u16,
+            }));
+        }
+        segments.push(descent);
+        segments.push(Segment::Grip(Grip::Close));
+        let held = Held {
+            half: p.half,
+            in_tcp: panda::tcp(&q).inverse() * p.obj_pose,
+        };
+        segments.push(self.line(
+            &mut q,
+            p.grasp,
+            way.over,
+            way.yaw,
+            way.yaw,
+            &format!("lift {}", p.name),
+            (p.lift_scene, Hand::Holding(&held)),
+        )?);
+        Ok(Motion { segments, end: q })
+    }
+
+    /// The travel over the object and the descent to the grasp, planned
+    /// from the grasp: every distinct IK solution there, a straight line up
+    /// from it to `way.over`, and a move from `q` to the top of that line
+    /// (the straight TCP line where it ends there, else a line in joint
+    /// space).
+    #[allow(clippy::too_many_arguments)]
+    fn approach_backwards(
+        &self,
+        q: &mut Joints,
+        from: Vector3<f64>,
+        way: Way,
+        p: &Pick,
+        down_name: &str,
+        free: (&Scene, Hand),
+        descending: (&Scene, Hand),
+    ) -> Result<(Segment, Segment), MotionError> {
+        let mut first_error = None;
+        let floor = from.z.min(way.over.z) - self.params.clearance * 0.5;
+        for at_grasp in ik::solutions(&down(p.grasp, way.yaw), q) {
+            let mut top = at_grasp;
+            let mut up = match self.line_points(
+                &mut top, p.grasp, way.over, way.yaw, way.yaw, down_name, descending,
+            ) {
+                Ok(points) => points,
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    continue;
+                }
+            };
+            up.reverse();
+            let mut there = *q;
+            let travel = match self.line_points(
+                &mut there,
+                from,
+                way.over,
+                p.yaw0,
+                way.yaw,
+                &format!("over {}", p.name),
+                free,
+            ) {
+                Ok(mut points) if max_step(&there, &top) <= MAX_JOINT_STEP => {
+                    points.push(top);
+                    Some(points)
+                }
+                _ => Self::joint_line(q, &top, floor, free),
+            };
+            let Some(travel) = travel else {
+                continue;
+            };
+            *q = at_grasp;
+            return Ok((
+                Segment::Move(JointPath::timed(travel, self.params.speed_scale)),
+                Segment::Move(JointPath::timed(up, self.params.speed_scale)),
+            ));
+        }
+        Err(first_error.unwrap_or_else(|| MotionError::Collision {
+            what: format!("over {}", p.name),
+            hit: "no collision-free move to the top of any line down".to_owned(),
+        }))
+    }
+}
