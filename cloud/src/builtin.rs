@@ -45,14 +45,17 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
     // Objects to move, other than the one in hand: those in a wrong
     // container first (taken out before more goes in, so that nothing put
     // into a container later stands in the fingers' way), then table ones;
-    // by ID within each group, so that plans are deterministic. Every order
-    // has the same length: this one only makes the motions easier.
+    // by ID within each group, so that plans are deterministic; and an
+    // object that stands where the open fingers would come down beside
+    // another is moved before it. Every order has the same length: this
+    // one only makes the motions easier.
     let mut to_move: Vec<&Object> = state
         .objects
         .iter()
         .filter(|o| o.location != Location::Gripper && misplaced(o))
         .collect();
     to_move.sort_by_key(|o| (o.location == Location::Table, o.id));
+    let to_move = blockers_first(to_move);
 
     if let Some(h) = held {
         match target(h) {
@@ -80,6 +83,37 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
 /// goal", the numerator of efficiency.
 pub fn min_steps(state: &EnvState, goal: &Goal) -> Result<usize, BuiltinError> {
     plan(state, goal).map(|p| p.len())
+}
+
+/// How far from an object's centre the fully open fingers reach (half
+/// their 8 cm opening and their 5 mm thickness), with 1 cm to spare, metres.
+pub const FINGER_ROOM: f64 = 0.055;
+
+/// Whether `b` stands where the open fingers come down around `a`: within
+/// [`FINGER_ROOM`] of its centre, b's footprint counted.
+fn in_the_way(a: &Object, b: &Object) -> bool {
+    let r = proact_model::objects::object(&b.label).map_or(0.04, |k| k.footprint_radius());
+    let d = (a.pose.p[0] - b.pose.p[0]).hypot(a.pose.p[1] - b.pose.p[1]);
+    d < FINGER_ROOM + r
+}
+
+/// `objects` reordered so that none comes before an object still to move
+/// that stands in its way; otherwise in the given order (a ring of objects
+/// each in the next one's way keeps it).
+fn blockers_first(mut objects: Vec<&Object>) -> Vec<&Object> {
+    let mut out = Vec::with_capacity(objects.len());
+    while !objects.is_empty() {
+        let free = (0..objects.len())
+            .find(|&i| {
+                objects
+                    .iter()
+                    .enumerate()
+                    .all(|(j, b)| j == i || !in_the_way(objects[i], b))
+            })
+            .unwrap_or(0);
+        out.push(objects.remove(free));
+    }
+    out
 }
 
 fn place(object: u32, target: ContainerId) -> Action {
@@ -118,6 +152,40 @@ mod tests {
                 "place(4, white_basket)"
             ]
         );
+    }
+
+    #[test]
+    fn an_object_in_the_way_of_the_fingers_is_moved_first() {
+        let mut s = state(&[
+            (1, "tennis_ball", "table"),
+            (2, "banana", "table"),
+            (3, "mustard_bottle", "table"),
+        ]);
+        let at = |s: &mut EnvState, id: u32, x: f64, y: f64| {
+            if let Some(o) = s.objects.iter_mut().find(|o| o.id == id) {
+                o.pose.p = [x, y, 0.03];
+            }
+        };
+        // The bottle (footprint radius 5.6 cm) 10.5 cm from the ball: within
+        // the ball's finger room; the ball (4.6 cm) is not within the
+        // bottle's. The banana is far from both.
+        at(&mut s, 1, 0.40, 0.10);
+        at(&mut s, 2, 0.60, -0.30);
+        at(&mut s, 3, 0.40, 0.205);
+        let picks = |p: &[Action]| -> Vec<u32> {
+            p.iter()
+                .filter_map(|a| match a {
+                    Action::Pick { object } => Some(*object),
+                    _ => None,
+                })
+                .collect()
+        };
+        let p = plan(&s, &sort_goal()).expect("plans");
+        assert_eq!(picks(&p), [2, 3, 1]);
+        assert_eq!(p.len(), 6, "the same length as any order");
+        // Moved 20 cm away it is in nobody's way: by ID again.
+        at(&mut s, 3, 0.40, 0.30);
+        assert_eq!(picks(&plan(&s, &sort_goal()).expect("plans")), [1, 2, 3]);
     }
 
     #[test]

@@ -15,6 +15,10 @@ use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget
 use proact_model::objects::ObjectKind;
 use proact_model::panda::{self, Joints};
 
+/// How far from an object's centre fully open fingers reach (half the
+/// 8 cm opening, the 5 mm finger, 1 cm to spare), metres.
+pub const FINGER_ROOM: f64 = 0.055;
+
 /// How close (metres, horizontally) the TCP must be to an object's centre
 /// for a closing gripper to grasp it.
 pub const GRASP_RADIUS: f64 = 0.03;
@@ -157,10 +161,16 @@ impl World {
     }
 
     /// Where the n-th object placed into container `i` goes: a 2 × 2 grid
-    /// of the floor, then the centre.
+    /// of the floor, then the centre — each spot at least [`FINGER_ROOM`]
+    /// inside the walls, so that open fingers fit down beside it.
     fn slot(&self, i: usize, n: usize) -> (f64, f64) {
         let c = &self.containers[i];
-        let (dx, dy) = (c.size[0] / 4.0, c.size[1] / 4.0);
+        let room = |size: f64| {
+            (size / 4.0)
+                .min(size / 2.0 - c.kind.wall - FINGER_ROOM)
+                .max(0.0)
+        };
+        let (dx, dy) = (room(c.size[0]), room(c.size[1]));
         let offsets = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
         let (ox, oy) = offsets[n % offsets.len()];
         (c.center[0] + ox, c.center[1] + oy)

@@ -7,7 +7,8 @@ use proact_protocol::{Container, EnvState};
 use super::planner::half_height;
 
 /// Where in `target` to release an object of `label`: of a 5 × 5 grid of
-/// spots over the floor (keeping the object's footprint off the walls),
+/// spots over the floor (keeping the object's footprint and the open
+/// fingers off the walls),
 /// the one farthest from the objects already inside, nearest the centre
 /// among equals — so that later picks have room around each object. Spots
 /// the hand cannot reach at `carry` (the transit height) are skipped: a
@@ -21,7 +22,10 @@ pub(crate) fn release_spot(
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
     let r = proact_model::objects::object(label).map_or(0.03, |k| k.footprint_radius());
-    let margin = r + crate::collision::WALL + 0.01;
+    // The object's footprint, and the open fingers beside it (half their
+    // opening and their thickness), off the walls, with 1 cm to spare.
+    let fingers = proact_model::panda::FINGER_MAX + crate::collision::FINGER_THICKNESS;
+    let margin = r.max(fingers) + crate::collision::WALL + 0.01;
     let (hx, hy) = (
         ((hi[0] - lo[0]) / 2.0 - margin).max(0.0),
         ((hi[1] - lo[1]) / 2.0 - margin).max(0.0),
