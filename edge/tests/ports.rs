@@ -429,7 +429,21 @@ fn a_gripper_that_closes_on_nothing_fails_the_pick() {
     r.run(|_, _, _| {}, |l| failed_with(l).is_some());
     let reason = failed_with(&r.link).expect("an action_failed event");
     assert_eq!(reason, "grasp failed: nothing between the fingers");
-    assert_eq!(r.log.lock().expect("log").grips, vec![Grip::Close]);
+    let log = r.log.lock().expect("log");
+    // Opened again and risen out of the camera's way (the lift) before the
+    // failure is reported: the re-observation sees the spot.
+    assert_eq!(log.grips, vec![Grip::Close, Grip::Open]);
+    let last = log.followed.last().expect("moved");
+    let top = panda::tcp(last.1.points.last().expect("points"));
+    let low = log
+        .followed
+        .iter()
+        .flat_map(|p| p.1.points.iter())
+        .map(|q| panda::tcp(q).translation.vector.z)
+        .fold(f64::INFINITY, f64::min);
+    let top = top.translation.vector.z;
+    assert!(top > low + 0.1, "rose from {low} to {top}");
+    drop(log);
     assert!(
         !r.kinds().contains(&"action_finished"),
         "the pick did not finish"

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use proact_protocol::{Action, Disturbance, EnvState, EventBody, Reason};
 
-use super::{Agent, Io, Outbound};
+use super::{Agent, EMPTY_GRASP, Io, Outbound};
 use crate::driver::{GripStatus, MotionStatus};
 use crate::monitor::Moment;
 use crate::motion::{self, Grip, JointPath, Motion, Segment};
@@ -60,6 +60,10 @@ pub enum Exec {
     Reobserving {
         index: usize,
         until: f64,
+        /// Wait for `until` (or a disturbance), not just the next full
+        /// update: the grasp closed on nothing, and whether the object is
+        /// gone takes the removal test's time to tell.
+        settle: bool,
     },
     /// Between actions (the next one is planned on the next tick).
     Between {
@@ -99,8 +103,17 @@ impl Agent {
         match self.exec.clone() {
             Exec::Idle | Exec::Finished | Exec::Inspecting { .. } => {}
             Exec::Waiting { .. } => self.wait_tick(io.link, state, disturbances),
-            Exec::Reobserving { index, until } => {
-                if self.reobserved() || self.now >= until {
+            Exec::Reobserving {
+                index,
+                until,
+                settle,
+            } => {
+                let seen = if settle {
+                    !self.carry.is_empty() || !disturbances.is_empty()
+                } else {
+                    self.reobserved()
+                };
+                if seen || self.now >= until {
                     self.after_failure(io.link, index, state, disturbances);
                 } else {
                     self.carry.extend(disturbances);
@@ -237,6 +250,8 @@ impl Agent {
     }
 
     pub(super) fn begin_action(&mut self, io: &mut Io<'_>, index: usize, state: &EnvState) {
+        // A retreat stopped part way (a disturbance) reported nothing.
+        self.failing = None;
         if index >= self.plan.len() {
             self.plan_done(io.link, state);
             return;
@@ -317,7 +332,10 @@ impl Agent {
         };
         loop {
             let Some(seg) = motion.segments.get(segment) else {
-                self.finish_action(io.link, index);
+                match self.failing.take() {
+                    Some(why) => fail(self, io, why),
+                    None => self.finish_action(io.link, index),
+                }
                 return;
             };
             match seg {
@@ -363,8 +381,31 @@ impl Agent {
                             break;
                         }
                         Ok(GripStatus::Done { grasped }) => {
-                            if *g == Grip::Close && !grasped {
-                                fail(self, io, "grasp failed: nothing between the fingers".into());
+                            if *g == Grip::Close && !grasped && self.failing.is_none() {
+                                // Nothing there (taken away, or never where
+                                // it was seen): open, rise out of the way
+                                // along the rest of the motion so the camera
+                                // sees the spot, then fail.
+                                let mut rest = vec![Segment::Grip(Grip::Open)];
+                                rest.extend(
+                                    motion.segments[segment + 1..]
+                                        .iter()
+                                        .filter(|s| matches!(s, Segment::Move(_)))
+                                        .cloned(),
+                                );
+                                self.failing = Some(EMPTY_GRASP.to_owned());
+                                self.exec = Exec::Running {
+                                    index,
+                                    motion: Arc::new(Motion {
+                                        segments: rest,
+                                        end: motion.end,
+                                    }),
+                                    segment: 0,
+                                    sent: false,
+                                    elapsed: elapsed + seg.duration(),
+                                    t: 0.0,
+                                    stopping: None,
+                                };
                                 return;
                             }
                         }

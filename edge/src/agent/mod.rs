@@ -173,6 +173,9 @@ const MAX_REPEATED_FAILURES: u32 = 3;
 /// seconds.
 const REOBSERVE_S: f64 = 1.0;
 
+/// The failure of a grasp that closed on nothing.
+pub(crate) const EMPTY_GRASP: &str = "grasp failed: nothing between the fingers";
+
 /// One robot's edge agent.
 #[derive(Debug)]
 pub struct Agent {
@@ -195,6 +198,9 @@ pub struct Agent {
     /// Disturbances waiting for the next request.
     carry: Vec<Disturbance>,
     failure: Option<ActionFailure>,
+    /// The running motion is a retreat after this failure: report it when
+    /// the motion ends.
+    failing: Option<String>,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
     /// Every trajectory passes the Franka's limits first.
@@ -252,6 +258,7 @@ impl Agent {
             outcome: Outcome::default(),
             carry: Vec::new(),
             failure: None,
+            failing: None,
             repeated: None,
             guard: LimitGuard::default(),
             latest: None,
@@ -708,9 +715,20 @@ impl Agent {
         if self.reobserved() {
             self.after_failure(io.link, index, state, Vec::new());
         } else {
+            let settle = self
+                .failure
+                .as_ref()
+                .is_some_and(|f| f.reason == EMPTY_GRASP);
+            let wait = if settle {
+                // Long enough for the removal test to see the spot empty.
+                self.estimator.params.removal_timeout_s + REOBSERVE_S
+            } else {
+                REOBSERVE_S
+            };
             self.exec = Exec::Reobserving {
                 index,
-                until: self.now + REOBSERVE_S,
+                until: self.now + wait,
+                settle,
             };
         }
     }

@@ -1,0 +1,111 @@
+//! The closed-loop property test of issue 20: scenarios drawn by the
+//! generator (`proact scenarios --generate`), a fixed seed the motion and
+//! perception code was not tuned on, run at episode level with clean
+//! perception and the builtin planner, as a user runs them.
+//!
+//! The target is every one reaching its goal with no wasted action. Until
+//! that holds the test is a ratchet: it fails when fewer succeed, or more
+//! actions are wasted, than the counts measured when it was written (below),
+//! and it copies every failing scenario to `target/tmp/generated-failures/`
+//! and names it, with its reason, in the message. Raise the counts as fixes
+//! land; the 1,000-scenario sweep is a command (docs/evaluation.md).
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+const SEED: &str = "3";
+const COUNT: usize = 30;
+/// Measured on 2026-12-16 (G3-0024 and G3-0026 fail; G3-0001 wastes one).
+const AT_LEAST_SUCCEEDING: usize = 28;
+const AT_MOST_WASTED: f64 = 1.0;
+
+fn proact() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_proact"));
+    c.env_remove("RUST_LOG");
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+#[test]
+fn generated_scenarios_reach_their_goals_without_wasted_actions() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = proact()
+        .args([
+            "scenarios",
+            "--generate",
+            &COUNT.to_string(),
+            "--seed",
+            SEED,
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = dir.path().join("eval.json");
+    let out = proact()
+        .args([
+            "eval",
+            "--level",
+            "episode",
+            "--trials",
+            "1",
+            "--quiet",
+            "--scenarios",
+        ])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(&json)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    let rows = report["scenarios"].as_array().expect("scenarios");
+    assert_eq!(rows.len(), COUNT, "one row per generated scenario");
+    let keep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("generated-failures");
+    let _ = std::fs::remove_dir_all(&keep);
+    let mut failures = Vec::new();
+    let mut wasted = 0.0;
+    for row in rows {
+        let name = row["name"].as_str().expect("name");
+        let success = row["success_rate"].as_f64() == Some(100.0);
+        let w = row["wasted_actions"].as_f64().unwrap_or(f64::INFINITY);
+        wasted += w;
+        if !success || w > 0.0 {
+            std::fs::create_dir_all(&keep).expect("failure dir");
+            let file = format!("{name}.toml");
+            std::fs::copy(dir.path().join(&file), keep.join(&file)).expect("copy");
+            failures.push(format!(
+                "{} (success {}, wasted {w})",
+                keep.join(&file).display(),
+                row["success_rate"]
+            ));
+        }
+    }
+    let succeeded = rows
+        .iter()
+        .filter(|r| r["success_rate"].as_f64() == Some(100.0))
+        .count();
+    // The agent's and the perfect observer's (efficiency's baseline).
+    let reasons: Vec<&str> = stderr.lines().filter(|l| l.contains("giving up")).collect();
+    let report = format!(
+        "{succeeded} of {COUNT} reached their goals, {wasted} actions wasted; not clean:\n  {}\nreasons:\n  {}",
+        failures.join("\n  "),
+        reasons.join("\n  ")
+    );
+    eprintln!("{report}");
+    assert!(succeeded >= AT_LEAST_SUCCEEDING, "{report}");
+    assert!(wasted <= AT_MOST_WASTED, "{report}");
+}
