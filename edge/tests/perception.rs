@@ -470,6 +470,63 @@ fn s5_the_removed_ball_is_reported_after_the_timeout_and_occlusion_removes_nothi
 }
 
 #[test]
+fn an_object_whose_camera_side_is_behind_a_basket_wall_is_reported_removed_from_its_top() {
+    // The camera looks from the front of the table (x = 1.2 m, high); a
+    // cube just behind a basket (robot side) shows its top but not its
+    // front face, which the basket's wall hides. The removal test must
+    // judge it from the top (found in a generated scenario: the grasp
+    // closed on nothing four times, the removal never reported).
+    let params = EstimatorParams {
+        removal_timeout_s: 0.5,
+        ..EstimatorParams::default()
+    };
+    let text = r#"
+name = "behind-the-wall"
+goal = { text = "Put the cubes into the red basket.", assign = { cube = "red_basket" } }
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.56, 0.0]
+size = [0.26, 0.26, 0.114]
+[[object]]
+kind = "cube"
+at = [0.35, 0.07]
+yaw_deg = 99
+[[object]]
+kind = "cube"
+at = [0.35, -0.35]
+[[disturbance]]
+when = { time_s = 0.5 }
+remove = { object = 1 }
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("behind-the-wall.toml")).expect("valid");
+    let mut rig = Rig::new(&s, params, ErrorModel::default());
+    rig.idle(45);
+    let (gone, _) = *rig
+        .fired
+        .iter()
+        .find(|(_, f)| matches!(f, Fired::Removed { uid: 1 }))
+        .expect("the cube was removed");
+    let cube = rig
+        .ids
+        .iter()
+        .find(|(_, uid)| **uid == 1)
+        .map(|(id, _)| *id)
+        .expect("the cube behind the wall was tracked");
+    let reported = *rig
+        .removed_at
+        .get(&cube)
+        .expect("the cube behind the wall was reported removed");
+    let dt = (reported - gone) as f64 / 30.0;
+    assert!(
+        (0.5 - 1e-9..=0.5 + 2.0 / 30.0).contains(&dt),
+        "removed {dt:.3} s after it went (timeout 0.5 s)"
+    );
+    assert_eq!(rig.removed_at.len(), 1, "only that cube");
+}
+
+#[test]
 fn a_container_taken_away_leaves_the_state_after_the_timeout_with_its_contents() {
     let params = EstimatorParams {
         removal_timeout_s: 0.5,

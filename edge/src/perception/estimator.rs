@@ -708,9 +708,10 @@ const HELD_MARGIN_M: f64 = 0.03;
 
 /// Model points facing the camera used by the visibility test.
 const VISIBILITY_POINTS: usize = 300;
+/// The fewest surface samples in clear sight for a verdict (of up to
+/// [`VISIBILITY_POINTS`], the half facing the camera).
+const VISIBILITY_MIN_CLEAR: u32 = 12;
 
-/// Whether an object at `pose` is hidden, still there, or gone, from the
-/// depth where its camera-facing surface should appear.
 /// Wall samples per face side (columns × rows).
 const WALL_SAMPLES: (usize, usize) = (8, 3);
 
@@ -780,6 +781,9 @@ fn container_seen(c: &Container, camera: &Camera, eye: &Point3<f64>, depth: &[f3
     }
 }
 
+/// Whether an object at `pose` is hidden (`Occluded`), still there
+/// (`Undetected`), or gone (`Absent`), from the depth where its
+/// camera-facing surface should appear.
 fn visibility(
     model: &Model,
     pose: &Isometry3<f64>,
@@ -814,18 +818,16 @@ fn visibility(
             behind += 1;
         }
     }
+    // Judged on the surface points with a clear line of sight only: an
+    // object whose camera-facing side stands behind a basket wall (or the
+    // arm) shows its top, and the top alone says whether it is still there.
     let total = front + same + behind;
-    if total == 0 {
-        // Out of view: nothing says it left.
+    let clear = same + behind;
+    if total == 0 || clear < VISIBILITY_MIN_CLEAR.max(total / 4) {
+        // Out of view, or too little of it in sight: nothing says it left.
         return Seen::Occluded;
     }
-    let (front, same) = (
-        f64::from(front) / f64::from(total),
-        f64::from(same) / f64::from(total),
-    );
-    if front > 0.3 {
-        Seen::Occluded
-    } else if same > 0.4 {
+    if f64::from(same) > 0.4 * f64::from(clear) {
         Seen::Undetected
     } else {
         Seen::Absent

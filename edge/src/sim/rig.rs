@@ -190,6 +190,7 @@ impl SimRig {
     /// start planning again).
     fn tick(&mut self, link: &mut dyn PlanLink, idle: bool) {
         for f in self.world.tick() {
+            tracing::debug!(at = self.world.time, "disturbance fired: {f:?}");
             if f == Fired::GoalChanged {
                 self.agent.set_goal(self.world.goal.clone());
             }
