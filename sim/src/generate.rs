@@ -17,7 +17,12 @@
 //! - 0–4 disturbances of every kind (objects added on the table or into a
 //!   basket, removed by index or by kind, a basket removed with its contents
 //!   — followed by a goal that no longer names it —, goal changes), at a
-//!   time or at an action's progress, several possibly within one action.
+//!   time or at an action's progress, several possibly within one action;
+//! - every object, and every object a disturbance adds, in the default
+//!   camera's view at the start: at least [`MIN_VIEW_PX`] pixels of it
+//!   visible, not hidden behind a basket's wall, a tall object or the arm
+//!   (a camera cannot report what it never sees; the validator cannot
+//!   refuse this, since the camera is configuration, not scenario).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -26,7 +31,13 @@ use proact_model::objects::{self, OBJECTS, ObjectKind};
 use proact_model::{reach, table};
 use proact_protocol::catalog;
 
-use crate::scenario::{Scenario, ScenarioError};
+use std::collections::HashMap;
+
+use proact_model::camera::Camera;
+
+use crate::render::{Frame, Instance, Renderer};
+use crate::scenario::{self, Scenario, ScenarioError};
+use crate::world::{Where, World};
 
 /// One generated scenario: its file's text and the validated scenario.
 #[derive(Debug, Clone)]
@@ -120,6 +131,7 @@ pub fn generate(seed: u64, index: u32) -> Result<Generated, ScenarioError> {
             continue;
         };
         match Scenario::parse(&text, Path::new(&file)) {
+            Ok(scenario) if !in_view(&scenario) => {}
             Ok(scenario) => {
                 return Ok(Generated {
                     name,
@@ -136,6 +148,64 @@ pub fn generate(seed: u64, index: u32) -> Result<Generated, ScenarioError> {
         field: String::new(),
         message: format!("the generator found no valid draw in {MAX_DRAWS}"),
     }))
+}
+
+/// Pixels of an object the default camera must see at the start: twice the
+/// change-mask test's minimum area (150 px), so that a pose estimate has
+/// surface to fit.
+pub const MIN_VIEW_PX: usize = 300;
+
+/// The view test renders at 1/`VIEW_SCALE` of the camera's resolution.
+const VIEW_SCALE: u32 = 4;
+
+/// Whether the default camera sees every object of `s` (see [`hidden`]).
+pub fn in_view(s: &Scenario) -> bool {
+    hidden(s, Camera::default_tabletop()).is_empty()
+}
+
+/// The objects of `s` that `camera` sees less than [`MIN_VIEW_PX`] of at
+/// the start, with the arm at rest, the ones disturbances add among them
+/// (all at once): (uid as the simulator numbers them, kind, pixels seen).
+/// A held object is not counted (the hand hides it).
+pub fn hidden(s: &Scenario, camera: Camera) -> Vec<(u32, &'static str, usize)> {
+    let mut world = World::new(s, 30.0);
+    for d in &s.disturbances {
+        if let scenario::Change::Add(spec) = &d.change {
+            world.spawn(spec);
+        }
+    }
+    // At a quarter of the resolution (a sixteenth of the pixels to fill):
+    // the count is scaled back.
+    let coarse = Camera {
+        width: camera.width / VIEW_SCALE,
+        height: camera.height / VIEW_SCALE,
+        fx: camera.fx / f64::from(VIEW_SCALE),
+        fy: camera.fy / f64::from(VIEW_SCALE),
+        cx: camera.cx / f64::from(VIEW_SCALE),
+        cy: camera.cy / f64::from(VIEW_SCALE),
+        ..camera
+    };
+    let mut frame = Frame::new(coarse.width, coarse.height);
+    Renderer::new(coarse, 0.0, 1).render(&world, &mut frame);
+    let mut pixels: HashMap<u32, usize> = HashMap::new();
+    for &v in &frame.instance {
+        if let Instance::Object(uid) = Instance::decode(v) {
+            *pixels.entry(uid).or_default() += 1;
+        }
+    }
+    world
+        .objects
+        .iter()
+        .filter(|o| o.at != Where::Held)
+        .map(|o| {
+            (
+                o.uid,
+                o.kind.label,
+                pixels.get(&o.uid).copied().unwrap_or(0) * (VIEW_SCALE * VIEW_SCALE) as usize,
+            )
+        })
+        .filter(|&(_, _, n)| n < MIN_VIEW_PX)
+        .collect()
 }
 
 /// Writes `n` scenarios of `seed` into `dir` as `G{seed}-{k}.toml`.
@@ -743,6 +813,41 @@ mod tests {
         ] {
             assert!(n >= 5, "{what}: only {n} in 400");
         }
+    }
+
+    #[test]
+    fn an_object_behind_a_basket_wall_is_out_of_view_and_in_front_of_it_in_view() {
+        // The default camera looks from the table's far side (x = 1.2 m):
+        // a cube just on the robot's side of a 12 cm basket wall is hidden.
+        let text = |x: f64| {
+            format!(
+                r#"
+name = "view"
+goal = {{ text = "Put the cube into the red basket.", assign = {{ cube = "red_basket" }} }}
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.57, 0.313]
+size = [0.271, 0.222, 0.119]
+[[object]]
+kind = "cube"
+at = [{x}, 0.332]
+"#
+            )
+        };
+        let behind = Scenario::parse(&text(0.387), Path::new("behind.toml")).expect("valid");
+        let hidden_ones = hidden(&behind, Camera::default_tabletop());
+        assert_eq!(hidden_ones.len(), 1, "{hidden_ones:?}");
+        assert_eq!(hidden_ones[0].1, "cube");
+        assert!(!in_view(&behind));
+        // Further from the wall, the same cube shows its top.
+        let clear = Scenario::parse(&text(0.30), Path::new("clear.toml")).expect("valid");
+        assert!(
+            in_view(&clear),
+            "{:?}",
+            hidden(&clear, Camera::default_tabletop())
+        );
     }
 
     #[test]

@@ -123,7 +123,7 @@ impl World {
         self.containers.iter().position(|c| c.id == *id)
     }
 
-    fn spawn(&mut self, spec: &ObjectSpec) -> u32 {
+    pub(crate) fn spawn(&mut self, spec: &ObjectSpec) -> u32 {
         let uid = self.next_uid;
         self.next_uid += 1;
         let half = spec.kind.size()[2] / 2.0;
@@ -359,6 +359,28 @@ impl World {
     /// The goal in force is met: every object is in the container its label
     /// or category is assigned to (objects the goal does not constrain may
     /// be anywhere).
+    /// What keeps the goal from being met, one line per object out of
+    /// place ("cube (uid 6) on the table, wants white_basket"); empty when
+    /// [`World::goal_reached`].
+    pub fn misplaced(&self) -> Vec<String> {
+        self.objects
+            .iter()
+            .filter_map(|o| {
+                let target = self.goal.target_for_label(o.kind.label)?;
+                let at = match o.at {
+                    Where::In(i) if self.containers[i].id == *target => return None,
+                    Where::In(i) => format!("in {}", self.containers[i].id),
+                    Where::Table => "on the table".to_owned(),
+                    Where::Held => "in the gripper".to_owned(),
+                };
+                Some(format!(
+                    "{} (uid {}) {at}, wants {target}",
+                    o.kind.label, o.uid
+                ))
+            })
+            .collect()
+    }
+
     pub fn goal_reached(&self) -> bool {
         self.objects
             .iter()

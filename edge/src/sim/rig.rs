@@ -87,6 +87,15 @@ impl SimRig {
         let workcell: Workcell = scenario.workcell();
         let mut agent = Agent::new(cfg.clone(), &workcell, segmenter);
         agent.set_goal(scenario.goal.clone());
+        for (uid, kind, px) in proact_sim::generate::hidden(scenario, *agent.camera()) {
+            tracing::warn!(
+                "scenario {}: the camera sees {px} px of object #{uid} ({kind}; file order, \
+                 added ones last) at the start (fewer than {}): hidden behind a basket wall, \
+                 a taller object or the arm, perception cannot report it",
+                scenario.name,
+                proact_sim::generate::MIN_VIEW_PX
+            );
+        }
         Self {
             world: World::new(scenario, cfg.tick_hz),
             arm: SimArm::default(),
@@ -236,6 +245,13 @@ impl SimRig {
                 EventBody::ActionFinished { step, .. } => self.world.set_action(*step, 1.0),
                 EventBody::EpisodeFinished { .. } => {
                     self.score.success = Some(self.world.goal_reached());
+                    let misplaced = self.world.misplaced();
+                    if !misplaced.is_empty() {
+                        tracing::warn!(
+                            "episode over, the world's goal is not met: {}",
+                            misplaced.join("; ")
+                        );
+                    }
                 }
                 EventBody::EpisodeStarted { .. } => self.score.success = None,
                 _ => {}
