@@ -461,13 +461,16 @@ impl<S: Segmenter> Estimator<S> {
         let held = self.tracks.iter().position(|t| t.held.is_some());
         match (robot.grasped, held) {
             (true, None) => {
+                // The fingers close on the object's surface: the TCP lies
+                // within the object's reach of its centre (a tall bottle
+                // held near its top hangs its centre 10 cm below).
                 let tcp = robot.tcp.translation.vector;
                 let nearest = self
                     .tracks
                     .iter()
                     .enumerate()
                     .map(|(i, t)| (i, (t.pose.translation.vector - tcp).norm()))
-                    .filter(|&(_, d)| d < 0.08)
+                    .filter(|&(i, d)| d < self.held_reach(&self.tracks[i]).max(0.08))
                     .min_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((i, _)) = nearest {
                     let tr = &mut self.tracks[i];
