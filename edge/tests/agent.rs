@@ -487,3 +487,24 @@ fn a_failed_action_is_looked_at_again_before_the_replan() {
         replan.state.stamp_ms
     );
 }
+
+#[test]
+fn an_object_added_during_the_last_actions_final_frames_is_sorted_before_the_end() {
+    // S1's plan has eight actions; a ball appears as the last one ends.
+    // The edge must look again before it judges the goal (found in a
+    // generated scenario: the episode ended "reached" with the ball on the
+    // table).
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\nwhen = { action = 8, progress = 1.0 }\n\
+           add = { kind = \"tennis_ball\", at = [0.62, 0.16] }\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S1-late.toml")).expect("valid");
+    let mut agent = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let outcome = agent.run(&mut link);
+    // The world's goal counts the ball: success means it was sorted.
+    assert!(outcome.success, "{outcome:?}");
+    assert_eq!(outcome.wasted_actions, 0, "{outcome:?}");
+}

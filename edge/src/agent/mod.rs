@@ -201,6 +201,10 @@ pub struct Agent {
     /// The running motion is a retreat after this failure: report it when
     /// the motion ends.
     failing: Option<String>,
+    /// The plan ran out and a full update was asked for: the goal is judged
+    /// once it has run (what changed during the last action's final frames
+    /// is seen first).
+    end_looked: bool,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
     /// Every trajectory passes the Franka's limits first.
@@ -259,6 +263,7 @@ impl Agent {
             carry: Vec::new(),
             failure: None,
             failing: None,
+            end_looked: false,
             repeated: None,
             guard: LimitGuard::default(),
             latest: None,
@@ -764,6 +769,21 @@ impl Agent {
     }
 
     fn plan_done(&mut self, link: &mut dyn PlanLink, state: &EnvState) {
+        // A fresh full update first: an object added during the last
+        // action's final frames has not been through the change-mask test
+        // yet. Until it has run, the executor stays between actions (and
+        // replans on whatever the update finds).
+        if !self.external {
+            if !self.end_looked {
+                self.end_looked = true;
+                self.estimator.request_update();
+                return;
+            }
+            if self.estimator.update_pending() {
+                return;
+            }
+        }
+        self.end_looked = false;
         let found = self.look(link, Moment::PlanDone, state);
         let reached = self.perceived_goal_reached(state);
         if found.is_empty() && reached {

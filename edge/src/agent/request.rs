@@ -217,6 +217,7 @@ impl Agent {
                 }
                 self.pending = None;
                 self.plan = reply.plan;
+                self.end_looked = false;
                 self.exec = Exec::Between { index: 0 };
                 if self.plan.is_empty() {
                     self.plan_done(link, state);

@@ -57,6 +57,9 @@ impl Profile {
     }
 }
 
+/// How far past a joint limit a waypoint is taken for rounding, radians.
+const LIMIT_SNAP: f64 = 1e-9;
+
 /// A joint path through dense waypoints, linear between them, with its
 /// speed profile in waypoint-index units.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,6 +76,24 @@ impl JointPath {
     /// every joint within `scale` × its limits: |q'(s)|·ṡ ≤ v, and
     /// |q'(s)|·s̈ + |q''(s)|·ṡ² ≤ a, half of a for each term.
     pub fn timed(points: Vec<Joints>, scale: f64) -> Self {
+        // Interpolation (a + (b − a)·t) can land an ulp past a limit that
+        // an endpoint sits on; such a waypoint is the limit itself. Anything
+        // further out is left for the limit guard to refuse.
+        let points = points
+            .into_iter()
+            .map(|q| {
+                std::array::from_fn(|j| {
+                    let (lo, hi) = (panda::Q_MIN[j], panda::Q_MAX[j]);
+                    if q[j] < lo && q[j] > lo - LIMIT_SNAP {
+                        lo
+                    } else if q[j] > hi && q[j] < hi + LIMIT_SNAP {
+                        hi
+                    } else {
+                        q[j]
+                    }
+                })
+            })
+            .collect();
         let mut path = Self {
             points,
             profile: Profile {
@@ -250,3 +271,20 @@ pub const MAX_JOINT_STEP: f64 = 0.25;
 
 /// Seconds a gripper command takes.
 pub const GRIP_TIME: f64 = 0.3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn waypoints_an_ulp_past_a_limit_are_on_it_and_further_ones_are_kept() {
+        let mid: Joints = std::array::from_fn(|j| (panda::Q_MIN[j] + panda::Q_MAX[j]) / 2.0);
+        let (mut q, mut far) = (mid, mid);
+        q[6] = panda::Q_MIN[6] - 1e-13;
+        far[6] = panda::Q_MIN[6] - 1e-3;
+        let p = JointPath::timed(vec![mid, q, far], 1.0);
+        assert_eq!(p.points[1][6], panda::Q_MIN[6]);
+        assert_eq!(panda::limit_violation(&p.points[1]), None);
+        assert_eq!(p.points[2][6], panda::Q_MIN[6] - 1e-3);
+    }
+}
