@@ -289,12 +289,9 @@ pub fn run(
         .perception
         .segmenter(edge.sim.seed)
         .context("cannot start the segmenter")?;
-    let mut rig = SimRig::new(
-        AgentConfig::from_edge(&edge),
-        RigConfig::from_edge(&edge),
-        scenario,
-        segmenter,
-    );
+    let agent_cfg = AgentConfig::from_edge(&edge);
+    proact_edge::sim::warn_hidden(scenario, &agent_cfg.camera);
+    let mut rig = SimRig::new(agent_cfg, RigConfig::from_edge(&edge), scenario, segmenter);
     let started = Instant::now();
     let pacing = if realtime {
         Pacing::Realtime

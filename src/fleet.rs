@@ -212,6 +212,10 @@ pub fn run(
     };
     let started = Instant::now();
     let mut handles = Vec::new();
+    let camera = AgentConfig::from_edge(&config.edge).camera;
+    for scenario in scenarios.iter() {
+        proact_edge::sim::warn_hidden(scenario, &camera);
+    }
     for i in 0..robots {
         let robot =
             RobotId::new(format!("r{}", i + 1)).map_err(|e| anyhow::anyhow!("robot id: {e}"))?;

@@ -282,8 +282,10 @@ fn cell(config: &EdgeConfig, cli: &Cli, workcell: Option<Workcell>) -> Result<Ed
         .perception
         .segmenter(config.sim.seed)
         .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    let agent = proact_edge::AgentConfig::from_edge(config);
+    proact_edge::sim::warn_hidden(&scenario, &agent.camera);
     Ok(Box::new(proact_edge::sim::SimRig::new(
-        proact_edge::AgentConfig::from_edge(config),
+        agent,
         proact_edge::sim::RigConfig::from_edge(config),
         &scenario,
         segmenter,

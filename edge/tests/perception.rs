@@ -150,15 +150,7 @@ impl Rig {
             self.fired.push((self.frames, f));
         }
         self.renderer.render(&self.world, &mut self.frame);
-        let mut pixels: HashMap<u32, usize> = HashMap::new();
-        for &v in &self.frame.instance {
-            if let proact_sim::render::Instance::Object(uid) =
-                proact_sim::render::Instance::decode(v)
-            {
-                *pixels.entry(uid).or_default() += 1;
-            }
-        }
-        for (uid, n) in pixels {
+        for (uid, n) in self.frame.object_pixels() {
             if n >= self.est.params.cmr.min_area {
                 self.first_visible.entry(uid).or_insert(self.frames);
             }

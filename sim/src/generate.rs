@@ -27,15 +27,12 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use proact_model::camera::Camera;
 use proact_model::objects::{self, OBJECTS, ObjectKind};
 use proact_model::{reach, table};
 use proact_protocol::catalog;
 
-use std::collections::HashMap;
-
-use proact_model::camera::Camera;
-
-use crate::render::{Frame, Instance, Renderer};
+use crate::render::{Frame, Renderer};
 use crate::scenario::{self, Scenario, ScenarioError};
 use crate::world::{Where, World};
 
@@ -187,12 +184,7 @@ pub fn hidden(s: &Scenario, camera: Camera) -> Vec<(u32, &'static str, usize)> {
     };
     let mut frame = Frame::new(coarse.width, coarse.height);
     Renderer::new(coarse, 0.0, 1).render(&world, &mut frame);
-    let mut pixels: HashMap<u32, usize> = HashMap::new();
-    for &v in &frame.instance {
-        if let Instance::Object(uid) = Instance::decode(v) {
-            *pixels.entry(uid).or_default() += 1;
-        }
-    }
+    let pixels = frame.object_pixels();
     world
         .objects
         .iter()

@@ -136,6 +136,17 @@ impl Frame {
         (v * self.width + u) as usize
     }
 
+    /// How many pixels of each object (by uid) this frame shows.
+    pub fn object_pixels(&self) -> HashMap<u32, usize> {
+        let mut pixels = HashMap::new();
+        for &v in &self.instance {
+            if let Some(uid) = Instance::object_uid(v) {
+                *pixels.entry(uid).or_default() += 1;
+            }
+        }
+        pixels
+    }
+
     /// The pixel rectangle `[x0, y0, x1, y1]` (inclusive) that holds every
     /// object, arm and gripper pixel of this frame; outside it only the
     /// table, containers and background show. `None` when unknown.

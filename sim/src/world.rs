@@ -356,9 +356,16 @@ impl World {
         self.disturbances.iter().all(|d| d.2)
     }
 
-    /// The goal in force is met: every object is in the container its label
-    /// or category is assigned to (objects the goal does not constrain may
-    /// be anywhere).
+    /// Where object `o` is out of place: its target container, if the goal
+    /// assigns it one it is not in.
+    fn wanted_elsewhere(&self, o: &SimObject) -> Option<&str> {
+        let target = self.goal.target_for_label(o.kind.label)?;
+        match o.at {
+            Where::In(i) if self.containers[i].id == *target => None,
+            _ => Some(target.as_str()),
+        }
+    }
+
     /// What keeps the goal from being met, one line per object out of
     /// place ("cube (uid 6) on the table, wants white_basket"); empty when
     /// [`World::goal_reached`].
@@ -366,9 +373,8 @@ impl World {
         self.objects
             .iter()
             .filter_map(|o| {
-                let target = self.goal.target_for_label(o.kind.label)?;
+                let target = self.wanted_elsewhere(o)?;
                 let at = match o.at {
-                    Where::In(i) if self.containers[i].id == *target => return None,
                     Where::In(i) => format!("in {}", self.containers[i].id),
                     Where::Table => "on the table".to_owned(),
                     Where::Held => "in the gripper".to_owned(),
@@ -381,13 +387,13 @@ impl World {
             .collect()
     }
 
+    /// The goal in force is met: every object is in the container its label
+    /// or category is assigned to (objects the goal does not constrain may
+    /// be anywhere).
     pub fn goal_reached(&self) -> bool {
         self.objects
             .iter()
-            .all(|o| match self.goal.target_for_label(o.kind.label) {
-                None => true,
-                Some(target) => matches!(o.at, Where::In(i) if self.containers[i].id == *target),
-            })
+            .all(|o| self.wanted_elsewhere(o).is_none())
     }
 
     /// The ground truth as an `EnvState`, with the simulator's uids as IDs.

@@ -125,9 +125,13 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
         .backend()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let attempts = config.planner.raw.max_attempts;
+    let agent = AgentConfig::from_edge(&config.edge);
+    for scenario in &opts.scenarios {
+        proact_edge::sim::warn_hidden(scenario, &agent.camera);
+    }
     let ctx = Ctx {
         config,
-        agent: AgentConfig::from_edge(&config.edge),
+        agent,
         rig: RigConfig::from_edge(&config.edge),
         under_test: Backend {
             planner: Planner::new(backend.clone(), attempts, config.planner.raw.strategy),

@@ -9,4 +9,4 @@ pub mod camera;
 pub mod driver;
 pub mod rig;
 
-pub use rig::{RigConfig, SimRig};
+pub use rig::{RigConfig, SimRig, warn_hidden};

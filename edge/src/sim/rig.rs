@@ -76,8 +76,25 @@ pub struct SimRig {
     score: Score,
 }
 
+/// Warns about each object of `scenario` that `camera` cannot see at the
+/// start (see [`proact_sim::generate::hidden`]): perception cannot report
+/// it, and the episode will likely fail for that reason alone. Call once
+/// per scenario, not per trial (it renders the scene).
+pub fn warn_hidden(scenario: &Scenario, camera: &proact_model::camera::Camera) {
+    for (uid, kind, px) in proact_sim::generate::hidden(scenario, *camera) {
+        tracing::warn!(
+            "scenario {}: the camera sees {px} px of object #{uid} ({kind}; file order, \
+             added ones last) at the start (fewer than {}): hidden behind a basket wall, \
+             a taller object or the arm, perception cannot report it",
+            scenario.name,
+            proact_sim::generate::MIN_VIEW_PX
+        );
+    }
+}
+
 impl SimRig {
-    /// `scenario` simulated around an agent with `segmenter`.
+    /// `scenario` simulated around an agent with `segmenter`. See
+    /// [`warn_hidden`] for a check of the camera's view.
     pub fn new(
         cfg: AgentConfig,
         rig: RigConfig,
@@ -87,15 +104,6 @@ impl SimRig {
         let workcell: Workcell = scenario.workcell();
         let mut agent = Agent::new(cfg.clone(), &workcell, segmenter);
         agent.set_goal(scenario.goal.clone());
-        for (uid, kind, px) in proact_sim::generate::hidden(scenario, *agent.camera()) {
-            tracing::warn!(
-                "scenario {}: the camera sees {px} px of object #{uid} ({kind}; file order, \
-                 added ones last) at the start (fewer than {}): hidden behind a basket wall, \
-                 a taller object or the arm, perception cannot report it",
-                scenario.name,
-                proact_sim::generate::MIN_VIEW_PX
-            );
-        }
         Self {
             world: World::new(scenario, cfg.tick_hz),
             arm: SimArm::default(),
