@@ -42,20 +42,16 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
 
     let mut actions = Vec::new();
     let held = state.gripper.holding.and_then(|id| state.object(id));
-    // Objects to move, other than the one in hand: those in a wrong
-    // container first (taken out before more goes in, so that nothing put
-    // into a container later stands in the fingers' way), then table ones;
-    // by ID within each group, so that plans are deterministic; and an
-    // object that stands where the open fingers would come down beside
-    // another is moved before it. Every order has the same length: this
-    // one only makes the motions easier.
+    // Objects to move, other than the one in hand, in the order of
+    // [`motion_order`]: every order has the same length; this one only
+    // makes the motions possible where a container is crowded.
     let mut to_move: Vec<&Object> = state
         .objects
         .iter()
         .filter(|o| o.location != Location::Gripper && misplaced(o))
         .collect();
     to_move.sort_by_key(|o| (o.location == Location::Table, o.id));
-    let to_move = blockers_first(to_move);
+    let to_move = motion_order(to_move, |o| goal.target_for_label(&o.label));
 
     if let Some(h) = held {
         match target(h) {
@@ -89,31 +85,92 @@ pub fn min_steps(state: &EnvState, goal: &Goal) -> Result<usize, BuiltinError> {
 /// their 8 cm opening and their 5 mm thickness), with 1 cm to spare, metres.
 pub const FINGER_ROOM: f64 = 0.055;
 
-/// Whether `b` stands where the open fingers come down around `a`: within
+/// Whether `b` stands where the open fingers come down around `a`: on the
+/// same support (both on the table, or both in one container: a basket's
+/// wall stands between the inside and the outside anyway) and within
 /// [`FINGER_ROOM`] of its centre, b's footprint counted.
 fn in_the_way(a: &Object, b: &Object) -> bool {
-    let r = proact_model::objects::object(&b.label).map_or(0.04, |k| k.footprint_radius());
+    if a.location != b.location {
+        return false;
+    }
     let d = (a.pose.p[0] - b.pose.p[0]).hypot(a.pose.p[1] - b.pose.p[1]);
-    d < FINGER_ROOM + r
+    d < FINGER_ROOM + footprint(b)
 }
 
-/// `objects` reordered so that none comes before an object still to move
-/// that stands in its way; otherwise in the given order (a ring of objects
-/// each in the next one's way keeps it).
-fn blockers_first(mut objects: Vec<&Object>) -> Vec<&Object> {
+/// Whether `b` must be moved before `a`: it stands in the way of the
+/// fingers around `a`, and `a` does not stand in its way (of two objects in
+/// each other's way, either order frees the second).
+fn must_precede(b: &Object, a: &Object) -> bool {
+    in_the_way(a, b) && !in_the_way(b, a)
+}
+
+/// `objects` (each to be picked and placed into `target(o)`) ordered so
+/// that the fingers find room, deterministically (`objects` come sorted:
+/// those in a wrong container first, then by ID). At each step:
+///
+/// 1. Objects whose target still holds objects that must leave it wait for
+///    them (nothing goes into a container beside what the fingers must
+///    still reach down to), the first in order going first. Where every
+///    object waits (a cycle: two baskets' contents to be swapped), one is
+///    taken out of the container with the fewest left to leave (emptying
+///    it frees everything that waits on it), the smallest of them: it is
+///    the likeliest to fit beside what has yet to leave where it goes.
+/// 2. An object that must precede that one ([`must_precede`]) goes before
+///    it, followed along the chain; where the chain comes back on itself,
+///    the object reached last goes.
+///
+/// (Deferring every blocked object behind every free one would take a
+/// wrong basket's contents out last — after others had been put in beside
+/// them, where the fingers then cannot reach down.)
+fn motion_order<'a, 't>(
+    mut objects: Vec<&'a Object>,
+    target: impl Fn(&Object) -> Option<&'t ContainerId>,
+) -> Vec<&'a Object> {
     let mut out = Vec::with_capacity(objects.len());
     while !objects.is_empty() {
-        let free = (0..objects.len())
-            .find(|&i| {
+        let waits = |o: &Object| {
+            target(o).is_some_and(|t| {
                 objects
                     .iter()
-                    .enumerate()
-                    .all(|(j, b)| j == i || !in_the_way(objects[i], b))
+                    .any(|p| p.id != o.id && p.location.container() == Some(t))
             })
-            .unwrap_or(0);
-        out.push(objects.remove(free));
+        };
+        let mut next = match (0..objects.len()).find(|&i| !waits(objects[i])) {
+            Some(i) => i,
+            None => {
+                // Only taking something out of a container frees another.
+                let left_in = |o: &Object| {
+                    objects
+                        .iter()
+                        .filter(|p| p.location.container().is_some() && p.location == o.location)
+                        .count()
+                };
+                (0..objects.len())
+                    .filter(|&i| objects[i].location.container().is_some())
+                    .min_by(|&i, &j| {
+                        let (a, b) = (objects[i], objects[j]);
+                        left_in(a)
+                            .cmp(&left_in(b))
+                            .then(footprint(a).total_cmp(&footprint(b)))
+                    })
+                    .unwrap_or(0)
+            }
+        };
+        let mut chain = vec![next];
+        while let Some(b) = (0..objects.len())
+            .find(|&j| !chain.contains(&j) && must_precede(objects[j], objects[next]))
+        {
+            chain.push(b);
+            next = b;
+        }
+        out.push(objects.remove(next));
     }
     out
+}
+
+/// The radius of `o`'s footprint (4 cm for an unknown label), metres.
+fn footprint(o: &Object) -> f64 {
+    proact_model::objects::object(&o.label).map_or(0.04, |k| k.footprint_radius())
 }
 
 fn place(object: u32, target: ContainerId) -> Action {
@@ -181,11 +238,117 @@ mod tests {
                 .collect()
         };
         let p = plan(&s, &sort_goal()).expect("plans");
-        assert_eq!(picks(&p), [2, 3, 1]);
+        assert_eq!(picks(&p), [3, 1, 2], "the bottle just before the ball");
         assert_eq!(p.len(), 6, "the same length as any order");
         // Moved 20 cm away it is in nobody's way: by ID again.
         at(&mut s, 3, 0.40, 0.30);
         assert_eq!(picks(&plan(&s, &sort_goal()).expect("plans")), [1, 2, 3]);
+    }
+
+    #[test]
+    fn a_wrong_baskets_contents_leave_before_anything_goes_in_beside_them() {
+        // After a goal change: a cube and a baseball side by side in the
+        // white basket (each in the other's way), both wanted in the red
+        // one; two food items on the table, wanted in the white one. Taking
+        // the two shapes out last would put the food in beside them first.
+        let mut s = state(&[
+            (1, "banana", "table"),
+            (2, "mustard_bottle", "table"),
+            (3, "cube", "white_basket"),
+            (4, "baseball", "white_basket"),
+        ]);
+        for (id, x, y) in [
+            (1, 0.30, -0.30),
+            (2, 0.60, -0.30),
+            (3, 0.32, 0.42),
+            (4, 0.38, 0.44),
+        ] {
+            if let Some(o) = s.objects.iter_mut().find(|o| o.id == id) {
+                o.pose.p = [x, y, 0.03];
+            }
+        }
+        let picks: Vec<u32> = plan(&s, &sort_goal())
+            .expect("plans")
+            .iter()
+            .filter_map(|a| match a {
+                Action::Pick { object } => Some(*object),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(picks, [3, 4, 1, 2]);
+    }
+
+    #[test]
+    fn two_baskets_swap_contents_smallest_first() {
+        // Each basket's pair is wanted in the other: every move waits on
+        // another. The cube goes first, then the tennis ball, which leaves
+        // the white basket empty for the food.
+        let mut s = state(&[
+            (1, "mustard_bottle", "red_basket"),
+            (2, "sugar_box", "red_basket"),
+            (3, "cube", "white_basket"),
+            (4, "tennis_ball", "white_basket"),
+        ]);
+        for (id, x, y) in [
+            (1, 0.55, -0.30),
+            (2, 0.61, -0.30),
+            (3, 0.32, 0.42),
+            (4, 0.38, 0.42),
+        ] {
+            if let Some(o) = s.objects.iter_mut().find(|o| o.id == id) {
+                o.pose.p = [x, y, 0.03];
+            }
+        }
+        let p = plan(&s, &sort_goal()).expect("plans");
+        let shown: Vec<String> = p.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            shown,
+            [
+                "pick(3)",
+                "place(3, red_basket)",
+                "pick(4)",
+                "place(4, red_basket)",
+                "pick(1)",
+                "place(1, white_basket)",
+                "pick(2)",
+                "place(2, white_basket)"
+            ]
+        );
+    }
+
+    #[test]
+    fn a_swap_empties_the_basket_with_fewer_to_leave_first() {
+        // Three food items in the red basket, two shapes in the white one.
+        // The white one empties first (the cube, then the baseball), though
+        // the sugar boxes are smaller than the baseball.
+        let mut s = state(&[
+            (1, "mustard_bottle", "red_basket"),
+            (2, "sugar_box", "red_basket"),
+            (3, "sugar_box", "red_basket"),
+            (4, "baseball", "white_basket"),
+            (5, "cube", "white_basket"),
+        ]);
+        let at = [
+            (1, 0.55, -0.36),
+            (2, 0.61, -0.30),
+            (3, 0.55, -0.24),
+            (4, 0.32, 0.42),
+            (5, 0.38, 0.42),
+        ];
+        for (id, x, y) in at {
+            if let Some(o) = s.objects.iter_mut().find(|o| o.id == id) {
+                o.pose.p = [x, y, 0.03];
+            }
+        }
+        let picks: Vec<u32> = plan(&s, &sort_goal())
+            .expect("plans")
+            .iter()
+            .filter_map(|a| match a {
+                Action::Pick { object } => Some(*object),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(picks, [5, 4, 1, 2, 3]);
     }
 
     #[test]

@@ -91,6 +91,18 @@ fn yaw(a: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
 }
 
+/// How many floor slots a container has ([`World::slot`]).
+const SLOTS: usize = 5;
+
+/// Which slot of a container an object put into it takes.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    /// The next in order (a scenario's initial contents).
+    Next,
+    /// The one with the most room ([`World::roomiest_slot`]).
+    Roomiest,
+}
+
 impl World {
     /// The scenario's initial world, the arm in the ready pose.
     pub fn new(scenario: &Scenario, tick_hz: f64) -> Self {
@@ -123,7 +135,13 @@ impl World {
         self.containers.iter().position(|c| c.id == *id)
     }
 
+    /// Puts the object of `spec` into the world, into a container at the
+    /// next slot in order (how a scenario's initial contents are laid out).
     pub(crate) fn spawn(&mut self, spec: &ObjectSpec) -> u32 {
+        self.spawn_with(spec, Slot::Next)
+    }
+
+    fn spawn_with(&mut self, spec: &ObjectSpec, rule: Slot) -> u32 {
         let uid = self.next_uid;
         self.next_uid += 1;
         let half = spec.kind.size()[2] / 2.0;
@@ -134,8 +152,13 @@ impl World {
             ),
             Placement::Container(id) => {
                 let i = self.container_index(id).unwrap_or(0);
-                let slot = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
-                let (x, y) = self.slot(i, slot);
+                let (x, y) = match rule {
+                    Slot::Next => {
+                        let n = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
+                        self.slot(i, n)
+                    }
+                    Slot::Roomiest => self.roomiest_slot(i, spec.kind.footprint_radius()),
+                };
                 let floor = self.containers[i].kind.wall;
                 (
                     Isometry3::from_parts(Translation3::new(x, y, floor + half), yaw(spec.yaw)),
@@ -171,9 +194,35 @@ impl World {
                 .max(0.0)
         };
         let (dx, dy) = (room(c.size[0]), room(c.size[1]));
-        let offsets = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
-        let (ox, oy) = offsets[n % offsets.len()];
+        let offsets: [(f64, f64); SLOTS] = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
+        let (ox, oy) = offsets[n % SLOTS];
         (c.center[0] + ox, c.center[1] + oy)
+    }
+
+    /// Of the slots of container `i` ([`World::slot`]), the one where an
+    /// object of footprint radius `r` keeps the most room from what the
+    /// container holds now (the first among equals): where a person adding
+    /// an object to a basket the robot has been filling would put it.
+    fn roomiest_slot(&self, i: usize, r: f64) -> (f64, f64) {
+        let room = |(x, y): (f64, f64)| {
+            self.objects
+                .iter()
+                .filter(|o| o.at == Where::In(i))
+                .map(|o| {
+                    let p = o.pose.translation.vector;
+                    (x - p.x).hypot(y - p.y) - o.kind.footprint_radius() - r
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut best = (self.slot(i, 0), f64::NEG_INFINITY);
+        for n in 0..SLOTS {
+            let at = self.slot(i, n);
+            let free = room(at);
+            if free > best.1 + 1e-9 {
+                best = (at, free);
+            }
+        }
+        best.0
     }
 
     pub fn object(&self, uid: u32) -> Option<&SimObject> {
@@ -303,7 +352,7 @@ impl World {
             let change = self.disturbances[k].1.clone();
             match change {
                 Change::Add(spec) => {
-                    let uid = self.spawn(&spec);
+                    let uid = self.spawn_with(&spec, Slot::Roomiest);
                     out.push(Fired::Added { uid });
                 }
                 Change::Remove(target) => {
@@ -564,6 +613,43 @@ mod tests {
         let (b, tb) = run();
         assert_eq!(a, Some(30), "1 s at 30 Hz");
         assert_eq!((a, ta), (b, tb), "deterministic");
+    }
+
+    #[test]
+    fn an_object_added_to_a_basket_goes_where_there_is_room() {
+        let text = std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+        )
+        .expect("S1")
+            + "\n[[disturbance]]\nwhen = { action = 1, progress = 0.5 }\n\
+               add = { kind = \"baseball\", at = \"red_basket\" }\n";
+        let s = Scenario::parse(&text, std::path::Path::new("S1-add.toml")).expect("valid");
+        let mut w = World::new(&s, 30.0);
+        let red = w
+            .containers
+            .iter()
+            .position(|c| c.id.as_str() == "red_basket")
+            .expect("red");
+        // The robot has put the cube down where the next slot in order is
+        // (not where slot 0 is): the ball goes to the opposite corner, not
+        // onto the cube.
+        let (x, y) = w.slot(red, 1);
+        let cube = w
+            .objects
+            .iter_mut()
+            .find(|o| o.kind.label == "cube")
+            .expect("cube");
+        cube.at = Where::In(red);
+        cube.pose.translation.vector.x = x;
+        cube.pose.translation.vector.y = y;
+        w.set_action(1, 0.5);
+        assert_eq!(w.tick().len(), 1, "the ball is added");
+        let ball = w.objects.last().expect("ball").pose.translation.vector;
+        let (x0, y0) = w.slot(red, 0);
+        assert!(
+            (ball.x - x0).abs() < 1e-9 && (ball.y - y0).abs() < 1e-9,
+            "{ball:?} is not at slot 0 ({x0}, {y0})"
+        );
     }
 
     #[test]
