@@ -327,6 +327,49 @@ mod tests {
     }
 
     #[test]
+    fn a_transit_from_a_folded_over_branch_swings_the_wrist_over_up_high() {
+        // Where a generated scenario's pick left the arm (joints 1 and 3
+        // nearly opposite, the arm folded over itself), holding at transit
+        // height: no IK branch near it reaches over the basket, and every
+        // straight joint line to one tilts the hand just past 30° well above
+        // the transit height ("IK jumped 5.79 rad", four times). Up there
+        // the wrist may swing over (up to 60°), every sample still checked.
+        let (_, state) = s1();
+        let scene = Scene::from_state(&state, &[]);
+        let a: Joints = [-2.4085, -0.9439, 2.6708, -0.7857, 0.3780, 1.6668, -2.0361];
+        let b: Joints = [-0.1985, 0.3656, -0.7182, -1.4902, 0.2421, 1.7652, -0.2302];
+        let (from, to) = (
+            panda::tcp(&a).translation.vector,
+            panda::tcp(&b).translation.vector,
+        );
+        let mut q = a;
+        let planner = Planner::default();
+        let Segment::Move(path) = planner
+            .travel(
+                &mut q,
+                from,
+                to,
+                Planner::tcp_yaw(&a),
+                Planner::tcp_yaw(&b),
+                "over the basket",
+                (&scene, crate::collision::Hand::OPEN),
+            )
+            .expect("a way over")
+        else {
+            panic!("a move");
+        };
+        assert!((panda::tcp(&q).translation.vector - to).norm() < 1e-3);
+        let low = from.z.min(to.z) - planner.params.clearance * 0.5;
+        for p in &path.points {
+            let t = panda::tcp(p);
+            let tilt = (t.rotation * Vector3::z()).dot(&-Vector3::z()).acos();
+            assert!(t.translation.vector.z >= low - 1e-9);
+            assert!(tilt <= 60f64.to_radians() + 1e-9, "{}°", tilt.to_degrees());
+            assert!(scene.collision(p, crate::collision::Hand::OPEN).is_none());
+        }
+    }
+
+    #[test]
     fn unreachable_targets_fail_with_a_reason() {
         let (w, mut state) = s1();
         state.objects[0].pose.p = [2.5, 0.0, 0.03];

@@ -252,7 +252,10 @@ impl Planner {
         descending: (&Scene, Hand),
     ) -> Result<(Segment, Segment), MotionError> {
         let mut first_error = None;
-        let floor = from.z.min(way.over.z) - self.params.clearance * 0.5;
+        let heights = (
+            from.z.min(way.over.z) - self.params.clearance * 0.5,
+            from.z.max(way.over.z),
+        );
         for at_grasp in ik::solutions(&down(p.grasp, way.yaw), q) {
             let mut top = at_grasp;
             let mut up = match self.line_points(
@@ -279,7 +282,7 @@ impl Planner {
                     points.push(top);
                     Some(points)
                 }
-                _ => Self::joint_line(q, &top, floor, free),
+                _ => Self::joint_line(q, &top, heights, free),
             };
             let Some(travel) = travel else {
                 continue;

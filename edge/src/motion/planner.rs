@@ -39,6 +39,11 @@ pub(super) fn max_step(a: &Joints, b: &Joints) -> f64 {
 /// How far the hand may tilt from pointing down on a joint-space move.
 const MAX_TILT: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
+/// How far it may tilt where the TCP is at or above the transit height
+/// (nothing stands that high; every sample is still collision-checked):
+/// room for the wrist to swing over from one IK branch to another.
+const HIGH_TILT: f64 = 60.0 * std::f64::consts::PI / 180.0;
+
 /// The TCP pointing down, fingers closing across `yaw`.
 pub(super) fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -225,7 +230,7 @@ impl Planner {
     /// sampled at most [`JOINT_SAMPLE`] apart in every joint (under 2 cm of
     /// TCP travel), each sample collision-checked, the hand kept above
     /// half the clearance below the lower end and within [`MAX_TILT`] of
-    /// pointing down.
+    /// pointing down ([`HIGH_TILT`] above the higher end).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn travel(
         &self,
@@ -247,12 +252,15 @@ impl Planner {
         let target = down(to, yaw1);
         let mut facing = panda::READY;
         facing[0] = to.y.atan2(to.x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
-        let floor = from.z.min(to.z) - self.params.clearance * 0.5;
+        let heights = (
+            from.z.min(to.z) - self.params.clearance * 0.5,
+            from.z.max(to.z),
+        );
         for seed in [q0, facing] {
             let Ok(goal) = ik::solve(&target, &seed) else {
                 continue;
             };
-            if let Some(points) = Self::joint_line(&q0, &goal, floor, check) {
+            if let Some(points) = Self::joint_line(&q0, &goal, heights, check) {
                 *q = goal;
                 return Ok(Segment::Move(JointPath::timed(
                     points,
@@ -264,13 +272,16 @@ impl Planner {
     }
 
     /// The samples of the joint-space line from `a` to `b`, or `None` when
-    /// one of them collides, dips below `floor` or tilts the hand.
+    /// one of them collides, dips below `heights.0` or tilts the hand more
+    /// than [`MAX_TILT`] ([`HIGH_TILT`] with the TCP at `heights.1` or
+    /// above).
     pub(super) fn joint_line(
         a: &Joints,
         b: &Joints,
-        floor: f64,
+        heights: (f64, f64),
         check: (&Scene, Hand),
     ) -> Option<Vec<Joints>> {
+        let (floor, high) = heights;
         let span = (0..DOF).map(|j| (b[j] - a[j]).abs()).fold(0.0, f64::max);
         let n = (span / JOINT_SAMPLE).ceil().max(1.0) as usize;
         let mut points = Vec::with_capacity(n + 1);
@@ -280,8 +291,10 @@ impl Planner {
             let q: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f);
             let tcp = panda::tcp(&q);
             let pointing = tcp.rotation * Vector3::z();
-            if tcp.translation.vector.z < floor
-                || pointing.dot(&-Vector3::z()) < MAX_TILT.cos()
+            let z = tcp.translation.vector.z;
+            let tilt = if z >= high { HIGH_TILT } else { MAX_TILT };
+            if z < floor
+                || pointing.dot(&-Vector3::z()) < tilt.cos()
                 || check.0.collision(&q, check.1).is_some()
             {
                 return None;
