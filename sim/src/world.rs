@@ -201,8 +201,9 @@ impl World {
 
     /// Of the slots of container `i` ([`World::slot`]), the one where an
     /// object of footprint radius `r` keeps the most room from what the
-    /// container holds now (the first among equals): where a person adding
-    /// an object to a basket the robot has been filling would put it.
+    /// container holds now (among equals, the first from the next slot in
+    /// order): where a person adding an object to a basket the robot has
+    /// been filling would put it.
     fn roomiest_slot(&self, i: usize, r: f64) -> (f64, f64) {
         let room = |(x, y): (f64, f64)| {
             self.objects
@@ -214,9 +215,12 @@ impl World {
                 })
                 .fold(f64::INFINITY, f64::min)
         };
-        let mut best = (self.slot(i, 0), f64::NEG_INFINITY);
-        for n in 0..SLOTS {
-            let at = self.slot(i, n);
+        // From the next slot in order (where the scenario's generator
+        // expects it, in the camera's view), the first among equals.
+        let next = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
+        let mut best = (self.slot(i, next), f64::NEG_INFINITY);
+        for k in 0..SLOTS {
+            let at = self.slot(i, next + k);
             let free = room(at);
             if free > best.1 + 1e-9 {
                 best = (at, free);
