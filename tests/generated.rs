@@ -17,10 +17,9 @@ use serde_json::Value;
 
 const SEED: &str = "3";
 const COUNT: usize = 30;
-/// Measured on 2026-12-16, session 11 (G3-0024 and G3-0026 fail: the
-/// fingers would touch a close neighbour on the way down; none wastes an
-/// action).
-const AT_LEAST_SUCCEEDING: usize = 28;
+/// Measured on 2026-12-17, session 12 (G3-0026 fails: the fingers would
+/// touch a close neighbour on the way down; none wastes an action).
+const AT_LEAST_SUCCEEDING: usize = 29;
 const AT_MOST_WASTED: f64 = 0.0;
 
 fn proact() -> Command {
