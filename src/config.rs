@@ -5,7 +5,7 @@
 use proact_cloud::PlannerConfig;
 use proact_cloud::config::PlannerRaw;
 use proact_edge::EdgeConfig;
-use proact_edge::config::{EdgeFile, EdgeRaw, McapRaw, PerceptionRaw, Ros2Raw, SimRaw};
+use proact_edge::config::{EdgeFile, EdgeRaw, McapRaw, MotionRaw, PerceptionRaw, Ros2Raw, SimRaw};
 use proact_runtime::{ConfigDoc, ConfigError, ZenohRaw};
 use serde::Deserialize;
 
@@ -17,6 +17,7 @@ struct ProactFile {
     zenoh: ZenohRaw,
     edge: EdgeRaw,
     perception: PerceptionRaw,
+    motion: MotionRaw,
     sim: SimRaw,
     ros2: Ros2Raw,
     mcap: McapRaw,
@@ -41,6 +42,7 @@ impl ProactConfig {
                     zenoh: f.zenoh.clone(),
                     edge: f.edge,
                     perception: f.perception,
+                    motion: f.motion,
                     sim: f.sim,
                     ros2: f.ros2,
                     mcap: f.mcap,

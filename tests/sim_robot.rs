@@ -6,8 +6,9 @@
 //! topics and moves it only through FollowJointTrajectory and the gripper
 //! actions. Judged on the simulator's truth (the sim-robot's exit code).
 //!
-//! Real time: S2 takes about a minute. The tests run one at a time
-//! (`.config/nextest.toml`, group `ros2-robot`).
+//! Real time: S2 takes about a minute and a half. The tests run one at a
+//! time, each with the machine to itself (`.config/nextest.toml`, group
+//! `ros2-robot`, all test threads).
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -110,7 +111,7 @@ fn client(port: u16) -> [String; 6] {
 }
 
 /// A router, the planner service and the sim-robot on `scenario`.
-fn site(procs: &mut Procs, port: u16, scenario: &str, robot: &str) -> usize {
+fn site(procs: &mut Procs, port: u16, scenario: &Path, robot: &str) -> usize {
     procs.spawn(
         "router",
         Command::new(binary("proact")).args([
@@ -143,19 +144,20 @@ fn site(procs: &mut Procs, port: u16, scenario: &str, robot: &str) -> usize {
                 "300",
                 "--scenario",
             ])
-            .arg(root().join(format!("config/scenarios/{scenario}.toml")))
+            .arg(scenario)
             .env("RUST_LOG", "warn"),
     )
 }
 
-/// `proact-edge --workcell SCENARIO --once` on the ROS 2 driver and camera.
-fn edge(port: u16, scenario: &str, robot: &str, journal: &Path) -> Command {
+/// `proact-edge --workcell SCENARIO --once` on the ROS 2 driver and camera,
+/// with `sets` on top.
+fn edge(port: u16, scenario: &Path, robot: &str, journal: &Path, sets: &[&str]) -> Command {
     let mut c = Command::new(binary("proact-edge"));
     c.arg("--config")
         .arg(root().join("config/edge.toml"))
         .args(client(port))
         .args(["--robot", robot, "--once", "--workcell"])
-        .arg(root().join(format!("config/scenarios/{scenario}.toml")))
+        .arg(scenario)
         .arg("--journal")
         .arg(journal)
         .args([
@@ -166,6 +168,7 @@ fn edge(port: u16, scenario: &str, robot: &str, journal: &Path) -> Command {
             "--set",
             "ros2.sim_truth_topic=\"/proact_sim/instance\"",
         ])
+        .args(sets.iter().flat_map(|s| ["--set", s]))
         .env(
             "RUST_LOG",
             std::env::var("PROACT_TEST_EDGE_LOG")
@@ -188,18 +191,26 @@ fn journal(path: &Path) -> Vec<Event> {
         .collect()
 }
 
-/// One episode of `scenario` over ROS 2; returns the sim-robot's and the
-/// edge's output and the edge's events.
-fn episode(scenario: &str) -> (String, String, Vec<Event>) {
+fn scenario(name: &str) -> PathBuf {
+    root().join(format!("config/scenarios/{name}.toml"))
+}
+
+/// One episode of scenario file `scenario` over ROS 2, the edge with
+/// `sets`; returns the sim-robot's and the edge's output and the edge's events.
+fn episode(scenario: &Path, sets: &[&str]) -> (String, String, Vec<Event>) {
     let dir = tempfile::tempdir().expect("temp dir");
     let port = free_port();
-    let robot = format!("ros2-{}", scenario.to_lowercase());
+    let name = scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("x");
+    let robot = format!("ros2-{}", name.to_lowercase());
     let mut procs = Procs::default();
     let sim = site(&mut procs, port, scenario, &robot);
     // The robot is up (and has published /tf_static) before the edge.
     std::thread::sleep(Duration::from_millis(1500));
     let jpath = dir.path().join("journal.jsonl");
-    let e = procs.spawn("proact-edge", &mut edge(port, scenario, &robot, &jpath));
+    let e = procs.spawn(
+        "proact-edge",
+        &mut edge(port, scenario, &robot, &jpath, sets),
+    );
     let edge_status = procs.wait(e, Duration::from_secs(300));
     let sim_status = procs.wait(sim, Duration::from_secs(10));
     let (edge_out, sim_out) = (procs.output(e), procs.output(sim));
@@ -217,10 +228,26 @@ fn episode(scenario: &str) -> (String, String, Vec<Event>) {
     };
     assert!(
         ok,
-        "{scenario}: edge {edge_status:?}, sim-robot {sim_status:?}\n--- edge\n{edge_out}\n--- \
+        "{name}: edge {edge_status:?}, sim-robot {sim_status:?}\n--- edge\n{edge_out}\n--- \
          sim-robot\n{sim_out}{kept}"
     );
     (sim_out, edge_out, events)
+}
+
+/// The first events of an episode, one a line with the edge's clock: where
+/// a detection landed against the actions' starts and ends.
+fn timeline(events: &[Event]) -> String {
+    let t0 = events.first().map_or(0, |e| e.stamp_ms);
+    events
+        .iter()
+        .take(40)
+        .map(|e| {
+            let body = serde_json::to_string(&e.body).unwrap_or_default();
+            let body: String = body.chars().take(160).collect();
+            format!("{:>8} ms {body}", e.stamp_ms.saturating_sub(t0))
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 fn count(events: &[Event], kind: &str) -> usize {
@@ -229,7 +256,29 @@ fn count(events: &[Event], kind: &str) -> usize {
 
 #[test]
 fn s2_over_ros2_reaches_the_goal_and_a_disturbance_stops_a_trajectory_mid_motion() {
-    let (sim, edge, events) = episode("S2");
+    // S2 with its cube added at 15 % of the first pick's motion instead of
+    // Table I's 50 %, and the arm at a quarter of the Franka's limits
+    // instead of half. At the defaults the pick is transit 1.1 s, descent
+    // 1.9 s, grip 0.3 s, lift 2.0 s: 50 % leaves 0.36 s of descent before
+    // the grip stroke (which is never stopped half-closed), and a detection
+    // late under the suite's load lands in the grip, where no trajectory is
+    // preempted. Loaded locally the cube is seen 0.6 s after it appears and
+    // the stop sent 0.3 s later; on a loaded CI runner (stop 28) not within
+    // the 2.2 s of motion that 15 % leaves at the default speed. At a
+    // quarter the pick is 7.0 s and 15 % leaves about 3 s; and the test now
+    // has the machine to itself (.config/nextest.toml).
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = std::fs::read_to_string(scenario("S2")).expect("S2");
+    let early = text.replace(
+        "when = { action = 1, progress = 0.5 }",
+        "when = { action = 1, progress = 0.15 }",
+    );
+    assert_ne!(early, text, "S2's disturbance moved: update this test");
+    let s2 = dir.path().join("S2.toml");
+    std::fs::write(&s2, early).expect("S2 copy");
+    let (sim, edge, events) = episode(&s2, &["motion.speed_scale=0.25"]);
+    // Shown with a failure: where the detection landed against the motion.
+    eprintln!("--- the edge's first events\n{}", timeline(&events));
     assert!(sim.contains("the goal holds"), "{sim}");
     // The sim-robot published /tf_static once, before the edge started:
     // the edge got it from the publisher's cache (transient local).
@@ -258,13 +307,13 @@ fn s2_over_ros2_reaches_the_goal_and_a_disturbance_stops_a_trajectory_mid_motion
 
 #[test]
 fn s5_over_ros2_reaches_the_goal() {
-    let (sim, _, _) = episode("S5");
+    let (sim, _, _) = episode(&scenario("S5"), &[]);
     assert!(sim.contains("the goal holds"), "{sim}");
 }
 
 #[test]
 fn s7_over_ros2_reaches_the_goal() {
-    let (sim, _, _) = episode("S7");
+    let (sim, _, _) = episode(&scenario("S7"), &[]);
     assert!(sim.contains("the goal holds"), "{sim}");
 }
 
@@ -277,9 +326,10 @@ fn a_robot_that_goes_away_mid_action_is_held_and_never_commanded_on_a_stale_stat
     let port = free_port();
     let robot = "ros2-gone";
     let mut procs = Procs::default();
-    let sim = site(&mut procs, port, "S7", robot);
+    let s7 = scenario("S7");
+    let sim = site(&mut procs, port, &s7, robot);
     let jpath = dir.path().join("journal.jsonl");
-    let e = procs.spawn("proact-edge", &mut edge(port, "S7", robot, &jpath));
+    let e = procs.spawn("proact-edge", &mut edge(port, &s7, robot, &jpath, &[]));
     // Mid-action: after the first action_started.
     let t0 = Instant::now();
     while count(&journal(&jpath), "action_started") == 0 {

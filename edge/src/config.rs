@@ -475,6 +475,33 @@ impl CameraRaw {
     }
 }
 
+/// `[motion]`: how the arm moves.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionRaw {
+    /// Fraction of the arm's published joint velocity and acceleration
+    /// limits the trajectories use, (0, 1].
+    pub speed_scale: f64,
+}
+
+impl Default for MotionRaw {
+    fn default() -> Self {
+        Self {
+            speed_scale: crate::motion::MotionParams::default().speed_scale,
+        }
+    }
+}
+
+impl MotionRaw {
+    /// The motion planner's knobs: these, the rest at their defaults.
+    pub fn params(&self) -> crate::motion::MotionParams {
+        crate::motion::MotionParams {
+            speed_scale: self.speed_scale,
+            ..Default::default()
+        }
+    }
+}
+
 /// A whole `proact-edge` config file, stage one.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -483,6 +510,7 @@ pub struct EdgeFile {
     pub zenoh: ZenohRaw,
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
+    pub motion: MotionRaw,
     pub sim: SimRaw,
     pub ros2: Ros2Raw,
     pub mcap: McapRaw,
@@ -496,6 +524,7 @@ pub struct EdgeConfig {
     pub robot: RobotId,
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
+    pub motion: MotionRaw,
     pub sim: SimRaw,
     pub ros2: Ros2Raw,
     pub mcap: McapRaw,
@@ -516,6 +545,7 @@ impl EdgeConfig {
             zenoh,
             edge,
             perception,
+            motion,
             sim,
             ros2,
             mcap,
@@ -618,6 +648,9 @@ impl EdgeConfig {
             ));
         }
 
+        c.positive("motion.speed_scale", motion.speed_scale)?;
+        c.range("motion.speed_scale", motion.speed_scale, 0.0, 1.0)?;
+
         c.range("sim.tick_hz", sim.tick_hz, 1.0, 1000.0)?;
         c.range("sim.depth_noise_m", sim.depth_noise_m, 0.0, 0.05)?;
         let cam = &sim.camera;
@@ -645,6 +678,7 @@ impl EdgeConfig {
             robot,
             edge,
             perception,
+            motion,
             sim,
             ros2,
             mcap,
@@ -714,6 +748,21 @@ mod tests {
         assert!(e.contains("key `planner`: unknown key"), "{e}");
         let e = load(&["prefix=a/*"]).expect_err("bad prefix").to_string();
         assert!(e.contains("key `prefix`"), "{e}");
+        for bad in ["0", "-0.5", "1.5", "nan"] {
+            let e = load(&[&format!("motion.speed_scale={bad}")])
+                .expect_err("out of (0, 1]")
+                .to_string();
+            assert!(e.contains("key `motion.speed_scale`"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_speed_scale_reaches_the_motion_planner() {
+        let c = load(&["motion.speed_scale=0.2"]).expect("valid");
+        let a = crate::agent::AgentConfig::from_edge(&c);
+        assert_eq!(a.motion.speed_scale, 0.2);
+        let d = crate::agent::AgentConfig::from_edge(&load(&[]).expect("defaults"));
+        assert_eq!(d.motion, crate::motion::MotionParams::default());
     }
 
     #[test]
@@ -778,6 +827,7 @@ mod shipped {
         assert_eq!(format!("{:?}", c.edge), format!("{:?}", d.edge));
         assert_eq!(format!("{:?}", c.perception), format!("{:?}", d.perception));
         assert_eq!(format!("{:?}", c.sim), format!("{:?}", d.sim));
+        assert_eq!(format!("{:?}", c.motion), format!("{:?}", d.motion));
         assert!(c.zenoh.config_file.is_some());
     }
 }

@@ -295,6 +295,13 @@ impl Agent {
         );
         match motion {
             Ok(m) => {
+                tracing::debug!(
+                    "step {step}: segments {:?} s",
+                    m.segments
+                        .iter()
+                        .map(|s| (s.duration() * 100.0).round() / 100.0)
+                        .collect::<Vec<_>>()
+                );
                 self.exec = Exec::Running {
                     index,
                     motion: Arc::new(m),

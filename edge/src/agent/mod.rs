@@ -148,7 +148,7 @@ impl AgentConfig {
             relevance_filter: cfg.edge.relevance_filter,
             strategy: cfg.edge.strategy,
             perception: cfg.perception.estimator_params(),
-            motion: MotionParams::default(),
+            motion: cfg.motion.params(),
             camera: cfg.sim.camera.camera(),
             tick_hz,
             image: cfg.edge.image_encoding(),

@@ -54,7 +54,10 @@ impl SimArm {
                         got
                     }
                     Grip::Open => {
-                        world.open_gripper();
+                        if let Some((uid, at)) = world.open_gripper() {
+                            let p = world.object(uid).map(|o| o.pose.translation.vector);
+                            tracing::debug!("sim: let go of object {uid} at {p:?} ({at:?})");
+                        }
                         false
                     }
                     Grip::Preshape { mm } => {
