@@ -66,11 +66,23 @@ impl ObjectKind {
         }
     }
 
-    /// Radius of the smallest circle around the footprint's centre that
-    /// covers the footprint: what overlap checks use.
+    /// Half the diagonal of the bounding box's footprint: a circle about
+    /// the centre that covers the footprint at any yaw, what the
+    /// validator's and the planners' overlap checks use (for a ball or a
+    /// can, √2 times its radius: conservative).
     pub fn footprint_radius(&self) -> f64 {
         let [x, y, _] = self.size();
         (x * x + y * y).sqrt() / 2.0
+    }
+
+    /// The smallest such circle: a ball's or a can's own radius, the
+    /// bounding box's half-diagonal otherwise. What the simulator uses for
+    /// where an object physically fits.
+    pub fn outline_radius(&self) -> f64 {
+        match self.shape {
+            Shape::Sphere { radius } | Shape::Cylinder { radius, .. } => radius,
+            _ => self.footprint_radius(),
+        }
     }
 
     /// The mesh in the object frame (origin at the bounding-box centre).

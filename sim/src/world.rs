@@ -94,6 +94,10 @@ fn yaw(a: f64) -> UnitQuaternion<f64> {
 /// How many floor slots a container has ([`World::slot`]).
 const SLOTS: usize = 5;
 
+/// Spots along each side of a container's floor searched for room when no
+/// slot has any (this many intervals: 9 × 9 spots).
+const ROOM_GRID: u32 = 8;
+
 /// Which slot of a container an object put into it takes.
 #[derive(Debug, Clone, Copy)]
 enum Slot {
@@ -157,7 +161,7 @@ impl World {
                         let n = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
                         self.slot(i, n)
                     }
-                    Slot::Roomiest => self.roomiest_slot(i, spec.kind.footprint_radius()),
+                    Slot::Roomiest => self.roomiest_slot(i, spec.kind),
                 };
                 let floor = self.containers[i].kind.wall;
                 (
@@ -199,31 +203,61 @@ impl World {
         (c.center[0] + ox, c.center[1] + oy)
     }
 
-    /// Of the slots of container `i` ([`World::slot`]), the one where an
-    /// object of footprint radius `r` keeps the most room from what the
+    /// Where a person adding an object of `kind` to container `i` (one the
+    /// robot may have been filling) puts it: of the slots
+    /// ([`World::slot`]), the one that keeps the most room from what the
     /// container holds now (among equals, the first from the next slot in
-    /// order): where a person adding an object to a basket the robot has
-    /// been filling would put it.
-    fn roomiest_slot(&self, i: usize, r: f64) -> (f64, f64) {
-        let room = |(x, y): (f64, f64)| {
+    /// order) — if the object fits there. Where no slot has room (a small
+    /// container with something in its middle), the spot with the most room
+    /// where open fingers still fit beside it (as far inside the walls as
+    /// the slots), else anywhere its footprint is inside the walls: never
+    /// into what is there already (generated scenario G3-0026 had an apple
+    /// half inside a baseball). Whether it fits is judged on the objects'
+    /// outlines ([`ObjectKind::outline_radius`]).
+    fn roomiest_slot(&self, i: usize, kind: &ObjectKind) -> (f64, f64) {
+        let room_by = |(x, y): (f64, f64), radius: &dyn Fn(&ObjectKind) -> f64| {
             self.objects
                 .iter()
                 .filter(|o| o.at == Where::In(i))
                 .map(|o| {
                     let p = o.pose.translation.vector;
-                    (x - p.x).hypot(y - p.y) - o.kind.footprint_radius() - r
+                    (x - p.x).hypot(y - p.y) - radius(o.kind) - radius(kind)
                 })
                 .fold(f64::INFINITY, f64::min)
         };
+        let fits = |at| room_by(at, &|k: &ObjectKind| k.outline_radius());
         // From the next slot in order (where the scenario's generator
         // expects it, in the camera's view), the first among equals.
         let next = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
         let mut best = (self.slot(i, next), f64::NEG_INFINITY);
         for k in 0..SLOTS {
             let at = self.slot(i, next + k);
-            let free = room(at);
+            let free = room_by(at, &|k: &ObjectKind| k.footprint_radius());
             if free > best.1 + 1e-9 {
                 best = (at, free);
+            }
+        }
+        let mut best = (best.0, fits(best.0));
+        let c = &self.containers[i];
+        let r = kind.outline_radius();
+        for margin in [c.kind.wall + FINGER_ROOM, c.kind.wall + r] {
+            if best.1 >= 0.0 {
+                break;
+            }
+            let reach = |size: f64| (size / 2.0 - margin).max(0.0);
+            let (ax, ay) = (reach(c.size[0]), reach(c.size[1]));
+            let n = f64::from(ROOM_GRID) / 2.0;
+            for a in 0..=ROOM_GRID {
+                for b in 0..=ROOM_GRID {
+                    let at = (
+                        c.center[0] + ax * (f64::from(a) / n - 1.0),
+                        c.center[1] + ay * (f64::from(b) / n - 1.0),
+                    );
+                    let free = fits(at);
+                    if free > best.1 + 1e-9 {
+                        best = (at, free);
+                    }
+                }
             }
         }
         best.0
@@ -654,6 +688,55 @@ mod tests {
             (ball.x - x0).abs() < 1e-9 && (ball.y - y0).abs() < 1e-9,
             "{ball:?} is not at slot 0 ({x0}, {y0})"
         );
+    }
+
+    #[test]
+    fn an_object_added_where_no_slot_has_room_goes_into_nothing() {
+        // G3-0026: a baseball in the middle of a small basket leaves no
+        // slot room for an apple (every slot is 5.6 cm from the centre; the
+        // two radii add up to 7.4 cm).
+        let text = r#"
+name = "small basket"
+goal = { text = "Put the food items into the red_basket.", assign = { "food" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.382, 0.377]
+size = [0.218, 0.189, 0.109]
+
+[[object]]
+kind = "baseball"
+at = [0.258, 0.544]
+
+[[disturbance]]
+when = { action = 1, progress = 0.5 }
+add = { kind = "apple", at = "red_basket" }
+"#;
+        let s = Scenario::parse(text, std::path::Path::new("small.toml")).expect("valid");
+        let mut w = World::new(&s, 30.0);
+        let ball = w
+            .objects
+            .iter_mut()
+            .find(|o| o.kind.label == "baseball")
+            .expect("ball");
+        ball.at = Where::In(0);
+        ball.pose.translation.vector.x = 0.382;
+        ball.pose.translation.vector.y = 0.377;
+        let ball = (ball.pose.translation.vector, ball.kind.outline_radius());
+        w.set_action(1, 0.5);
+        assert_eq!(w.tick().len(), 1, "the apple is added");
+        let apple = w.objects.last().expect("apple");
+        let p = apple.pose.translation.vector;
+        let r = apple.kind.outline_radius();
+        let gap = (p.xy() - ball.0.xy()).norm() - r - ball.1;
+        assert!(gap >= 0.0, "the apple is {gap:.4} m into the ball at {p:?}");
+        let c = &w.containers[0];
+        for k in 0..2 {
+            let inside = c.size[k] / 2.0 - c.kind.wall - r - (p[k] - c.center[k]).abs();
+            assert!(inside >= -1e-9, "axis {k}: {inside:.4} m through the wall");
+        }
     }
 
     #[test]
