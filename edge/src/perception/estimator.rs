@@ -31,11 +31,13 @@ use nalgebra::{Isometry3, Point3, Translation3};
 use proact_model::camera::Camera;
 use proact_protocol::{Container, ContainerId, EnvState, Gripper, Location, Object, RobotId, V1};
 
-use crate::perception::assign::{self, FORBIDDEN};
 use crate::perception::cmr::{self, CmrParams};
 use crate::perception::mask::{LabelMap, Mask};
 use crate::perception::pose::{self, IcpParams, Model};
-use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
+use crate::perception::segment::{FrameView, SegmentError, Segmenter};
+use crate::perception::support::{self, Supports};
+use crate::perception::track::{self, Observed};
+pub use crate::perception::track::{Seen, Track};
 
 /// The estimator's knobs (config section `[perception]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,75 +77,6 @@ pub struct Proprioception {
     pub grasped: bool,
 }
 
-/// How a track was seen in the latest frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Seen {
-    /// Matched to a detection.
-    Detected,
-    /// Not detected; something is in front of where it should be.
-    Occluded,
-    /// Not detected, but the depth there still shows it (a detector miss).
-    Undetected,
-    /// Not detected and its place is visible and empty: the removal clock runs.
-    Absent,
-    /// In the gripper.
-    Held,
-}
-
-/// One tracked object.
-#[derive(Debug, Clone)]
-pub struct Track {
-    pub id: u32,
-    /// Accumulated detection scores per label; the label is the argmax.
-    votes: Vec<(String, f32)>,
-    detections: u32,
-    score_sum: f32,
-    /// The latest matched mask and its 3-D surface centroid.
-    pub mask: Mask,
-    centroid: Point3<f64>,
-    /// Pose when `centroid` was measured (to predict it for held objects).
-    pose_at_centroid: Isometry3<f64>,
-    pub pose: Isometry3<f64>,
-    /// The mask the pose was estimated from; `None` forces a new estimate.
-    pose_mask: Option<Mask>,
-    /// Object pose in the TCP frame while held.
-    held: Option<Isometry3<f64>>,
-    absent_s: f64,
-    pub seen: Seen,
-}
-
-impl Track {
-    pub fn label(&self) -> &str {
-        self.votes
-            .iter()
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map_or("unknown", |(l, _)| l.as_str())
-    }
-
-    /// Label agreement times mean detection score.
-    pub fn confidence(&self) -> f32 {
-        let total: f32 = self.votes.iter().map(|v| v.1).sum();
-        let top = self.votes.iter().map(|v| v.1).fold(0.0f32, f32::max);
-        if total <= 0.0 || self.detections == 0 {
-            return 0.0;
-        }
-        ((top / total) * (self.score_sum / self.detections as f32)).clamp(0.0, 1.0)
-    }
-
-    pub fn is_held(&self) -> bool {
-        self.held.is_some()
-    }
-
-    fn vote(&mut self, label: &str, score: f32) {
-        match self.votes.iter_mut().find(|v| v.0 == label) {
-            Some(v) => v.1 += score,
-            None => self.votes.push((label.to_owned(), score)),
-        }
-        self.detections += 1;
-        self.score_sum += score;
-    }
-}
-
 /// What one step did, beyond the state.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepReport {
@@ -173,13 +106,6 @@ pub enum EstimateError {
         want_w: u32,
         want_h: u32,
     },
-}
-
-/// A detection with what the tracker derives from it.
-struct Observed {
-    det: Detection,
-    points: Vec<Point3<f64>>,
-    centroid: Option<Point3<f64>>,
 }
 
 /// The estimator: segmenter + tracker + CMR + poses.
@@ -356,12 +282,33 @@ impl<S: Segmenter> Estimator<S> {
             .iter()
             .map(|tr| observed.iter().map(|o| self.cost(tr, o)).collect())
             .collect();
-        let matches = assign::assign(&cost, observed.len());
+        let miss: Vec<f64> = self
+            .tracks
+            .iter()
+            .map(|t| {
+                if t.held.is_some() || t.pose_mask.is_none() {
+                    track::MISS_LOOSE
+                } else {
+                    track::MISS
+                }
+            })
+            .collect();
+        let matches = track::associate(&cost, observed.len(), &miss);
         let mut used = vec![false; observed.len()];
         for (ti, m) in matches.iter().enumerate() {
             match m {
                 Some(di) => {
                     used[*di] = true;
+                    let (tr, o) = (&self.tracks[ti], &observed[*di]);
+                    if o.det.label != tr.label() {
+                        tracing::debug!(
+                            "object {} ({}) continued by a {} (cost {:.2})",
+                            tr.id,
+                            tr.label(),
+                            o.det.label,
+                            cost[ti][*di]
+                        );
+                    }
                     let runs = self.continue_track(ti, &observed[*di]);
                     report.icp_runs += runs;
                 }
@@ -418,8 +365,16 @@ impl<S: Segmenter> Estimator<S> {
                 let Some(model) = self.models.get(&o.det.label) else {
                     continue;
                 };
-                let Some(fit) = pose::estimate(model, &o.points, &self.eye, None, self.params.icp)
-                else {
+                let supports = self.supports(None);
+                let rests = |p: &Isometry3<f64>| supports.holds(model, p);
+                let Some(fit) = pose::estimate_where(
+                    model,
+                    &o.points,
+                    &self.eye,
+                    None,
+                    self.params.icp,
+                    &rests,
+                ) else {
                     continue;
                 };
                 report.icp_runs += 1;
@@ -506,27 +461,13 @@ impl<S: Segmenter> Estimator<S> {
             .containers
             .iter()
             .find(|c| inside_xy(c, p.x, p.y))
-            .map_or(0.0, |c| c.min[2] + 0.008);
+            .map_or(0.0, |c| c.min[2] + support::FLOOR_M);
         Isometry3::from_parts(Translation3::new(p.x, p.y, floor + half), tr.pose.rotation)
     }
 
     fn cost(&self, tr: &Track, o: &Observed) -> f64 {
-        let predicted =
-            tr.centroid + (tr.pose.translation.vector - tr.pose_at_centroid.translation.vector);
-        let dist = o.centroid.map_or(f64::INFINITY, |c| (c - predicted).norm());
-        let (iou, gate) = if tr.held.is_some() {
-            // Between the fingers the visible part changes as the hand and
-            // the basket walls hide and uncover it: the centroid of what is
-            // seen can lie anywhere within the object's extent.
-            (0.0, self.params.gate_m + self.held_reach(tr))
-        } else {
-            (tr.mask.iou(&o.det.mask), self.params.gate_m)
-        };
-        if iou < 0.05 && dist > gate {
-            return FORBIDDEN;
-        }
-        let label = if o.det.label == tr.label() { 0.0 } else { 0.5 };
-        (1.0 - iou) + dist.min(self.params.gate_m * 4.0) / self.params.gate_m + label
+        let reach = tr.held.is_some().then(|| self.held_reach(tr));
+        track::pair_cost(tr, o, self.params.gate_m, reach)
     }
 
     /// How far from its centre a held object's surface reaches.
@@ -605,11 +546,17 @@ impl<S: Segmenter> Estimator<S> {
         let shift = o
             .centroid
             .map_or(f64::INFINITY, |c| (c - tr.centroid).norm());
-        let fit = if tr.pose_mask.is_some() && shift < 0.02 {
-            Some(pose::icp(model, &o.points, tr.pose, icp))
-        } else {
-            pose::estimate(model, &o.points, &eye, Some(tr.pose), icp)
+        let (id, last, pose_mask) = (tr.id, tr.pose, tr.pose_mask.is_some());
+        let supports = self.supports(Some(id));
+        let rests = |p: &Isometry3<f64>| supports.holds(model, p);
+        let refined = (pose_mask && shift < 0.02).then(|| pose::icp(model, &o.points, last, icp));
+        let fit = match refined {
+            // ICP from the last pose that slid off every support (along a
+            // partial view) is no refinement: estimate afresh.
+            Some(f) if rests(&f.pose) || !rests(&last) => Some(f),
+            _ => pose::estimate_where(model, &o.points, &eye, Some(last), icp, &rests),
         };
+        let tr = &mut self.tracks[ti];
         if let Some(fit) = fit {
             tr.pose = fit.pose;
             tr.pose_at_centroid = fit.pose;
@@ -625,8 +572,17 @@ impl<S: Segmenter> Estimator<S> {
             self.tracks[ti].seen = Seen::Held;
             return;
         }
-        let seen = match self.models.get(self.tracks[ti].label()) {
-            Some(model) => visibility(model, &self.tracks[ti].pose, &self.camera, &self.eye, depth),
+        let tr = &self.tracks[ti];
+        // An object let go (or taken from the hand) is believed where it
+        // should have come to rest only once a detection confirms it there:
+        // it may never have got there. Until then neither occlusion nor
+        // depth that agrees keeps it — a person took an apple from the
+        // gripper over a spot behind a basket wall, whose depth matched the
+        // apple's predicted surface; the prediction stood there for good and
+        // every replan picked it (generated scenario G1-0048).
+        let seen = match self.models.get(tr.label()) {
+            _ if tr.unconfirmed() => Seen::Absent,
+            Some(model) => visibility(model, &tr.pose, &self.camera, &self.eye, depth),
             None => Seen::Occluded,
         };
         let tr = &mut self.tracks[ti];
@@ -676,6 +632,18 @@ impl<S: Segmenter> Estimator<S> {
                 holding: self.tracks.iter().find(|t| t.held.is_some()).map(|t| t.id),
             },
         }
+    }
+
+    /// The surfaces an object can rest on now: the table, the containers
+    /// and every object at rest but track `skip`.
+    fn supports(&self, skip: Option<u32>) -> Supports {
+        Supports::new(
+            &self.containers,
+            self.tracks
+                .iter()
+                .filter(|t| t.held.is_none() && Some(t.id) != skip)
+                .filter_map(|t| Some((self.models.get(t.label())?, t.pose))),
+        )
     }
 
     fn location(&self, tr: &Track) -> Location {

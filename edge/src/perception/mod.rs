@@ -2,9 +2,11 @@
 //! and augmented image out ([`estimator`]). Its parts: the `Segmenter`
 //! trait and its sim backend ([`segment`]: instance buffer → masks and
 //! labels, seeded error model, no identities leaked), masks and label maps
-//! ([`mask`]), optimal assignment ([`assign`]), the paper's CMR new-object
+//! ([`mask`]), tracks and their pairing costs ([`track`]), optimal
+//! assignment ([`assign`]), the paper's CMR new-object
 //! test ([`cmr`]), model-based poses ([`pose`], [`kdtree`]: ICP against CAD
-//! samples) and the augmented image ([`augment`]). The simulated camera
+//! samples; [`support`]: a pose at rest stands on something) and the
+//! augmented image ([`augment`]). The simulated camera
 //! lives with the rest of the simulation in `crate::sim`.
 
 pub mod assign;
@@ -16,3 +18,5 @@ pub mod mask;
 pub mod onnx;
 pub mod pose;
 pub mod segment;
+pub mod support;
+pub mod track;

@@ -172,6 +172,14 @@ pub struct Model {
 }
 
 impl Model {
+    /// How far below its centre the model's bounding box reaches when
+    /// turned by `rotation` (object → base): the centre's height above
+    /// what it rests on.
+    pub fn reach_below(&self, rotation: &UnitQuaternion<f64>) -> f64 {
+        let r = rotation.to_rotation_matrix();
+        (0..3).map(|k| r[(2, k)].abs() * self.half_extents[k]).sum()
+    }
+
     /// The model of a library object.
     pub fn of(kind: &ObjectKind) -> Self {
         let mesh = kind.mesh();
@@ -505,6 +513,10 @@ pub fn back_project(
         .collect()
 }
 
+/// How much worse (in [`Fit::score`], about metres of residual) the fit
+/// from the prior may be than the best one and still be chosen.
+const PRIOR_SLACK: f64 = 0.001;
+
 /// Points used while choosing among initial hypotheses.
 const COARSE_POINTS: usize = 250;
 
@@ -522,6 +534,22 @@ pub fn estimate(
     camera_eye: &Point3<f64>,
     prior: Option<Isometry3<f64>>,
     params: IcpParams,
+) -> Option<Fit> {
+    estimate_where(model, observed, camera_eye, prior, params, &|_| true)
+}
+
+/// [`estimate`] among the poses `plausible` accepts (e.g. resting on a
+/// support): the best hypothesis whose fit it accepts wins over a better
+/// fitting one it refuses — a partial view (a sliver past an occluder) fits
+/// many poses — and the prior's fit wins unless another is better by
+/// [`PRIOR_SLACK`]. When it accepts none, the best fit overall.
+pub fn estimate_where(
+    model: &Model,
+    observed: &[Point3<f64>],
+    camera_eye: &Point3<f64>,
+    prior: Option<Isometry3<f64>>,
+    params: IcpParams,
+    plausible: &dyn Fn(&Isometry3<f64>) -> bool,
 ) -> Option<Fit> {
     if observed.len() < 10 {
         return None;
@@ -567,20 +595,46 @@ pub fn estimate(
             ));
         }
     }
-    if let Some(p) = prior {
+    // The prior's hypothesis, by index: its fit is weighed apart below.
+    let prior_at = prior.map(|p| {
         hypotheses.push(p);
-    }
+        hypotheses.len() - 1
+    });
     let stride = (observed.len() / COARSE_POINTS).max(1);
     let coarse: Vec<Point3<f64>> = observed.iter().step_by(stride).copied().collect();
     let coarse_params = IcpParams {
         max_iterations: 15,
         ..params
     };
-    let best = hypotheses
+    let fits: Vec<Fit> = hypotheses
         .into_iter()
         .map(|h| icp(model, &coarse, h, coarse_params))
-        .min_by(|a, b| a.score().total_cmp(&b.score()))?;
-    Some(icp(model, observed, best.pose, params))
+        .collect();
+    let best_of = |ok: &dyn Fn(&Fit) -> bool| {
+        fits.iter()
+            .filter(|f| ok(f))
+            .min_by(|a, b| a.score().total_cmp(&b.score()))
+            .copied()
+    };
+    // A partial view fits many poses about equally well: the prior (the
+    // last estimate, or where a released object settles) moves only for a
+    // clearly better fit.
+    let from_prior = prior_at
+        .and_then(|i| fits.get(i).copied())
+        .filter(|f| plausible(&f.pose));
+    let best = match (best_of(&|f| plausible(&f.pose)), from_prior) {
+        (Some(b), Some(p)) if p.score() <= b.score() + PRIOR_SLACK => Some(p),
+        (b, _) => b,
+    };
+    match best {
+        Some(best) => {
+            let fine = icp(model, observed, best.pose, params);
+            // Refining on every point does not move a fit far; if it does
+            // leave what is plausible, the coarse fit stands.
+            Some(if plausible(&fine.pose) { fine } else { best })
+        }
+        None => best_of(&|_| true).map(|best| icp(model, observed, best.pose, params)),
+    }
 }
 
 /// Position error (metres) and rotation error (radians, the smallest over
@@ -714,6 +768,72 @@ mod tests {
                 assert!(dr.to_degrees() < 10.0, "{label}: {}", dr.to_degrees());
             }
             assert!(add_s(&model, &fit.pose, &truth) < 0.005, "{label}");
+        }
+    }
+
+    /// The top `cut` metres of a rendered sugar box, only the half of it
+    /// nearer the robot's right (y below the centre): what shows past a
+    /// bottle and the hand.
+    fn sliver(x: f64, y: f64, cut: f64) -> (Vec<Point3<f64>>, Isometry3<f64>) {
+        let (seen, truth) = rendered("sugar_box", x, y, 24.0);
+        let top = seen.iter().map(|p| p.z).fold(f64::MIN, f64::max);
+        let c = truth.translation.vector;
+        let part = seen
+            .into_iter()
+            .filter(|p| p.z > top - cut && p.y < c.y)
+            .collect();
+        (part, truth)
+    }
+
+    #[test]
+    fn a_partial_view_gets_a_pose_at_rest_where_one_fits() {
+        let model = Model::of(objects::object("sugar_box").expect("known"));
+        let (part, truth) = sliver(0.3, -0.5, 0.03);
+        let on_table =
+            |p: &Isometry3<f64>| (p.translation.z - model.reach_below(&p.rotation)).abs() < 0.02;
+        let free = estimate(&model, &part, &eye(), None, IcpParams::default()).expect("fits");
+        let fit = estimate_where(&model, &part, &eye(), None, IcpParams::default(), &on_table)
+            .expect("fits");
+        // Unconstrained, the few points fit the box on its side in mid-air.
+        assert!(!on_table(&free.pose), "{free:?}");
+        assert!(on_table(&fit.pose), "{fit:?}");
+        let (dp, _) = pose_error(&model, &fit.pose, &truth);
+        assert!(dp < 0.025, "{dp}");
+        // Nothing at rest fits: the best fit overall.
+        let nowhere = estimate_where(&model, &part, &eye(), None, IcpParams::default(), &|_| {
+            false
+        });
+        assert_eq!(nowhere.map(|f| f.pose), Some(free.pose));
+    }
+
+    #[test]
+    fn on_a_partial_view_the_prior_stands_against_fits_no_better() {
+        let model = Model::of(objects::object("sugar_box").expect("known"));
+        for (x, y, cut) in [(0.3, -0.5, 0.03), (0.3, -0.5, 0.05)] {
+            let (part, truth) = sliver(x, y, cut);
+            let prior = Isometry3::from_parts(
+                Translation3::from(truth.translation.vector + Vector3::new(0.004, -0.003, 0.0)),
+                truth.rotation,
+            );
+            let fit =
+                estimate(&model, &part, &eye(), Some(prior), IcpParams::default()).expect("fits");
+            let (dp, dr) = pose_error(&model, &fit.pose, &truth);
+            assert!(dp < 0.005, "{x} {y}: {dp}");
+            assert!(
+                dr.expect("a box turns").to_degrees() < 5.0,
+                "{x} {y}: {dr:?}"
+            );
+            let (blind, _) = pose_error(
+                &model,
+                &estimate(&model, &part, &eye(), None, IcpParams::default())
+                    .expect("fits")
+                    .pose,
+                &truth,
+            );
+            assert!(
+                blind > 0.02,
+                "{x} {y}: the view alone is ambiguous ({blind})"
+            );
         }
     }
 
