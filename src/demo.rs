@@ -417,7 +417,7 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                 .map(|min| {
                     format!(
                         ", efficiency {:.0} % ({min} needed)",
-                        (100.0 * f64::from(min) / f64::from(executed.max(1))).min(100.0)
+                        100.0 * f64::from(min) / f64::from(executed.max(1))
                     )
                 })
                 .unwrap_or_default();
@@ -425,12 +425,19 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                 "  actions executed {executed}{efficiency}, replans {}, planner calls {}, wasted actions {}, stopped actions {}",
                 o.replans, o.planner_calls, o.wasted_actions, o.aborted_actions
             );
-            if !lat.is_empty() {
+            if !lat.is_empty() || o.missed_detections > 0 || o.false_detections > 0 {
                 println!(
-                    "  disturbance detection latency: max {max:.0} ms over {} disturbances",
-                    lat.len()
+                    "  disturbance detection latency: max {max:.0} ms over {} disturbances \
+                     ({} missed, {} false reports)",
+                    lat.len(),
+                    o.missed_detections,
+                    o.false_detections
                 );
             }
+            println!(
+                "  motion {:.1} s, longest action {:.1} s",
+                o.action_s, o.longest_action_s
+            );
             println!(
                 "  simulated {:.1} s in {:.1} s wall ({:.1}x real time)",
                 o.time_s,

@@ -81,6 +81,22 @@ impl Exec {
         }
     }
 
+    /// Whether the running action's effect is done: the last grip that
+    /// closes on (pick) or releases (place) the object is behind it.
+    pub fn committed(&self) -> bool {
+        let Exec::Running {
+            motion, segment, ..
+        } = self
+        else {
+            return false;
+        };
+        motion
+            .segments
+            .iter()
+            .rposition(|s| matches!(s, Segment::Grip(Grip::Close | Grip::Open)))
+            .is_some_and(|c| *segment > c)
+    }
+
     /// The running action's progress, 0–1.
     pub fn progress(&self) -> Option<f64> {
         match self {
@@ -226,6 +242,11 @@ impl Agent {
         );
     }
 
+    /// Stops the running action for `why` and asks for a new plan. An
+    /// action whose effect is done — the place's release or the pick's
+    /// grasp is behind it, only the retreat was cut short — is reported
+    /// finished (a step executed), not aborted: the object is where the
+    /// action put it, and the new plan starts from there.
     fn abort(
         &mut self,
         io: &mut Io<'_>,
@@ -234,16 +255,21 @@ impl Agent {
         why: Vec<Disturbance>,
         state: &EnvState,
     ) {
-        let action = self.plan[index].clone();
-        self.outcome.aborted_actions += 1;
-        self.event(
-            io.link,
-            EventBody::ActionAborted {
-                step: self.done.len() as u32 + 1,
-                action,
-                reason: reason.into(),
-            },
-        );
+        if self.exec.committed() {
+            tracing::debug!("step {}: stopped after its effect: finished", index + 1);
+            self.finish_action(io.link, index);
+        } else {
+            let action = self.plan[index].clone();
+            self.outcome.aborted_actions += 1;
+            self.event(
+                io.link,
+                EventBody::ActionAborted {
+                    step: self.done.len() as u32 + 1,
+                    action,
+                    reason: reason.into(),
+                },
+            );
+        }
         let mut all = std::mem::take(&mut self.carry);
         all.extend(why);
         self.send_request(io.link, state, Reason::Replan, all);

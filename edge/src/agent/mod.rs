@@ -224,6 +224,8 @@ pub struct Agent {
     /// The clock: now, and when the episode started.
     now: f64,
     started: f64,
+    /// When (agent clock) the running action started.
+    action_since: Option<f64>,
     /// The last measured joint positions.
     joints: Joints,
     /// A driver fault already logged (not every tick).
@@ -272,6 +274,7 @@ impl Agent {
             frozen: false,
             now: 0.0,
             started: 0.0,
+            action_since: None,
             joints: panda::READY,
             driver_fault: None,
             holding: None,
@@ -396,6 +399,20 @@ impl Agent {
     }
 
     fn event(&mut self, link: &mut dyn PlanLink, body: EventBody) {
+        // Each action's time, start to its end however it ended.
+        match &body {
+            EventBody::ActionStarted { .. } => self.action_since = Some(self.now),
+            EventBody::ActionFinished { .. }
+            | EventBody::ActionAborted { .. }
+            | EventBody::ActionFailed { .. } => {
+                if let Some(since) = self.action_since.take() {
+                    let took = (self.now - since).max(0.0);
+                    self.outcome.action_s += took;
+                    self.outcome.longest_action_s = self.outcome.longest_action_s.max(took);
+                }
+            }
+            _ => {}
+        }
         let e = Event {
             v: V1,
             robot: self.cfg.robot.clone(),

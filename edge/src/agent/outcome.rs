@@ -19,8 +19,18 @@ pub struct Outcome {
     /// Seconds from each disturbance happening to Φ reporting it (scored by
     /// a rig, which knows when it happened).
     pub detection_latency_s: Vec<f64>,
+    /// The same, with the kind of each disturbance.
+    pub detection_latency_by_kind: Vec<(proact_protocol::DisturbanceKind, f64)>,
+    /// Disturbances that fired and that Φ never reported (scored by a rig).
+    pub missed_detections: u32,
+    /// Φ reports that concern nothing that happened (scored by a rig).
+    pub false_detections: u32,
     /// Seconds the episode took on the agent's clock.
     pub time_s: f64,
+    /// Seconds spent in actions (started to finished, stopped or failed).
+    pub action_s: f64,
+    /// The longest single action, seconds.
+    pub longest_action_s: f64,
     /// Replans the relevance filter saved.
     pub filtered: u32,
     /// The plan length of the first adopted plan.

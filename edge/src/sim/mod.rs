@@ -7,6 +7,7 @@
 
 pub mod camera;
 pub mod driver;
+pub mod ledger;
 pub mod rig;
 
 pub use rig::{RigConfig, SimRig, warn_hidden};

@@ -8,13 +8,16 @@
 //! perfect observer would not have started) and detection latencies.
 
 use proact_model::Workcell;
-use proact_protocol::{Action, EnvState, EventBody, Location, RobotId};
+use proact_protocol::{
+    Action, EnvState, EventBody, Goal, Location, PlanReply, PlanRequest, RobotId,
+};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::{Fired, Where, World};
 
 use super::camera::SimCamera;
 use super::driver::SimArm;
-use crate::agent::{Agent, AgentConfig, Io, Outcome, PlanLink};
+use super::ledger::{self, Ledger};
+use crate::agent::{Agent, AgentConfig, Io, Outbound, Outcome, PlanLink};
 use crate::perception::segment::Segmenter;
 use crate::runner::Cell;
 
@@ -52,9 +55,8 @@ impl Default for RigConfig {
 /// What only the simulator's truth can tell about an episode.
 #[derive(Debug, Clone, Default)]
 struct Score {
-    /// Disturbances fired and not yet reported by Φ: (time, what).
-    undetected: Vec<(f64, Fired)>,
-    latency_s: Vec<f64>,
+    /// Disturbances fired and Φ's reports of them, paired by identity.
+    ledger: Ledger,
     wasted: u32,
     /// Set when the agent finished: the goal in force holds in the truth.
     success: Option<bool>,
@@ -74,6 +76,9 @@ pub struct SimRig {
     ground_truth: bool,
     tick: u64,
     score: Score,
+    /// A goal change that fired, on its way to the agent through the
+    /// link's goal intake (the path an operator's goal takes).
+    goal_intake: Option<Goal>,
 }
 
 /// Warns about each object of `scenario` that `camera` cannot see at the
@@ -115,6 +120,7 @@ impl SimRig {
             ground_truth: false,
             tick: 0,
             score: Score::default(),
+            goal_intake: None,
         }
     }
 
@@ -168,7 +174,7 @@ impl SimRig {
 
     /// Disturbances that fired and that Φ has not reported yet.
     pub fn undetected(&self) -> usize {
-        self.score.undetected.len()
+        self.score.ledger.pending()
     }
 
     /// The episode's outcome: the agent's counts, scored on the truth.
@@ -176,7 +182,11 @@ impl SimRig {
         let mut o = self.agent.outcome().clone();
         o.success = self.score.success.unwrap_or(false);
         o.wasted_actions = self.score.wasted;
-        o.detection_latency_s = self.score.latency_s.clone();
+        let ledger = &self.score.ledger;
+        o.detection_latency_s = ledger.latencies.iter().map(|l| l.1).collect();
+        o.detection_latency_by_kind = ledger.latencies.clone();
+        o.missed_detections = ledger.pending() as u32;
+        o.false_detections = ledger.false_reports;
         o
     }
 
@@ -206,12 +216,16 @@ impl SimRig {
     /// One tick; `idle`: after the episode (the world goes on, new goals
     /// start planning again).
     fn tick(&mut self, link: &mut dyn PlanLink, idle: bool) {
+        let before = (!self.world.all_fired()).then(|| ledger::before(&self.world));
         for f in self.world.tick() {
             tracing::debug!(at = self.world.time, "disturbance fired: {f:?}");
             if f == Fired::GoalChanged {
-                self.agent.set_goal(self.world.goal.clone());
+                self.goal_intake = Some(self.world.goal.clone());
             }
-            self.score.undetected.push((self.world.time, f));
+            let before = before.as_ref().map_or(&[][..], |b| b.as_slice());
+            self.score
+                .ledger
+                .fired(self.world.time, &f, before, &self.world);
         }
         self.arm.advance(&mut self.world, 1.0 / self.cfg.tick_hz);
         self.tick += 1;
@@ -220,10 +234,14 @@ impl SimRig {
         }
         let now = self.world.time;
         let mut driver = self.arm.driver(&mut self.world);
+        let mut link = Intake {
+            link,
+            goal: &mut self.goal_intake,
+        };
         let mut io = Io {
             driver: &mut driver,
             camera: &mut self.camera,
-            link,
+            link: &mut link,
         };
         if idle {
             self.agent.idle(now, &mut io);
@@ -240,10 +258,18 @@ impl SimRig {
         let events = self.agent.step_events().to_vec();
         for e in &events {
             match &e.body {
-                EventBody::Disturbance { .. } if !self.score.undetected.is_empty() => {
-                    let (fired_at, _) = self.score.undetected.remove(0);
-                    self.score.latency_s.push(now - fired_at);
-                }
+                EventBody::Disturbance {
+                    disturbance,
+                    object,
+                    container,
+                } => self.score.ledger.reported(
+                    now,
+                    *disturbance,
+                    *object,
+                    container.as_ref(),
+                    self.agent.latest_state(),
+                    &self.world,
+                ),
                 EventBody::ActionStarted { step, action, .. } => {
                     if self.wasted(action) {
                         self.score.wasted += 1;
@@ -268,8 +294,13 @@ impl SimRig {
         if let Some((step, progress)) = self.agent.action_progress() {
             self.world.set_action(step, progress);
         }
-        // An operator's goal (from the goal key) is the goal in force.
-        if let Some(g) = self.agent.goal()
+        if let Some(state) = self.agent.latest_state() {
+            self.score.ledger.saw(state);
+        }
+        // An operator's goal (from the goal key) is the goal in force —
+        // unless the scenario's own change is still on its way.
+        if self.goal_intake.is_none()
+            && let Some(g) = self.agent.goal()
             && *g != self.world.goal
         {
             self.world.goal = g.clone();
@@ -297,6 +328,34 @@ impl SimRig {
                 self.world.held() != Some(uid) || target.as_ref() != Some(t)
             }
         }
+    }
+}
+
+/// The agent's link with the simulator's goal changes fed in through its
+/// goal intake, as an operator's goal arrives over the goal key.
+struct Intake<'a, 'b> {
+    link: &'a mut dyn PlanLink,
+    goal: &'b mut Option<Goal>,
+}
+
+impl PlanLink for Intake<'_, '_> {
+    fn request(&mut self, req: &PlanRequest) {
+        self.link.request(req);
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.link.poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        self.link.publish(out);
+    }
+    fn goal(&mut self) -> Option<Goal> {
+        self.goal.take().or_else(|| self.link.goal())
+    }
+    fn planners_alive(&self) -> Option<usize> {
+        self.link.planners_alive()
+    }
+    fn wants_images(&self) -> bool {
+        self.link.wants_images()
     }
 }
 

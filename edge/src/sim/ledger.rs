@@ -1,0 +1,330 @@
+//! Φ's reports scored by identity. Each disturbance the simulator fires
+//! waits for the report that concerns the same thing: an added object for
+//! an `object_added` of a perceived object of its label where it is (or in
+//! the hand, if it is held); a removed one for an `object_removed` of the
+//! ID last perceived with its label where it was; a container for the
+//! `container_removed` naming it; a goal change for `goal_changed`. A
+//! report that concerns nothing that fired is false (a phantom, a track
+//! lost and found under a new ID); what never gets its report is missed.
+//! Removals of objects that left with a container belong to that
+//! container's report and count as neither.
+
+use std::collections::HashMap;
+
+use nalgebra::Vector3;
+use proact_protocol::{ContainerId, DisturbanceKind, EnvState, Location, ObjectId};
+use proact_sim::world::{Fired, World};
+
+/// How near (m) a perceived object must be to where the true one is (or
+/// was) to be that object.
+pub const MATCH_M: f64 = 0.10;
+
+/// What the world held just before a tick: (uid, label, position).
+pub type Before = Vec<(u32, &'static str, Vector3<f64>)>;
+
+/// A fired disturbance still waiting for its report.
+#[derive(Debug, Clone)]
+struct Pending {
+    at: f64,
+    kind: DisturbanceKind,
+    uid: Option<u32>,
+    label: &'static str,
+    /// Where the object was when it fired (added: where it appeared).
+    place: Vector3<f64>,
+    container: Option<ContainerId>,
+}
+
+/// Where a perceived ID was last seen.
+#[derive(Debug, Clone)]
+struct Perceived {
+    label: String,
+    place: Vector3<f64>,
+    held: bool,
+}
+
+/// The disturbances of one episode and Φ's reports of them.
+#[derive(Debug, Clone, Default)]
+pub struct Ledger {
+    pending: Vec<Pending>,
+    /// Objects that left with a container (label, where they were).
+    gone_with_containers: Vec<(&'static str, Vector3<f64>)>,
+    perceived: HashMap<ObjectId, Perceived>,
+    /// Each matched report: its kind and seconds from the disturbance.
+    pub latencies: Vec<(DisturbanceKind, f64)>,
+    /// Reports that concerned nothing that fired.
+    pub false_reports: u32,
+}
+
+impl Ledger {
+    /// Disturbances fired and not yet reported.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// `f` fired at `at`; `before` is what the world held before the tick
+    /// (a removed object is gone from `world` by now).
+    pub fn fired(
+        &mut self,
+        at: f64,
+        f: &Fired,
+        before: &[(u32, &'static str, Vector3<f64>)],
+        world: &World,
+    ) {
+        let was = |uid: u32| before.iter().find(|b| b.0 == uid);
+        let pending = match f {
+            Fired::Added { uid } => world.object(*uid).map(|o| Pending {
+                at,
+                kind: DisturbanceKind::ObjectAdded,
+                uid: Some(*uid),
+                label: o.kind.label,
+                place: o.pose.translation.vector,
+                container: None,
+            }),
+            Fired::Removed { uid } => was(*uid).map(|&(_, label, place)| Pending {
+                at,
+                kind: DisturbanceKind::ObjectRemoved,
+                uid: Some(*uid),
+                label,
+                place,
+                container: None,
+            }),
+            Fired::ContainerRemoved { id, objects } => {
+                for uid in objects {
+                    if let Some(&(_, label, place)) = was(*uid) {
+                        self.gone_with_containers.push((label, place));
+                    }
+                }
+                Some(Pending {
+                    at,
+                    kind: DisturbanceKind::ContainerRemoved,
+                    uid: None,
+                    label: "",
+                    place: Vector3::zeros(),
+                    container: Some(id.clone()),
+                })
+            }
+            Fired::GoalChanged => Some(Pending {
+                at,
+                kind: DisturbanceKind::GoalChanged,
+                uid: None,
+                label: "",
+                place: Vector3::zeros(),
+                container: None,
+            }),
+        };
+        if let Some(p) = pending {
+            self.pending.push(p);
+        }
+    }
+
+    /// Φ reported a disturbance at `now`; `state` is the state it looked at.
+    pub fn reported(
+        &mut self,
+        now: f64,
+        kind: DisturbanceKind,
+        object: Option<ObjectId>,
+        container: Option<&ContainerId>,
+        state: Option<&EnvState>,
+        world: &World,
+    ) {
+        let found = match kind {
+            DisturbanceKind::GoalChanged => self.pending.iter().position(|p| p.kind == kind),
+            DisturbanceKind::ContainerRemoved => self
+                .pending
+                .iter()
+                .position(|p| p.kind == kind && p.container.as_ref() == container),
+            DisturbanceKind::ObjectAdded => {
+                let seen = object.and_then(|id| state?.object(id)).map(|o| Perceived {
+                    label: o.label.clone(),
+                    place: Vector3::from(o.pose.p),
+                    held: o.location == Location::Gripper,
+                });
+                seen.and_then(|s| {
+                    self.nearest(kind, &s, |p| {
+                        let now = world.object(p.uid?)?;
+                        if s.held {
+                            return (world.held() == p.uid).then_some(0.0);
+                        }
+                        Some((now.pose.translation.vector - s.place).norm())
+                    })
+                })
+            }
+            DisturbanceKind::ObjectRemoved => {
+                let seen = object.and_then(|id| self.perceived.get(&id)).cloned();
+                let found = seen
+                    .as_ref()
+                    .and_then(|s| self.nearest(kind, s, |p| Some((p.place - s.place).norm())));
+                if found.is_none()
+                    && seen.is_some_and(|s| {
+                        self.gone_with_containers
+                            .iter()
+                            .any(|(l, at)| *l == s.label && (at - s.place).norm() < MATCH_M)
+                    })
+                {
+                    // Left with its container: that report counts.
+                    return;
+                }
+                found
+            }
+        };
+        match found {
+            Some(i) => {
+                let p = self.pending.remove(i);
+                self.latencies.push((kind, (now - p.at).max(0.0)));
+            }
+            None => {
+                tracing::debug!(
+                    "Φ reported {kind} (object {object:?}, container {container:?}) \
+                     that matches nothing that fired"
+                );
+                self.false_reports += 1;
+            }
+        }
+    }
+
+    /// The pending disturbance of `kind` and `seen`'s label nearest by
+    /// `dist` within [`MATCH_M`].
+    fn nearest(
+        &self,
+        kind: DisturbanceKind,
+        seen: &Perceived,
+        dist: impl Fn(&Pending) -> Option<f64>,
+    ) -> Option<usize> {
+        self.pending
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.kind == kind && p.label == seen.label)
+            .filter_map(|(i, p)| Some((i, dist(p)?)))
+            .filter(|&(_, d)| d < MATCH_M)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+
+    /// Remembers where each perceived ID is (removal reports name IDs that
+    /// the state no longer holds).
+    pub fn saw(&mut self, state: &EnvState) {
+        for o in &state.objects {
+            let place = Vector3::from(o.pose.p);
+            let held = o.location == Location::Gripper;
+            match self.perceived.get_mut(&o.id) {
+                Some(p) => {
+                    if p.label != o.label {
+                        p.label.clone_from(&o.label);
+                    }
+                    p.place = place;
+                    p.held = held;
+                }
+                None => {
+                    self.perceived.insert(
+                        o.id,
+                        Perceived {
+                            label: o.label.clone(),
+                            place,
+                            held,
+                        },
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// What `world` holds now, for [`Ledger::fired`].
+pub fn before(world: &World) -> Before {
+    world
+        .objects
+        .iter()
+        .map(|o| (o.uid, o.kind.label, o.pose.translation.vector))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proact_protocol::RobotId;
+
+    /// S5 (cube 1 in the red basket, banana 2 in the gripper, tennis ball
+    /// 3 and mustard bottle 4 on the table), its truth as a perceived
+    /// state (IDs are the simulator's uids), and a ledger that saw it.
+    fn s5() -> (World, EnvState, Ledger) {
+        let scenario = proact_sim::builtin("S5").expect("S5");
+        let world = World::new(&scenario, 100.0);
+        let state = world.truth(&RobotId::new("r").expect("id"), 0);
+        let mut ledger = Ledger::default();
+        ledger.saw(&state);
+        (world, state, ledger)
+    }
+
+    const ADDED: DisturbanceKind = DisturbanceKind::ObjectAdded;
+    const REMOVED: DisturbanceKind = DisturbanceKind::ObjectRemoved;
+
+    #[test]
+    fn a_false_removal_does_not_take_a_real_ones_latency() {
+        let (world, state, mut l) = s5();
+        let snapshot = before(&world);
+        l.fired(1.0, &Fired::Removed { uid: 3 }, &snapshot, &world);
+        assert_eq!(l.pending(), 1);
+        // Under noise the estimator drops the bottle (it is still there),
+        // then an ID it never had: both are false, the ball still waits.
+        l.reported(1.2, REMOVED, Some(4), None, Some(&state), &world);
+        l.reported(1.3, REMOVED, Some(99), None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (2, 1));
+        assert!(l.latencies.is_empty(), "popped by count: {:?}", l.latencies);
+        l.reported(1.5, REMOVED, Some(3), None, Some(&state), &world);
+        assert_eq!(l.pending(), 0);
+        assert_eq!(l.latencies.len(), 1);
+        assert_eq!(l.latencies[0].0, REMOVED);
+        assert!((l.latencies[0].1 - 0.5).abs() < 1e-9, "{:?}", l.latencies);
+    }
+
+    #[test]
+    fn an_addition_is_the_perceived_object_of_its_label_where_it_is() {
+        let (world, state, mut l) = s5();
+        // Say the bottle (uid 4) was the one added.
+        l.fired(2.0, &Fired::Added { uid: 4 }, &before(&world), &world);
+        // A phantom cube reported added is not it.
+        l.reported(2.1, ADDED, Some(1), None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1));
+        // A bottle perceived 20 cm from where the true one is is not it.
+        let mut far = state.clone();
+        if let Some(o) = far.objects.iter_mut().find(|o| o.id == 4) {
+            o.pose.p[0] += 0.2;
+        }
+        l.reported(2.2, ADDED, Some(4), None, Some(&far), &world);
+        assert_eq!((l.false_reports, l.pending()), (2, 1));
+        l.reported(2.3, ADDED, Some(4), None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (2, 0));
+        assert!((l.latencies[0].1 - 0.3).abs() < 1e-9);
+        // The held banana reported as added matches only a held addition.
+        l.fired(3.0, &Fired::Added { uid: 2 }, &before(&world), &world);
+        l.reported(3.1, ADDED, Some(2), None, Some(&state), &world);
+        assert_eq!(l.pending(), 0, "the banana is in the hand in both");
+    }
+
+    #[test]
+    fn removals_of_a_containers_contents_belong_to_its_report() {
+        let (world, state, mut l) = s5();
+        let red = ContainerId::new("red_basket").expect("id");
+        let gone = Fired::ContainerRemoved {
+            id: red.clone(),
+            objects: vec![1],
+        };
+        l.fired(4.0, &gone, &before(&world), &world);
+        // The cube that went with it: neither matched nor false.
+        l.reported(4.2, REMOVED, Some(1), None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (0, 1));
+        let white = ContainerId::new("white_basket").expect("id");
+        let kind = DisturbanceKind::ContainerRemoved;
+        l.reported(4.3, kind, None, Some(&white), Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1), "the other basket");
+        l.reported(4.4, kind, None, Some(&red), Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 0));
+        // A goal change nobody made.
+        let goal = DisturbanceKind::GoalChanged;
+        l.reported(5.0, goal, None, None, Some(&state), &world);
+        assert_eq!(l.false_reports, 2);
+        l.fired(6.0, &Fired::GoalChanged, &[], &world);
+        l.reported(6.0, goal, None, None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending(), l.latencies.len()), (2, 0, 2));
+    }
+}
