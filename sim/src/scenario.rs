@@ -694,3 +694,56 @@ impl Scenario {
         proact_model::Workcell::new(self.name.clone(), self.containers.clone())
     }
 }
+
+impl Scenario {
+    /// Whether success on this scenario can be judged: its goal and every
+    /// goal change assign a target (by label, category or `"*"`) to the
+    /// label of every object the scenario holds or adds. A goal without
+    /// `assign`, or one that leaves such a label out, makes any end state a
+    /// success for those objects; an evaluation must refuse it. The error
+    /// names the goal's field (`goal.assign`, `disturbance[N].goal.assign`)
+    /// and the labels left without a target.
+    pub fn judgeable(&self) -> Result<(), String> {
+        let mut labels: Vec<&str> = self.objects.iter().map(|o| o.kind.label).collect();
+        for d in &self.disturbances {
+            if let Change::Add(o) = &d.change {
+                labels.push(o.kind.label);
+            }
+        }
+        labels.sort_unstable();
+        labels.dedup();
+        let goals = std::iter::once(("goal".to_owned(), &self.goal)).chain(
+            self.disturbances
+                .iter()
+                .enumerate()
+                .filter_map(|(i, d)| match &d.change {
+                    Change::Goal(g) => Some((format!("disturbance[{}].goal", i + 1), g)),
+                    _ => None,
+                }),
+        );
+        for (field, goal) in goals {
+            if goal.assign.is_none() {
+                return Err(format!(
+                    "{field}.assign: missing; a goal given only as text cannot be judged \
+                     (give each category or label a container, e.g. assign = {{ \"*\" = \"{}\" }})",
+                    self.containers
+                        .first()
+                        .map_or("basket_id", |c| c.id.as_str())
+                ));
+            }
+            let open: Vec<&str> = labels
+                .iter()
+                .copied()
+                .filter(|l| goal.target_for_label(l).is_none())
+                .collect();
+            if !open.is_empty() {
+                return Err(format!(
+                    "{field}.assign: no container for {} (present in the scenario); \
+                     assign each a container by label, by category or with \"*\"",
+                    open.join(", ")
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -363,3 +363,47 @@ fn malformed_files() {
         "{e}"
     );
 }
+
+#[test]
+fn goals_that_cannot_be_judged() {
+    for n in 1..=7 {
+        let s = shipped(&format!("S{n}"));
+        assert_eq!(s.judgeable(), Ok(()), "S{n}");
+    }
+    assert_eq!(parse("").expect("valid").judgeable(), Ok(()));
+    // A text-only goal: valid to run (an operator's instruction), but no
+    // end state can be judged against it.
+    let text_only = BASE.replace(
+        r#"goal = { text = "Sort.", assign = { shape = "red_basket", food = "white_basket" } }"#,
+        r#"goal = { text = "Sort." }"#,
+    );
+    assert_ne!(text_only, BASE);
+    let s = Scenario::parse(&text_only, Path::new("t.toml")).expect("valid");
+    let e = s.judgeable().expect_err("must not be judgeable");
+    assert!(e.starts_with("goal.assign: missing"), "{e}");
+    // A goal change that leaves the banana (food) without a container.
+    let change = |assign: &str| {
+        format!(
+            "\n[[disturbance]]\nwhen = {{ action = 1, progress = 0.5 }}\n\
+             goal = {{ text = \"New.\", assign = {assign} }}\n"
+        )
+    };
+    let s = parse(&change(r#"{ shape = "white_basket" }"#)).expect("valid");
+    let e = s.judgeable().expect_err("banana has no target");
+    assert!(
+        e.starts_with("disturbance[1].goal.assign: no container for banana"),
+        "{e}"
+    );
+    // An added object's label counts too.
+    let added =
+        "\n[[disturbance]]\nwhen = { time_s = 1.0 }\nadd = { kind = \"mug\", at = [0.6, 0.2] }\n";
+    let s = parse(&format!("{}{added}", change(r#"{ "*" = "white_basket" }"#))).expect("valid");
+    assert_eq!(s.judgeable(), Ok(()));
+    let s = parse(&format!(
+        "{}{added}",
+        change(r#"{ cube = "red_basket", banana = "red_basket" }"#)
+    ))
+    .expect("valid");
+    let e = s.judgeable().expect_err("mug has no target");
+    assert!(e.contains("no container for mug"), "{e}");
+}
