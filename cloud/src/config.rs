@@ -15,7 +15,7 @@ use proact_runtime::secrets::check_env_var_name;
 use proact_runtime::{Checker, ConfigDoc, ConfigError, ZenohRaw, ZenohSettings, key_space};
 use serde::Deserialize;
 
-use crate::backend::{VlmBackend, anthropic, builtin, gemini, openai, replay};
+use crate::backend::{VlmBackend, anthropic, builtin, flawed, gemini, openai, replay};
 
 /// Which planner answers requests.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -28,6 +28,8 @@ pub enum BackendKind {
     Anthropic,
     /// Answers from an MCAP recording, matched by request hash.
     Replay(PathBuf),
+    /// The builtin planner with seeded faults (`[planner.flawed]`).
+    Flawed,
 }
 
 impl BackendKind {
@@ -37,11 +39,12 @@ impl BackendKind {
             "openai" => Ok(Self::OpenAi),
             "gemini" => Ok(Self::Gemini),
             "anthropic" => Ok(Self::Anthropic),
+            "flawed" => Ok(Self::Flawed),
             other => match other.strip_prefix("replay:") {
                 Some("") => Err("replay needs a file: replay:FILE.mcap".into()),
                 Some(path) => Ok(Self::Replay(PathBuf::from(path))),
                 None => Err(format!(
-                    "unknown backend {other:?} (expected builtin, openai, gemini, anthropic or replay:FILE.mcap)"
+                    "unknown backend {other:?} (expected builtin, openai, gemini, anthropic, flawed or replay:FILE.mcap)"
                 )),
             },
         }
@@ -55,6 +58,7 @@ impl BackendKind {
             Self::Gemini => "gemini",
             Self::Anthropic => "anthropic",
             Self::Replay(_) => "replay",
+            Self::Flawed => "flawed",
         }
     }
 }
@@ -83,6 +87,7 @@ pub struct PlannerRaw {
     pub openai: ProviderRaw,
     pub gemini: ProviderRaw,
     pub anthropic: ProviderRaw,
+    pub flawed: FlawedRaw,
 }
 
 impl Default for PlannerRaw {
@@ -99,6 +104,7 @@ impl Default for PlannerRaw {
             openai: ProviderRaw::openai(),
             gemini: ProviderRaw::gemini(),
             anthropic: ProviderRaw::anthropic(),
+            flawed: FlawedRaw::default(),
         }
     }
 }
@@ -129,6 +135,8 @@ impl Default for SchedulerRaw {
 /// `[planner.openai]`, `[planner.gemini]`, `[planner.anthropic]`: the
 /// providers' own settings type.
 pub use crate::backend::ProviderSettings as ProviderRaw;
+/// `[planner.flawed]`: the flawed backend's own settings type.
+pub use crate::backend::flawed::FlawedSettings as FlawedRaw;
 /// `[planner.http]`: the HTTP backends' own settings type.
 pub use crate::backend::http::HttpSettings as HttpRaw;
 
@@ -240,6 +248,18 @@ impl PlannerConfig {
             c.at_least_one(&key("max_tokens"), p.max_tokens)?;
         }
 
+        let f = &raw.flawed;
+        c.range("planner.flawed.rate", f.rate, 0.0, 1.0)?;
+        if f.kinds.is_empty() {
+            return Err(c.fail(
+                "planner.flawed.kinds",
+                format!(
+                    "expected at least one of {}",
+                    flawed::Flaw::ALL.map(|k| k.as_str()).join(", ")
+                ),
+            ));
+        }
+
         Ok(Self {
             keys: key_space(doc, prefix)?,
             zenoh: zenoh.validate(doc)?,
@@ -318,6 +338,7 @@ impl PlannerConfig {
                 &raw.http,
                 key(&raw.anthropic, "anthropic")?,
             )?),
+            BackendKind::Flawed => Arc::new(flawed::FlawedBackend::new(raw.flawed.clone())),
             BackendKind::Replay(path) => Arc::new(
                 replay::ReplayBackend::load(path)
                     .map_err(|e| format!("planner.backend replay: {e}"))?,

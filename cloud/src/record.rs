@@ -191,4 +191,10 @@ impl PlannerRecorder {
             tracing::warn!("planner recording: {e}");
         }
     }
+
+    /// Writes the summary and closes the file (dropping it does the same,
+    /// with a logged warning on failure).
+    pub fn finish(&self) -> Result<(), RecordError> {
+        self.rec.finish()
+    }
 }

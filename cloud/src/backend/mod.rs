@@ -3,11 +3,14 @@
 //!
 //! - [`builtin`]: the optimal symbolic planner (needs no key, no network);
 //! - [`scripted`]: scripted answers with a set latency, for tests and benches;
+//! - [`flawed`]: the builtin plan with seeded faults of the kinds VLM
+//!   answers have (synthetic, for stress tests);
 //! - HTTP backends (OpenAI-compatible, Gemini, Anthropic) and replay from a
 //!   recording build on the same trait.
 
 pub mod anthropic;
 pub mod builtin;
+pub mod flawed;
 pub mod gemini;
 pub mod http;
 pub mod openai;

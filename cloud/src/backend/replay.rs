@@ -15,6 +15,8 @@ pub struct ReplayBackend {
     answers: HashMap<String, Vec<Option<String>>>,
     backend: String,
     model: Option<String>,
+    /// Whether the recorded backend read prompts (images were sent).
+    read_prompts: bool,
 }
 
 impl ReplayBackend {
@@ -25,6 +27,7 @@ impl ReplayBackend {
             .map_err(|e| format!("{}: not an MCAP file: {e}", path.display()))?;
         let mut answers = HashMap::new();
         let (mut backend, mut model) = (String::from("replay"), None);
+        let mut read_prompts = false;
         for m in stream {
             let m = m.map_err(|e| format!("{}: {e}", path.display()))?;
             if m.channel.topic != EXCHANGES {
@@ -38,6 +41,7 @@ impl ReplayBackend {
             })?;
             backend = x.backend.clone();
             model = x.model.clone();
+            read_prompts |= x.image.is_some() || !x.user.is_empty();
             answers.insert(
                 x.fingerprint,
                 x.turns.into_iter().map(|t| t.answer).collect(),
@@ -61,6 +65,7 @@ impl ReplayBackend {
             answers,
             backend,
             model,
+            read_prompts,
         })
     }
 
@@ -84,6 +89,13 @@ impl VlmBackend for ReplayBackend {
 
     fn max_concurrency(&self) -> usize {
         usize::MAX
+    }
+
+    /// As the recorded backend: a recording of a symbolic planner (no
+    /// prompt, no image) is replayed without building prompts, so the
+    /// requests match it (an image is part of the fingerprint).
+    fn reads_prompt(&self) -> bool {
+        self.read_prompts
     }
 
     fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
