@@ -23,6 +23,19 @@ fn scenarios() -> PathBuf {
 
 /// Runs `proact eval ARGS --out X --markdown Y`; the JSON and Markdown.
 fn eval(args: &[&str]) -> (Value, String) {
+    let (v, md, code) = eval_code(args);
+    assert_eq!(code, Some(0), "eval {args:?}");
+    (v, md)
+}
+
+/// [`eval`] where trials may fail (exit 0 or 1, the JSON written).
+fn eval_any(args: &[&str]) -> (Value, String) {
+    let (v, md, code) = eval_code(args);
+    assert!(matches!(code, Some(0 | 1)), "eval {args:?}: exit {code:?}");
+    (v, md)
+}
+
+fn eval_code(args: &[&str]) -> (Value, String, Option<i32>) {
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("eval.json");
     let md = dir.path().join("eval.md");
@@ -36,15 +49,35 @@ fn eval(args: &[&str]) -> (Value, String) {
         .arg(&md)
         .output()
         .expect("runs");
-    assert!(
-        out.status.success(),
+    let shown = format!(
         "eval {args:?}: {}\n{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = std::fs::read_to_string(&json).expect("json written");
+    let text = std::fs::read_to_string(&json).unwrap_or_else(|e| panic!("{e}: {shown}"));
     let v: Value = serde_json::from_str(&text).expect("valid JSON");
-    (v, std::fs::read_to_string(&md).expect("markdown written"))
+    conforms(&v);
+    let md = std::fs::read_to_string(&md).expect("markdown written");
+    if !out.status.success() {
+        eprintln!("{shown}");
+    }
+    (v, md, out.status.code())
+}
+
+/// `v` (a report, or an array of them) conforms to the published schema.
+fn conforms(v: &Value) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/schemas/EvalReport.json");
+    let schema: Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("the schema")).expect("JSON");
+    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
+    let reports = match v {
+        Value::Array(a) => a.iter().collect(),
+        one => vec![one],
+    };
+    for r in reports {
+        let errors: Vec<String> = validator.iter_errors(r).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{}: {errors:?}", path.display());
+    }
 }
 
 /// Checks the §5 fields of one report; returns its scenarios by name.
@@ -72,9 +105,21 @@ fn scenarios_of(r: &Value) -> Vec<(String, Value)> {
                 "vlm_calls",
                 "wasted_actions",
                 "detection_latency_ms",
+                // §10
+                "aborted_actions",
+                "time_s",
+                "longest_action_s",
+                "missed_detections",
+                "false_detections",
+                "observer_failed",
             ] {
                 assert!(s.get(key).is_some(), "missing {key}: {s}");
             }
+            assert_eq!(
+                s.get("first_attempt_success_rate").is_some(),
+                r["level"] == "plan",
+                "first_attempt_success_rate at plan level only: {s}"
+            );
             (s["name"].as_str().expect("name").to_owned(), s.clone())
         })
         .collect()
@@ -103,15 +148,47 @@ fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
                 );
             }
         }
-        // Every scenario but S1 has a disturbance whose detection is timed
-        // (a goal change arrives on the goal key: latency 0).
-        for (name, s) in got.iter().skip(1) {
+        // Each disturbance is paired with the report of it, by kind: none
+        // missed, none false (clean perception), each latency in its kind.
+        let kinds: [&[&str]; 7] = [
+            &[],
+            &["object_added"],
+            &["object_added"],
+            &["object_added"],
+            &["object_removed"],
+            &["goal_changed"],
+            &["goal_changed", "object_added"],
+        ];
+        for ((name, s), want) in got.iter().zip(kinds) {
+            assert_eq!(s["missed_detections"], 0.0, "{level} {name}: {s}");
+            assert_eq!(s["false_detections"], 0.0, "{level} {name}: {s}");
+            assert_eq!(s["observer_failed"], 0, "{level} {name}: {s}");
+            let lat = &s["detection_latency_ms"];
+            let by_kind: Vec<&str> = lat["by_kind"]
+                .as_object()
+                .map(|m| m.keys().map(String::as_str).collect())
+                .unwrap_or_default();
+            assert_eq!(by_kind, want, "{level} {name}: {lat}");
+            for k in want {
+                let max = lat["by_kind"][k]["max"].as_f64().expect("max");
+                assert!(max <= lat["max"].as_f64().expect("max"), "{lat}");
+            }
+            // Additions are seen within a second of the simulated clock.
+            if want.contains(&"object_added") {
+                let added = lat["by_kind"]["object_added"]["max"].as_f64();
+                assert!(
+                    added.is_some_and(|m| m > 0.0 && m < 1000.0),
+                    "{name}: {lat}"
+                );
+            }
+            let (time, longest) = (s["time_s"].as_f64(), s["longest_action_s"].as_f64());
             assert!(
-                s["detection_latency_ms"]["max"]
-                    .as_f64()
-                    .is_some_and(|m| m >= 0.0),
+                matches!((time, longest), (Some(t), Some(l)) if l > 0.0 && l < t),
                 "{level} {name}: {s}"
             );
+            if level == "plan" {
+                assert_eq!(s["first_attempt_success_rate"], 100.0, "{name}: {s}");
+            }
         }
         assert!(got[0].1["detection_latency_ms"].is_null(), "S1 has none");
         assert_eq!(v["average"]["success_rate"], 100.0);
@@ -156,6 +233,14 @@ fn reactive_monitors_waste_actions_on_removal_where_continuous_does_not() {
 
 #[test]
 fn bad_arguments_are_refused_with_exit_2() {
+    // A goal given only as text: nothing could judge success on it (any
+    // end state would score 100 %).
+    let dir = tempfile::tempdir().expect("tempdir");
+    let s1 = std::fs::read_to_string(scenarios().join("S1.toml")).expect("S1");
+    let assign = "assign = { shape = \"red_basket\", food = \"white_basket\" }";
+    assert!(s1.contains(assign), "S1's goal changed: update this test");
+    let text_only = dir.path().join("text-only.toml");
+    std::fs::write(&text_only, s1.replace(&format!(",\n         {assign}"), "")).expect("written");
     for (args, needle) in [
         (
             vec!["--scenarios", "no/such/file.toml"],
@@ -170,6 +255,10 @@ fn bad_arguments_are_refused_with_exit_2() {
             "--strategy",
         ),
         (vec!["--scenarios", "S1", "--trials", "0"], "--trials"),
+        (
+            vec!["--scenarios", text_only.to_str().expect("utf-8")],
+            "text-only.toml: goal.assign: missing",
+        ),
     ] {
         let out = proact().arg("eval").args(&args).output().expect("runs");
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -246,6 +335,8 @@ async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
             "fake-gpt",
             "--trials",
             "2",
+            "--reask",
+            "2",
             "--set",
             &format!("planner.openai.base_url={base:?}"),
             "--set",
@@ -259,8 +350,10 @@ async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
     let (_, s1) = &scenarios_of(&v)[0];
     assert_eq!(s1["success_rate"], 100.0, "{v}");
     assert_eq!(s1["efficiency"], 100.0, "{v}");
-    // 2 trials; the first needed a re-ask after the prose answer.
+    // 2 trials; the first needed a re-ask after the prose answer: a
+    // success, but not at the first attempt.
     assert_eq!(s1["vlm_calls"], 1.5, "{v}");
+    assert_eq!(s1["first_attempt_success_rate"], 50.0, "{v}");
     let got = vlm.received();
     assert_eq!(got.len(), 4, "503, prose, two plans");
     for r in &got {
@@ -272,4 +365,88 @@ async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
             "the augmented image is sent"
         );
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plan_level_gives_the_backend_one_shot_by_default() {
+    // As the paper's Tables II/III: an invalid first answer is a failed
+    // trial, not a re-ask.
+    let vlm = FakeVlm::start().await.expect("fake server");
+    vlm.push(Scripted::chat("First the cube, then the banana."));
+    vlm.fallback(answer_from_prompt);
+    let base = vlm.base_url();
+    let (v, _) = tokio::task::spawn_blocking(move || {
+        eval_any(&[
+            "--scenarios",
+            "S1",
+            "--level",
+            "plan",
+            "--backend",
+            "openai",
+            "--model",
+            "fake-gpt",
+            "--trials",
+            "2",
+            "--set",
+            &format!("planner.openai.base_url={base:?}"),
+        ])
+    })
+    .await
+    .expect("joins");
+    let (_, s1) = &scenarios_of(&v)[0];
+    assert_eq!(s1["success_rate"], 50.0, "{v}");
+    assert_eq!(s1["first_attempt_success_rate"], 50.0, "{v}");
+    assert_eq!(s1["vlm_calls"], 1.0, "one call per trial: {v}");
+    assert_eq!(s1["efficiency"], 100.0, "over the successful trial: {v}");
+    assert_eq!(vlm.received().len(), 2);
+}
+
+#[test]
+fn a_flawed_backend_recorded_in_eval_replays_to_the_same_results() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = dir.path().join("flawed.mcap");
+    let rec_set = format!("planner.record={:?}", rec.to_str().expect("utf-8"));
+    let base = [
+        "--scenarios",
+        "S2",
+        "S5",
+        "--trials",
+        "2",
+        "--set",
+        "planner.flawed.rate=0.5",
+        "--set",
+        "planner.flawed.seed=11",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--backend", "flawed", "--set", &rec_set]);
+    let (flawed, _) = eval_any(&args);
+    assert_eq!(flawed["backend"], "flawed");
+    assert!(
+        flawed["model"]
+            .as_str()
+            .is_some_and(|m| m.contains("50 % faults")),
+        "{flawed}"
+    );
+    // Half the answers are faulty: the planner re-asks (at episode level,
+    // planner.max_attempts), so there are more calls than plan requests.
+    let calls: f64 = scenarios_of(&flawed)
+        .iter()
+        .map(|(_, s)| {
+            s["vlm_calls"].as_f64().unwrap_or(0.0) - s["replans"].as_f64().unwrap_or(0.0) - 1.0
+        })
+        .sum();
+    assert!(calls > 0.0, "no re-asks at a 50 % fault rate: {flawed}");
+    assert!(rec.exists(), "planner.record wrote nothing");
+
+    let replay = format!("replay:{}", rec.to_str().expect("utf-8"));
+    let mut args = base.to_vec();
+    args.extend(["--backend", &replay]);
+    let (replayed, _) = eval_any(&args);
+    assert_eq!(replayed["backend"], "replay");
+    // Every per-scenario measure is simulated and seeded: the same.
+    assert_eq!(
+        replayed["scenarios"], flawed["scenarios"],
+        "{replayed}\n{flawed}"
+    );
+    assert_eq!(replayed["simulated_s"], flawed["simulated_s"]);
 }

@@ -7,6 +7,9 @@ use super::*;
 pub(crate) struct Backend {
     pub(crate) planner: Planner,
     pub(crate) rt: tokio::runtime::Handle,
+    /// `planner.record`: every exchange, as the service records them (a
+    /// `replay:` backend answers the same requests from it).
+    pub(crate) recorder: Option<Arc<proact_cloud::record::PlannerRecorder>>,
 }
 
 /// A `PlanLink` that plans each request at once with `planner` (blocking
@@ -42,19 +45,29 @@ impl<'a> InProcess<'a> {
             Err(e) => Err((ErrorCode::BadRequest, e.to_string())),
             Ok(()) => {
                 let outcome = b.rt.block_on(b.planner.plan(req));
+                if let Some(rec) = &b.recorder {
+                    let backend = b.planner.backend();
+                    let fingerprint = proact_cloud::fingerprint::fingerprint(req);
+                    rec.exchange(req, fingerprint, backend.name(), backend.model(), &outcome);
+                }
                 attempts = outcome.attempts();
                 self.calls += attempts;
                 outcome.result
             }
         };
         let latency_ms = started.elapsed().as_secs_f64() * 1e3;
-        proact_cloud::reply::planned(
+        let reply = proact_cloud::reply::planned(
             req,
             proact_cloud::reply::Answerer::of(&b.planner),
             latency_ms,
             attempts,
             result,
-        )
+        );
+        if let Some(rec) = &b.recorder {
+            rec.request(req);
+            rec.reply(&reply);
+        }
+        reply
     }
 }
 
@@ -84,5 +97,6 @@ pub(crate) fn builtin(rt: &tokio::runtime::Runtime) -> Backend {
             Strategy::Proact,
         ),
         rt: rt.handle().clone(),
+        recorder: None,
     }
 }

@@ -44,7 +44,9 @@ use proact_edge::agent::{AgentConfig, Outbound, PlanLink};
 use proact_edge::monitor::MonitorMode;
 use proact_edge::runner::Cell;
 use proact_edge::sim::{RigConfig, SimRig};
-use proact_protocol::{ErrorCode, PlanReply, PlanRequest, ReplyStatus, Strategy, Validate as _};
+use proact_protocol::{
+    DisturbanceKind, ErrorCode, PlanReply, PlanRequest, ReplyStatus, Strategy, Validate as _,
+};
 use proact_sim::scenario::Scenario;
 use serde::Serialize;
 
@@ -57,7 +59,7 @@ pub use trial::oracle_steps;
 use trial::{Ctx, Trial, failed};
 
 /// Which of the paper's evaluations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Level {
     Episode,
@@ -83,6 +85,9 @@ pub struct Options {
     pub trials: u32,
     pub seed: u64,
     pub jobs: usize,
+    /// Re-asks after an invalid answer: plan level defaults to none (the
+    /// paper's one shot), episode level to `planner.max_attempts` − 1.
+    pub reask: Option<u32>,
     /// Draw progress bars on stderr (when it is a terminal).
     pub progress: bool,
 }
@@ -90,6 +95,22 @@ pub struct Options {
 /// Loads every scenario PATH names: a file, a folder of `*.toml` files (in
 /// name order), or the name of an embedded scenario (S1 to S7).
 pub fn load_scenarios(paths: &[String]) -> anyhow::Result<Vec<Scenario>> {
+    Ok(load_from(paths)?.into_iter().map(|(_, s)| s).collect())
+}
+
+/// [`load_scenarios`], refusing any scenario whose success cannot be
+/// judged ([`Scenario::judgeable`]): the error names the file and field.
+pub fn load_judgeable(paths: &[String]) -> anyhow::Result<Vec<Scenario>> {
+    let loaded = load_from(paths)?;
+    for (origin, s) in &loaded {
+        s.judgeable()
+            .map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+    }
+    Ok(loaded.into_iter().map(|(_, s)| s).collect())
+}
+
+/// The scenarios with where each came from (a file, or an embedded name).
+fn load_from(paths: &[String]) -> anyhow::Result<Vec<(String, Scenario)>> {
     let mut out = Vec::new();
     for p in paths {
         let path = Path::new(p);
@@ -104,10 +125,11 @@ pub fn load_scenarios(paths: &[String]) -> anyhow::Result<Vec<Scenario>> {
                 anyhow::bail!("--scenarios {p}: the folder has no .toml scenario files");
             }
             for f in files {
-                out.push(Scenario::load(&f).map_err(|e| anyhow::anyhow!("{e}"))?);
+                let s = Scenario::load(&f).map_err(|e| anyhow::anyhow!("{e}"))?;
+                out.push((f.display().to_string(), s));
             }
         } else {
-            out.push(crate::demo::load_scenario(p)?);
+            out.push((p.clone(), crate::demo::load_scenario(p)?));
         }
     }
     if out.is_empty() {
@@ -124,7 +146,19 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
         .planner
         .backend()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let attempts = config.planner.raw.max_attempts;
+    // Plan level is the paper's one shot unless re-asks are asked for.
+    let attempts = match (opts.reask, opts.level) {
+        (Some(k), _) => k.saturating_add(1),
+        (None, Level::Plan) => 1,
+        (None, Level::Episode) => config.planner.raw.max_attempts,
+    };
+    let recorder = match &config.planner.record {
+        Some(path) => Some(Arc::new(
+            proact_cloud::record::PlannerRecorder::create(path)
+                .map_err(|e| anyhow::anyhow!("planner.record: {e}"))?,
+        )),
+        None => None,
+    };
     let agent = AgentConfig::from_edge(&config.edge);
     for scenario in &opts.scenarios {
         proact_edge::sim::warn_hidden(scenario, &agent.camera);
@@ -136,6 +170,7 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
         under_test: Backend {
             planner: Planner::new(backend.clone(), attempts, config.planner.raw.strategy),
             rt: rt.handle().clone(),
+            recorder: recorder.clone(),
         },
         builtin: builtin(&rt),
         oracle: opts
@@ -192,6 +227,10 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
         b.finish_and_clear();
     }
     let wall = started.elapsed();
+    if let Some(rec) = &recorder {
+        rec.finish()
+            .map_err(|e| anyhow::anyhow!("planner.record: {e}"))?;
+    }
     let trials: Vec<Trial> = results
         .into_iter()
         .map(|m| {
@@ -215,7 +254,7 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
                 .map(|(_, t)| t)
                 .collect();
             simulated += ts.iter().map(|t| t.simulated_s).sum::<f64>();
-            scenarios.push(summarise(&sc.name, &ts));
+            scenarios.push(summarise(&sc.name, opts.level, &ts));
         }
         let average = average(&scenarios);
         reports.push(Report {
@@ -283,6 +322,11 @@ pub struct Args {
     /// Trials run at once (default: the number of cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+    /// Re-ask the backend up to K times after an invalid answer (default:
+    /// plan level none, the paper's one shot; episode level
+    /// planner.max_attempts − 1).
+    #[arg(long, value_name = "K")]
+    pub reask: Option<u32>,
     /// Write the results as JSON here.
     #[arg(long, value_name = "FILE.json")]
     pub out: Option<PathBuf>,
@@ -304,6 +348,7 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
         trials,
         seed,
         jobs,
+        reask,
         out,
         markdown,
         quiet,
@@ -312,7 +357,7 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
     let opts = match options(
         config, &scenarios, level, &strategy, &monitor, trials, seed, jobs, quiet,
     ) {
-        Ok(o) => o,
+        Ok(o) => Options { reask, ..o },
         Err(e) => return crate::fail(crate::BAD_INPUT, &e),
     };
     let reports = match run(config, &opts) {
@@ -393,13 +438,14 @@ pub fn options(
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     Ok(Options {
-        scenarios: load_scenarios(scenarios)?,
+        scenarios: load_judgeable(scenarios)?,
         level,
         strategies,
         monitors,
         trials,
         seed: seed.unwrap_or(config.edge.sim.seed),
         jobs: jobs.unwrap_or(cores).max(1),
+        reask: None,
         progress: !quiet,
     })
 }

@@ -8,14 +8,48 @@ use super::*;
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Trial {
     pub(crate) success: bool,
+    /// Plan level: the backend's first answer was valid and its plan
+    /// reached the goal.
+    pub(crate) first_attempt: bool,
     pub(crate) steps: u32,
-    pub(crate) min_steps: u32,
+    /// What efficiency is measured against; `None` when the perfect
+    /// observer (episode) or the optimal planner (plan) could not finish.
+    pub(crate) min_steps: Option<u32>,
     pub(crate) replans: u32,
     pub(crate) vlm_calls: u32,
     pub(crate) wasted: u32,
-    pub(crate) latencies_ms: Vec<f64>,
+    pub(crate) aborted: u32,
+    /// Detection latencies with their disturbances' kinds.
+    pub(crate) latencies_ms: Vec<(DisturbanceKind, f64)>,
+    pub(crate) missed_detections: u32,
+    pub(crate) false_detections: u32,
+    /// Simulated seconds to the episode's end.
     pub(crate) simulated_s: f64,
+    pub(crate) motion_s: f64,
+    pub(crate) longest_action_s: f64,
     pub(crate) error: Option<String>,
+}
+
+impl Trial {
+    /// The measures every trial shares, from its outcome.
+    fn of(o: &proact_edge::agent::Outcome) -> Self {
+        Self {
+            success: o.success,
+            wasted: o.wasted_actions,
+            aborted: o.aborted_actions,
+            latencies_ms: o
+                .detection_latency_by_kind
+                .iter()
+                .map(|&(k, s)| (k, s * 1e3))
+                .collect(),
+            missed_detections: o.missed_detections,
+            false_detections: o.false_detections,
+            simulated_s: o.time_s,
+            motion_s: o.action_s,
+            longest_action_s: o.longest_action_s,
+            ..Self::default()
+        }
+    }
 }
 
 pub(crate) struct Ctx<'a> {
@@ -74,15 +108,11 @@ impl Ctx<'_> {
         // Executed = run to the end or run until it failed; an action
         // stopped early because the scene changed is not counted.
         Trial {
-            success: o.success,
             steps: o.steps + o.failed_actions,
-            min_steps: self.oracle_steps(index, scenario).unwrap_or(o.steps),
+            min_steps: self.oracle_steps(index, scenario),
             replans: o.replans,
             vlm_calls: link.calls,
-            wasted: o.wasted_actions,
-            latencies_ms: o.detection_latency_s.iter().map(|s| s * 1e3).collect(),
-            simulated_s: o.time_s,
-            error: None,
+            ..Trial::of(&o)
         }
     }
 
@@ -130,11 +160,14 @@ impl Ctx<'_> {
                 scenario.name
             ));
         };
-        let min_steps = proact_cloud::builtin::min_steps(&req.state, &req.goal).unwrap_or(0) as u32;
+        let min_steps = proact_cloud::builtin::min_steps(&req.state, &req.goal)
+            .ok()
+            .and_then(|n| u32::try_from(n).ok());
         let mut test = InProcess::new(&self.under_test);
         let reply = test.answer(&req);
         let planned = reply.plan.len() as u32;
         let ok = reply.status == ReplyStatus::Ok;
+        let first = reply.attempts == 1;
         link.replies.push_back(reply);
         rig.agent_mut().freeze();
         while !rig.agent().finished() {
@@ -143,14 +176,12 @@ impl Ctx<'_> {
         let o = rig.outcome();
         Trial {
             success: ok && o.success,
+            first_attempt: ok && o.success && first,
             steps: planned,
             min_steps,
             replans: 0,
             vlm_calls: test.calls,
-            wasted: o.wasted_actions,
-            latencies_ms: o.detection_latency_s.iter().map(|s| s * 1e3).collect(),
-            simulated_s: o.time_s,
-            error: None,
+            ..Trial::of(&o)
         }
     }
 }
