@@ -450,3 +450,46 @@ fn a_flawed_backend_recorded_in_eval_replays_to_the_same_results() {
     );
     assert_eq!(replayed["simulated_s"], flawed["simulated_s"]);
 }
+
+#[test]
+fn the_relevance_filter_saves_the_replan_for_an_addition_already_in_place() {
+    // S3: a baseball added into the red basket, where the goal wants shapes.
+    let (v, md) = eval(&[
+        "--scenarios",
+        "S3",
+        "--monitor",
+        "continuous,continuous+relevance",
+        "--trials",
+        "1",
+    ]);
+    let reports = v.as_array().expect("one report per monitor");
+    let monitors: Vec<&str> = reports
+        .iter()
+        .filter_map(|r| r["monitor"].as_str())
+        .collect();
+    assert_eq!(monitors, ["continuous", "continuous+relevance"]);
+    let (_, plain) = &scenarios_of(&reports[0])[0];
+    let (_, filtered) = &scenarios_of(&reports[1])[0];
+    for s in [plain, filtered] {
+        assert_eq!(s["success_rate"], 100.0, "{s}");
+        assert_eq!(s["efficiency"], 100.0, "{s}");
+    }
+    assert_eq!(plain["filtered_replans"], 0.0, "{plain}");
+    assert_eq!(filtered["filtered_replans"], 1.0, "{filtered}");
+    let calls = |s: &Value| s["vlm_calls"].as_f64().unwrap_or(0.0);
+    assert_eq!(calls(filtered), calls(plain) - 1.0, "{plain}\n{filtered}");
+    assert!(md.contains("continuous+relevance"), "{md}");
+    // An unknown mode names the suffix.
+    let out = proact()
+        .args([
+            "eval",
+            "--scenarios",
+            "S3",
+            "--monitor",
+            "continuous+sometimes",
+        ])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("+relevance"));
+}

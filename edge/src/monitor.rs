@@ -181,9 +181,11 @@ impl Monitor {
 
 /// The relevance filter: whether a disturbance can affect the rest of the
 /// plan or the goal. An added object matters unless it already sits in the
-/// container the goal assigns it; a removed one matters if the remaining
-/// plan names it or it was not yet where the goal wants it; a goal change
-/// always matters.
+/// container the goal assigns it (or the goal assigns it none); a removed
+/// one matters only if the remaining plan names it — the goal asks nothing
+/// of an object that is gone, so one the plan no longer touches changes
+/// nothing; a container taken away matters if the remaining plan or the
+/// goal uses it; a goal change always matters.
 pub fn relevant(d: &Disturbance, remaining: &[Action], state: &EnvState, goal: &Goal) -> bool {
     match d.kind {
         DisturbanceKind::GoalChanged => true,

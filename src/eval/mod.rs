@@ -75,13 +75,54 @@ impl Level {
     }
 }
 
+/// A monitor mode and whether the relevance filter runs with it:
+/// `continuous`, `continuous+relevance`, `pre-action+relevance`, ...
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Watch {
+    pub mode: MonitorMode,
+    pub relevance: bool,
+}
+
+impl Watch {
+    const RELEVANCE: &'static str = "+relevance";
+
+    /// `MODE` (the filter as `edge.relevance_filter` says) or
+    /// `MODE+relevance` (the filter on).
+    pub fn parse(s: &str, relevance_default: bool) -> Result<Self, String> {
+        use std::str::FromStr as _;
+        let (mode, relevance) = match s.strip_suffix(Self::RELEVANCE) {
+            Some(mode) => (mode, true),
+            None => (s, relevance_default),
+        };
+        let mode = MonitorMode::from_str(mode)
+            .map_err(|e| format!("{e} (add {} for the relevance filter)", Self::RELEVANCE))?;
+        Ok(Self { mode, relevance })
+    }
+}
+
+impl std::fmt::Display for Watch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.mode)?;
+        if self.relevance {
+            f.write_str(Self::RELEVANCE)?;
+        }
+        Ok(())
+    }
+}
+
+impl Serialize for Watch {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct Options {
     pub scenarios: Vec<Scenario>,
     pub level: Level,
     pub strategies: Vec<Strategy>,
-    pub monitors: Vec<MonitorMode>,
+    pub monitors: Vec<Watch>,
     pub trials: u32,
     pub seed: u64,
     pub jobs: usize,
@@ -182,7 +223,7 @@ pub fn run(config: &ProactConfig, opts: &Options) -> anyhow::Result<Vec<Report>>
     // The perception models are shared; build them before the clock starts.
     let _ = proact_edge::perception::pose::library();
 
-    let combos: Vec<(Strategy, MonitorMode)> = opts
+    let combos: Vec<(Strategy, Watch)> = opts
         .strategies
         .iter()
         .flat_map(|s| opts.monitors.iter().map(move |m| (*s, *m)))
@@ -310,7 +351,8 @@ pub struct Args {
     /// Prompting strategies, comma-separated (default: planner.strategy).
     #[arg(long, value_delimiter = ',', value_name = "S")]
     pub strategy: Vec<String>,
-    /// Monitor modes, comma-separated (default: edge.monitor).
+    /// Monitor modes, comma-separated (default: edge.monitor); MODE+relevance
+    /// runs MODE with the relevance filter (edge.relevance_filter).
     #[arg(long, value_delimiter = ',', value_name = "M")]
     pub monitor: Vec<String>,
     /// Trials per scenario and combination; trial k uses seed + k.
@@ -425,12 +467,16 @@ pub fn options(
             .map(|s| Strategy::from_str(s).map_err(|e| anyhow::anyhow!("--strategy: {e}")))
             .collect::<anyhow::Result<_>>()?
     };
+    let relevance = config.edge.edge.relevance_filter;
     let monitors = if monitor.is_empty() {
-        vec![config.edge.edge.monitor]
+        vec![Watch {
+            mode: config.edge.edge.monitor,
+            relevance,
+        }]
     } else {
         monitor
             .iter()
-            .map(|m| MonitorMode::from_str(m).map_err(|e| anyhow::anyhow!("--monitor: {e}")))
+            .map(|m| Watch::parse(m, relevance).map_err(|e| anyhow::anyhow!("--monitor: {e}")))
             .collect::<anyhow::Result<_>>()?
     };
     if trials == 0 {

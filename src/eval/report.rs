@@ -20,6 +20,8 @@ pub struct ScenarioResult {
     /// optimal planner) could not finish: they have no efficiency.
     pub observer_failed: u32,
     pub replans: f64,
+    /// Mean plan requests the relevance filter saved (0 without it).
+    pub filtered_replans: f64,
     pub vlm_calls: f64,
     pub wasted_actions: f64,
     /// Mean actions stopped mid-motion because the scene changed.
@@ -86,9 +88,10 @@ pub struct Report {
     pub backend: String,
     pub model: Option<String>,
     pub strategy: Strategy,
-    /// `continuous`, `pre-action`, `post-execution` or `on-failure`.
+    /// `continuous`, `pre-action`, `post-execution` or `on-failure`, with
+    /// `+relevance` where the relevance filter ran.
     #[schemars(with = "String")]
-    pub monitor: MonitorMode,
+    pub monitor: Watch,
     pub trials: u32,
     pub seed: u64,
     pub scenarios: Vec<ScenarioResult>,
@@ -160,6 +163,7 @@ pub(crate) fn summarise(name: &str, level: Level, ts: &[&Trial]) -> ScenarioResu
             .filter(|t| t.error.is_none() && t.min_steps.is_none())
             .count() as u32,
         replans: round2(mean(ts.iter().map(|t| f64::from(t.replans)))),
+        filtered_replans: round2(mean(ts.iter().map(|t| f64::from(t.filtered)))),
         vlm_calls: round2(mean(ts.iter().map(|t| f64::from(t.vlm_calls)))),
         wasted_actions: round2(mean(ts.iter().map(|t| f64::from(t.wasted)))),
         aborted_actions: round2(mean(ts.iter().map(|t| f64::from(t.aborted)))),

@@ -16,6 +16,8 @@ pub(crate) struct Trial {
     /// observer (episode) or the optimal planner (plan) could not finish.
     pub(crate) min_steps: Option<u32>,
     pub(crate) replans: u32,
+    /// Replans the relevance filter saved.
+    pub(crate) filtered: u32,
     pub(crate) vlm_calls: u32,
     pub(crate) wasted: u32,
     pub(crate) aborted: u32,
@@ -69,12 +71,13 @@ impl Ctx<'_> {
         &self,
         scenario: &Scenario,
         strategy: Strategy,
-        monitor: MonitorMode,
+        watch: Watch,
         seed: u64,
     ) -> anyhow::Result<SimRig> {
         let mut cfg = self.agent.clone();
         cfg.strategy = strategy;
-        cfg.monitor = monitor;
+        cfg.monitor = watch.mode;
+        cfg.relevance_filter = watch.relevance;
         let rig = RigConfig { seed, ..self.rig };
         let segmenter = self
             .config
@@ -96,10 +99,10 @@ impl Ctx<'_> {
         index: usize,
         scenario: &Scenario,
         strategy: Strategy,
-        monitor: MonitorMode,
+        watch: Watch,
         seed: u64,
     ) -> Trial {
-        let mut rig = match self.rig(scenario, strategy, monitor, seed) {
+        let mut rig = match self.rig(scenario, strategy, watch, seed) {
             Ok(r) => r,
             Err(e) => return failed(format!("{e:#}")),
         };
@@ -111,6 +114,7 @@ impl Ctx<'_> {
             steps: o.steps + o.failed_actions,
             min_steps: self.oracle_steps(index, scenario),
             replans: o.replans,
+            filtered: o.filtered,
             vlm_calls: link.calls,
             ..Trial::of(&o)
         }
@@ -119,7 +123,11 @@ impl Ctx<'_> {
     pub(crate) fn plan(&self, scenario: &Scenario, strategy: Strategy, seed: u64) -> Trial {
         // The paper's detection (continuous) brings the scene to the moment
         // its last disturbance has been seen; the builtin planner drives.
-        let mut rig = match self.rig(scenario, strategy, MonitorMode::Continuous, seed) {
+        let watch = Watch {
+            mode: MonitorMode::Continuous,
+            relevance: self.agent.relevance_filter,
+        };
+        let mut rig = match self.rig(scenario, strategy, watch, seed) {
             Ok(r) => r,
             Err(e) => return failed(format!("{e:#}")),
         };
