@@ -407,6 +407,9 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                 scenario.name,
                 if o.success {
                     "goal reached"
+                } else if o.plan_completed {
+                    "plan completed; the goal assigns no containers, so whether it is met \
+                     cannot be checked"
                 } else {
                     "goal NOT reached"
                 }

@@ -199,6 +199,8 @@ fn run(
         cell.agent().workcell().name,
         if o.success {
             "goal reached"
+        } else if o.plan_completed {
+            "plan completed (the goal assigns no containers: cannot be checked)"
         } else {
             "goal not reached"
         },

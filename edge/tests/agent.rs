@@ -508,3 +508,46 @@ fn an_object_added_during_the_last_actions_final_frames_is_sorted_before_the_end
     assert!(outcome.success, "{outcome:?}");
     assert_eq!(outcome.wasted_actions, 0, "{outcome:?}");
 }
+
+/// A model that reads the text of a goal the agent cannot check: it plans
+/// with `meaning` (what the text says, as containers).
+struct Reader {
+    meaning: proact_protocol::Goal,
+    inner: Instant,
+}
+
+impl PlanLink for Reader {
+    fn request(&mut self, req: &PlanRequest) {
+        let mut req = req.clone();
+        req.goal = self.meaning.clone();
+        self.inner.request(&req);
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.inner.poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        self.inner.publish(out);
+    }
+}
+
+#[test]
+fn a_text_only_goal_ends_in_plan_completed_never_in_success() {
+    let mut s = scenario("S1");
+    let meaning = s.goal.clone();
+    s.goal.assign = None;
+    let mut rig = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Reader {
+        meaning,
+        inner: Instant::default(),
+    };
+    let o = rig.run(&mut link);
+    let kinds: Vec<&str> = link.inner.events.iter().map(|e| e.body.kind()).collect();
+    let done = kinds.iter().position(|k| *k == "plan_completed");
+    assert!(done.is_some(), "{kinds:?}");
+    assert_eq!(kinds.last(), Some(&"episode_finished"), "{kinds:?}");
+    assert!(o.plan_completed && !o.success, "{o:?}");
+    // The plan did run: every object is where the text says, yet nothing
+    // called it a success (the simulator's truth cannot judge it either).
+    assert_eq!(o.steps, 8, "{o:?}");
+    assert!(!rig.world().goal_reached());
+}

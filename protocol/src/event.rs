@@ -105,6 +105,13 @@ pub enum EventBody {
         replans: u32,
         wasted_actions: u32,
     },
+    /// The plan ran out with nothing left to replan for, but the goal
+    /// assigns nothing (text only): whether it is met cannot be checked.
+    /// Precedes `episode_finished` with `success: false`.
+    PlanCompleted {
+        steps: u32,
+        replans: u32,
+    },
     /// The robot cannot be commanded (no fresh joint state, a driver
     /// fault): the agent holds, sends nothing to the arm, and waits.
     RobotHolding {
@@ -132,6 +139,7 @@ impl EventBody {
             EventBody::ActionAborted { .. } => "action_aborted",
             EventBody::ActionFailed { .. } => "action_failed",
             EventBody::EpisodeFinished { .. } => "episode_finished",
+            EventBody::PlanCompleted { .. } => "plan_completed",
             EventBody::RobotHolding { .. } => "robot_holding",
             EventBody::RobotResumed { .. } => "robot_resumed",
         }
@@ -174,6 +182,7 @@ impl Validate for Event {
             | EventBody::ActionStarted { .. }
             | EventBody::ActionFinished { .. }
             | EventBody::EpisodeFinished { .. }
+            | EventBody::PlanCompleted { .. }
             | EventBody::RobotResumed { .. } => Ok(()),
         }
     }

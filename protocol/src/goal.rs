@@ -61,6 +61,41 @@ impl Goal {
     }
 }
 
+/// How an end state measures against a goal: the one success rule that
+/// the simulator, the agent and the evaluation share ([`Goal::verdict`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Every object is in the container the goal assigns its label (an
+    /// object whose label the goal assigns nothing may be anywhere).
+    Reached,
+    /// Some object is not where the goal wants it.
+    NotReached,
+    /// The goal assigns nothing (text only, or an empty `assign`): no end
+    /// state can be checked against it, and none is called a success.
+    CannotJudge,
+}
+
+impl Goal {
+    /// The verdict on `objects`, each as (label, the container it is in;
+    /// `None` on the table or in the gripper).
+    pub fn verdict<'a>(
+        &self,
+        objects: impl IntoIterator<Item = (&'a str, Option<&'a ContainerId>)>,
+    ) -> Verdict {
+        if self.assign.as_ref().is_none_or(BTreeMap::is_empty) {
+            return Verdict::CannotJudge;
+        }
+        let met = objects
+            .into_iter()
+            .all(|(label, at)| self.target_for_label(label).is_none_or(|t| at == Some(t)));
+        if met {
+            Verdict::Reached
+        } else {
+            Verdict::NotReached
+        }
+    }
+}
+
 impl Validate for Goal {
     fn validate_at(&self, at: Path<'_>) -> Result<(), Invalid> {
         text(at.field("text"), &self.text, MAX_GOAL_TEXT, false)?;
@@ -81,5 +116,30 @@ impl Validate for Goal {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod verdict_tests {
+    use super::*;
+
+    #[test]
+    fn one_rule_for_every_judge() {
+        let red = ContainerId::new("red_basket").expect("id");
+        let white = ContainerId::new("white_basket").expect("id");
+        let mut goal = Goal::new("Shapes to red.");
+        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        goal.assign = Some(BTreeMap::new());
+        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        goal.assign = Some(BTreeMap::from([("shape".to_owned(), red.clone())]));
+        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::Reached);
+        assert_eq!(goal.verdict([("cube", Some(&white))]), Verdict::NotReached);
+        assert_eq!(goal.verdict([("cube", None)]), Verdict::NotReached);
+        // The banana (food) is not constrained by this goal.
+        assert_eq!(
+            goal.verdict([("cube", Some(&red)), ("banana", None)]),
+            Verdict::Reached
+        );
+        assert_eq!(goal.verdict(std::iter::empty()), Verdict::Reached);
     }
 }

@@ -43,7 +43,7 @@ pub mod version;
 pub use codec::{DecodeError, EncodeError, Message, decode, encode};
 pub use event::{Event, EventBody};
 pub use geometry::Pose;
-pub use goal::Goal;
+pub use goal::{Goal, Verdict};
 pub use ids::{ContainerId, IdError, InstanceId, ObjectId, RobotId};
 pub use keys::{Key, KeySpace, RobotTopic};
 pub use plan::{Action, Plan};

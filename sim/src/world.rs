@@ -474,13 +474,24 @@ impl World {
             .collect()
     }
 
-    /// The goal in force is met: every object is in the container its label
+    /// The goal in force is met ([`Goal::verdict`], the rule the agent
+    /// and the evaluation use): every object is in the container its label
     /// or category is assigned to (objects the goal does not constrain may
-    /// be anywhere).
+    /// be anywhere). A goal that assigns nothing is never met: it cannot be
+    /// checked.
     pub fn goal_reached(&self) -> bool {
-        self.objects
-            .iter()
-            .all(|o| self.wanted_elsewhere(o).is_none())
+        self.verdict() == proact_protocol::Verdict::Reached
+    }
+
+    /// The goal in force against the truth.
+    pub fn verdict(&self) -> proact_protocol::Verdict {
+        self.goal.verdict(self.objects.iter().map(|o| {
+            let at = match o.at {
+                Where::In(i) => self.containers.get(i).map(|c| &c.id),
+                Where::Table | Where::Held => None,
+            };
+            (o.kind.label, at)
+        }))
     }
 
     /// The ground truth as an `EnvState`, with the simulator's uids as IDs.

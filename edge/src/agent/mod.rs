@@ -675,18 +675,22 @@ impl Agent {
         keep
     }
 
-    /// The goal check on the perceived state.
-    fn perceived_goal_reached(&self, state: &EnvState) -> bool {
+    /// The goal check on the perceived state ([`Goal::verdict`], the rule
+    /// the simulator and the evaluation use).
+    fn perceived_verdict(&self, state: &EnvState) -> proact_protocol::Verdict {
         let Some(goal) = &self.goal else {
-            return false;
+            return proact_protocol::Verdict::CannotJudge;
         };
-        state
-            .objects
-            .iter()
-            .all(|o| match goal.target_for_label(&o.label) {
-                None => true,
-                Some(t) => o.location == proact_protocol::Location::Container(t.clone()),
-            })
+        goal.verdict(
+            state
+                .objects
+                .iter()
+                .map(|o| (o.label.as_str(), o.location.container())),
+        )
+    }
+
+    fn perceived_goal_reached(&self, state: &EnvState) -> bool {
+        self.perceived_verdict(state) == proact_protocol::Verdict::Reached
     }
 
     fn finish(&mut self, link: &mut dyn PlanLink, success: bool) {
@@ -802,8 +806,24 @@ impl Agent {
         }
         self.end_looked = false;
         let found = self.look(link, Moment::PlanDone, state);
-        let reached = self.perceived_goal_reached(state);
-        if found.is_empty() && reached {
+        let verdict = self.perceived_verdict(state);
+        if found.is_empty() && verdict == proact_protocol::Verdict::CannotJudge {
+            // A goal given only as text: the plan ran, nothing changed, but
+            // nothing can tell whether the instruction is met. Say so, and
+            // do not call it a success.
+            tracing::info!(
+                "robot {}: plan completed; the goal assigns no containers, so whether it \
+                 is met cannot be checked",
+                self.cfg.robot
+            );
+            self.outcome.plan_completed = true;
+            let body = EventBody::PlanCompleted {
+                steps: self.outcome.steps,
+                replans: self.outcome.replans,
+            };
+            self.event(link, body);
+            self.finish(link, false);
+        } else if found.is_empty() && verdict == proact_protocol::Verdict::Reached {
             self.finish(link, true);
         } else {
             self.send_request(link, state, Reason::Replan, found);

@@ -31,6 +31,9 @@ pub struct Outcome {
     pub action_s: f64,
     /// The longest single action, seconds.
     pub longest_action_s: f64,
+    /// The plan ran out on a goal that assigns nothing (text only): not
+    /// a success, since it cannot be checked (`plan_completed`).
+    pub plan_completed: bool,
     /// Replans the relevance filter saved.
     pub filtered: u32,
     /// The plan length of the first adopted plan.
