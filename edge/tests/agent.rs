@@ -551,3 +551,66 @@ fn a_text_only_goal_ends_in_plan_completed_never_in_success() {
     assert_eq!(o.steps, 8, "{o:?}");
     assert!(!rig.world().goal_reached());
 }
+
+/// A planner that refuses every request with `code`, or fails transiently
+/// the first `transient` times and then plans.
+struct Refusing {
+    code: proact_protocol::ErrorCode,
+    transient: usize,
+    inner: Instant,
+    asked: usize,
+}
+
+impl PlanLink for Refusing {
+    fn request(&mut self, req: &PlanRequest) {
+        self.asked += 1;
+        if self.code == proact_protocol::ErrorCode::BackendError && self.asked > self.transient {
+            self.inner.request(req);
+            return;
+        }
+        self.inner.replies.push_back(proact_cloud::reply::planned(
+            req,
+            proact_cloud::reply::Answerer::BUILTIN,
+            0.0,
+            3,
+            Err((self.code, "no valid plan after 3 attempt(s)".into())),
+        ));
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.inner.poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        self.inner.publish(out);
+    }
+}
+
+#[test]
+fn the_same_request_refused_three_times_ends_the_episode_but_outages_are_waited_out() {
+    use proact_protocol::ErrorCode;
+    let s = scenario("S1");
+    let mut r = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Refusing {
+        code: ErrorCode::InvalidPlan,
+        transient: 0,
+        inner: Instant::default(),
+        asked: 0,
+    };
+    let o = r.run(&mut link);
+    assert!(!o.success);
+    assert_eq!(link.asked, 3, "asked three times, not until the time limit");
+    assert!(o.time_s < 10.0, "{o:?}");
+    let kinds: Vec<&str> = link.inner.events.iter().map(|e| e.body.kind()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "plan_failed").count(), 3);
+    assert_eq!(kinds.last(), Some(&"episode_finished"), "{kinds:?}");
+    // A backend that is down for a while is waited out (the backoff).
+    let mut r = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Refusing {
+        code: ErrorCode::BackendError,
+        transient: 5,
+        inner: Instant::default(),
+        asked: 0,
+    };
+    let o = r.run(&mut link);
+    assert!(o.success, "{o:?}");
+    assert!(link.asked > 5);
+}

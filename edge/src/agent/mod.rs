@@ -168,6 +168,11 @@ impl AgentConfig {
 /// planner keeps proposing what the robot cannot do).
 const MAX_REPEATED_FAILURES: u32 = 3;
 
+/// Refusals of the same request after which the episode stops: asking
+/// the same question again gets the same answer from a deterministic
+/// planner, and a sampling one has had `planner.max_attempts` tries each.
+pub(crate) const MAX_REFUSALS: u32 = 3;
+
 /// The longest a failed action waits for the fresh look it asked for
 /// before the replan request goes out anyway (a camera that stopped),
 /// seconds.
@@ -207,6 +212,9 @@ pub struct Agent {
     end_looked: bool,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
+    /// Replies refusing the newest request outright (no valid plan, a goal
+    /// the backend cannot plan, a request it cannot read).
+    refusals: u32,
     /// Every trajectory passes the Franka's limits first.
     guard: LimitGuard,
     /// The state from the latest capture.
@@ -267,6 +275,7 @@ impl Agent {
             failing: None,
             end_looked: false,
             repeated: None,
+            refusals: 0,
             guard: LimitGuard::default(),
             latest: None,
             rgb: Vec::new(),

@@ -4,8 +4,8 @@
 //! `planner_unreachable`, and adopting only the newest request's reply.
 
 use proact_protocol::{
-    Base64Bytes, Disturbance, EnvState, EventBody, ImageData, ImageEncoding, Plan, PlanRequest,
-    Reason, ReplyStatus, Strategy, V1,
+    Base64Bytes, Disturbance, EnvState, ErrorCode, EventBody, ImageData, ImageEncoding, Plan,
+    PlanRequest, Reason, ReplyStatus, Strategy, V1,
 };
 
 use super::{Agent, Exec, Outbound, PlanLink};
@@ -94,6 +94,7 @@ impl Agent {
         }
         self.monitor.rebase(state, &goal);
         self.pending = Some(req);
+        self.refusals = 0;
         self.planners_seen = link.planners_alive();
         let t = self.now;
         self.exec = Exec::Waiting {
@@ -228,7 +229,7 @@ impl Agent {
                 let (code, message) = reply
                     .error
                     .map(|e| (e.code, e.message))
-                    .unwrap_or((proact_protocol::ErrorCode::Internal, "no detail".into()));
+                    .unwrap_or((ErrorCode::Internal, "no detail".into()));
                 self.event(
                     link,
                     EventBody::PlanFailed {
@@ -238,6 +239,24 @@ impl Agent {
                     },
                 );
                 tracing::warn!("plan {} failed: {message}", reply.seq);
+                // Transient failures (a backend down, a full queue, a
+                // deadline) are asked again on the backoff for as long as it
+                // takes; a refusal of the request itself ends the episode
+                // once it repeats.
+                if matches!(
+                    code,
+                    ErrorCode::InvalidPlan | ErrorCode::Unsupported | ErrorCode::BadRequest
+                ) {
+                    self.refusals += 1;
+                    if self.refusals >= super::MAX_REFUSALS {
+                        tracing::error!(
+                            "the planner refused request {} {} times ({code}: {message}); giving up",
+                            reply.seq,
+                            self.refusals
+                        );
+                        self.finish(link, false);
+                    }
+                }
             }
         }
     }
