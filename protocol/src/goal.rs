@@ -70,8 +70,10 @@ pub enum Verdict {
     Reached,
     /// Some object is not where the goal wants it.
     NotReached,
-    /// The goal assigns nothing (text only, or an empty `assign`): no end
-    /// state can be checked against it, and none is called a success.
+    /// The goal is text only (no `assign`), or its `assign` is empty while
+    /// there are objects: no end state can be checked against it, and none
+    /// is called a success. (An empty `assign` on an empty scene is met:
+    /// nothing to do.)
     CannotJudge,
 }
 
@@ -82,12 +84,15 @@ impl Goal {
         &self,
         objects: impl IntoIterator<Item = (&'a str, Option<&'a ContainerId>)>,
     ) -> Verdict {
-        if self.assign.as_ref().is_none_or(BTreeMap::is_empty) {
+        let Some(assign) = &self.assign else {
+            return Verdict::CannotJudge;
+        };
+        let mut objects = objects.into_iter().peekable();
+        if assign.is_empty() && objects.peek().is_some() {
             return Verdict::CannotJudge;
         }
-        let met = objects
-            .into_iter()
-            .all(|(label, at)| self.target_for_label(label).is_none_or(|t| at == Some(t)));
+        let met =
+            objects.all(|(label, at)| self.target_for_label(label).is_none_or(|t| at == Some(t)));
         if met {
             Verdict::Reached
         } else {
@@ -129,8 +134,11 @@ mod verdict_tests {
         let white = ContainerId::new("white_basket").expect("id");
         let mut goal = Goal::new("Shapes to red.");
         assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        assert_eq!(goal.verdict(std::iter::empty()), Verdict::CannotJudge);
         goal.assign = Some(BTreeMap::new());
         assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        // Nothing to do, and nothing to judge it on: done.
+        assert_eq!(goal.verdict(std::iter::empty()), Verdict::Reached);
         goal.assign = Some(BTreeMap::from([("shape".to_owned(), red.clone())]));
         assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::Reached);
         assert_eq!(goal.verdict([("cube", Some(&white))]), Verdict::NotReached);
