@@ -493,3 +493,30 @@ fn the_relevance_filter_saves_the_replan_for_an_addition_already_in_place() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("+relevance"));
 }
+
+#[test]
+fn plan_level_failures_are_counted_by_kind() {
+    for (kind, named) in [
+        ("wrong_container", "wrong_container"),
+        ("truncated", "malformed"),
+    ] {
+        let kinds = format!("planner.flawed.kinds=[{kind:?}]");
+        let (v, _) = eval_any(&[
+            "--scenarios",
+            "S2",
+            "--level",
+            "plan",
+            "--backend",
+            "flawed",
+            "--set",
+            "planner.flawed.rate=1.0",
+            "--set",
+            &kinds,
+            "--trials",
+            "2",
+        ]);
+        let (_, s2) = &scenarios_of(&v)[0];
+        assert_eq!(s2["success_rate"], 0.0, "{kind}: {s2}");
+        assert_eq!(s2["plan_failures"][named], 2, "{kind}: {s2}");
+    }
+}

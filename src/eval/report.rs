@@ -37,6 +37,12 @@ pub struct ScenarioResult {
     /// Mean Φ reports per trial that concern nothing that happened.
     pub false_detections: f64,
     pub detection_latency_ms: Option<Latency>,
+    /// Plan level: why trials failed, counted by kind (`unknown_id`,
+    /// `unknown_container`, `malformed`, `prose`, `inconsistent`, an error
+    /// code, `wrong_container`, `incomplete`, `execution`); empty when every
+    /// trial succeeded.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub plan_failures: std::collections::BTreeMap<String, u32>,
     /// Mean actions executed (episode) or planned (plan level).
     pub steps: f64,
     /// Mean minimum steps (the optimal planner's / the perfect observer's).
@@ -173,6 +179,13 @@ pub(crate) fn summarise(name: &str, level: Level, ts: &[&Trial]) -> ScenarioResu
         missed_detections: round2(mean(ts.iter().map(|t| f64::from(t.missed_detections)))),
         false_detections: round2(mean(ts.iter().map(|t| f64::from(t.false_detections)))),
         detection_latency_ms,
+        plan_failures: ts.iter().filter_map(|t| t.plan_failure).fold(
+            std::collections::BTreeMap::new(),
+            |mut m, k| {
+                *m.entry(k.to_owned()).or_insert(0) += 1;
+                m
+            },
+        ),
         steps: round2(mean(ts.iter().map(|t| f64::from(t.steps)))),
         min_steps: round2(mean(ts.iter().filter_map(|t| t.min_steps.map(f64::from)))),
         errors: ts.iter().filter_map(|t| t.error.clone()).collect(),

@@ -29,6 +29,9 @@ pub(crate) struct Trial {
     pub(crate) simulated_s: f64,
     pub(crate) motion_s: f64,
     pub(crate) longest_action_s: f64,
+    /// Plan level: why the plan under test did not reach the goal
+    /// ([`failure_kind`]).
+    pub(crate) plan_failure: Option<&'static str>,
     pub(crate) error: Option<String>,
 }
 
@@ -176,14 +179,17 @@ impl Ctx<'_> {
         let planned = reply.plan.len() as u32;
         let ok = reply.status == ReplyStatus::Ok;
         let first = reply.attempts == 1;
+        let plan_reply = reply.clone();
         link.replies.push_back(reply);
         rig.agent_mut().freeze();
         while !rig.agent().finished() {
             rig.step(&mut link);
         }
         let o = rig.outcome();
+        let plan_failure = failure_kind(&plan_reply, &req, ok && o.success);
         Trial {
             success: ok && o.success,
+            plan_failure,
             first_attempt: ok && o.success && first,
             steps: planned,
             min_steps,
@@ -221,9 +227,137 @@ pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
     )
 }
 
+/// Why a plan-level trial failed, as a kind: for a refused answer the
+/// planner's last validation error — `unknown_id` (an object that is not in
+/// the scene), `unknown_container`, `malformed` (JSON that does not parse,
+/// a call never closed), `prose` (no plan in the answer), `inconsistent`
+/// (picks and places out of order) — or the error code (`backend_error`,
+/// `unsupported`, ...); for a valid plan, `wrong_container` (an object put
+/// where the goal does not want it), `incomplete` (an object the goal wants
+/// elsewhere left untouched) or `execution` (the plan was right and its
+/// execution failed). `None` when the goal was reached.
+pub(crate) fn failure_kind(
+    reply: &PlanReply,
+    req: &PlanRequest,
+    reached: bool,
+) -> Option<&'static str> {
+    if reached {
+        return None;
+    }
+    if reply.status != ReplyStatus::Ok {
+        let Some(e) = &reply.error else {
+            return Some("no_reply");
+        };
+        if e.code != ErrorCode::InvalidPlan {
+            return Some(e.code.as_str());
+        }
+        let m = e.message.as_str();
+        let last = m.rsplit_once("last: ").map_or(m, |(_, l)| l);
+        return Some(
+            if last.contains("is not in the environment") || last.contains("no object of class") {
+                "unknown_id"
+            } else if last.contains("is not a basket") {
+                "unknown_container"
+            } else if last.contains("does not parse")
+                || last.contains("never closed")
+                || last.contains("missing ')'")
+            {
+                "malformed"
+            } else if last.contains("no plan found") {
+                "prose"
+            } else {
+                "inconsistent"
+            },
+        );
+    }
+    let target = |id| {
+        let o = req.state.object(id)?;
+        req.goal.target_for_label(&o.label)
+    };
+    let wrong = reply.plan.iter().any(|a| match a {
+        proact_protocol::Action::Place { object, target: t } => {
+            target(*object).is_some_and(|want| want != t)
+        }
+        proact_protocol::Action::Pick { .. } => false,
+    });
+    if wrong {
+        return Some("wrong_container");
+    }
+    let left = req.state.objects.iter().any(|o| {
+        let misplaced = req
+            .goal
+            .target_for_label(&o.label)
+            .is_some_and(|t| o.location.container() != Some(t));
+        misplaced && !reply.plan.iter().any(|a| a.object() == o.id)
+    });
+    Some(if left { "incomplete" } else { "execution" })
+}
+
 pub(crate) fn failed(e: String) -> Trial {
     Trial {
         error: Some(e),
         ..Trial::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proact_cloud::backend::flawed::{self, Flaw};
+    use proact_cloud::reply::{Answerer, planned};
+    use proact_cloud::testkit::fixtures::s2_replan;
+    use proact_protocol::Action;
+
+    use super::*;
+
+    /// What the planner makes of a flawed answer of kind `flaw` to S2's
+    /// replan request, as a reply.
+    fn reply_to(flaw: Option<Flaw>) -> (PlanReply, PlanRequest) {
+        let req = s2_replan(Strategy::Proact);
+        let plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plan");
+        let text = flawed::write(&req, plan, flaw);
+        let steps = proact_cloud::parse::parse_answer(&text);
+        let result = steps
+            .and_then(|s| proact_cloud::parse::ground(&s, &req.state, Strategy::Proact))
+            .and_then(|a| proact_cloud::parse::validate(&a, &req.state).map(|()| a))
+            .map_err(|e| {
+                (
+                    ErrorCode::InvalidPlan,
+                    format!("no valid plan after 1 attempt(s); last: {e}"),
+                )
+            });
+        (planned(&req, Answerer::BUILTIN, 0.0, 1, result), req)
+    }
+
+    #[test]
+    fn each_kind_of_bad_plan_is_named() {
+        for (flaw, kind) in [
+            (Flaw::HallucinatedId, "unknown_id"),
+            (Flaw::Prose, "prose"),
+            (Flaw::Truncated, "malformed"),
+            (Flaw::WrongContainer, "wrong_container"),
+            (Flaw::MissingObject, "incomplete"),
+            (Flaw::IgnoresDisturbance, "incomplete"),
+        ] {
+            let (reply, req) = reply_to(Some(flaw));
+            assert_eq!(failure_kind(&reply, &req, false), Some(kind), "{flaw}");
+        }
+        let (reply, req) = reply_to(None);
+        assert_eq!(failure_kind(&reply, &req, true), None);
+        assert_eq!(failure_kind(&reply, &req, false), Some("execution"));
+        // Picks and places out of order; a backend that failed.
+        let mut bad = reply.clone();
+        bad.status = ReplyStatus::Error;
+        bad.error = Some(proact_protocol::ReplyError {
+            code: ErrorCode::InvalidPlan,
+            message: "no valid plan after 3 attempt(s); last: step 2: pick(3): the gripper \
+                      still holds object 2; place it first"
+                .into(),
+        });
+        assert_eq!(failure_kind(&bad, &req, false), Some("inconsistent"));
+        if let Some(e) = &mut bad.error {
+            e.code = ErrorCode::BackendError;
+        }
+        assert_eq!(failure_kind(&bad, &req, false), Some("backend_error"));
+        assert!(reply.plan.iter().any(|a| matches!(a, Action::Place { .. })));
     }
 }
