@@ -256,6 +256,10 @@ fn bad_arguments_are_refused_with_exit_2() {
         ),
         (vec!["--scenarios", "S1", "--trials", "0"], "--trials"),
         (
+            vec!["--scenarios", "S1", "--reask", "50"],
+            "--reask 50: at most 19",
+        ),
+        (
             vec!["--scenarios", text_only.to_str().expect("utf-8")],
             "text-only.toml: goal.assign: missing",
         ),

@@ -380,6 +380,10 @@ pub struct Args {
     pub quiet: bool,
 }
 
+/// The most re-asks `--reask` takes: one call plus these is the service's
+/// `planner.max_attempts` limit.
+const MAX_REASK: u32 = 19;
+
 /// Runs the command; its exit code.
 pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
     let Args {
@@ -396,6 +400,14 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
         quiet,
         ..
     } = args;
+    if let Some(k) = reask.filter(|k| *k > MAX_REASK) {
+        return crate::fail(
+            crate::BAD_INPUT,
+            &anyhow::anyhow!(
+                "--reask {k}: at most {MAX_REASK} (planner.max_attempts allows 20 calls a request)"
+            ),
+        );
+    }
     let opts = match options(
         config, &scenarios, level, &strategy, &monitor, trials, seed, jobs, quiet,
     ) {
