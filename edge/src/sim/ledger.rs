@@ -19,8 +19,12 @@ use proact_sim::world::{Fired, World};
 /// was) to be that object.
 pub const MATCH_M: f64 = 0.10;
 
-/// What the world held just before a tick: (uid, label, position).
-pub type Before = Vec<(u32, &'static str, Vector3<f64>)>;
+/// One object as the world held it just before a tick: (uid, label,
+/// position).
+pub type Snapshot = (u32, &'static str, Vector3<f64>);
+
+/// What the world held just before a tick.
+pub type Before = Vec<Snapshot>;
 
 /// A fired disturbance still waiting for its report.
 #[derive(Debug, Clone)]
@@ -63,13 +67,7 @@ impl Ledger {
 
     /// `f` fired at `at`; `before` is what the world held before the tick
     /// (a removed object is gone from `world` by now).
-    pub fn fired(
-        &mut self,
-        at: f64,
-        f: &Fired,
-        before: &[(u32, &'static str, Vector3<f64>)],
-        world: &World,
-    ) {
+    pub fn fired(&mut self, at: f64, f: &Fired, before: &[Snapshot], world: &World) {
         let was = |uid: u32| before.iter().find(|b| b.0 == uid);
         let pending = match f {
             Fired::Added { uid } => world.object(*uid).map(|o| Pending {
@@ -229,13 +227,14 @@ impl Ledger {
     }
 }
 
-/// What `world` holds now, for [`Ledger::fired`].
-pub fn before(world: &World) -> Before {
-    world
-        .objects
-        .iter()
-        .map(|o| (o.uid, o.kind.label, o.pose.translation.vector))
-        .collect()
+/// What `world` holds now, for [`Ledger::fired`], into `out`.
+pub fn before(world: &World, out: &mut Before) {
+    out.extend(
+        world
+            .objects
+            .iter()
+            .map(|o| (o.uid, o.kind.label, o.pose.translation.vector)),
+    );
 }
 
 #[cfg(test)]
@@ -255,14 +254,20 @@ mod tests {
         (world, state, ledger)
     }
 
+    fn snapshot(world: &World) -> Before {
+        let mut out = Vec::new();
+        before(world, &mut out);
+        out
+    }
+
     const ADDED: DisturbanceKind = DisturbanceKind::ObjectAdded;
     const REMOVED: DisturbanceKind = DisturbanceKind::ObjectRemoved;
 
     #[test]
     fn a_false_removal_does_not_take_a_real_ones_latency() {
         let (world, state, mut l) = s5();
-        let snapshot = before(&world);
-        l.fired(1.0, &Fired::Removed { uid: 3 }, &snapshot, &world);
+        let taken = snapshot(&world);
+        l.fired(1.0, &Fired::Removed { uid: 3 }, &taken, &world);
         assert_eq!(l.pending(), 1);
         // Under noise the estimator drops the bottle (it is still there),
         // then an ID it never had: both are false, the ball still waits.
@@ -281,7 +286,7 @@ mod tests {
     fn an_addition_is_the_perceived_object_of_its_label_where_it_is() {
         let (world, state, mut l) = s5();
         // Say the bottle (uid 4) was the one added.
-        l.fired(2.0, &Fired::Added { uid: 4 }, &before(&world), &world);
+        l.fired(2.0, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
         // A phantom cube reported added is not it.
         l.reported(2.1, ADDED, Some(1), None, Some(&state), &world);
         assert_eq!((l.false_reports, l.pending()), (1, 1));
@@ -296,7 +301,7 @@ mod tests {
         assert_eq!((l.false_reports, l.pending()), (2, 0));
         assert!((l.latencies[0].1 - 0.3).abs() < 1e-9);
         // The held banana reported as added matches only a held addition.
-        l.fired(3.0, &Fired::Added { uid: 2 }, &before(&world), &world);
+        l.fired(3.0, &Fired::Added { uid: 2 }, &snapshot(&world), &world);
         l.reported(3.1, ADDED, Some(2), None, Some(&state), &world);
         assert_eq!(l.pending(), 0, "the banana is in the hand in both");
     }
@@ -309,7 +314,7 @@ mod tests {
             id: red.clone(),
             objects: vec![1],
         };
-        l.fired(4.0, &gone, &before(&world), &world);
+        l.fired(4.0, &gone, &snapshot(&world), &world);
         // The cube that went with it: neither matched nor false.
         l.reported(4.2, REMOVED, Some(1), None, Some(&state), &world);
         assert_eq!((l.false_reports, l.pending()), (0, 1));

@@ -79,6 +79,9 @@ pub struct SimRig {
     /// A goal change that fired, on its way to the agent through the
     /// link's goal intake (the path an operator's goal takes).
     goal_intake: Option<Goal>,
+    /// What the world held before the tick, while disturbances remain
+    /// (a buffer reused every tick: removed objects are gone after it).
+    before: ledger::Before,
 }
 
 /// Warns about each object of `scenario` that `camera` cannot see at the
@@ -121,6 +124,7 @@ impl SimRig {
             tick: 0,
             score: Score::default(),
             goal_intake: None,
+            before: Vec::new(),
         }
     }
 
@@ -216,16 +220,18 @@ impl SimRig {
     /// One tick; `idle`: after the episode (the world goes on, new goals
     /// start planning again).
     fn tick(&mut self, link: &mut dyn PlanLink, idle: bool) {
-        let before = (!self.world.all_fired()).then(|| ledger::before(&self.world));
+        self.before.clear();
+        if !self.world.all_fired() {
+            ledger::before(&self.world, &mut self.before);
+        }
         for f in self.world.tick() {
             tracing::debug!(at = self.world.time, "disturbance fired: {f:?}");
             if f == Fired::GoalChanged {
                 self.goal_intake = Some(self.world.goal.clone());
             }
-            let before = before.as_ref().map_or(&[][..], |b| b.as_slice());
             self.score
                 .ledger
-                .fired(self.world.time, &f, before, &self.world);
+                .fired(self.world.time, &f, &self.before, &self.world);
         }
         self.arm.advance(&mut self.world, 1.0 / self.cfg.tick_hz);
         self.tick += 1;
