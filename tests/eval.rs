@@ -313,7 +313,9 @@ fn answer_from_prompt(body: &Value) -> Scripted {
             "\"pick([{id}], {{}})\", \"place([{id}], {{'{target}'}})\""
         ));
     }
-    Scripted::chat(&format!("{{\"Full Plan\": [{}]}}", steps.join(", ")))
+    // As a provider would: tokens for the prompt (image included) and the
+    // answer.
+    Scripted::chat(&format!("{{\"Full Plan\": [{}]}}", steps.join(", "))).with_usage(1200, 40)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -322,9 +324,7 @@ async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
     // A server error first (the client retries), then a model that answers
     // prose (the planner asks again with the error), then real plans.
     vlm.push(Scripted::status(503, "{\"error\": \"overloaded\"}"));
-    vlm.push(Scripted::chat(
-        "I would start with the cube, then the banana.",
-    ));
+    vlm.push(Scripted::chat("I would start with the cube, then the banana.").with_usage(1100, 10));
     vlm.fallback(answer_from_prompt);
     let base = vlm.base_url();
     let (v, _) = tokio::task::spawn_blocking(move || {
@@ -358,6 +358,10 @@ async fn a_scenario_planned_over_http_by_an_openai_compatible_server() {
     // success, but not at the first attempt.
     assert_eq!(s1["vlm_calls"], 1.5, "{v}");
     assert_eq!(s1["first_attempt_success_rate"], 50.0, "{v}");
+    // Tokens as the server reported them, per trial: (1100 + 1200) and
+    // 1200 prompt tokens, (10 + 40) and 40 answer tokens.
+    assert_eq!(s1["tokens"]["prompt"], 1750.0, "{v}");
+    assert_eq!(s1["tokens"]["answer"], 45.0, "{v}");
     let got = vlm.received();
     assert_eq!(got.len(), 4, "503, prose, two plans");
     for r in &got {
@@ -379,8 +383,13 @@ async fn plan_level_gives_the_backend_one_shot_by_default() {
     vlm.push(Scripted::chat("First the cube, then the banana."));
     vlm.fallback(answer_from_prompt);
     let base = vlm.base_url();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = dir.path().join("openai.mcap");
+    let rec_set = format!("planner.record={:?}", rec.to_str().expect("utf-8"));
     let (v, _) = tokio::task::spawn_blocking(move || {
         eval_any(&[
+            "--set",
+            &rec_set,
             "--scenarios",
             "S1",
             "--level",
@@ -402,7 +411,31 @@ async fn plan_level_gives_the_backend_one_shot_by_default() {
     assert_eq!(s1["first_attempt_success_rate"], 50.0, "{v}");
     assert_eq!(s1["vlm_calls"], 1.0, "one call per trial: {v}");
     assert_eq!(s1["efficiency"], 100.0, "over the successful trial: {v}");
+    // The prose answer reported no usage; the plan 1200 + 40.
+    assert_eq!(s1["tokens"]["prompt"], 600.0, "{v}");
+    assert_eq!(s1["tokens"]["answer"], 20.0, "{v}");
     assert_eq!(vlm.received().len(), 2);
+    assert!(rec.exists(), "planner.record wrote nothing");
+
+    // The recording of a model that reads images replays offline to the
+    // same results, tokens included, without the server.
+    drop(vlm);
+    let replay = format!("replay:{}", rec.to_str().expect("utf-8"));
+    let (replayed, _) = tokio::task::spawn_blocking(move || {
+        eval_any(&[
+            "--scenarios",
+            "S1",
+            "--level",
+            "plan",
+            "--backend",
+            &replay,
+            "--trials",
+            "2",
+        ])
+    })
+    .await
+    .expect("joins");
+    assert_eq!(replayed["scenarios"], v["scenarios"], "{replayed}\n{v}");
 }
 
 #[test]

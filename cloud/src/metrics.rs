@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use proact_protocol::{ErrorCode, InstanceId, Latency, RobotId, Stats, V1};
+use proact_protocol::{ErrorCode, InstanceId, Latency, RobotId, Stats, TokenUsage, V1};
 
 /// How many recent latencies the percentiles are computed over.
 const LATENCY_WINDOW: usize = 4096;
@@ -96,6 +96,9 @@ pub struct Metrics {
     pub overloaded: Counter,
     pub bad_requests: Counter,
     pub backend_calls: Counter,
+    /// Tokens providers reported (prompt, answer).
+    pub prompt_tokens: Counter,
+    pub answer_tokens: Counter,
     pub batches: Counter,
     pub batched_jobs: Counter,
     /// Gauges, set by the scheduler task.
@@ -123,6 +126,8 @@ impl Default for Metrics {
             overloaded: Counter::default(),
             bad_requests: Counter::default(),
             backend_calls: Counter::default(),
+            prompt_tokens: Counter::default(),
+            answer_tokens: Counter::default(),
             batches: Counter::default(),
             batched_jobs: Counter::default(),
             queued: Counter::default(),
@@ -142,6 +147,16 @@ impl Metrics {
             && !r.contains(robot)
         {
             r.insert(robot.clone());
+        }
+    }
+
+    /// Counts the backend calls made for one request and the tokens they
+    /// reported.
+    pub fn called(&self, attempts: u32, usage: Option<TokenUsage>) {
+        self.backend_calls.add(u64::from(attempts));
+        if let Some(u) = usage {
+            self.prompt_tokens.add(u.prompt);
+            self.answer_tokens.add(u.answer);
         }
     }
 
@@ -186,6 +201,16 @@ impl Metrics {
             "proact_planner_backend_calls_total",
             "Completed backend calls.",
             self.backend_calls.get(),
+        );
+        counter(
+            "proact_planner_prompt_tokens_total",
+            "Prompt (input) tokens the backend reported.",
+            self.prompt_tokens.get(),
+        );
+        counter(
+            "proact_planner_answer_tokens_total",
+            "Answer (output) tokens the backend reported.",
+            self.answer_tokens.get(),
         );
         counter(
             "proact_planner_batches_total",

@@ -4,9 +4,9 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use proact_protocol::{Action, ErrorCode, PlanRequest, Strategy};
+use proact_protocol::{Action, ErrorCode, PlanRequest, Strategy, TokenUsage};
 
-use crate::backend::{Answer, BackendError, Conversation, Turn, VlmBackend};
+use crate::backend::{Answer, BackendError, Completion, Conversation, Turn, VlmBackend};
 use crate::parse::{self, PlanError};
 use crate::prompt::{self, Prompt};
 
@@ -18,6 +18,8 @@ pub struct Exchange {
     /// Why the answer was not used, if it was not.
     pub error: Option<String>,
     pub elapsed_ms: f64,
+    /// Tokens the provider reported for this call.
+    pub usage: Option<TokenUsage>,
 }
 
 /// The result of planning one request.
@@ -33,6 +35,13 @@ impl Outcome {
     /// Backend calls made.
     pub fn attempts(&self) -> u32 {
         u32::try_from(self.exchanges.len()).unwrap_or(u32::MAX)
+    }
+
+    /// Tokens reported over all calls; `None` if no call reported any.
+    pub fn usage(&self) -> Option<TokenUsage> {
+        self.exchanges
+            .iter()
+            .fold(None, |sum, e| TokenUsage::add(sum, e.usage))
     }
 }
 
@@ -100,12 +109,14 @@ impl Planner {
                 })
                 .await;
             let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
-            let (text, checked) = match answer {
+            let usage = answer.as_ref().ok().and_then(|c| c.usage);
+            let (text, checked) = match answer.map(|c: Completion| c.answer) {
                 Err(e) => {
                     exchanges.push(Exchange {
                         answer: None,
                         error: Some(e.to_string()),
                         elapsed_ms,
+                        usage: None,
                     });
                     let code = match e {
                         BackendError::Unsupported(_) => ErrorCode::Unsupported,
@@ -138,6 +149,7 @@ impl Planner {
                         answer: Some(text),
                         error: None,
                         elapsed_ms,
+                        usage,
                     });
                     return Outcome {
                         strategy,
@@ -152,6 +164,7 @@ impl Planner {
                         answer: Some(text.clone()),
                         error: Some(last_error.clone()),
                         elapsed_ms,
+                        usage,
                     });
                     turns.push(Turn {
                         answer: text,

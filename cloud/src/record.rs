@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use proact_protocol::{Action, PlanReply, PlanRequest, ReplyError};
+use proact_protocol::{Action, PlanReply, PlanRequest, ReplyError, TokenUsage};
 use proact_runtime::record::{ChannelId, RecordError, Recorder};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -34,6 +34,9 @@ pub struct TurnRecord {
     /// Why it was not used.
     pub error: Option<String>,
     pub elapsed_ms: f64,
+    /// Tokens the provider reported for the call.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub usage: Option<TokenUsage>,
 }
 
 /// A planned request: what was asked and what came back.
@@ -178,6 +181,7 @@ impl PlannerRecorder {
                         answer: e.answer.clone(),
                         error: e.error.clone(),
                         elapsed_ms: e.elapsed_ms,
+                        usage: e.usage,
                     })
                     .collect(),
                 plan,

@@ -49,6 +49,7 @@ pub fn to(
         model: by.model.map(str::to_owned),
         latency_ms,
         attempts: 0,
+        usage: None,
         error: None,
     }
 }

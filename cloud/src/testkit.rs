@@ -57,6 +57,26 @@ impl Scripted {
         }))
     }
 
+    /// The same answer with the provider's token counts in it, in the
+    /// shape of whichever API the body is (OpenAI `usage`, Gemini
+    /// `usageMetadata`, Anthropic `usage`). A body that is not JSON is left
+    /// as it is.
+    pub fn with_usage(mut self, prompt: u64, answer: u64) -> Self {
+        if let Ok(mut v) = serde_json::from_str::<Value>(&self.body) {
+            if v.get("candidates").is_some() {
+                v["usageMetadata"] = json!({ "promptTokenCount": prompt,
+                    "candidatesTokenCount": answer, "totalTokenCount": prompt + answer });
+            } else if v.get("choices").is_some() {
+                v["usage"] = json!({ "prompt_tokens": prompt, "completion_tokens": answer,
+                    "total_tokens": prompt + answer });
+            } else {
+                v["usage"] = json!({ "input_tokens": prompt, "output_tokens": answer });
+            }
+            self.body = v.to_string();
+        }
+        self
+    }
+
     pub fn json(v: Value) -> Self {
         Self {
             status: 200,

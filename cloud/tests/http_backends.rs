@@ -16,7 +16,7 @@ use proact_cloud::backend::http::HttpSettings as HttpRaw;
 use proact_cloud::backend::openai::OpenAiBackend;
 use proact_cloud::planner::{Outcome, Planner};
 use proact_cloud::testkit::{FakeVlm, Scripted};
-use proact_protocol::{ErrorCode, Strategy};
+use proact_protocol::{ErrorCode, Strategy, TokenUsage};
 use proact_runtime::Secret;
 
 const KEY: &str = "sk-test-never-shown-0123456789";
@@ -62,10 +62,18 @@ fn assert_no_key(o: &Outcome) {
 #[tokio::test]
 async fn openai_request_shape_and_a_good_answer() {
     let fake = FakeVlm::start().await.expect("fake");
-    fake.push(Scripted::chat(GOOD));
+    fake.push(Scripted::chat(GOOD).with_usage(1234, 56));
     let o = plan(openai(&fake)).await;
     assert_eq!(o.result.as_ref().map(Vec::len), Ok(8), "{:?}", o.result);
     assert_eq!(o.attempts(), 1);
+    assert_eq!(
+        o.usage(),
+        Some(TokenUsage {
+            prompt: 1234,
+            answer: 56
+        }),
+        "usage.prompt_tokens / completion_tokens"
+    );
     let r = &fake.received()[0];
     assert_eq!(r.path, "/v1/chat/completions");
     assert_eq!(
@@ -97,6 +105,7 @@ async fn retries_429_with_retry_after_and_500s() {
     let o = plan(openai(&fake)).await;
     assert!(o.result.is_ok(), "{:?}", o.result);
     assert_eq!(fake.received().len(), 4, "three retries, one answer");
+    assert_eq!(o.usage(), None, "no usage block in the answers, no tokens");
     assert_eq!(
         o.attempts(),
         1,
@@ -215,7 +224,7 @@ async fn an_auth_failure_is_not_retried_and_does_not_show_the_key() {
 #[tokio::test]
 async fn gemini_request_shape() {
     let fake = FakeVlm::start().await.expect("fake");
-    fake.push(Scripted::gemini(GOOD));
+    fake.push(Scripted::gemini(GOOD).with_usage(900, 33));
     let p = ProviderRaw {
         base_url: fake.base_url(),
         model: "gemini-fake".into(),
@@ -224,6 +233,14 @@ async fn gemini_request_shape() {
     let b = GeminiBackend::new(&p, &http(), Secret::from_value("G", KEY)).expect("client");
     let o = plan(Arc::new(b)).await;
     assert!(o.result.is_ok(), "{:?}", o.result);
+    assert_eq!(
+        o.usage(),
+        Some(TokenUsage {
+            prompt: 900,
+            answer: 33
+        }),
+        "usageMetadata"
+    );
     let r = &fake.received()[0];
     assert_eq!(r.path, "/v1/models/gemini-fake:generateContent");
     assert_eq!(r.header("x-goog-api-key"), Some(KEY));
@@ -245,9 +262,13 @@ async fn gemini_request_shape() {
 #[tokio::test]
 async fn anthropic_request_shape() {
     let fake = FakeVlm::start().await.expect("fake");
-    fake.push(Scripted::anthropic(&format!(
-        "Here is the plan:\n```json\n{GOOD}\n```"
-    )));
+    // A first answer in prose (asked again), then the plan: the usage of
+    // both calls is summed.
+    fake.push(Scripted::anthropic("I would sort the cube first.").with_usage(800, 7));
+    fake.push(
+        Scripted::anthropic(&format!("Here is the plan:\n```json\n{GOOD}\n```"))
+            .with_usage(850, 40),
+    );
     let p = ProviderRaw {
         base_url: fake.base_url(),
         model: "claude-fake".into(),
@@ -256,6 +277,15 @@ async fn anthropic_request_shape() {
     let b = AnthropicBackend::new(&p, &http(), Secret::from_value("A", KEY)).expect("client");
     let o = plan(Arc::new(b)).await;
     assert!(o.result.is_ok(), "{:?}", o.result);
+    assert_eq!(o.attempts(), 2);
+    assert_eq!(
+        o.usage(),
+        Some(TokenUsage {
+            prompt: 1650,
+            answer: 47
+        }),
+        "usage.input_tokens / output_tokens over both calls"
+    );
     let r = &fake.received()[0];
     assert_eq!(r.path, "/v1/messages");
     assert_eq!(r.header("x-api-key"), Some(KEY));

@@ -10,7 +10,7 @@ use common::{request, s2_replan, state};
 use proact_cloud::backend::builtin::BuiltinBackend;
 use proact_cloud::backend::replay::ReplayBackend;
 use proact_cloud::backend::scripted::ScriptedBackend;
-use proact_cloud::backend::{Answer, VlmBackend};
+use proact_cloud::backend::{Answer, Completion, VlmBackend};
 use proact_cloud::builtin;
 use proact_cloud::planner::Planner;
 use proact_cloud::record::PlannerRecorder;
@@ -19,7 +19,7 @@ use proact_cloud::service::{ServiceConfig, ServiceHandle, serve};
 use proact_cloud::testkit::{free_port, loopback_session};
 use proact_protocol::{
     ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, Reason, ReplyStatus, RobotId, Stats,
-    Strategy, decode, encode,
+    Strategy, TokenUsage, decode, encode,
 };
 
 const T: Duration = Duration::from_secs(20);
@@ -163,6 +163,67 @@ async fn a_request_gets_the_optimal_plan() {
     );
     assert_eq!(reply.plan.len(), 8);
     assert_eq!((reply.backend.as_str(), reply.attempts), ("builtin", 1));
+    // A backend that reports no tokens leaves the field out: replies are
+    // what edges of before the field read.
+    assert_eq!(reply.usage, None);
+    let text = String::from_utf8(encode(&reply).expect("encodes")).expect("utf-8");
+    assert!(!text.contains("usage"), "{text}");
+    rig.stop().await;
+}
+
+/// The builtin plan, with the tokens a provider would report for it.
+struct Metered;
+
+impl VlmBackend for Metered {
+    fn name(&self) -> &'static str {
+        "metered"
+    }
+    fn model(&self) -> Option<&str> {
+        None
+    }
+    fn max_concurrency(&self) -> usize {
+        4
+    }
+    fn complete<'a>(
+        &'a self,
+        c: proact_cloud::backend::Conversation<'a>,
+    ) -> proact_cloud::backend::BoxFuture<'a, Result<Completion, proact_cloud::backend::BackendError>>
+    {
+        let answer = proact_cloud::backend::builtin::answer(c).map(|answer| Completion {
+            answer,
+            usage: Some(TokenUsage {
+                prompt: 1000,
+                answer: 25,
+            }),
+        });
+        Box::pin(std::future::ready(answer))
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_backend_s_token_counts_reach_the_reply_and_the_metrics() {
+    let rig = Rig::start(Arc::new(Metered), limits(), Duration::ZERO).await;
+    let mut req = s2_replan(Strategy::Proact);
+    let reply = rig.ask(&req).await;
+    assert_eq!(reply.status, ReplyStatus::Ok, "{reply:?}");
+    let want = TokenUsage {
+        prompt: 1000,
+        answer: 25,
+    };
+    assert_eq!(reply.usage, Some(want));
+    req.seq += 1;
+    req.request_id = "r1-0003".into();
+    assert_eq!(rig.ask(&req).await.usage, Some(want));
+    let text = rig
+        .handle
+        .metrics()
+        .prometheus(&InstanceId::new("test-planner").expect("id"), "metered");
+    for line in [
+        "proact_planner_prompt_tokens_total{instance=\"test-planner\",backend=\"metered\"} 2000",
+        "proact_planner_answer_tokens_total{instance=\"test-planner\",backend=\"metered\"} 50",
+    ] {
+        assert!(text.contains(line), "{line} in\n{text}");
+    }
     rig.stop().await;
 }
 

@@ -49,7 +49,7 @@ pub use keys::{Key, KeySpace, RobotTopic};
 pub use plan::{Action, Plan};
 pub use planner::{
     ActionFailure, Base64Bytes, Disturbance, DisturbanceKind, ErrorCode, ImageData, ImageEncoding,
-    PlanReply, PlanRequest, Reason, ReplyError, ReplyStatus, Strategy,
+    PlanReply, PlanRequest, Reason, ReplyError, ReplyStatus, Strategy, TokenUsage,
 };
 pub use state::{Container, EnvState, Gripper, Location, Object};
 pub use stats::{Latency, Stats};

@@ -422,6 +422,36 @@ pub struct PlanReply {
     pub attempts: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<ReplyError>,
+    /// Tokens the backend reported for all its calls on this request;
+    /// absent where it reports none (the builtin planner, a provider
+    /// answering without a `usage` block).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub usage: Option<TokenUsage>,
+}
+
+/// Tokens a model provider reported: prompt (input, the image included)
+/// and answer (output).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TokenUsage {
+    pub prompt: u64,
+    pub answer: u64,
+}
+
+impl TokenUsage {
+    /// The sum of `a` and `b`, where either may be unreported.
+    pub fn add(a: Option<Self>, b: Option<Self>) -> Option<Self> {
+        match (a, b) {
+            (None, None) => None,
+            (a, b) => {
+                let (a, b) = (a.unwrap_or_default(), b.unwrap_or_default());
+                Some(Self {
+                    prompt: a.prompt.saturating_add(b.prompt),
+                    answer: a.answer.saturating_add(b.answer),
+                })
+            }
+        }
+    }
 }
 
 impl Validate for PlanReply {

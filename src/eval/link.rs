@@ -19,6 +19,8 @@ pub(crate) struct InProcess<'a> {
     pub(crate) replies: VecDeque<PlanReply>,
     /// Backend calls made (attempts, including re-asks after bad answers).
     pub(crate) calls: u32,
+    /// Tokens the backend reported over those calls.
+    pub(crate) tokens: Option<TokenUsage>,
     /// Whether to answer at all (plan level holds the captured request).
     pub(crate) hold: bool,
     /// Whether requests carry images (when the backend under test reads
@@ -32,6 +34,7 @@ impl<'a> InProcess<'a> {
             backend,
             replies: VecDeque::new(),
             calls: 0,
+            tokens: None,
             hold: false,
             images: backend.planner.backend().reads_prompt(),
         }
@@ -40,7 +43,7 @@ impl<'a> InProcess<'a> {
     pub(crate) fn answer(&mut self, req: &PlanRequest) -> PlanReply {
         let started = Instant::now();
         let b = self.backend;
-        let mut attempts = 0;
+        let (mut attempts, mut usage) = (0, None);
         let result = match req.validate() {
             Err(e) => Err((ErrorCode::BadRequest, e.to_string())),
             Ok(()) => {
@@ -51,18 +54,21 @@ impl<'a> InProcess<'a> {
                     rec.exchange(req, fingerprint, backend.name(), backend.model(), &outcome);
                 }
                 attempts = outcome.attempts();
+                usage = outcome.usage();
                 self.calls += attempts;
+                self.tokens = TokenUsage::add(self.tokens, usage);
                 outcome.result
             }
         };
         let latency_ms = started.elapsed().as_secs_f64() * 1e3;
-        let reply = proact_cloud::reply::planned(
+        let mut reply = proact_cloud::reply::planned(
             req,
             proact_cloud::reply::Answerer::of(&b.planner),
             latency_ms,
             attempts,
             result,
         );
+        reply.usage = usage;
         if let Some(rec) = &b.recorder {
             rec.request(req);
             rec.reply(&reply);

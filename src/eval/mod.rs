@@ -45,7 +45,8 @@ use proact_edge::monitor::MonitorMode;
 use proact_edge::runner::Cell;
 use proact_edge::sim::{RigConfig, SimRig};
 use proact_protocol::{
-    DisturbanceKind, ErrorCode, PlanReply, PlanRequest, ReplyStatus, Strategy, Validate as _,
+    DisturbanceKind, ErrorCode, PlanReply, PlanRequest, ReplyStatus, Strategy, TokenUsage,
+    Validate as _,
 };
 use proact_sim::scenario::Scenario;
 use serde::Serialize;

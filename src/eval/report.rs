@@ -23,6 +23,10 @@ pub struct ScenarioResult {
     /// Mean plan requests the relevance filter saved (0 without it).
     pub filtered_replans: f64,
     pub vlm_calls: f64,
+    /// Mean tokens per trial that the backend reported (prompt, answer);
+    /// absent when it reports none (the builtin and flawed planners).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tokens: Option<Tokens>,
     pub wasted_actions: f64,
     /// Mean actions stopped mid-motion because the scene changed.
     pub aborted_actions: f64,
@@ -78,6 +82,13 @@ impl Spread {
             max: round2(*xs.last()?),
         })
     }
+}
+
+/// Mean tokens per trial.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, schemars::JsonSchema)]
+pub struct Tokens {
+    pub prompt: f64,
+    pub answer: f64,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, PartialEq, schemars::JsonSchema)]
@@ -171,6 +182,17 @@ pub(crate) fn summarise(name: &str, level: Level, ts: &[&Trial]) -> ScenarioResu
         replans: round2(mean(ts.iter().map(|t| f64::from(t.replans)))),
         filtered_replans: round2(mean(ts.iter().map(|t| f64::from(t.filtered)))),
         vlm_calls: round2(mean(ts.iter().map(|t| f64::from(t.vlm_calls)))),
+        tokens: ts.iter().any(|t| t.tokens.is_some()).then(|| {
+            let of = |f: fn(TokenUsage) -> u64| {
+                round2(mean(
+                    ts.iter().map(|t| t.tokens.map_or(0.0, |u| f(u) as f64)),
+                ))
+            };
+            Tokens {
+                prompt: of(|u| u.prompt),
+                answer: of(|u| u.answer),
+            }
+        }),
         wasted_actions: round2(mean(ts.iter().map(|t| f64::from(t.wasted)))),
         aborted_actions: round2(mean(ts.iter().map(|t| f64::from(t.aborted)))),
         time_s: p50(|t| t.simulated_s),

@@ -19,6 +19,8 @@ pub(crate) struct Trial {
     /// Replans the relevance filter saved.
     pub(crate) filtered: u32,
     pub(crate) vlm_calls: u32,
+    /// Tokens the backend under test reported over the trial.
+    pub(crate) tokens: Option<TokenUsage>,
     pub(crate) wasted: u32,
     pub(crate) aborted: u32,
     /// Detection latencies with their disturbances' kinds.
@@ -119,6 +121,7 @@ impl Ctx<'_> {
             replans: o.replans,
             filtered: o.filtered,
             vlm_calls: link.calls,
+            tokens: link.tokens,
             ..Trial::of(&o)
         }
     }
@@ -195,6 +198,7 @@ impl Ctx<'_> {
             min_steps,
             replans: 0,
             vlm_calls: test.calls,
+            tokens: test.tokens,
             ..Trial::of(&o)
         }
     }

@@ -10,7 +10,9 @@ use serde_json::{Value, json};
 use super::ProviderSettings;
 use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{
+    Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend, usage_at,
+};
 
 /// The API version this backend speaks.
 const ANTHROPIC_VERSION: &str = "2023-06-01";
@@ -62,7 +64,7 @@ impl AnthropicBackend {
         })
     }
 
-    async fn call(&self, c: Conversation<'_>) -> Result<Answer, BackendError> {
+    async fn call(&self, c: Conversation<'_>) -> Result<Completion, BackendError> {
         let headers = [
             ("x-api-key", self.key.expose().to_owned()),
             ("anthropic-version", ANTHROPIC_VERSION.to_owned()),
@@ -84,7 +86,10 @@ impl AnthropicBackend {
                 self.url
             )));
         }
-        Ok(Answer::Text(text.join("")))
+        Ok(Completion {
+            answer: Answer::Text(text.join("")),
+            usage: usage_at(&response, "usage", "input_tokens", "output_tokens"),
+        })
     }
 }
 
@@ -101,7 +106,10 @@ impl VlmBackend for AnthropicBackend {
         self.max_concurrency
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         Box::pin(self.call(c))
     }
 }

@@ -1,7 +1,7 @@
 //! The builtin planner as a backend. It ignores the prompt: it reads the
 //! request's state and `goal.assign` and answers the optimal plan at once.
 
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend};
 use crate::builtin;
 
 /// The optimal symbolic planner. An oracle, not a VLM.
@@ -29,8 +29,11 @@ impl VlmBackend for BuiltinBackend {
         false
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
-        Box::pin(std::future::ready(answer(c)))
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
+        Box::pin(std::future::ready(answer(c).map(Completion::from)))
     }
 }
 

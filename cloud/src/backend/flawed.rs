@@ -29,7 +29,7 @@ use std::fmt;
 use proact_protocol::{Action, DisturbanceKind, ObjectId, PlanRequest};
 use serde::Deserialize;
 
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend};
 use crate::builtin;
 
 /// The kinds of fault.
@@ -154,7 +154,10 @@ impl VlmBackend for FlawedBackend {
         false
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         let answer = builtin::plan(&c.request.state, &c.request.goal)
             .map_err(|e| BackendError::Unsupported(e.to_string()))
             .map(|plan| {
@@ -166,7 +169,7 @@ impl VlmBackend for FlawedBackend {
                         c.turns.len() + 1
                     );
                 }
-                Answer::Text(write(c.request, plan, flaw))
+                Completion::from(Answer::Text(write(c.request, plan, flaw)))
             });
         Box::pin(std::future::ready(answer))
     }

@@ -10,7 +10,9 @@ use serde_json::{Value, json};
 use super::ProviderSettings;
 use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{
+    Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend, usage_at,
+};
 
 #[derive(Debug)]
 pub struct GeminiBackend {
@@ -66,13 +68,19 @@ impl GeminiBackend {
         })
     }
 
-    async fn call(&self, c: Conversation<'_>) -> Result<Answer, BackendError> {
+    async fn call(&self, c: Conversation<'_>) -> Result<Completion, BackendError> {
         let headers = [("x-goog-api-key", self.key.expose().to_owned())];
         let response = self
             .http
             .post_json(&self.url, &headers, &self.body(&c))
             .await?;
-        text(&response).map(Answer::Text).ok_or_else(|| {
+        let usage = usage_at(
+            &response,
+            "usageMetadata",
+            "promptTokenCount",
+            "candidatesTokenCount",
+        );
+        let text = text(&response).ok_or_else(|| {
             let reason = response
                 .pointer("/candidates/0/finishReason")
                 .and_then(Value::as_str)
@@ -81,6 +89,10 @@ impl GeminiBackend {
                 "POST {}: no text in the response ({reason})",
                 self.url
             ))
+        })?;
+        Ok(Completion {
+            answer: Answer::Text(text),
+            usage,
         })
     }
 }
@@ -108,7 +120,10 @@ impl VlmBackend for GeminiBackend {
         self.max_concurrency
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         Box::pin(self.call(c))
     }
 }

@@ -20,7 +20,7 @@ pub mod scripted;
 use std::future::Future;
 use std::pin::Pin;
 
-use proact_protocol::{Action, PlanRequest, Strategy};
+use proact_protocol::{Action, PlanRequest, Strategy, TokenUsage};
 
 use crate::prompt::Prompt;
 use serde::Deserialize;
@@ -53,6 +53,38 @@ pub enum Answer {
     Text(String),
     /// Actions from a symbolic planner (still validated).
     Actions(Vec<Action>),
+}
+
+/// A backend's answer to one call, with the tokens it cost where the
+/// provider reports them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Completion {
+    pub answer: Answer,
+    pub usage: Option<TokenUsage>,
+}
+
+impl From<Answer> for Completion {
+    fn from(answer: Answer) -> Self {
+        Self {
+            answer,
+            usage: None,
+        }
+    }
+}
+
+/// Reads a provider's token counts from `v[block][prompt]` and
+/// `v[block][answer]`; `None` unless both are present.
+pub(crate) fn usage_at(
+    v: &serde_json::Value,
+    block: &str,
+    prompt: &str,
+    answer: &str,
+) -> Option<TokenUsage> {
+    let u = v.get(block)?;
+    Some(TokenUsage {
+        prompt: u.get(prompt)?.as_u64()?,
+        answer: u.get(answer)?.as_u64()?,
+    })
 }
 
 /// Why a backend gave no answer.
@@ -96,7 +128,7 @@ pub trait VlmBackend: Send + Sync {
     fn complete<'a>(
         &'a self,
         conversation: Conversation<'a>,
-    ) -> BoxFuture<'a, Result<Answer, BackendError>>;
+    ) -> BoxFuture<'a, Result<Completion, BackendError>>;
 }
 
 /// One provider's endpoint, model and key variable (`[planner.openai]`,

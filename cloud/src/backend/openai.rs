@@ -12,7 +12,9 @@ use serde_json::{Value, json};
 use super::ProviderSettings;
 use super::http::HttpSettings;
 use crate::backend::http::HttpClient;
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{
+    Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend, usage_at,
+};
 
 #[derive(Debug)]
 pub struct OpenAiBackend {
@@ -76,7 +78,7 @@ impl OpenAiBackend {
         body
     }
 
-    async fn call(&self, c: Conversation<'_>) -> Result<Answer, BackendError> {
+    async fn call(&self, c: Conversation<'_>) -> Result<Completion, BackendError> {
         let headers: Vec<(&'static str, String)> = self
             .key
             .iter()
@@ -105,11 +107,15 @@ impl OpenAiBackend {
             }
             other => other?,
         };
-        content(&response).map(Answer::Text).ok_or_else(|| {
+        let text = content(&response).ok_or_else(|| {
             BackendError::Failed(format!(
                 "POST {}: no choices[0].message.content in the response",
                 self.url
             ))
+        })?;
+        Ok(Completion {
+            answer: Answer::Text(text),
+            usage: usage_at(&response, "usage", "prompt_tokens", "completion_tokens"),
         })
     }
 }
@@ -143,7 +149,10 @@ impl VlmBackend for OpenAiBackend {
         self.max_concurrency
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         Box::pin(self.call(c))
     }
 }

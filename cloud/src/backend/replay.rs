@@ -6,13 +6,20 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use proact_protocol::TokenUsage;
+
+use crate::backend::{Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend};
 use crate::fingerprint::{fingerprint, hex};
 use crate::record::{EXCHANGES, ExchangeRecord};
 
+/// One recorded call: its answer (none where the call failed) and the
+/// tokens it reported.
+type RecordedTurn = (Option<String>, Option<TokenUsage>);
+
 #[derive(Debug)]
 pub struct ReplayBackend {
-    answers: HashMap<String, Vec<Option<String>>>,
+    /// Per fingerprint, each turn's call.
+    answers: HashMap<String, Vec<RecordedTurn>>,
     backend: String,
     model: Option<String>,
     /// Whether the recorded backend read prompts (images were sent).
@@ -44,7 +51,7 @@ impl ReplayBackend {
             read_prompts |= x.image.is_some() || !x.user.is_empty();
             answers.insert(
                 x.fingerprint,
-                x.turns.into_iter().map(|t| t.answer).collect(),
+                x.turns.into_iter().map(|t| (t.answer, t.usage)).collect(),
             );
         }
         if answers.is_empty() {
@@ -98,7 +105,10 @@ impl VlmBackend for ReplayBackend {
         self.read_prompts
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         let fp = hex(fingerprint(c.request));
         let result = match self.answers.get(&fp) {
             None => Err(BackendError::Failed(format!(
@@ -106,8 +116,11 @@ impl VlmBackend for ReplayBackend {
                 c.request.request_id, self.backend
             ))),
             Some(turns) => match turns.get(c.turns.len()) {
-                Some(Some(text)) => Ok(Answer::Text(text.clone())),
-                Some(None) => Err(BackendError::Failed(format!(
+                Some((Some(text), usage)) => Ok(Completion {
+                    answer: Answer::Text(text.clone()),
+                    usage: *usage,
+                }),
+                Some((None, _)) => Err(BackendError::Failed(format!(
                     "the recorded call {} of fingerprint {fp} had failed",
                     c.turns.len() + 1
                 ))),

@@ -5,7 +5,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use crate::backend::{Answer, BackendError, BoxFuture, Conversation, VlmBackend};
+use crate::backend::{Answer, BackendError, BoxFuture, Completion, Conversation, VlmBackend};
 
 /// What a scripted backend says to one call.
 pub type Script = dyn Fn(Conversation<'_>, u64) -> Result<Answer, BackendError> + Send + Sync;
@@ -85,7 +85,10 @@ impl VlmBackend for ScriptedBackend {
         self.max_concurrency
     }
 
-    fn complete<'a>(&'a self, c: Conversation<'a>) -> BoxFuture<'a, Result<Answer, BackendError>> {
+    fn complete<'a>(
+        &'a self,
+        c: Conversation<'a>,
+    ) -> BoxFuture<'a, Result<Completion, BackendError>> {
         Box::pin(async move {
             let n = self.calls.fetch_add(1, Ordering::Relaxed);
             if let Ok(mut seen) = self.seen.lock() {
@@ -99,7 +102,7 @@ impl VlmBackend for ScriptedBackend {
             if !self.latency.is_zero() {
                 tokio::time::sleep(self.latency).await;
             }
-            (self.script)(c, n)
+            (self.script)(c, n).map(Completion::from)
         })
     }
 }

@@ -158,7 +158,7 @@ impl Driver {
             if let Some((plan, _)) = self.cache.get(&hash) {
                 let plan = plan.clone();
                 self.s.metrics.deduplicated.inc();
-                return self.finish_job(id, Ok(plan), 0);
+                return self.finish_job(id, Ok(plan), (0, None));
             }
             if let Some(f) = self.flights.get_mut(&hash) {
                 self.s.metrics.deduplicated.inc();
@@ -213,7 +213,8 @@ impl Driver {
             return vec![];
         };
         let attempts = d.outcome.attempts();
-        self.s.metrics.backend_calls.add(u64::from(attempts));
+        let usage = d.outcome.usage();
+        self.s.metrics.called(attempts, usage);
         if let (Some(rec), Some(req)) = (&self.s.recorder, &flight.req) {
             let b = self.s.planner.backend();
             rec.exchange(req, flight.fingerprint, b.name(), b.model(), &d.outcome);
@@ -228,7 +229,7 @@ impl Driver {
         }
         let mut out = Vec::new();
         for id in flight.waiters {
-            out.extend(self.finish_job(id, d.outcome.result.clone(), attempts));
+            out.extend(self.finish_job(id, d.outcome.result.clone(), (attempts, usage)));
         }
         out
     }
@@ -238,12 +239,12 @@ impl Driver {
         &mut self,
         id: JobId,
         result: Result<Vec<Action>, (ErrorCode, String)>,
-        attempts: u32,
+        spent: (u32, Option<TokenUsage>),
     ) -> Vec<Decision> {
         let Some(job) = self.jobs.remove(&id) else {
             return vec![];
         };
-        let reply = planned_reply(&self.s, &job.req, job.received, result, attempts);
+        let reply = planned_reply(&self.s, &job.req, job.received, result, spent);
         let _ = job.reply.send(reply);
         self.sched.finished(&job.req.robot, id, Instant::now())
     }

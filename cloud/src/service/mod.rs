@@ -26,8 +26,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use proact_protocol::{
-    Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyStatus, RobotId, decode,
-    encode,
+    Action, ErrorCode, InstanceId, KeySpace, PlanReply, PlanRequest, ReplyStatus, RobotId,
+    TokenUsage, decode, encode,
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::{AbortHandle, JoinHandle};
@@ -219,13 +219,14 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
             match plan_now(&s.planner, &req) {
                 Some(outcome) => {
                     let attempts = outcome.attempts();
-                    s.metrics.backend_calls.add(u64::from(attempts));
+                    let usage = outcome.usage();
+                    s.metrics.called(attempts, usage);
                     if let Some(rec) = &s.recorder {
                         let b = s.planner.backend();
                         let fp = crate::fingerprint::fingerprint(&req);
                         rec.exchange(&req, fp, b.name(), b.model(), &outcome);
                     }
-                    planned_reply(&s, &req, received, outcome.result, attempts)
+                    planned_reply(&s, &req, received, outcome.result, (attempts, usage))
                 }
                 None => error_reply(
                     &s,
@@ -347,7 +348,7 @@ fn planned_reply(
     req: &PlanRequest,
     received: Instant,
     result: Result<Vec<Action>, (ErrorCode, String)>,
-    attempts: u32,
+    (attempts, usage): (u32, Option<TokenUsage>),
 ) -> PlanReply {
     match &result {
         Ok(_) => {
@@ -356,7 +357,9 @@ fn planned_reply(
         }
         Err(_) => s.metrics.replies_error.inc(),
     }
-    reply::planned(req, answerer(s), ms_since(received), attempts, result)
+    let mut reply = reply::planned(req, answerer(s), ms_since(received), attempts, result);
+    reply.usage = usage;
+    reply
 }
 
 /// Plans `req` at once if the backend is instant (no I/O): its future is
