@@ -17,8 +17,10 @@ use serde_json::Value;
 
 const SEED: &str = "3";
 const COUNT: usize = 30;
-/// Measured on 2026-12-17, session 12 (G3-0026 fails: the fingers would
-/// touch a close neighbour on the way down; none wastes an action).
+/// Measured on 2026-12-17, session 16, after the generator stopped drawing
+/// goal changes that repeat a goal (the draw changed): G3-0004 fails (the
+/// fingers would touch a tennis ball beside an apple in a basket on the
+/// way down); none wastes an action.
 const AT_LEAST_SUCCEEDING: usize = 29;
 const AT_MOST_WASTED: f64 = 0.0;
 

@@ -134,7 +134,8 @@ fn reactive_modes_waste_actions_where_the_paper_says_and_still_finish() {
 struct Service {
     replies: VecDeque<PlanReply>,
     events: Vec<Event>,
-    /// Put on the goal key once the planner has refused a request.
+    /// Put on the goal key once the robot says it cannot go on with the
+    /// goal (`goal_blocked`) or the planner has refused a request.
     operator: Option<proact_protocol::Goal>,
 }
 
@@ -162,7 +163,10 @@ impl PlanLink for Service {
         }
     }
     fn goal(&mut self) -> Option<proact_protocol::Goal> {
-        let refused = self.events.iter().any(|e| e.body.kind() == "plan_failed");
+        let refused = self
+            .events
+            .iter()
+            .any(|e| matches!(e.body.kind(), "plan_failed" | "goal_blocked"));
         if refused { self.operator.take() } else { None }
     }
 }
@@ -223,9 +227,11 @@ fn the_target_container_taken_away_mid_place_stops_the_robot_without_placing() {
                 if target.as_str() == "red_basket")),
         "nothing was placed into the red basket: {kinds:?}"
     );
-    // While the goal named the missing basket, the planner refused and the
-    // robot held; the operator's goal then let it finish.
-    assert!(kinds.contains(&"plan_failed"), "{kinds:?}");
+    // While the goal named the missing basket, the robot held and asked
+    // nothing (a planner could only refuse it); the operator's goal then let
+    // it finish.
+    assert!(kinds.contains(&"goal_blocked"), "{kinds:?}");
+    assert!(!kinds.contains(&"plan_failed"), "{kinds:?}");
     assert!(o.success, "{o:?}\n{kinds:?}");
     assert_eq!(o.aborted_actions, 1, "{o:?}");
     let placed_later = link.events.iter().skip(aborted.unwrap_or(0)).any(|e| {
@@ -613,4 +619,145 @@ fn the_same_request_refused_three_times_ends_the_episode_but_outages_are_waited_
     let o = r.run(&mut link);
     assert!(o.success, "{o:?}");
     assert!(link.asked > 5);
+}
+
+/// Plans every request at once, after checking it is one a planner would
+/// take (it never names a container the state does not have).
+struct Checked(Instant);
+
+impl PlanLink for Checked {
+    fn request(&mut self, req: &PlanRequest) {
+        use proact_protocol::Validate as _;
+        if let Err(e) = req.validate() {
+            panic!("a request the planner would refuse was sent: {e}");
+        }
+        self.0.request(req);
+    }
+    fn poll(&mut self) -> Option<PlanReply> {
+        self.0.poll()
+    }
+    fn publish(&mut self, out: Outbound<'_>) {
+        self.0.publish(out);
+    }
+}
+
+#[test]
+fn a_goal_naming_a_basket_taken_away_holds_until_the_new_goal() {
+    // Generated G1-0021: the red basket is taken away at 3.1 s and the
+    // operator's new goal comes 2.8 s later. The goal in force names the
+    // basket, so no plan can be asked for: the robot holds (goal_blocked)
+    // instead of being refused three times and giving up.
+    let text = r#"
+name = "basket gone, goal later"
+goal = { text = "Put everything into the red_basket.", assign = { "*" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.45, 0.3]
+size = [0.24, 0.24, 0.1]
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.45, -0.3]
+size = [0.24, 0.24, 0.1]
+
+[[object]]
+kind = "cube"
+at = [0.6, 0.0]
+
+[[object]]
+kind = "banana"
+at = [0.35, 0.05]
+
+[[disturbance]]
+when = { time_s = 3.1 }
+remove = { container = "red_basket" }
+
+[[disturbance]]
+when = { time_s = 5.9 }
+goal = { text = "Put everything into the white_basket.", assign = { "*" = "white_basket" } }
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("gone.toml")).expect("valid");
+    let mut rig = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Checked(Instant::default());
+    let o = rig.run(&mut link);
+    let events = &link.0.events;
+    let kinds: Vec<&str> = events.iter().map(|e| e.body.kind()).collect();
+    let blocked = kinds.iter().position(|k| *k == "goal_blocked");
+    assert!(blocked.is_some(), "{kinds:?}");
+    assert!(!kinds.contains(&"plan_failed"), "{kinds:?}");
+    assert_eq!(kinds.iter().filter(|k| **k == "goal_blocked").count(), 1);
+    // Nothing is asked between the block and the new goal.
+    let goal_seen = events.iter().position(|e| {
+        matches!(
+            e.body,
+            proact_protocol::EventBody::Disturbance {
+                disturbance: proact_protocol::DisturbanceKind::GoalChanged,
+                ..
+            }
+        )
+    });
+    let (Some(b), Some(g)) = (blocked, goal_seen) else {
+        panic!("{kinds:?}");
+    };
+    assert!(b < g, "{kinds:?}");
+    assert!(!kinds[b..g].contains(&"replan_requested"), "{kinds:?}");
+    assert!(o.success, "{o:?}");
+    assert!(rig.world().goal_reached());
+}
+
+#[test]
+fn a_pick_waits_for_the_verdict_on_an_object_whose_place_looks_empty() {
+    use proact_protocol::{Action, EventBody};
+    // Generated G3-0005: an object taken away a moment before its pick
+    // begins. Φ needs the removal timeout (1 s of an empty place) to report
+    // it; the robot used to reach for it meanwhile — a wasted action. It
+    // now holds off a pick whose object's place looks empty until
+    // perception decides.
+    let s1 = scenario("S1");
+    let mut first = rig(config(MonitorMode::Continuous), &s1);
+    let mut link = Instant::default();
+    assert!(first.run(&mut link).success);
+    let plan = link
+        .events
+        .iter()
+        .find_map(|e| match &e.body {
+            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+        .expect("a plan");
+    let Some(Action::Pick { object }) = plan.get(2) else {
+        panic!("the third action is a pick: {plan:?}");
+    };
+    let label = first
+        .agent()
+        .latest_state()
+        .and_then(|st| st.object(*object))
+        .map(|o| o.label.clone())
+        .expect("tracked");
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + &format!(
+            "\n[[disturbance]]\nwhen = {{ action = 2, progress = 0.97 }}\nremove = {{ kind = \"{label}\" }}\n"
+        );
+    let s = Scenario::parse(&text, std::path::Path::new("S1-taken.toml")).expect("valid");
+    let mut second = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let o = second.run(&mut link);
+    let kinds: Vec<&str> = link.events.iter().map(|e| e.body.kind()).collect();
+    assert!(o.success, "{o:?}\n{kinds:?}");
+    assert_eq!(o.wasted_actions, 0, "reached for the {label}: {kinds:?}");
+    assert_eq!(o.missed_detections, 0, "{o:?}");
+    // It was never started on: the next pick after the removal is another.
+    let picked = link.events.iter().any(|e| {
+        matches!(&e.body, EventBody::ActionStarted { action: Action::Pick { object: p }, step, .. }
+            if p == object && *step == 3)
+    });
+    assert!(!picked, "{kinds:?}");
 }

@@ -121,6 +121,12 @@ pub enum EventBody {
     RobotResumed {
         held_ms: u64,
     },
+    /// The goal in force cannot be planned in the scene as perceived (it
+    /// names a container that is not there: taken away): the agent holds
+    /// still, asks nothing, and waits for a new goal.
+    GoalBlocked {
+        reason: String,
+    },
 }
 
 impl EventBody {
@@ -142,6 +148,7 @@ impl EventBody {
             EventBody::PlanCompleted { .. } => "plan_completed",
             EventBody::RobotHolding { .. } => "robot_holding",
             EventBody::RobotResumed { .. } => "robot_resumed",
+            EventBody::GoalBlocked { .. } => "goal_blocked",
         }
     }
 }
@@ -173,7 +180,8 @@ impl Validate for Event {
             }
             EventBody::ActionAborted { reason, .. }
             | EventBody::ActionFailed { reason, .. }
-            | EventBody::RobotHolding { reason } => {
+            | EventBody::RobotHolding { reason }
+            | EventBody::GoalBlocked { reason } => {
                 text(at.field("reason"), reason, MAX_MESSAGE, false)
             }
             EventBody::Disturbance { .. }

@@ -335,13 +335,13 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
                         When::Action(s, (p + (1.0 - p) * rng.f64() * 0.5).min(1.0))
                     }
                 };
-                let assign = draw_goal(rng, &baskets, &removed);
+                let assign = draw_new_goal(rng, &baskets, &removed, &goals)?;
                 goals.push(assign.clone());
                 changes.push((after, Change::Goal(assign)));
                 continue;
             }
             _ => {
-                let assign = draw_goal(rng, &baskets, &removed);
+                let assign = draw_new_goal(rng, &baskets, &removed, &goals)?;
                 goals.push(assign.clone());
                 Change::Goal(assign)
             }
@@ -492,6 +492,22 @@ fn reachable(x: f64, y: f64, height: f64) -> bool {
         && [carry, height / 2.0, height + longest]
             .iter()
             .all(|&z| reach::reachable(x, y, z))
+}
+
+/// A goal unlike every goal of the scenario so far: a goal change fires in
+/// an order the draw does not know (by time or by action), so a repeat of
+/// any earlier goal could arrive as the goal already in force — a message,
+/// not a change, that nothing should report. `None` if the draws keep
+/// repeating (the scenario is drawn again).
+fn draw_new_goal(
+    rng: &mut fastrand::Rng,
+    baskets: &[Basket],
+    removed: &[usize],
+    goals: &[Assign],
+) -> Option<Assign> {
+    (0..16)
+        .map(|_| draw_goal(rng, baskets, removed))
+        .find(|g| !goals.contains(g))
 }
 
 fn draw_goal(rng: &mut fastrand::Rng, baskets: &[Basket], removed: &[usize]) -> Assign {
@@ -766,6 +782,21 @@ mod tests {
                 }
             }
             same_action += usize::from(steps.values().any(|n| *n >= 2));
+            // No goal repeats: whatever the order they fire in, each goal
+            // change changes the goal in force.
+            let all_goals: Vec<_> = std::iter::once(&s.goal)
+                .chain(s.disturbances.iter().filter_map(|d| match &d.change {
+                    C::Goal(g) => Some(g),
+                    _ => None,
+                }))
+                .collect();
+            for (i, a) in all_goals.iter().enumerate() {
+                assert!(
+                    !all_goals[..i].contains(a),
+                    "goal {i} repeats an earlier one:\n{}",
+                    g.text
+                );
+            }
             // Every goal judges every category.
             for goal in
                 std::iter::once(&s.goal).chain(s.disturbances.iter().filter_map(

@@ -506,8 +506,11 @@ impl SimRobot {
                     self.action = None;
                     self.world.set_action(step, 1.0);
                 }
-                EventBody::ActionAborted { .. } | EventBody::ActionFailed { .. } => {
+                // An action that ends early ends the moment of its
+                // disturbances too (as the in-process rig does).
+                EventBody::ActionAborted { step, .. } | EventBody::ActionFailed { step, .. } => {
                     self.action = None;
+                    self.world.set_action(step, 1.0);
                 }
                 EventBody::EpisodeFinished { .. } if self.ended.is_none() => {
                     self.ended = Some((now, self.world.goal_reached()));

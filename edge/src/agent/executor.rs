@@ -12,6 +12,7 @@ use super::{Agent, EMPTY_GRASP, Io, Outbound};
 use crate::driver::{GripStatus, MotionStatus};
 use crate::monitor::Moment;
 use crate::motion::{self, Grip, JointPath, Motion, Segment};
+use crate::perception::track::Seen;
 
 /// Where the TCP shows a held object to the camera when the hand hides it.
 const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
@@ -145,6 +146,9 @@ impl Agent {
                     // robot is back.
                     return;
                 }
+                if self.doubtful_pick(index) {
+                    return;
+                }
                 self.begin_action(io, index, state);
             }
             Exec::Running {
@@ -273,6 +277,37 @@ impl Agent {
         let mut all = std::mem::take(&mut self.carry);
         all.extend(why);
         self.send_request(io.link, state, Reason::Replan, all);
+    }
+
+    /// Whether to hold off beginning `plan[index]`, a pick of an object
+    /// whose place perception sees empty right now (its removal clock runs):
+    /// in a moment it is reported gone (and the plan asked again) or seen
+    /// again. Starting would be reaching for what is most likely gone.
+    /// Monitoring modes that look before an action only (the reactive
+    /// baselines do not); never longer than the removal timeout and half a
+    /// second more, whatever perception says.
+    fn doubtful_pick(&mut self, index: usize) -> bool {
+        let Some(Action::Pick { object }) = self.plan.get(index) else {
+            self.doubt_since = None;
+            return false;
+        };
+        let absent = self
+            .estimator
+            .tracks()
+            .iter()
+            .any(|t| t.id == *object && t.seen == Seen::Absent);
+        if !absent || !self.monitor.mode.checks_at(Moment::BeforeAction) {
+            self.doubt_since = None;
+            return false;
+        }
+        let since = *self.doubt_since.get_or_insert(self.now);
+        let limit = self.estimator.params.removal_timeout_s + 0.5;
+        if self.now - since >= limit {
+            tracing::debug!("object {object} still unseen after {limit:.1} s: picking anyway");
+            self.doubt_since = None;
+            return false;
+        }
+        true
     }
 
     pub(super) fn begin_action(&mut self, io: &mut Io<'_>, index: usize, state: &EnvState) {
@@ -404,6 +439,7 @@ impl Agent {
                             fail(self, io, format!("gripper: {e}"));
                             return;
                         }
+                        self.opening = !matches!(g, Grip::Close);
                         sent = true;
                         t = 0.0;
                         break;

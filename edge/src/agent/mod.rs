@@ -238,6 +238,15 @@ pub struct Agent {
     joints: Joints,
     /// A driver fault already logged (not every tick).
     driver_fault: Option<String>,
+    /// What a request blocked on the goal (`goal_blocked`) would have
+    /// carried: the next request carries it.
+    blocked: Option<(Reason, Vec<Disturbance>)>,
+    /// Since when a pick is held off because its object's place looks empty
+    /// (the executor's `doubtful_pick`).
+    doubt_since: Option<f64>,
+    /// The last gripper command sent opens the hand (perception tells an
+    /// object put down from one lost from the hand by it).
+    opening: bool,
     /// Since when (agent clock) the robot cannot be commanded (no fresh
     /// joint state): the agent holds and begins nothing.
     holding: Option<f64>,
@@ -286,6 +295,9 @@ impl Agent {
             action_since: None,
             joints: panda::READY,
             driver_fault: None,
+            blocked: None,
+            doubt_since: None,
+            opening: false,
             holding: None,
             events: Vec::new(),
             cfg,
@@ -468,6 +480,7 @@ impl Agent {
         let robot = Proprioception {
             tcp: panda::tcp(&self.joints),
             grasped: io.driver.grasped(),
+            opening: self.opening,
         };
         let stamp = self.now_ms();
         match io.camera.next() {
@@ -484,6 +497,7 @@ impl Agent {
                     Some((q, grasped)) => Proprioception {
                         tcp: panda::tcp(&q),
                         grasped,
+                        opening: self.opening,
                     },
                     None => robot,
                 };

@@ -57,6 +57,42 @@ impl Agent {
         let Some(goal) = self.goal.clone() else {
             return;
         };
+        // A goal that names a container the scene no longer has (taken
+        // away, the operator's new instruction not yet given) cannot be
+        // planned: asking would be refused every time. Hold still with
+        // nothing asked; the goal change that follows asks again.
+        let gone: Vec<&str> = goal
+            .assign
+            .iter()
+            .flat_map(|a| a.values())
+            .filter(|c| state.container(c.as_str()).is_none())
+            .map(|c| c.as_str())
+            .collect();
+        if let Some(first) = gone.first() {
+            let why = format!(
+                "the goal puts objects into {first}, which is not in the scene; \
+                 waiting for a new goal"
+            );
+            if !matches!(self.exec, Exec::Waiting { .. }) || self.pending.is_some() {
+                tracing::warn!("{why}");
+                self.event(link, EventBody::GoalBlocked { reason: why });
+            }
+            self.monitor.rebase(state, &goal);
+            if let Some(p) = self.pending.take() {
+                self.blocked = Some((p.reason, p.disturbances));
+            }
+            let (first_reason, mut all) = self.blocked.take().unwrap_or((reason, Vec::new()));
+            all.extend(disturbances);
+            self.blocked = Some((first_reason, all));
+            let t = self.now;
+            self.exec = Exec::Waiting {
+                since: t,
+                next_retry: f64::INFINITY,
+                backoff: self.cfg.retry.0,
+                warned: true,
+            };
+            return;
+        }
         self.seq += 1;
         let image = if link.wants_images() {
             self.image()
@@ -125,13 +161,17 @@ impl Agent {
         };
         if !disturbances.is_empty() {
             // The world changed while we waited: ask again.
-            let mut all = self
-                .pending
-                .as_ref()
-                .map(|p| p.disturbances.clone())
-                .unwrap_or_default();
+            let (reason, mut all) = match (&self.pending, self.blocked.take()) {
+                (Some(p), _) => (Reason::Replan, p.disturbances.clone()),
+                (None, Some(b)) => b,
+                (None, None) => (Reason::Replan, Vec::new()),
+            };
             all.extend(disturbances);
-            self.send_request(link, state, Reason::Replan, all);
+            self.send_request(link, state, reason, all);
+            return;
+        }
+        if self.pending.is_none() {
+            // Blocked on the goal (`goal_blocked`): nothing is asked.
             return;
         }
         self.poll(link, state);

@@ -2,7 +2,8 @@
 //! waits for the report that concerns the same thing: an added object for
 //! an `object_added` of a perceived object of its label where it is (or in
 //! the hand, if it is held); a removed one for an `object_removed` of the
-//! ID last perceived with its label where it was; a container for the
+//! ID last perceived with its label where it was (seen from above: one
+//! taken from the hand is believed fallen straight down); a container for the
 //! `container_removed` naming it; a goal change for `goal_changed`. A
 //! report that concerns nothing that fired is false (a phantom, a track
 //! lost and found under a new ID); what never gets its report is missed.
@@ -12,7 +13,7 @@
 use std::collections::HashMap;
 
 use nalgebra::Vector3;
-use proact_protocol::{ContainerId, DisturbanceKind, EnvState, Location, ObjectId};
+use proact_protocol::{ContainerId, DisturbanceKind, EnvState, Goal, Location, ObjectId};
 use proact_sim::world::{Fired, World};
 
 /// How near (m) a perceived object must be to where the true one is (or
@@ -57,12 +58,41 @@ pub struct Ledger {
     pub latencies: Vec<(DisturbanceKind, f64)>,
     /// Reports that concerned nothing that fired.
     pub false_reports: u32,
+    /// The goal in force: a goal change to it again is a message, not a
+    /// change, and has no report to wait for.
+    goal: Option<Goal>,
 }
 
 impl Ledger {
+    /// A ledger for an episode that starts with `goal` in force.
+    pub fn new(goal: &Goal) -> Self {
+        Self {
+            goal: Some(goal.clone()),
+            ..Self::default()
+        }
+    }
+
     /// Disturbances fired and not yet reported.
     pub fn pending(&self) -> usize {
         self.pending.len()
+    }
+
+    /// What is still waiting for its report, for logs.
+    pub fn describe_pending(&self) -> Vec<String> {
+        self.pending
+            .iter()
+            .map(|p| {
+                let what = match (&p.uid, &p.container) {
+                    (_, Some(c)) => format!("container {c}"),
+                    (Some(uid), None) => format!(
+                        "{} (uid {uid}) at ({:.3}, {:.3})",
+                        p.label, p.place.x, p.place.y
+                    ),
+                    (None, None) => String::new(),
+                };
+                format!("{} {what} at t = {:.2} s", p.kind, p.at)
+            })
+            .collect()
     }
 
     /// `f` fired at `at`; `before` is what the world held before the tick
@@ -101,14 +131,21 @@ impl Ledger {
                     container: Some(id.clone()),
                 })
             }
-            Fired::GoalChanged => Some(Pending {
-                at,
-                kind: DisturbanceKind::GoalChanged,
-                uid: None,
-                label: "",
-                place: Vector3::zeros(),
-                container: None,
-            }),
+            Fired::GoalChanged if self.goal.as_ref() == Some(&world.goal) => {
+                tracing::debug!("t = {at:.2} s: the goal in force was sent again; no change");
+                None
+            }
+            Fired::GoalChanged => {
+                self.goal = Some(world.goal.clone());
+                Some(Pending {
+                    at,
+                    kind: DisturbanceKind::GoalChanged,
+                    uid: None,
+                    label: "",
+                    place: Vector3::zeros(),
+                    container: None,
+                })
+            }
         };
         if let Some(p) = pending {
             self.pending.push(p);
@@ -149,9 +186,11 @@ impl Ledger {
             }
             DisturbanceKind::ObjectRemoved => {
                 let seen = object.and_then(|id| self.perceived.get(&id)).cloned();
+                // Horizontally: an object taken from the hand is believed
+                // fallen straight down from where the hand held it.
                 let found = seen
                     .as_ref()
-                    .and_then(|s| self.nearest(kind, s, |p| Some((p.place - s.place).norm())));
+                    .and_then(|s| self.nearest(kind, s, |p| Some((p.place - s.place).xy().norm())));
                 if found.is_none()
                     && seen.is_some_and(|s| {
                         self.gone_with_containers
@@ -283,6 +322,25 @@ mod tests {
     }
 
     #[test]
+    fn an_object_taken_from_the_hand_is_matched_where_it_was_believed_to_fall() {
+        let (world, mut state, mut l) = s5();
+        // The banana (uid 2) is taken from the hand; the estimator believes
+        // it fell straight down onto the table and, never seeing it there,
+        // reports it removed from that spot, well below the hand.
+        let taken = snapshot(&world);
+        l.fired(1.0, &Fired::Removed { uid: 2 }, &taken, &world);
+        if let Some(o) = state.objects.iter_mut().find(|o| o.id == 2) {
+            o.pose.p[2] = 0.02;
+            o.location = Location::Table;
+        }
+        l.saw(&state);
+        let hand = taken.iter().find(|t| t.0 == 2).map(|t| t.2.z);
+        assert!(hand.is_some_and(|z| z > 0.02 + MATCH_M), "{hand:?}");
+        l.reported(2.2, REMOVED, Some(2), None, Some(&state), &world);
+        assert_eq!((l.false_reports, l.pending()), (0, 0));
+    }
+
+    #[test]
     fn an_addition_is_the_perceived_object_of_its_label_where_it_is() {
         let (world, state, mut l) = s5();
         // Say the bottle (uid 4) was the one added.
@@ -331,5 +389,18 @@ mod tests {
         l.fired(6.0, &Fired::GoalChanged, &[], &world);
         l.reported(6.0, goal, None, None, Some(&state), &world);
         assert_eq!((l.false_reports, l.pending(), l.latencies.len()), (2, 0, 2));
+    }
+
+    #[test]
+    fn the_goal_in_force_sent_again_is_not_a_change_to_detect() {
+        let (mut world, _, _) = s5();
+        let mut l = Ledger::new(&world.goal);
+        l.fired(1.0, &Fired::GoalChanged, &[], &world);
+        assert_eq!(l.pending(), 0, "the same goal: nothing to report");
+        world.goal = Goal::new("Put everything into the white basket.");
+        l.fired(2.0, &Fired::GoalChanged, &[], &world);
+        assert_eq!(l.pending(), 1, "a new goal waits for its report");
+        l.fired(3.0, &Fired::GoalChanged, &[], &world);
+        assert_eq!(l.pending(), 1, "sent again: still one change");
     }
 }

@@ -122,7 +122,10 @@ impl SimRig {
             scenario: scenario.clone(),
             ground_truth: false,
             tick: 0,
-            score: Score::default(),
+            score: Score {
+                ledger: Ledger::new(&scenario.goal),
+                ..Score::default()
+            },
             goal_intake: None,
             before: Vec::new(),
         }
@@ -190,6 +193,9 @@ impl SimRig {
         o.detection_latency_s = ledger.latencies.iter().map(|l| l.1).collect();
         o.detection_latency_by_kind = ledger.latencies.clone();
         o.missed_detections = ledger.pending() as u32;
+        for m in ledger.describe_pending() {
+            tracing::debug!("Φ never reported {m}");
+        }
         o.false_detections = ledger.false_reports;
         o
     }
@@ -282,7 +288,12 @@ impl SimRig {
                     }
                     self.world.set_action(*step, 0.0);
                 }
-                EventBody::ActionFinished { step, .. } => self.world.set_action(*step, 1.0),
+                // An action that ends before a progress its disturbances
+                // wait for (stopped, failed) ends their moment too: the
+                // person acts during that action either way.
+                EventBody::ActionFinished { step, .. }
+                | EventBody::ActionAborted { step, .. }
+                | EventBody::ActionFailed { step, .. } => self.world.set_action(*step, 1.0),
                 EventBody::EpisodeFinished { .. } => {
                     self.score.success = Some(self.world.goal_reached());
                     let misplaced = self.world.misplaced();
