@@ -761,3 +761,73 @@ fn a_pick_waits_for_the_verdict_on_an_object_whose_place_looks_empty() {
     });
     assert!(!picked, "{kinds:?}");
 }
+
+#[test]
+fn a_bottle_hanging_from_the_fingertips_at_the_start_is_the_held_object() {
+    // Generated G1-0017: the hand starts holding a mustard bottle whose
+    // centre hangs 12 cm below the TCP (its box 3 cm below): farther than
+    // the bottle's reach from its centre. It was tracked as a free object
+    // in mid-air, the motion to show it collided with itself, then it was
+    // "removed" and found again under a new ID (two false reports, a
+    // wasted action).
+    let text = r#"
+name = "G1-0017"
+description = "6 objects, 2 baskets, 0 disturbances (generated)"
+goal = { text = "Put the shape items into the white_basket, the food items into the red_basket, every mug into the white_basket.", assign = { "shape" = "white_basket", "food" = "red_basket", "mug" = "white_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.662, 0.177]
+size = [0.253, 0.234, 0.107]
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.63, -0.374]
+size = [0.272, 0.202, 0.1]
+
+[[object]]
+kind = "sugar_box"
+at = [0.37, -0.443]
+yaw_deg = 129
+
+[[object]]
+kind = "mug"
+at = [0.352, -0.054]
+yaw_deg = -35
+
+[[object]]
+kind = "mustard_bottle"
+at = [0.46, -0.129]
+yaw_deg = 155
+
+[[object]]
+kind = "mustard_bottle"
+at = "gripper"
+yaw_deg = -33
+
+[[object]]
+kind = "tennis_ball"
+at = [0.362, 0.545]
+yaw_deg = -178
+
+[[object]]
+kind = "mustard_bottle"
+at = [0.467, 0.212]
+yaw_deg = 179
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("G1-0017.toml")).expect("valid");
+    let mut rig = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let o = rig.run(&mut link);
+    let kinds: Vec<&str> = link.events.iter().map(|e| e.body.kind()).collect();
+    assert!(o.success, "{o:?}\n{kinds:?}");
+    assert_eq!(
+        (o.false_detections, o.wasted_actions),
+        (0, 0),
+        "{o:?}\n{kinds:?}"
+    );
+}

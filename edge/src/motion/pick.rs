@@ -170,6 +170,11 @@ impl Planner {
                 match self.pick_by(&pick, way) {
                     Ok(motion) => return Ok(motion),
                     Err(e) => {
+                        tracing::trace!(
+                            "pick {object}: yaw {:.0}°, opening {preshape:?}, {}: {e}",
+                            yaw.to_degrees(),
+                            if backwards { "backwards" } else { "forwards" }
+                        );
                         let ik_failed = matches!(
                             e,
                             MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }

@@ -433,14 +433,23 @@ impl<S: Segmenter> Estimator<S> {
             (true, None) => {
                 // The fingers close on the object's surface: the TCP lies
                 // within the object's reach of its centre (a tall bottle
-                // held near its top hangs its centre 10 cm below).
+                // held near its top hangs its centre 10 cm below), or
+                // within [`HELD_MARGIN_M`] of its box (a bottle found
+                // hanging from the fingertips at the start, its centre
+                // 12 cm below the TCP: generated G1-0017).
                 let tcp = robot.tcp.translation.vector;
                 let nearest = self
                     .tracks
                     .iter()
                     .enumerate()
+                    .filter(|(_, t)| {
+                        let d = (t.pose.translation.vector - tcp).norm();
+                        d < self.held_reach(t).max(0.08)
+                            || self.models.get(t.label()).is_some_and(|m| {
+                                box_distance(&t.pose, m.half_extents, &tcp) <= HELD_MARGIN_M
+                            })
+                    })
                     .map(|(i, t)| (i, (t.pose.translation.vector - tcp).norm()))
-                    .filter(|&(i, d)| d < self.held_reach(&self.tracks[i]).max(0.08))
                     .min_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((i, _)) = nearest {
                     let tr = &mut self.tracks[i];
@@ -676,6 +685,15 @@ impl<S: Segmenter> Estimator<S> {
             .find(|c| inside_xy(c, p.x, p.y) && p.z < c.max[2] + 0.03)
             .map_or(Location::Table, |c| Location::Container(c.id.clone()))
     }
+}
+
+/// How far `p` is from the box of half extents `half` at `pose` (0 inside).
+fn box_distance(pose: &Isometry3<f64>, half: [f64; 3], p: &nalgebra::Vector3<f64>) -> f64 {
+    let q = pose.inverse() * Point3::from(*p);
+    (0..3)
+        .map(|k| (q[k].abs() - half[k]).max(0.0).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 fn inside_xy(c: &Container, x: f64, y: f64) -> bool {
