@@ -59,8 +59,6 @@ pub fn run(
         let robot = Proprioception {
             tcp: panda::tcp(&world.q),
             grasped: world.held().is_some(),
-            // Nothing here commands the gripper: what leaves it was taken.
-            opening: false,
         };
         est.step(&sensor.view(), &robot, world.time)
             .context("perception failed")?;
@@ -198,7 +196,6 @@ pub fn run_mcap(
     let robot = Proprioception {
         tcp: panda::tcp(&panda::READY),
         grasped: false,
-        opening: false,
     };
     let mut frames = 0u64;
     let mut at_s = 0.0;

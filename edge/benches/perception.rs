@@ -55,7 +55,6 @@ fn bench(c: &mut Criterion) {
     let robot = Proprioception {
         tcp: panda::tcp(&world.q),
         grasped: false,
-        opening: false,
     };
     let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
 

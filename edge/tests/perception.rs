@@ -565,7 +565,6 @@ yaw_deg = 93
     let robot = Proprioception {
         tcp: panda::tcp(&world.q),
         grasped: false,
-        opening: false,
     };
     for k in 0..60 {
         let view = FrameView {
@@ -661,78 +660,6 @@ yaw_deg = 24
     assert_eq!(sugar.location.as_str(), "red_basket", "{sugar:?}");
     let off = (Vector3::from(sugar.pose.p) - truth).norm();
     assert!(off < 0.02, "{off:.3} m from where it stands: {sugar:?}");
-}
-
-#[test]
-fn an_object_put_down_where_the_camera_cannot_see_it_stays() {
-    // The twin of the case below, as generated G2-0036 had it (a mug set
-    // down behind a tall box): the hand puts the apple down right behind
-    // the basket's far wall, where the camera does not see it. It was put
-    // there, not lost: it stays tracked where it was put, and nothing
-    // reports it removed. (The wall is 14 cm high: from the camera, 1.2 m
-    // out and 0.95 m up, it hides everything up to 10 cm tall 4 cm behind.)
-    let text = r#"
-name = "put down out of sight"
-goal = { text = "Put the apple into the white_basket.", assign = { "apple" = "white_basket" } }
-
-[[container]]
-id = "white_basket"
-kind = "basket"
-color = [235, 235, 235]
-center = [0.45, -0.35]
-size = [0.24, 0.25, 0.14]
-
-[[object]]
-kind = "apple"
-at = [0.45, 0.1]
-
-[[object]]
-kind = "cube"
-at = [0.6, 0.25]
-"#;
-    let s = Scenario::parse(text, std::path::Path::new("hidden.toml")).expect("valid");
-    let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
-    rig.idle(3);
-    let apple = rig
-        .est
-        .tracks()
-        .iter()
-        .find(|t| t.label() == "apple")
-        .map(|t| t.id)
-        .expect("the apple is tracked");
-    let mut q = rig.world.q;
-    let spot = Vector3::new(0.29, -0.35, 0.0);
-    let (pick, place) = pick_place(&mut q, rig.centre_of("apple"), spot);
-    rig.run(&pick, 1);
-    rig.run(&place, 2);
-    rig.idle(45);
-    let uid = rig
-        .world
-        .objects
-        .iter()
-        .find(|o| o.kind.label == "apple")
-        .map(|o| o.uid)
-        .expect("the apple is in the world");
-    let pixels = rig
-        .frame
-        .object_pixels()
-        .into_iter()
-        .find(|(u, _)| *u == uid)
-        .map_or(0, |(_, n)| n);
-    assert!(
-        pixels < rig.est.params.cmr.min_area,
-        "the spot must be out of sight for this test: {pixels} px of the apple show"
-    );
-    assert_eq!(rig.removed_at.get(&apple), None, "reported removed");
-    let state = rig.est.state(&rig.robot, 0);
-    let kept = state
-        .objects
-        .iter()
-        .find(|o| o.id == apple)
-        .expect("the apple is still tracked");
-    let truth = rig.centre_of("apple");
-    let off = (Vector3::from(kept.pose.p) - truth).xy().norm();
-    assert!(off < 0.03, "{off:.3} m from where it lies: {kept:?}");
 }
 
 #[test]

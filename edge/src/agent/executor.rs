@@ -439,7 +439,6 @@ impl Agent {
                             fail(self, io, format!("gripper: {e}"));
                             return;
                         }
-                        self.opening = !matches!(g, Grip::Close);
                         sent = true;
                         t = 0.0;
                         break;

@@ -244,9 +244,6 @@ pub struct Agent {
     /// Since when a pick is held off because its object's place looks empty
     /// (the executor's `doubtful_pick`).
     doubt_since: Option<f64>,
-    /// The last gripper command sent opens the hand (perception tells an
-    /// object put down from one lost from the hand by it).
-    opening: bool,
     /// Since when (agent clock) the robot cannot be commanded (no fresh
     /// joint state): the agent holds and begins nothing.
     holding: Option<f64>,
@@ -297,7 +294,6 @@ impl Agent {
             driver_fault: None,
             blocked: None,
             doubt_since: None,
-            opening: false,
             holding: None,
             events: Vec::new(),
             cfg,
@@ -480,7 +476,6 @@ impl Agent {
         let robot = Proprioception {
             tcp: panda::tcp(&self.joints),
             grasped: io.driver.grasped(),
-            opening: self.opening,
         };
         let stamp = self.now_ms();
         match io.camera.next() {
@@ -497,7 +492,6 @@ impl Agent {
                     Some((q, grasped)) => Proprioception {
                         tcp: panda::tcp(&q),
                         grasped,
-                        opening: self.opening,
                     },
                     None => robot,
                 };

@@ -75,9 +75,6 @@ pub struct Proprioception {
     pub tcp: Isometry3<f64>,
     /// The gripper is closed on something (the Franka hand's grasp succeeded).
     pub grasped: bool,
-    /// The last gripper command opens the hand: an object that leaves it
-    /// now was put down, not taken from it or slipped.
-    pub opening: bool,
 }
 
 /// What one step did, beyond the state.
@@ -408,7 +405,6 @@ impl<S: Segmenter> Estimator<S> {
                     pose_mask: Some(o.det.mask.clone()),
                     held: None,
                     absent_s: 0.0,
-                    dropped: false,
                     seen: Seen::Detected,
                 };
                 tr.vote(&o.det.label, o.det.score);
@@ -470,7 +466,6 @@ impl<S: Segmenter> Estimator<S> {
                 tr.held = None;
                 tr.pose = settled;
                 tr.pose_mask = None;
-                tr.dropped = !robot.opening;
             }
             (false, None) => {}
         }
@@ -542,7 +537,6 @@ impl<S: Segmenter> Estimator<S> {
         let tr = &mut self.tracks[ti];
         tr.vote(&o.det.label, o.det.score);
         tr.absent_s = 0.0;
-        tr.dropped = false;
         tr.mask = o.det.mask.clone();
         if let Some(c) = o.centroid {
             tr.centroid = c;
@@ -599,16 +593,17 @@ impl<S: Segmenter> Estimator<S> {
             return;
         }
         let tr = &self.tracks[ti];
-        // An object lost from the hand (taken from it, slipped: the hand was
-        // not told to open) is believed where it would have come to rest
-        // only once a detection confirms it there: it may never have got
-        // there. Until then neither occlusion nor depth that agrees keeps
-        // it — a person took an apple from the gripper over a spot behind a
-        // basket wall, whose depth matched the apple's predicted surface;
-        // the prediction stood there for good and every replan picked it
-        // (generated scenario G1-0048). An object the hand put down is where
-        // it was put: hidden there (a mug set down behind a tall box, G2-0036)
-        // it stays, as any hidden object does.
+        // An object let go (or taken from the hand) is believed where it
+        // should have come to rest only once a detection confirms it there:
+        // it may never have got there. Until then neither occlusion nor
+        // depth that agrees keeps it — a person took an apple from the
+        // gripper over a spot behind a basket wall, whose depth matched the
+        // apple's predicted surface; the prediction stood there for good and
+        // every replan picked it (generated scenario G1-0048). (Keeping an
+        // object the hand put down while it is hidden where it was put —
+        // a mug set down behind a tall box, G2-0036's false removal — made a
+        // flawed place let go onto a hidden object stand for good: the same
+        // pick, 108 times; not done.)
         let seen = match self.models.get(tr.label()) {
             _ if tr.unconfirmed() => Seen::Absent,
             Some(model) => visibility(model, &tr.pose, &self.camera, &self.eye, depth),

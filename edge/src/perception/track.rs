@@ -42,18 +42,14 @@ pub struct Track {
     /// Object pose in the TCP frame while held.
     pub(super) held: Option<Isometry3<f64>>,
     pub(super) absent_s: f64,
-    /// Left the hand without a command to open it (taken from it, slipped)
-    /// and not detected since.
-    pub(super) dropped: bool,
     pub seen: Seen,
 }
 
 impl Track {
-    /// Lost from the hand (not put down: the hand was not told to open)
-    /// and not seen since: its pose is a guess of where it fell, no
-    /// detection has confirmed it.
+    /// Let go (or taken from the hand) and not seen since: its pose is the
+    /// prediction of where it came to rest, no detection has confirmed it.
     pub(super) fn unconfirmed(&self) -> bool {
-        self.held.is_none() && self.dropped
+        self.held.is_none() && self.pose_mask.is_none()
     }
 
     pub fn label(&self) -> &str {
@@ -193,7 +189,6 @@ mod tests {
             pose_mask: None,
             held: None,
             absent_s: 0.0,
-            dropped: false,
             seen: Seen::Detected,
         };
         t.vote(label, 0.9);

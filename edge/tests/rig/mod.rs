@@ -106,8 +106,6 @@ pub struct Rig {
     pub lag: usize,
     pub arm: std::collections::VecDeque<(panda::Joints, bool)>,
     pub held_log: std::collections::VecDeque<Option<u32>>,
-    /// The last gripper command was `Open`.
-    pub opening: bool,
 }
 
 impl Rig {
@@ -131,7 +129,6 @@ impl Rig {
             lag: 0,
             arm: std::collections::VecDeque::new(),
             held_log: std::collections::VecDeque::new(),
-            opening: false,
         }
     }
 
@@ -141,11 +138,9 @@ impl Rig {
             Some(Cmd::Move(q)) => self.world.set_joints(q),
             Some(Cmd::Close) => {
                 self.world.close_gripper();
-                self.opening = false;
             }
             Some(Cmd::Open) => {
                 self.world.open_gripper();
-                self.opening = true;
             }
             None => {}
         }
@@ -195,7 +190,6 @@ impl Rig {
         let robot = Proprioception {
             tcp: panda::tcp(&self.arm[paired].0),
             grasped: self.world.held().is_some(),
-            opening: self.opening,
         };
         let report = self
             .est
