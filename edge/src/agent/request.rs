@@ -78,9 +78,10 @@ impl Agent {
                 self.event(link, EventBody::GoalBlocked { reason: why });
             }
             self.monitor.rebase(state, &goal);
-            if let Some(p) = self.pending.take() {
-                self.blocked = Some((p.reason, p.disturbances));
-            }
+            // A request in flight is dropped (its reply will be ignored);
+            // `disturbances` already carries its disturbances (wait_tick
+            // merges them), a block before this one its own.
+            self.pending = None;
             let (first_reason, mut all) = self.blocked.take().unwrap_or((reason, Vec::new()));
             all.extend(disturbances);
             self.blocked = Some((first_reason, all));
