@@ -71,7 +71,8 @@ run() {
         echo "## $title"
         echo
         echo '```sh'
-        echo "proact eval $*"
+        if [ -n "${shown_prefix:-}" ]; then echo "$shown_prefix"; fi
+        echo "proact eval $(echo "$*" | sed "s|${gen:-/nonexistent}/[0-9]*|gen/|g")"
         echo '```'
         echo
         cat "$out/$name.md.part"
@@ -113,7 +114,9 @@ for pair in $seeds; do
     seed="${pair%%:*}"
     n="${pair##*:}"
     "$proact" scenarios --generate "$n" --seed "$seed" --out "$gen/$seed" >/dev/null
+    shown_prefix="proact scenarios --generate $n --seed $seed --out gen/"
     run "Generated scenarios, seed $seed ($n; \`proact scenarios --generate $n --seed $seed\`)" \
         "generated-$seed" --scenarios "$gen/$seed" --level episode --trials 1
+    shown_prefix=""
 done
 echo "wrote $md" >&2
