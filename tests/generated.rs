@@ -17,11 +17,11 @@ use serde_json::Value;
 
 const SEED: &str = "3";
 const COUNT: usize = 30;
-/// Measured on 2026-12-17, session 16, after the generator stopped drawing
-/// goal changes that repeat a goal (the draw changed): G3-0004 fails (the
-/// fingers would touch a tennis ball beside an apple in a basket on the
-/// way down); none wastes an action.
-const AT_LEAST_SUCCEEDING: usize = 29;
+/// Measured on 2026-12-17, session 17: all 30 reach their goals (G3-0004,
+/// a tennis ball put beside an apple where the fingers could no longer
+/// reach it, is fixed by release spots that keep every object in a
+/// container pickable); none wastes an action.
+const AT_LEAST_SUCCEEDING: usize = 30;
 const AT_MOST_WASTED: f64 = 0.0;
 
 fn proact() -> Command {

@@ -259,6 +259,22 @@ impl Agent {
                 }
                 self.pending = None;
                 self.plan = reply.plan;
+                // The plan starts from the state the request carried: what
+                // was still under way then (a place whose release came
+                // while the planner thought) is done now.
+                let done = self
+                    .plan
+                    .iter()
+                    .take_while(|a| already_done(a, state))
+                    .count();
+                if done > 0 {
+                    tracing::debug!(
+                        "plan {}: {:?} already done as perceived; starting after it",
+                        reply.seq,
+                        &self.plan[..done]
+                    );
+                    self.plan.drain(..done);
+                }
                 self.end_looked = false;
                 self.exec = Exec::Between { index: 0 };
                 if self.plan.is_empty() {
@@ -299,6 +315,20 @@ impl Agent {
                     }
                 }
             }
+        }
+    }
+}
+
+/// Whether `action`'s effect holds in `state` already: a pick's object is
+/// in the hand, a place's object is in its container and not in the hand.
+fn already_done(action: &proact_protocol::Action, state: &EnvState) -> bool {
+    match action {
+        proact_protocol::Action::Pick { object } => state.gripper.holding == Some(*object),
+        proact_protocol::Action::Place { object, target } => {
+            state.gripper.holding != Some(*object)
+                && state
+                    .object(*object)
+                    .is_some_and(|o| o.location.container() == Some(target))
         }
     }
 }

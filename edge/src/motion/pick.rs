@@ -49,7 +49,7 @@ impl Planner {
     /// the ones that turn the wrist least from `current` first: across its
     /// y side (two, half a turn apart), across its x side too when that fits
     /// between the fingers, and every 45° for a ball.
-    fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
+    pub(super) fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
         let (_, _, yaw) = object.euler_angles();
         let kind = proact_model::objects::object(label);
         let steps: Vec<f64> = match kind.map(|k| k.shape) {

@@ -1,18 +1,404 @@
 //! Where to release an object in a container, and how a held object hangs
 //! below the hand.
+//!
+//! A spot is chosen on the floor's footprint in two dimensions: objects as
+//! the rectangles their bounding boxes cover on the floor, the fingers of a
+//! later pick as the rectangle the finger box covers at the grasp (the same
+//! box [`crate::collision`] checks), the walls as thin rectangles. A spot
+//! is only as good as the picks it leaves possible: every object in the
+//! container, the new one included, must keep a grasp whose fingers clear
+//! its neighbours and the walls, and a small container must keep room for
+//! the next object (it fills from a corner rather than from its centre).
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use proact_protocol::{Container, EnvState};
 
-use super::planner::half_height;
+use super::planner::{Planner, half_height};
+use crate::collision::{FINGER_THICKNESS, WALL, extent_along, half_extents};
 
-/// Where in `target` to release an object of `label`: of a 5 × 5 grid of
-/// spots over the floor (keeping the object's footprint and the open
-/// fingers off the walls),
-/// the one farthest from the objects already inside, nearest the centre
-/// among equals — so that later picks have room around each object. Spots
-/// the hand cannot reach at `carry` (the transit height) are skipped: a
-/// basket near the edge of the arm's reach fills from its near side.
+/// Candidate spots per side of the floor's grid.
+const GRID: usize = 9;
+/// Room kept between an object's footprint and any other's or a wall,
+/// metres: more than a clean pose estimate's error.
+const GAP: f64 = 0.005;
+/// Room kept around the finger box of a later pick, metres.
+const FINGER_GAP: f64 = 0.004;
+/// Half the finger box's width along the TCP's x axis (its 2 cm), metres.
+const FINGER_HALF_WIDTH: f64 = 0.01;
+/// How much of the best spot's room for the next object a spot may give
+/// up for more room around itself.
+const CAPACITY_SLACK: f64 = 0.25;
+
+/// A rectangle on the floor: centre, unit axis of its first side, half
+/// extents along that axis and the one square to it.
+#[derive(Debug, Clone, Copy)]
+struct Rect {
+    c: Vector2<f64>,
+    u: Vector2<f64>,
+    half: [f64; 2],
+}
+
+impl Rect {
+    fn new(c: Vector2<f64>, yaw: f64, half: [f64; 2]) -> Self {
+        Self {
+            c,
+            u: Vector2::new(yaw.cos(), yaw.sin()),
+            half,
+        }
+    }
+
+    fn grown(self, by: f64) -> Self {
+        Self {
+            half: [self.half[0] + by, self.half[1] + by],
+            ..self
+        }
+    }
+
+    fn axes(&self) -> [Vector2<f64>; 2] {
+        [self.u, Vector2::new(-self.u.y, self.u.x)]
+    }
+
+    /// Half its extent along the unit vector `d`.
+    fn reach(&self, d: &Vector2<f64>) -> f64 {
+        let [a, b] = self.axes();
+        self.half[0] * a.dot(d).abs() + self.half[1] * b.dot(d).abs()
+    }
+
+    /// How far the point `p` is from it (0 inside).
+    fn distance_to(&self, p: &Vector2<f64>) -> f64 {
+        let [a, b] = self.axes();
+        let d = p - self.c;
+        let da = (d.dot(&a).abs() - self.half[0]).max(0.0);
+        let db = (d.dot(&b).abs() - self.half[1]).max(0.0);
+        da.hypot(db)
+    }
+
+    /// Whether the two overlap (separating axis test).
+    fn overlaps(&self, other: &Rect) -> bool {
+        let d = other.c - self.c;
+        self.axes()
+            .iter()
+            .chain(other.axes().iter())
+            .all(|ax| d.dot(ax).abs() < self.reach(ax) + other.reach(ax))
+    }
+}
+
+/// An object as the release planner sees it: its footprint, its height
+/// range, and the finger yaws a pick of it may use.
+#[derive(Debug, Clone)]
+struct Item {
+    foot: Rect,
+    /// Its top, metres above the table.
+    top: f64,
+    /// The lowest the fingertips go when picking it.
+    grasp_z: f64,
+    /// The opening of the fingers around it for each yaw in `yaws`.
+    yaws: Vec<(f64, f64)>,
+    /// The radius of the wrist (the link-7 capsule around the hand's axis,
+    /// [`crate::collision::LINK_RADII`]) at the container's rim when the
+    /// fingers are down at the grasp; 0 when it stays above the rim.
+    wrist: f64,
+    /// Room kept around the fingers and the wrist, metres.
+    gap: f64,
+}
+
+impl Item {
+    fn new(
+        label: &str,
+        c: Vector3<f64>,
+        rot: &nalgebra::UnitQuaternion<f64>,
+        rim: f64,
+        gap: f64,
+    ) -> Self {
+        let half = half_extents(label);
+        let (_, _, yaw) = rot.euler_angles();
+        let u = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        let v = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+        let foot = Rect::new(
+            Vector2::new(c.x, c.y),
+            yaw,
+            [
+                extent_along(rot, half, &u) / 2.0,
+                extent_along(rot, half, &v) / 2.0,
+            ],
+        );
+        let top = c.z + extent_along(rot, half, &Vector3::z()) / 2.0;
+        let h = half_height(label);
+        let grasp_z = (c.z + h - 0.03).max(c.z);
+        let open = 2.0 * proact_model::panda::FINGER_MAX;
+        let yaws = Planner::grasp_yaws(rot, label, 0.0)
+            .into_iter()
+            .map(|y| (y, open))
+            .collect();
+        // The capsule's lower end is a half ball around the flange.
+        let r = crate::collision::LINK_RADII[4];
+        let above = grasp_z + proact_model::panda::TCP_OFFSET - rim;
+        let wrist = if above <= 0.0 {
+            r
+        } else {
+            (r * r - above * above).max(0.0).sqrt()
+        };
+        Self {
+            foot,
+            top,
+            grasp_z,
+            yaws,
+            wrist,
+            gap,
+        }
+    }
+
+    fn moved_to(&self, c: Vector2<f64>) -> Self {
+        Self {
+            foot: Rect { c, ..self.foot },
+            ..self.clone()
+        }
+    }
+
+    /// The finger box of a pick of it across `yaw`, `opening` apart,
+    /// with room to spare.
+    fn fingers(&self, yaw: f64, opening: f64) -> Rect {
+        Rect::new(
+            self.foot.c,
+            yaw,
+            [FINGER_HALF_WIDTH, opening / 2.0 + FINGER_THICKNESS],
+        )
+        .grown(self.gap)
+    }
+
+    /// Whether fingers coming down to it reach as low as `other` stands.
+    fn reaches_down_to(&self, other_top: f64) -> bool {
+        other_top + self.gap > self.grasp_z
+    }
+
+    /// Whether the wrist, the hand down at the grasp, clears `walls`.
+    fn wrist_clears(&self, walls: &[Rect]) -> bool {
+        self.wrist <= 0.0
+            || walls
+                .iter()
+                .all(|w| w.distance_to(&self.foot.c) >= self.wrist + self.gap)
+    }
+
+    /// The yaws of its grasps whose fingers clear every rectangle of
+    /// `others` that stands as high as the fingers go, none when the wrist
+    /// would touch `walls`.
+    fn clear_yaws(&self, walls: &[Rect], others: &[(Rect, f64)]) -> Vec<(f64, f64)> {
+        if !self.wrist_clears(walls) {
+            return Vec::new();
+        }
+        self.yaws
+            .iter()
+            .copied()
+            .filter(|&(yaw, w)| {
+                let f = self.fingers(yaw, w);
+                others
+                    .iter()
+                    .all(|(r, top)| !self.reaches_down_to(*top) || !f.overlaps(r))
+            })
+            .collect()
+    }
+}
+
+/// A container's floor as the release planner sees it: the walls (the
+/// rectangles beyond their inner faces, as high as the rim) and the objects
+/// inside.
+struct Floor {
+    ilo: Vector2<f64>,
+    ihi: Vector2<f64>,
+    rim: f64,
+    floor: f64,
+    walls: [Rect; 4],
+    inside: Vec<Item>,
+    /// The walls and the objects inside, each with how high it stands.
+    fixed: Vec<(Rect, f64)>,
+    /// Room kept between footprints ([`GAP`] scaled), and around the
+    /// fingers ([`FINGER_GAP`] scaled), metres.
+    gap: f64,
+    finger_gap: f64,
+}
+
+/// A spot for an object and the grasps of it there that clear the walls
+/// and the objects inside.
+struct Spot {
+    item: Item,
+    clear: Vec<(f64, f64)>,
+}
+
+impl Floor {
+    /// The floor of `target`, its margins [`GAP`] and [`FINGER_GAP`] times
+    /// `scale`.
+    fn new(state: &EnvState, target: &Container, scale: f64) -> Self {
+        let (gap, finger_gap) = (GAP * scale, FINGER_GAP * scale);
+        let (lo, hi) = (target.min, target.max);
+        let rim = hi[2];
+        let inside: Vec<Item> = state
+            .objects
+            .iter()
+            .filter(|o| o.location.container() == Some(&target.id))
+            .map(|o| {
+                let at = crate::collision::box_pose(&o.label, &o.pose);
+                Item::new(
+                    &o.label,
+                    at.translation.vector,
+                    &at.rotation,
+                    rim,
+                    finger_gap,
+                )
+            })
+            .collect();
+        let (ilo, ihi) = (
+            Vector2::new(lo[0] + WALL, lo[1] + WALL),
+            Vector2::new(hi[0] - WALL, hi[1] - WALL),
+        );
+        let mid = (ilo + ihi) / 2.0;
+        let size = ihi - ilo;
+        let walls = [
+            (
+                Vector2::new(ilo.x - 0.05, mid.y),
+                [0.05, size.y / 2.0 + 0.1],
+            ),
+            (
+                Vector2::new(ihi.x + 0.05, mid.y),
+                [0.05, size.y / 2.0 + 0.1],
+            ),
+            (
+                Vector2::new(mid.x, ilo.y - 0.05),
+                [size.x / 2.0 + 0.1, 0.05],
+            ),
+            (
+                Vector2::new(mid.x, ihi.y + 0.05),
+                [size.x / 2.0 + 0.1, 0.05],
+            ),
+        ]
+        .map(|(c, half)| Rect::new(c, 0.0, half));
+        let fixed = walls
+            .iter()
+            .map(|w| (*w, rim))
+            .chain(inside.iter().map(|o| (o.foot, o.top)))
+            .collect();
+        Self {
+            ilo,
+            ihi,
+            rim,
+            floor: lo[2] + WALL,
+            walls,
+            inside,
+            fixed,
+            gap,
+            finger_gap,
+        }
+    }
+
+    fn mid(&self) -> Vector2<f64> {
+        (self.ilo + self.ihi) / 2.0
+    }
+
+    /// An object of `label` turned by `rot`, standing on the floor at its
+    /// middle.
+    fn item(&self, label: &str, rot: &nalgebra::UnitQuaternion<f64>) -> Item {
+        let m = self.mid();
+        let z = self.floor + extent_along(rot, half_extents(label), &Vector3::z()) / 2.0;
+        Item::new(
+            label,
+            Vector3::new(m.x, m.y, z),
+            rot,
+            self.rim,
+            self.finger_gap,
+        )
+    }
+
+    /// The grid of spots for `item` whose footprint, with room to spare,
+    /// keeps off the walls.
+    fn grid(&self, item: &Item) -> Vec<Item> {
+        let axis = |from: f64, to: f64, mid: f64| -> Vec<f64> {
+            if to <= from {
+                return vec![mid];
+            }
+            (0..GRID)
+                .map(|i| from + (to - from) * i as f64 / (GRID - 1) as f64)
+                .collect()
+        };
+        let mid = self.mid();
+        let rx = item.foot.reach(&Vector2::x()) + self.gap;
+        let ry = item.foot.reach(&Vector2::y()) + self.gap;
+        let xs = axis(self.ilo.x + rx, self.ihi.x - rx, mid.x);
+        let ys = axis(self.ilo.y + ry, self.ihi.y - ry, mid.y);
+        xs.iter()
+            .flat_map(|&x| ys.iter().map(move |&y| Vector2::new(x, y)))
+            .map(|c| item.moved_to(c))
+            .collect()
+    }
+
+    /// The spots of [`Floor::grid`] clear of the objects inside.
+    fn spots(&self, item: &Item) -> Vec<Spot> {
+        self.grid(item)
+            .into_iter()
+            .filter(|s| {
+                let grown = s.foot.grown(self.gap);
+                self.inside.iter().all(|o| !grown.overlaps(&o.foot))
+            })
+            .map(|item| Spot {
+                clear: item.clear_yaws(&self.walls, &self.fixed),
+                item,
+            })
+            .collect()
+    }
+
+    /// How far `c` is from the objects inside (their footprints' outer
+    /// circles), to the half millimetre: equals go to the centre.
+    fn room(&self, c: &Vector2<f64>) -> f64 {
+        let r = self
+            .inside
+            .iter()
+            .map(|o| (c - o.foot.c).norm() - o.foot.half[0].hypot(o.foot.half[1]))
+            .fold(f64::INFINITY, f64::min);
+        (r * 2e3).round() / 2e3
+    }
+
+    /// The grasps of each object inside that clear the walls and the
+    /// others.
+    fn inside_clear(&self) -> Vec<Vec<(f64, f64)>> {
+        (0..self.inside.len())
+            .map(|i| {
+                let others: Vec<(Rect, f64)> = self
+                    .fixed
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, _)| k != self.walls.len() + i)
+                    .map(|(_, r)| *r)
+                    .collect();
+                self.inside[i].clear_yaws(&self.walls, &others)
+            })
+            .collect()
+    }
+}
+
+/// Whether `by` standing where it is leaves none of the grasps `clear` of
+/// `of`.
+fn blocks(by: &Item, of: &Item, clear: &[(f64, f64)]) -> bool {
+    !clear
+        .iter()
+        .any(|&(yaw, w)| !of.reaches_down_to(by.top) || !of.fingers(yaw, w).overlaps(&by.foot))
+}
+
+/// Where in `target` to release an object of `label` (the one in the
+/// gripper, turned as it is now): of a grid of spots over the floor where
+/// its footprint fits between the walls and the objects already inside,
+///
+/// 1. those that leave the most objects pickable — each of them, the new
+///    one included, keeps a grasp whose fingers (and wrist) clear the
+///    others and the walls;
+/// 2. of those, the ones that keep at least three quarters of the best
+///    spot's room for what may come next: how many spots each kind of
+///    object outside the container (and this one's) could still be put in
+///    and picked from;
+/// 3. of those, the one farthest from the objects already inside, nearest
+///    the centre among equals.
+///
+/// Spots the hand cannot reach at `carry` (the transit height) are
+/// skipped: a basket near the edge of the arm's reach fills from its near
+/// side. When the object fits nowhere clear of the others, the spot
+/// farthest from them.
 pub(crate) fn release_spot(
     state: &EnvState,
     target: &Container,
@@ -21,45 +407,169 @@ pub(crate) fn release_spot(
 ) -> Vector3<f64> {
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
-    let r = proact_model::objects::object(label).map_or(0.03, |k| k.footprint_radius());
-    // The object's footprint, and the open fingers beside it (half their
-    // opening and their thickness), off the walls, with 1 cm to spare.
-    let fingers = proact_model::panda::FINGER_MAX + crate::collision::FINGER_THICKNESS;
-    let margin = r.max(fingers) + crate::collision::WALL + 0.01;
-    let (hx, hy) = (
-        ((hi[0] - lo[0]) / 2.0 - margin).max(0.0),
-        ((hi[1] - lo[1]) / 2.0 - margin).max(0.0),
-    );
-    let inside: Vec<(f64, f64, f64)> = state
-        .objects
-        .iter()
-        .filter(|o| o.location.container() == Some(&target.id))
-        .map(|o| {
-            let r = proact_model::objects::object(&o.label).map_or(0.03, |k| k.footprint_radius());
-            (o.pose.p[0], o.pose.p[1], r)
-        })
-        .collect();
-    if inside.is_empty() {
-        return centre;
-    }
-    let mut best = (f64::NEG_INFINITY, f64::INFINITY, centre);
-    for i in 0..5 {
-        for j in 0..5 {
-            let x = centre.x + hx * (f64::from(i) / 2.0 - 1.0);
-            let y = centre.y + hy * (f64::from(j) / 2.0 - 1.0);
-            let room = inside
-                .iter()
-                .map(|&(ox, oy, or)| ((x - ox).powi(2) + (y - oy).powi(2)).sqrt() - or)
-                .fold(f64::INFINITY, f64::min);
-            let off = (x - centre.x).hypot(y - centre.y);
-            let better = room > best.0 + 1e-9 || ((room - best.0).abs() <= 1e-9 && off < best.1);
-            // (Reach is asked only of a spot that would win.)
-            if better && proact_model::reach::reachable(x, y, carry) {
-                best = (room, off, Vector3::new(x, y, 0.0));
-            }
+    // With the margins, then (a crowded container) without them: the
+    // planner's own checks keep none.
+    let mut best: Option<Choice> = None;
+    for scale in [1.0, 0.0] {
+        let Some(c) = choose(state, target, label, carry, scale) else {
+            continue;
+        };
+        let all = c.pickable == c.total;
+        if best.as_ref().is_none_or(|b| c.pickable > b.pickable) {
+            best = Some(c);
+        }
+        if all {
+            break;
         }
     }
-    best.2
+    let Some(best) = best else {
+        tracing::debug!(
+            "release {label} in {}: no reachable spot; at its centre",
+            target.id
+        );
+        return centre;
+    };
+    tracing::debug!("release {label} in {}: {}", target.id, best.why);
+    Vector3::new(best.at.x, best.at.y, 0.0)
+}
+
+/// A release spot and what it leaves: how many of the objects inside, the
+/// new one included, stay pickable, and why it was chosen.
+struct Choice {
+    at: Vector2<f64>,
+    pickable: usize,
+    total: usize,
+    why: String,
+}
+
+/// [`release_spot`]'s choice with the margins times `scale`; `None` when
+/// no spot is reachable.
+fn choose(
+    state: &EnvState,
+    target: &Container,
+    label: &str,
+    carry: f64,
+    scale: f64,
+) -> Option<Choice> {
+    let turned =
+        |o: &proact_protocol::Object| crate::collision::box_pose(&o.label, &o.pose).rotation;
+    let held = state.gripper.holding.and_then(|id| state.object(id));
+    let rot = held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
+    let floor = Floor::new(state, target, scale);
+    let new = floor.item(label, &rot);
+    let mid = floor.mid();
+    let total = floor.inside.len() + 1;
+    let reachable = |c: &Vector2<f64>| proact_model::reach::reachable(c.x, c.y, carry);
+    let spots = floor.spots(&new);
+    if spots.is_empty() {
+        // Full: as far from the others as it gets (it will rest on them).
+        let mut far: Vec<(f64, f64, Vector2<f64>)> = floor
+            .grid(&new)
+            .iter()
+            .map(|s| (floor.room(&s.foot.c), (s.foot.c - mid).norm(), s.foot.c))
+            .collect();
+        far.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
+        let at = far.iter().find(|s| reachable(&s.2))?.2;
+        return Some(Choice {
+            at,
+            pickable: 0,
+            total,
+            why: format!(
+                "no spot clear of the {} objects inside (margins × {scale}); at ({:.3}, {:.3})",
+                floor.inside.len(),
+                at.x,
+                at.y
+            ),
+        });
+    }
+    // What may come next: an object of each kind outside the container,
+    // turned as it is now, and one more like this.
+    let mut kinds: Vec<(&str, nalgebra::UnitQuaternion<f64>)> = vec![(label, rot)];
+    for o in &state.objects {
+        if o.location.container() != Some(&target.id)
+            && Some(o.id) != state.gripper.holding
+            && !kinds.iter().any(|(l, _)| *l == o.label)
+        {
+            kinds.push((&o.label, turned(o)));
+        }
+    }
+    let probes: Vec<Spot> = kinds
+        .iter()
+        .flat_map(|(l, r)| floor.spots(&floor.item(l, r)))
+        .filter(|p| !p.clear.is_empty())
+        .collect();
+    let inside_clear = floor.inside_clear();
+    struct Scored {
+        pickable: usize,
+        capacity: usize,
+        room: f64,
+        off: f64,
+        at: Vector2<f64>,
+    }
+    let mut scored: Vec<Scored> = spots
+        .iter()
+        .map(|s| {
+            let at = s.item.foot.c;
+            let pickable = usize::from(!s.clear.is_empty())
+                + floor
+                    .inside
+                    .iter()
+                    .zip(&inside_clear)
+                    .filter(|(o, clear)| !clear.is_empty() && !blocks(&s.item, o, clear))
+                    .count();
+            let capacity = probes
+                .iter()
+                .filter(|p| {
+                    (p.item.foot.c - at).norm() > 1e-9
+                        && !p.item.foot.grown(floor.gap).overlaps(&s.item.foot)
+                        && !blocks(&s.item, &p.item, &p.clear)
+                        && !blocks(&p.item, &s.item, &s.clear)
+                })
+                .count();
+            Scored {
+                pickable,
+                capacity,
+                room: floor.room(&at),
+                off: (at - mid).norm(),
+                at,
+            }
+        })
+        .collect();
+    let most_pickable = scored.iter().map(|s| s.pickable).max().unwrap_or(0);
+    let most_room = scored
+        .iter()
+        .filter(|s| s.pickable == most_pickable)
+        .map(|s| s.capacity)
+        .max()
+        .unwrap_or(0);
+    let enough = (most_room as f64 * (1.0 - CAPACITY_SLACK)).ceil() as usize;
+    let rank = |s: &Scored| (s.pickable == most_pickable, s.capacity >= enough);
+    scored.sort_by(|a, b| {
+        rank(b)
+            .cmp(&rank(a))
+            .then(b.room.total_cmp(&a.room))
+            .then(a.off.total_cmp(&b.off))
+    });
+    let best = scored.iter().find(|s| reachable(&s.at))?;
+    let why = format!(
+        "at ({:.3}, {:.3}): footprint {:.3} x {:.3} m turned {:.0}°, {} of {total} objects \
+         left pickable, room for {} more (best {most_room}), {:.3} m from the nearest \
+         (margins × {scale})",
+        best.at.x,
+        best.at.y,
+        2.0 * new.foot.half[0],
+        2.0 * new.foot.half[1],
+        new.foot.u.y.atan2(new.foot.u.x).to_degrees(),
+        best.pickable,
+        best.capacity,
+        best.room,
+    );
+    Some(Choice {
+        at: best.at,
+        pickable: best.pickable,
+        total,
+        why,
+    })
 }
 
 /// How far below the TCP a held object of `label` reaches, when grasped by
@@ -67,4 +577,132 @@ pub(crate) fn release_spot(
 pub fn hang_of(label: &str) -> f64 {
     let h = half_height(label);
     (2.0 * h - 0.03).max(h)
+}
+
+#[cfg(all(test, feature = "sim"))]
+mod tests {
+    use nalgebra::UnitQuaternion;
+    use proact_protocol::{Location, Object, Pose};
+
+    use super::*;
+    use crate::motion::Planner;
+
+    /// S1's true state with its objects gone and its first basket resized
+    /// to `size` around `centre`.
+    fn empty_basket(centre: [f64; 2], size: [f64; 3]) -> (proact_model::panda::Joints, EnvState) {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/S1.toml");
+        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
+        let w = proact_sim::world::World::new(&s, 30.0);
+        let mut state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        state.objects.clear();
+        state.containers.truncate(1);
+        let c = &mut state.containers[0];
+        c.min = [centre[0] - size[0] / 2.0, centre[1] - size[1] / 2.0, 0.0];
+        c.max = [
+            centre[0] + size[0] / 2.0,
+            centre[1] + size[1] / 2.0,
+            size[2],
+        ];
+        (w.q, state)
+    }
+
+    fn pose(p: [f64; 3], yaw_deg: f64) -> Pose {
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+        let q = q.quaternion();
+        Pose {
+            p,
+            q: [q.i, q.j, q.k, q.w],
+        }
+    }
+
+    /// Puts objects of `labels` (each turned by its yaw in the hand) one by
+    /// one where [`release_spot`] says, resting on the floor, and after
+    /// each checks with the motion planner that every object inside can
+    /// still be picked.
+    fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
+        let (q, mut state) = empty_basket(centre, size);
+        let target = state.containers[0].clone();
+        let planner = Planner::default();
+        for (k, &(label, yaw)) in labels.iter().enumerate() {
+            let id = k as u32 + 1;
+            state.objects.push(Object {
+                id,
+                label: label.into(),
+                pose: pose([0.4, 0.0, 0.3], yaw),
+                location: Location::Gripper,
+                confidence: 1.0,
+            });
+            state.gripper.holding = Some(id);
+            let at = release_spot(&state, &target, label, 0.3);
+            let rest = WALL + half_height(label);
+            let o = state.objects.last_mut().expect("just pushed");
+            o.pose = pose([at.x, at.y, rest], yaw);
+            o.location = Location::Container(target.id.clone());
+            state.gripper.holding = None;
+            for o in &state.objects {
+                if let Err(e) = planner.pick(&q, &state, o.id) {
+                    panic!(
+                        "after putting {label} at ({:.3}, {:.3}), {} ({}) at ({:.3}, {:.3}) \
+                         cannot be picked: {e}",
+                        at.x, at.y, o.id, o.label, o.pose.p[0], o.pose.p[1]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_small_basket_keeps_every_object_pickable() {
+        // Generated scenario G3-0004's basket: a mug was put in its middle
+        // and a tennis ball beside it, where the fingers closing across
+        // the mug would touch the ball; the mug could not be taken out.
+        fill(
+            [0.553, -0.434],
+            [0.226, 0.246, 0.093],
+            &[("mug", 134.0), ("tennis_ball", -82.0), ("apple", 54.0)],
+        );
+    }
+
+    #[test]
+    fn crowded_baskets_of_every_kind_keep_their_objects_pickable() {
+        fill(
+            [0.45, 0.3],
+            [0.24, 0.2, 0.1],
+            &[
+                ("cube", 30.0),
+                ("baseball", 0.0),
+                ("cube", -70.0),
+                ("tennis_ball", 0.0),
+            ],
+        );
+        fill(
+            [0.5, -0.3],
+            [0.27, 0.19, 0.09],
+            &[
+                ("mustard_bottle", -139.0),
+                ("sugar_box", 167.0),
+                ("apple", 0.0),
+            ],
+        );
+    }
+
+    #[test]
+    fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
+        let (_, mut state) = empty_basket([0.5, 0.3], [0.4, 0.4, 0.1]);
+        let target = state.containers[0].clone();
+        state.objects.push(Object {
+            id: 1,
+            label: "tennis_ball".into(),
+            pose: pose([0.4, 0.0, 0.3], 0.0),
+            location: Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(1);
+        let at = release_spot(&state, &target, "tennis_ball", 0.3);
+        assert!(
+            (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
+            "{at:?}"
+        );
+    }
 }

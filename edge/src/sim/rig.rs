@@ -284,6 +284,15 @@ impl SimRig {
                 ),
                 EventBody::ActionStarted { step, action, .. } => {
                     if self.wasted(action) {
+                        tracing::debug!(
+                            "step {step}: {action:?} is wasted (the observer would not start it): \
+                             perceived {:?}, held {:?}",
+                            self.agent
+                                .latest_state()
+                                .and_then(|s| s.object(action.object()))
+                                .map(|o| (&o.location, o.pose.p)),
+                            self.world.held()
+                        );
                         self.score.wasted += 1;
                     }
                     self.world.set_action(*step, 0.0);
