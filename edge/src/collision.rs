@@ -50,6 +50,8 @@ struct Obstacle {
     object: bool,
     /// The container this part belongs to, if one.
     container: Option<String>,
+    /// A container's wall (not its floor).
+    wall: bool,
     /// Its world-aligned bounding box, for a cheap first test.
     aabb: Aabb,
 }
@@ -69,6 +71,7 @@ impl Obstacle {
             shape,
             object,
             container,
+            wall: false,
             aabb,
         }
     }
@@ -189,13 +192,16 @@ impl Scene {
                 ("wall", [cx, hi[1] - w, cz], [hx, w, hz]),
             ];
             for (part, p, half) in parts {
-                obstacles.push(Obstacle::new(
-                    format!("the {part} of {}", c.id),
-                    pose(&Isometry3::translation(p[0], p[1], p[2])),
-                    cuboid(half),
-                    false,
-                    Some(c.id.to_string()),
-                ));
+                obstacles.push(Obstacle {
+                    wall: part == "wall",
+                    ..Obstacle::new(
+                        format!("the {part} of {}", c.id),
+                        pose(&Isometry3::translation(p[0], p[1], p[2])),
+                        cuboid(half),
+                        false,
+                        Some(c.id.to_string()),
+                    )
+                });
             }
         }
         for o in &state.objects {
@@ -224,11 +230,13 @@ impl Scene {
         }
     }
 
-    /// The same scene without the objects whose boxes already intersect a
-    /// box of half extents `half` at `at` (the object about to be lifted).
-    /// Two solids cannot overlap, so such an overlap is a perception error
-    /// (a pose or a settling prediction a few millimetres off); checking the
-    /// lift against it would refuse every lift until the estimate improves.
+    /// The same scene without the objects and container walls whose boxes
+    /// already intersect a box of half extents `half` at `at` (the object
+    /// about to be lifted). Two solids cannot overlap, so such an overlap is
+    /// a perception error (a pose or a settling prediction a few
+    /// millimetres, or beside a wall a couple of centimetres, off); checking
+    /// the lift straight up against it would refuse every lift until the
+    /// estimate improves. The table and container floors stay.
     /// Returns the scene and what was left out.
     pub fn clearing(&self, at: &Isometry3<f64>, half: [f64; 3]) -> (Self, Vec<String>) {
         let (p, shape) = (pose(at), cuboid(half));
@@ -237,7 +245,7 @@ impl Scene {
             .obstacles
             .iter()
             .filter(|ob| {
-                let overlaps = ob.object
+                let overlaps = (ob.object || ob.wall)
                     && query::intersection_test(&p, &shape, &ob.pose, &ob.shape)
                         .map(|r| r.intersecting)
                         .unwrap_or(false);

@@ -384,6 +384,95 @@ mod tests {
         ));
     }
 
+    /// S1 with its first basket moved to `centre`, sized `size`, and its
+    /// first object (a cube, of `label`) on the table at `at` turned by
+    /// `yaw_deg`.
+    fn beside_a_basket(
+        centre: [f64; 2],
+        size: [f64; 3],
+        label: &str,
+        at: [f64; 2],
+        yaw_deg: f64,
+    ) -> (proact_sim::world::World, EnvState) {
+        let (w, mut state) = s1();
+        let c = &mut state.containers[0];
+        c.min = [centre[0] - size[0] / 2.0, centre[1] - size[1] / 2.0, 0.0];
+        c.max = [
+            centre[0] + size[0] / 2.0,
+            centre[1] + size[1] / 2.0,
+            size[2],
+        ];
+        state.objects.truncate(1);
+        let o = &mut state.objects[0];
+        o.label = label.into();
+        o.location = proact_protocol::Location::Table;
+        let q = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+        let q = q.quaternion();
+        o.pose = proact_protocol::Pose {
+            p: [at[0], at[1], planner::half_height(label)],
+            q: [q.i, q.j, q.k, q.w],
+        };
+        (w, state)
+    }
+
+    #[test]
+    fn a_cube_beside_a_tall_basket_wall_is_grasped_higher_up() {
+        // Generated scenario G2-0054: a cube 1.5 cm from a 11.5 cm basket
+        // wall. Fingertips 3 cm below its top put the wrist below the rim,
+        // 4 cm from the wall: every grasp was refused.
+        let (w, state) = beside_a_basket(
+            [0.417, -0.239],
+            [0.263, 0.231, 0.115],
+            "cube",
+            [0.589, -0.161],
+            99.0,
+        );
+        let m = Planner::default()
+            .pick(&w.q, &state, state.objects[0].id)
+            .expect("picked from higher up");
+        let lowest = m
+            .segments
+            .iter()
+            .filter_map(|s| match s {
+                Segment::Move(p) => Some(p),
+                _ => None,
+            })
+            .flat_map(|p| p.points.iter().map(|q| panda::tcp(q).translation.z))
+            .fold(f64::INFINITY, f64::min);
+        let top = 2.0 * planner::half_height("cube");
+        assert!(
+            (lowest - (top - pick::GRASP_DEPTHS[1])).abs() < 2e-3,
+            "fingertips down to {lowest:.4} m"
+        );
+    }
+
+    #[test]
+    fn an_object_perceived_into_a_wall_beside_it_is_still_lifted() {
+        // Generated scenario G2-0080: a mug on the table beside a basket,
+        // perceived 2 cm towards it, its box into the wall: lifting it
+        // straight up was refused ("the held object would hit the wall").
+        let (w, state) = beside_a_basket(
+            [0.515, 0.053],
+            [0.289, 0.212, 0.094],
+            "mug",
+            [0.319, -0.016],
+            168.0,
+        );
+        let mug = crate::collision::box_pose("mug", &state.objects[0].pose);
+        let reach = crate::collision::extent_along(
+            &mug.rotation,
+            crate::collision::half_extents("mug"),
+            &Vector3::x(),
+        ) / 2.0;
+        assert!(
+            mug.translation.x + reach > state.containers[0].min[0] + 0.003,
+            "the mug's box reaches into the wall"
+        );
+        Planner::default()
+            .pick(&w.q, &state, state.objects[0].id)
+            .expect("lifted");
+    }
+
     #[test]
     fn a_path_through_a_basket_wall_is_rejected() {
         let (w, state) = s1();

@@ -18,6 +18,13 @@ use crate::collision::{Hand, Held, Scene};
 /// metres.
 const OVER_STEP: f64 = 0.04;
 
+/// How far below an object's top the fingertips go, metres: the usual
+/// grasp, then a shallower one for when the hand cannot go that low (the
+/// wrist would touch the wall of a basket the object stands beside, a
+/// neighbour stands in the way low down). The Franka Hand's finger pads
+/// are about 2 cm long.
+pub const GRASP_DEPTHS: [f64; 2] = [0.03, 0.018];
+
 /// What a pick's attempts share.
 struct Pick<'a> {
     q0: Joints,
@@ -91,6 +98,8 @@ impl Planner {
     /// IK cannot follow the line down or up, backwards from the grasp; where
     /// the hand cannot point down over the object at transit height, the
     /// descent starts lower (never below 2.5 cm over the object's top).
+    /// All of that with the fingertips 3 cm below the object's top, then,
+    /// if none works, 1.8 cm ([`GRASP_DEPTHS`]).
     pub fn pick(
         &self,
         q0: &Joints,
@@ -103,10 +112,39 @@ impl Planner {
             .find(|o| o.id == object)
             .ok_or(MotionError::UnknownObject(object))?;
         let c = Vector3::from(o.pose.p);
+        let h = half_height(&o.label);
+        let mut first_error = None;
+        let mut tried = f64::NAN;
+        for depth in GRASP_DEPTHS {
+            // Fingertips `depth` below the top (not below the centre).
+            let grasp = Vector3::new(c.x, c.y, (c.z + h - depth).max(c.z));
+            if grasp.z == tried {
+                continue;
+            }
+            tried = grasp.z;
+            match self.pick_from(q0, state, o, grasp) {
+                Ok(motion) => return Ok(motion),
+                Err(e) => {
+                    tracing::trace!("pick {object}, fingertips {depth} m below its top: {e}");
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
+    }
+
+    /// [`Planner::pick`] with the fingertips down to `grasp`.
+    fn pick_from(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        o: &proact_protocol::Object,
+        grasp: Vector3<f64>,
+    ) -> Result<Motion, MotionError> {
+        let object = o.id;
+        let c = Vector3::from(o.pose.p);
         let rot = crate::isometry(&o.pose).rotation;
         let h = half_height(&o.label);
-        // Fingertips 3 cm below the top (not below the centre).
-        let grasp = Vector3::new(c.x, c.y, (c.z + h - 0.03).max(c.z));
         let hang = grasp.z - (c.z - h);
         let transit = self.transit(state, hang);
         let yaw0 = Self::tcp_yaw(q0);
@@ -171,7 +209,10 @@ impl Planner {
                     Ok(motion) => return Ok(motion),
                     Err(e) => {
                         tracing::trace!(
-                            "pick {object}: yaw {:.0}°, opening {preshape:?}, {}: {e}",
+                            "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, opening {preshape:?}, {}: {e}",
+                            c.x,
+                            c.y,
+                            c.z,
                             yaw.to_degrees(),
                             if backwards { "backwards" } else { "forwards" }
                         );

@@ -343,16 +343,24 @@ impl Planner {
         target: &Container,
     ) -> Result<Motion, MotionError> {
         let held_obj = state.gripper.holding.and_then(|id| state.object(id));
+        let held = held_obj.map(|o| Held {
+            half: crate::collision::half_extents(label),
+            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
+        });
+        // A shallower grasp (see `pick::GRASP_DEPTHS`) leaves the object hanging
+        // lower than `hang` says: its box's bottom in the TCP frame (z
+        // down), trusted up to 2 cm lower.
+        let hang = held.as_ref().map_or(hang, |h| {
+            let below = h.in_tcp.translation.vector.z
+                + crate::collision::extent_along(&h.in_tcp.rotation, h.half, &Vector3::z()) / 2.0;
+            hang.max(below.min(hang + 0.02))
+        });
         let transit = self.transit(state, hang);
         let centre = release_spot(state, target, label, transit);
         let scene = Scene::from_state(
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
         );
-        let held = held_obj.map(|o| Held {
-            half: crate::collision::half_extents(label),
-            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
-        });
         let inside_top = state
             .objects
             .iter()
