@@ -474,6 +474,30 @@ mod tests {
     }
 
     #[test]
+    fn a_cube_close_in_front_of_the_base_is_come_down_to_from_over_it() {
+        // Generated scenario G2-0038: 24 cm in front of the base the hand
+        // points down at the table and at transit height but not 10-15 cm
+        // up (the forearm folds onto the upper arm), so no straight line
+        // down from transit height exists; the descent starts 2.5 cm over
+        // the cube, come down to in joint space.
+        let (w, mut state) = s1();
+        state.objects.truncate(1);
+        let o = &mut state.objects[0];
+        o.label = "cube".into();
+        o.location = proact_protocol::Location::Table;
+        let q = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -47f64.to_radians());
+        let q = q.quaternion();
+        o.pose = proact_protocol::Pose {
+            p: [0.244, -0.002, 0.025],
+            q: [q.i, q.j, q.k, q.w],
+        };
+        let id = o.id;
+        Planner::default()
+            .pick(&w.q, &state, id)
+            .expect("picked from a low start");
+    }
+
+    #[test]
     fn a_path_through_a_basket_wall_is_rejected() {
         let (w, state) = s1();
         let planner = Planner::default();

@@ -198,31 +198,50 @@ impl Planner {
                 z -= OVER_STEP;
             }
             let over = Vector3::new(c.x, c.y, z.max(lowest));
-            for backwards in [false, true] {
-                let way = Way {
-                    yaw,
-                    preshape,
-                    over,
-                    backwards,
-                };
-                match self.pick_by(&pick, way) {
-                    Ok(motion) => return Ok(motion),
-                    Err(e) => {
-                        tracing::trace!(
-                            "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, opening {preshape:?}, {}: {e}",
-                            c.x,
-                            c.y,
-                            c.z,
-                            yaw.to_degrees(),
-                            if backwards { "backwards" } else { "forwards" }
-                        );
-                        let ik_failed = matches!(
-                            e,
-                            MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }
-                        );
-                        first_error.get_or_insert(e);
-                        if !ik_failed {
-                            break;
+            // Close in front of the base the arm reaches down to the table
+            // and up at transit height but not the band between (the
+            // forearm folds onto the upper arm): when IK cannot follow the
+            // line from above, the descent starts at its lowest, the
+            // transit coming down to it (in joint space where it must).
+            let mut overs = vec![over];
+            if over.z > lowest + 0.01 {
+                overs.push(Vector3::new(c.x, c.y, lowest));
+            }
+            'overs: for over in overs {
+                for backwards in [false, true] {
+                    let way = Way {
+                        yaw,
+                        preshape,
+                        over,
+                        backwards,
+                    };
+                    match self.pick_by(&pick, way) {
+                        Ok(motion) => return Ok(motion),
+                        Err(e) => {
+                            tracing::trace!(
+                                "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, opening \
+                                 {preshape:?}, from {:.3} m, {}: {e}",
+                                c.x,
+                                c.y,
+                                c.z,
+                                yaw.to_degrees(),
+                                over.z,
+                                if backwards { "backwards" } else { "forwards" }
+                            );
+                            let ik_failed = matches!(
+                                e,
+                                MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }
+                            );
+                            // A collision on the way over (not on the way
+                            // down) may be avoided backwards.
+                            let on_the_way = matches!(
+                                &e,
+                                MotionError::Collision { what, .. } if !what.starts_with("down")
+                            );
+                            first_error.get_or_insert(e);
+                            if !ik_failed && !on_the_way {
+                                break 'overs;
+                            }
                         }
                     }
                 }
@@ -249,15 +268,37 @@ impl Planner {
         let down_name = format!("down to {}", p.name);
         let descending = (p.scene, way.preshape.map_or(Hand::OPEN, Hand::Open));
         let (travel, descent) = if way.backwards {
-            self.approach_backwards(&mut q, from, way, p, &down_name, free, descending)?
+            let (travel, descent) =
+                self.approach_backwards(&mut q, from, way, p, &down_name, free, descending)?;
+            (vec![travel], descent)
         } else {
-            let travel = self.travel(&mut q, from, way.over, p.yaw0, way.yaw, &over_name, free)?;
+            // A descent starting low (see `pick`) is come down to from over
+            // the object at transit height where the hand points down
+            // there: not across the table at that height.
+            let high = Vector3::new(way.over.x, way.over.y, p.transit);
+            let travel = if way.over.z < p.transit - 0.01
+                && ik::solve(&down(high, way.yaw), &q).is_ok()
+            {
+                let across = self.travel(&mut q, from, high, p.yaw0, way.yaw, &over_name, free)?;
+                let lower = self.travel(
+                    &mut q,
+                    high,
+                    way.over,
+                    way.yaw,
+                    way.yaw,
+                    &format!("lower over {}", p.name),
+                    free,
+                )?;
+                vec![across, lower]
+            } else {
+                vec![self.travel(&mut q, from, way.over, p.yaw0, way.yaw, &over_name, free)?]
+            };
             let descent = self.line(
                 &mut q, way.over, p.grasp, way.yaw, way.yaw, &down_name, descending,
             )?;
             (travel, descent)
         };
-        segments.push(travel);
+        segments.extend(travel);
         if let Some(w) = way.preshape {
             segments.push(Segment::Grip(Grip::Preshape {
                 mm: (w * 1e3).round() as u16,
