@@ -319,16 +319,54 @@ impl Agent {
     }
 }
 
-/// Whether `action`'s effect holds in `state` already: a pick's object is
-/// in the hand, a place's object is in its container and not in the hand.
+/// Whether `action`'s effect holds in `state` already: a place's object is
+/// in its container and not in the hand. (A pick is never taken as done: the
+/// hand closed on its object is not yet a lift — a pick stopped after the
+/// grasp is redone from where the arm is.)
 fn already_done(action: &proact_protocol::Action, state: &EnvState) -> bool {
     match action {
-        proact_protocol::Action::Pick { object } => state.gripper.holding == Some(*object),
+        proact_protocol::Action::Pick { .. } => false,
         proact_protocol::Action::Place { object, target } => {
             state.gripper.holding != Some(*object)
                 && state
                     .object(*object)
                     .is_some_and(|o| o.location.container() == Some(target))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proact_protocol::{Action, ContainerId, EnvState};
+
+    use super::already_done;
+
+    fn state(location: &str, holding: &str) -> EnvState {
+        serde_json::from_str(&format!(
+            r#"{{"v":1,"robot":"r1","seq":1,"stamp_ms":0,
+            "objects":[{{"id":1,"label":"cube","pose":{{"p":[0.5,0.3,0.03],"q":[0,0,0,1]}},
+              "location":{location},"confidence":1.0}}],
+            "containers":[{{"id":"red_basket","label":"basket","min":[0.4,0.2,0],"max":[0.6,0.4,0.1]}}],
+            "gripper":{{"holding":{holding}}}}}"#
+        ))
+        .expect("a state")
+    }
+
+    #[test]
+    fn only_a_place_released_where_it_goes_is_already_done() {
+        let red = ContainerId::new("red_basket").expect("id");
+        let place = Action::Place {
+            object: 1,
+            target: red.clone(),
+        };
+        let inside = r#""red_basket""#;
+        assert!(already_done(&place, &state(inside, "null")));
+        assert!(!already_done(&place, &state(r#""gripper""#, "1")));
+        assert!(!already_done(&place, &state(r#""table""#, "null")));
+        // The hand closed on its object is not yet a lift.
+        assert!(!already_done(
+            &Action::Pick { object: 1 },
+            &state(r#""gripper""#, "1")
+        ));
     }
 }
