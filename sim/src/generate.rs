@@ -348,6 +348,16 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
         };
         changes.push((when, change));
     }
+    // Time and action triggers interleave as the episode runs, so a goal
+    // change drawn before a basket's removal may fire after it: no goal
+    // change names a removed basket (the episode could only end waiting for
+    // a goal that never comes).
+    let names_removed = changes
+        .iter()
+        .any(|(_, c)| matches!(c, Change::Goal(g) if g.iter().any(|(_, b)| removed.contains(b))));
+    if names_removed {
+        return None;
+    }
     // Every goal the episode may end on must fit its baskets with every
     // object that may be present.
     for g in &goals {
@@ -357,7 +367,6 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
     }
     // A removed basket's contents leave with it: the validator refuses an
     // add into a removed basket; the draw never makes one (live only).
-    let _ = removed;
     Some(write(
         name, seed, index, &baskets, &objects, &goal, &changes,
     ))
@@ -796,6 +805,24 @@ mod tests {
                     "goal {i} repeats an earlier one:\n{}",
                     g.text
                 );
+            }
+            // No goal change names a basket the scenario takes away: it may
+            // fire after the removal whatever order they were drawn in.
+            let gone: Vec<_> = s
+                .disturbances
+                .iter()
+                .filter_map(|d| match &d.change {
+                    C::Remove(RemoveTarget::Container(c)) => Some(c),
+                    _ => None,
+                })
+                .collect();
+            for d in &s.disturbances {
+                if let C::Goal(goal) = &d.change {
+                    let named = goal.assign.iter().flat_map(|a| a.values());
+                    for c in named {
+                        assert!(!gone.contains(&c), "a goal names removed {c}:\n{}", g.text);
+                    }
+                }
             }
             // Every goal judges every category.
             for goal in
