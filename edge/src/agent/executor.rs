@@ -83,10 +83,15 @@ impl Exec {
     }
 
     /// Whether the running action's effect is done: the last grip that
-    /// closes on (pick) or releases (place) the object is behind it.
+    /// closes on (pick) or releases (place) the object is behind it — or,
+    /// for a release, under way (a stop lets a stroke that was sent end,
+    /// and letting go cannot fail).
     pub fn committed(&self) -> bool {
         let Exec::Running {
-            motion, segment, ..
+            motion,
+            segment,
+            sent,
+            ..
         } = self
         else {
             return false;
@@ -95,7 +100,12 @@ impl Exec {
             .segments
             .iter()
             .rposition(|s| matches!(s, Segment::Grip(Grip::Close | Grip::Open)))
-            .is_some_and(|c| *segment > c)
+            .is_some_and(|c| {
+                *segment > c
+                    || (*segment == c
+                        && *sent
+                        && matches!(motion.segments[c], Segment::Grip(Grip::Open)))
+            })
     }
 
     /// The running action's progress, 0–1.
