@@ -443,6 +443,10 @@ fn a_flawed_backend_recorded_in_eval_replays_to_the_same_results() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("flawed.mcap");
     let rec_set = format!("planner.record={:?}", rec.to_str().expect("utf-8"));
+    // The fault draw's seed: one whose faults fall on these plan requests
+    // (which requests an episode makes depends on the edge, so a seed that
+    // gave re-asks once may give none after an edge change; seed 11 did so
+    // in session 17 — then pick another, the replay check is the point).
     let base = [
         "--scenarios",
         "S2",
@@ -452,7 +456,7 @@ fn a_flawed_backend_recorded_in_eval_replays_to_the_same_results() {
         "--set",
         "planner.flawed.rate=0.5",
         "--set",
-        "planner.flawed.seed=11",
+        "planner.flawed.seed=3",
     ];
     let mut args = base.to_vec();
     args.extend(["--backend", "flawed", "--set", &rec_set]);
