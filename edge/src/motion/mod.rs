@@ -92,8 +92,9 @@ impl MotionError {
 mod tests {
     use super::*;
     use crate::collision::Scene;
-    use nalgebra::Vector3;
+    use nalgebra::{Isometry3, Vector3};
     use proact_model::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
+    use proact_model::pose::pose_of as model_pose;
     use proact_protocol::EnvState;
 
     #[test]
@@ -444,6 +445,91 @@ mod tests {
             (lowest - (top - pick::GRASP_DEPTHS[1])).abs() < 2e-3,
             "fingertips down to {lowest:.4} m"
         );
+    }
+
+    /// The joints where `m` closes (or opens) the gripper.
+    fn at_grip(q0: &Joints, m: &Motion, grip: Grip) -> Joints {
+        let mut q = *q0;
+        for s in &m.segments {
+            match s {
+                Segment::Move(p) => q = *p.points.last().expect("a path has points"),
+                Segment::Grip(g) if *g == grip => return q,
+                Segment::Grip(_) => {}
+            }
+        }
+        panic!("the motion never does {grip:?}");
+    }
+
+    #[test]
+    fn a_cube_turned_against_a_basket_wall_is_grasped_off_its_centre() {
+        // Generated scenario G7-0397: a cube 6 mm (at its corner) from an
+        // 11.9 cm basket wall, turned 25° to it. At every grasp yaw and
+        // depth on its centre line the wrist (link 7) would touch the wall;
+        // closing along the faces 2 cm farther from the wall it does not.
+        let (w, state) = beside_a_basket(
+            [0.538, 0.113],
+            [0.282, 0.253, 0.119],
+            "cube",
+            [0.562, -0.053],
+            65.0,
+        );
+        let planner = Planner::default();
+        let m = planner
+            .pick(&w.q, &state, state.objects[0].id)
+            .expect("picked off its centre");
+        let tcp = panda::tcp(&at_grip(&w.q, &m, Grip::Close))
+            .translation
+            .vector;
+        let c = Vector3::from(state.objects[0].pose.p);
+        let off = (tcp - c).xy();
+        assert!(
+            off.norm() > 0.01 && off.norm() <= pick::MAX_OFF_CENTRE + 1e-9,
+            "closed {:.4} m off centre",
+            off.norm()
+        );
+        assert!(off.y < 0.0, "away from the wall (at larger y): {off:?}");
+        // Along the faces the fingers close on: across them (the hand's
+        // y) the grasp stays centred.
+        let across = panda::tcp(&at_grip(&w.q, &m, Grip::Close)).rotation * Vector3::y();
+        assert!(off.dot(&across.xy()).abs() < 1e-6, "{off:?} vs {across:?}");
+    }
+
+    #[test]
+    fn an_object_held_beside_the_tcp_lands_where_a_centred_one_would() {
+        // After a grasp off its centre the object hangs beside the TCP:
+        // the hand lets go that much the other way, so that the object
+        // lands on the spot the release model chose for it.
+        let (w, mut state) = s1();
+        let planner = Planner::default();
+        let id = state.objects[0].id;
+        let pick = planner.pick(&w.q, &state, id).expect("pick plans");
+        let tcp = panda::tcp(&pick.end);
+        let landing = |state: &EnvState| {
+            let place = planner
+                .place(
+                    &pick.end,
+                    state,
+                    "cube",
+                    hang_of("cube"),
+                    &state.containers[1],
+                )
+                .expect("place plans");
+            let at_open = panda::tcp(&at_grip(&pick.end, &place, Grip::Open));
+            let held = crate::isometry(&state.objects[0].pose);
+            (at_open * (tcp.inverse() * held)).translation.vector
+        };
+        state.gripper.holding = Some(id);
+        state.objects[0].location = proact_protocol::Location::Gripper;
+        let centred = Isometry3::from_parts(
+            (tcp.translation.vector - Vector3::new(0.0, 0.0, 0.005)).into(),
+            tcp.rotation,
+        );
+        state.objects[0].pose = model_pose(&centred);
+        let a = landing(&state);
+        let aside = tcp * Isometry3::translation(0.015, 0.0, 0.005);
+        state.objects[0].pose = model_pose(&aside);
+        let b = landing(&state);
+        assert!((a - b).xy().norm() < 1e-3, "{a:?} vs {b:?}");
     }
 
     #[test]

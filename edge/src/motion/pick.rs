@@ -31,7 +31,6 @@ struct Pick<'a> {
     start: Vector3<f64>,
     yaw0: f64,
     transit: f64,
-    grasp: Vector3<f64>,
     name: String,
     scene: &'a Scene,
     rise_scene: &'a Scene,
@@ -41,15 +40,27 @@ struct Pick<'a> {
 }
 
 /// One way to pick: the finger yaw, the pre-shaped opening (none: fully
-/// open), the point above the object the descent starts from, and whether
-/// the descent is planned from the grasp up.
+/// open), where the fingertips close (the object's centre line, or off it
+/// along the faces the fingers close on), the point above that the descent
+/// starts from, and whether the descent is planned from the grasp up.
 #[derive(Debug, Clone, Copy)]
 struct Way {
     yaw: f64,
     preshape: Option<f64>,
+    grasp: Vector3<f64>,
     over: Vector3<f64>,
     backwards: bool,
 }
+
+/// How far off an object's centre a grasp may close along the faces the
+/// fingers close on, metres: the 2 cm finger pads keep at least 1.5 cm on
+/// the face (their middle 5 mm inside its edge), and no more than 2 cm off
+/// so that a long box does not swing in the fingers.
+pub const MAX_OFF_CENTRE: f64 = 0.02;
+
+/// The fingers' half width along the faces they close on, plus what keeps
+/// 1.5 cm of the pad on the face, metres.
+const PAD_INSIDE: f64 = 0.005;
 
 impl Planner {
     /// Finger yaws to try for an object of orientation `q` and `label`,
@@ -113,33 +124,49 @@ impl Planner {
             .ok_or(MotionError::UnknownObject(object))?;
         let c = Vector3::from(o.pose.p);
         let h = half_height(&o.label);
+        let boxy = proact_model::objects::object(&o.label)
+            .is_some_and(|k| matches!(k.shape, proact_model::objects::Shape::Box(_)));
         let mut first_error = None;
-        let mut tried = f64::NAN;
-        for depth in GRASP_DEPTHS {
-            // Fingertips `depth` below the top (not below the centre).
-            let grasp = Vector3::new(c.x, c.y, (c.z + h - depth).max(c.z));
-            if grasp.z == tried {
-                continue;
+        // Centred grasps at both depths first; then, for a box, grasps off
+        // its centre along the faces the fingers close on (a wall or a
+        // neighbour close beside it where the fingers or the wrist go).
+        for off_centre in [false, true] {
+            if off_centre && !boxy {
+                break;
             }
-            tried = grasp.z;
-            match self.pick_from(q0, state, o, grasp) {
-                Ok(motion) => return Ok(motion),
-                Err(e) => {
-                    tracing::trace!("pick {object}, fingertips {depth} m below its top: {e}");
-                    first_error.get_or_insert(e);
+            let mut tried = f64::NAN;
+            for depth in GRASP_DEPTHS {
+                // Fingertips `depth` below the top (not below the centre).
+                let grasp = Vector3::new(c.x, c.y, (c.z + h - depth).max(c.z));
+                if grasp.z == tried {
+                    continue;
+                }
+                tried = grasp.z;
+                match self.pick_from(q0, state, o, grasp, off_centre) {
+                    Ok(motion) => return Ok(motion),
+                    Err(e) => {
+                        tracing::trace!(
+                            "pick {object}, fingertips {depth} m below its top{}: {e}",
+                            if off_centre { ", off centre" } else { "" }
+                        );
+                        first_error.get_or_insert(e);
+                    }
                 }
             }
         }
         Err(first_error.unwrap_or(MotionError::UnknownObject(object)))
     }
 
-    /// [`Planner::pick`] with the fingertips down to `grasp`.
+    /// [`Planner::pick`] with the fingertips down to `grasp`: on the
+    /// object's centre line, or `off_centre` by as much as the faces the
+    /// fingers close on allow ([`MAX_OFF_CENTRE`]), either way.
     fn pick_from(
         &self,
         q0: &Joints,
         state: &EnvState,
         o: &proact_protocol::Object,
         grasp: Vector3<f64>,
+        off_centre: bool,
     ) -> Result<Motion, MotionError> {
         let object = o.id;
         let c = Vector3::from(o.pose.p);
@@ -172,7 +199,6 @@ impl Planner {
             start: panda::tcp(q0).translation.vector,
             yaw0,
             transit,
-            grasp,
             name,
             scene: &scene,
             rise_scene: &rise_scene,
@@ -190,14 +216,29 @@ impl Planner {
         let narrow = yaws
             .iter()
             .filter_map(|&y| Self::preshape(&obj_pose, half, y).map(|w| (y, Some(w))));
-        for (yaw, preshape) in open.chain(narrow).collect::<Vec<_>>() {
+        let shifts = |yaw: f64| -> Vec<f64> {
+            if !off_centre {
+                return vec![0.0];
+            }
+            let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+            let s = (crate::collision::extent_along(&obj_pose.rotation, half, &along) / 2.0
+                - PAD_INSIDE)
+                .min(MAX_OFF_CENTRE);
+            if s < 0.005 { vec![] } else { vec![s, -s] }
+        };
+        let ways: Vec<(f64, Option<f64>, f64)> = open
+            .chain(narrow)
+            .flat_map(|(y, w)| shifts(y).into_iter().map(move |s| (y, w, s)))
+            .collect();
+        for (yaw, preshape, shift) in ways {
+            let at = Vector3::new(c.x + shift * yaw.cos(), c.y + shift * yaw.sin(), grasp.z);
             let mut z = transit;
             while z > lowest + OVER_STEP
-                && ik::solve(&down(Vector3::new(c.x, c.y, z), yaw), q0).is_err()
+                && ik::solve(&down(Vector3::new(at.x, at.y, z), yaw), q0).is_err()
             {
                 z -= OVER_STEP;
             }
-            let over = Vector3::new(c.x, c.y, z.max(lowest));
+            let over = Vector3::new(at.x, at.y, z.max(lowest));
             // Close in front of the base the arm reaches down to the table
             // and up at transit height but not the band between (the
             // forearm folds onto the upper arm): when IK cannot follow the
@@ -205,13 +246,14 @@ impl Planner {
             // transit coming down to it (in joint space where it must).
             let mut overs = vec![over];
             if over.z > lowest + 0.01 {
-                overs.push(Vector3::new(c.x, c.y, lowest));
+                overs.push(Vector3::new(at.x, at.y, lowest));
             }
             'overs: for over in overs {
                 for backwards in [false, true] {
                     let way = Way {
                         yaw,
                         preshape,
+                        grasp: at,
                         over,
                         backwards,
                     };
@@ -220,11 +262,12 @@ impl Planner {
                         Err(e) => {
                             tracing::trace!(
                                 "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, opening \
-                                 {preshape:?}, from {:.3} m, {}: {e}",
+                                 {preshape:?}, {:.3} m off centre, from {:.3} m, {}: {e}",
                                 c.x,
                                 c.y,
                                 c.z,
                                 yaw.to_degrees(),
+                                shift,
                                 over.z,
                                 if backwards { "backwards" } else { "forwards" }
                             );
@@ -294,7 +337,7 @@ impl Planner {
                 vec![self.travel(&mut q, from, way.over, p.yaw0, way.yaw, &over_name, free)?]
             };
             let descent = self.line(
-                &mut q, way.over, p.grasp, way.yaw, way.yaw, &down_name, descending,
+                &mut q, way.over, way.grasp, way.yaw, way.yaw, &down_name, descending,
             )?;
             (travel, descent)
         };
@@ -312,7 +355,7 @@ impl Planner {
         };
         segments.push(self.line(
             &mut q,
-            p.grasp,
+            way.grasp,
             way.over,
             way.yaw,
             way.yaw,
@@ -343,10 +386,10 @@ impl Planner {
             from.z.min(way.over.z) - self.params.clearance * 0.5,
             from.z.max(way.over.z),
         );
-        for at_grasp in ik::solutions(&down(p.grasp, way.yaw), q) {
+        for at_grasp in ik::solutions(&down(way.grasp, way.yaw), q) {
             let mut top = at_grasp;
             let mut up = match self.line_points(
-                &mut top, p.grasp, way.over, way.yaw, way.yaw, down_name, descending,
+                &mut top, way.grasp, way.over, way.yaw, way.yaw, down_name, descending,
             ) {
                 Ok(points) => points,
                 Err(e) => {

@@ -23,6 +23,11 @@ pub(crate) fn half_height(label: &str) -> f64 {
 /// the grasp needs to centre it.
 pub const PRESHAPE_MARGIN: f64 = 0.012;
 
+/// How far beside the TCP a held object's centre is trusted to hang (a
+/// grasp off its centre, see `pick::MAX_OFF_CENTRE`), metres: farther is
+/// taken for a perception error and the hand goes over the spot itself.
+const MAX_HANG_ASIDE: f64 = 0.03;
+
 /// Largest joint change between the samples of a joint-space move,
 /// radians (1.6 cm of TCP travel for the base joint at full reach).
 const JOINT_SAMPLE: f64 = 0.02;
@@ -371,8 +376,18 @@ impl Planner {
         let start = panda::tcp(q0).translation.vector;
         let yaw = Self::tcp_yaw(q0);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
-        let over = Vector3::new(centre.x, centre.y, transit);
-        let low = Vector3::new(centre.x, centre.y, release.min(transit));
+        // Where the object hangs beside the TCP (a grasp off its centre),
+        // horizontally, in the world at the wrist's yaw now: the hand goes
+        // that much the other way for the object to land on the spot,
+        // trusted up to the simulator's and a real grasp's 3 cm.
+        let beside = held_obj.map_or(Vector3::zeros(), |o| {
+            let d = Vector3::new(o.pose.p[0] - start.x, o.pose.p[1] - start.y, 0.0);
+            if d.norm() <= MAX_HANG_ASIDE {
+                d
+            } else {
+                Vector3::zeros()
+            }
+        });
         let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
         let (rise_scene, _) = scene.leaving(q0, hand);
         let name = target.id.as_str();
@@ -384,6 +399,9 @@ impl Planner {
         use std::f64::consts::{FRAC_PI_2, PI};
         for turn in [0.0, PI, FRAC_PI_2, -FRAC_PI_2] {
             let to_yaw = yaw + turn;
+            let aside = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn) * beside;
+            let over = Vector3::new(centre.x - aside.x, centre.y - aside.y, transit);
+            let low = Vector3::new(over.x, over.y, release.min(transit));
             let mut q = *q0;
             let attempt = (|| {
                 let mut segments = Vec::new();
