@@ -51,7 +51,7 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
         .filter(|o| o.location != Location::Gripper && misplaced(o))
         .collect();
     to_move.sort_by_key(|o| (o.location == Location::Table, o.id));
-    let to_move = motion_order(to_move, |o| goal.target_for_label(&o.label));
+    let to_move = motion_order(state, to_move, |o| goal.target_for_label(&o.label));
 
     if let Some(h) = held {
         match target(h) {
@@ -113,8 +113,9 @@ fn must_precede(b: &Object, a: &Object) -> bool {
 ///    still reach down to), the first in order going first. Where every
 ///    object waits (a cycle: two baskets' contents to be swapped), one is
 ///    taken out of the container with the fewest left to leave (emptying
-///    it frees everything that waits on it), the smallest of them: it is
-///    the likeliest to fit beside what has yet to leave where it goes.
+///    it frees everything that waits on it); among as few, one going where
+///    the most floor is free (it lands beside what has yet to leave
+///    there), the smallest of them: it is the likeliest to fit.
 /// 2. An object that must precede that one ([`must_precede`]) goes before
 ///    it, followed along the chain; where the chain comes back on itself,
 ///    the object reached last goes.
@@ -123,6 +124,7 @@ fn must_precede(b: &Object, a: &Object) -> bool {
 /// wrong basket's contents out last — after others had been put in beside
 /// them, where the fingers then cannot reach down.)
 fn motion_order<'a, 't>(
+    state: &EnvState,
     mut objects: Vec<&'a Object>,
     target: impl Fn(&Object) -> Option<&'t ContainerId>,
 ) -> Vec<&'a Object> {
@@ -145,12 +147,32 @@ fn motion_order<'a, 't>(
                         .filter(|p| p.location.container().is_some() && p.location == o.location)
                         .count()
                 };
+                // Among containers with as few left to leave, one whose
+                // contents go where there is the most floor left beside
+                // what is still in there.
+                let room = |o: &Object| {
+                    target(o).map_or(0.0, |t| {
+                        // As it will be: what has been moved already is
+                        // where it goes, the held object too.
+                        let inside = state.objects.iter().filter(|p| {
+                            let moved = out.iter().any(|m: &&Object| m.id == p.id);
+                            let goes = if moved || p.location == Location::Gripper {
+                                target(p)
+                            } else {
+                                p.location.container()
+                            };
+                            goes == Some(t)
+                        });
+                        free_floor(state, t, inside)
+                    })
+                };
                 (0..objects.len())
                     .filter(|&i| objects[i].location.container().is_some())
                     .min_by(|&i, &j| {
                         let (a, b) = (objects[i], objects[j]);
                         left_in(a)
                             .cmp(&left_in(b))
+                            .then(room(b).total_cmp(&room(a)))
                             .then(footprint(a).total_cmp(&footprint(b)))
                     })
                     .unwrap_or(0)
@@ -166,6 +188,27 @@ fn motion_order<'a, 't>(
         out.push(objects.remove(next));
     }
     out
+}
+
+/// The floor of container `id` in `state` not covered by `inside`
+/// (bounding-box footprints; 8 × 8 cm for an unknown label), m².
+fn free_floor<'a>(
+    state: &EnvState,
+    id: &ContainerId,
+    inside: impl Iterator<Item = &'a Object>,
+) -> f64 {
+    let Some(c) = state.containers.iter().find(|c| c.id == *id) else {
+        return 0.0;
+    };
+    let covered: f64 = inside
+        .map(|o| {
+            proact_model::objects::object(&o.label).map_or(0.0064, |k| {
+                let [x, y, _] = k.size();
+                x * y
+            })
+        })
+        .sum();
+    (c.max[0] - c.min[0]) * (c.max[1] - c.min[1]) - covered
 }
 
 /// The radius of `o`'s footprint (4 cm for an unknown label), metres.
@@ -279,41 +322,43 @@ mod tests {
     }
 
     #[test]
-    fn two_baskets_swap_contents_smallest_first() {
+    fn two_baskets_swap_contents_into_the_roomier_first_smallest_first() {
         // Each basket's pair is wanted in the other: every move waits on
-        // another. The cube goes first, then the tennis ball, which leaves
-        // the white basket empty for the food.
-        let mut s = state(&[
-            (1, "mustard_bottle", "red_basket"),
-            (2, "sugar_box", "red_basket"),
-            (3, "cube", "white_basket"),
-            (4, "tennis_ball", "white_basket"),
-        ]);
-        for (id, x, y) in [
-            (1, 0.55, -0.30),
-            (2, 0.61, -0.30),
-            (3, 0.32, 0.42),
-            (4, 0.38, 0.42),
-        ] {
-            if let Some(o) = s.objects.iter_mut().find(|o| o.id == id) {
-                o.pose.p = [x, y, 0.03];
-            }
-        }
-        let p = plan(&s, &sort_goal()).expect("plans");
-        let shown: Vec<String> = p.iter().map(ToString::to_string).collect();
-        assert_eq!(
-            shown,
-            [
-                "pick(3)",
-                "place(3, red_basket)",
-                "pick(4)",
-                "place(4, red_basket)",
-                "pick(1)",
-                "place(1, white_basket)",
-                "pick(2)",
-                "place(2, white_basket)"
-            ]
-        );
+        // another, and as many have to leave each. What goes first lands
+        // beside what has yet to leave, so it goes where more floor is free
+        // (generated scenario G7-0554: a banana and an apple put into a
+        // small basket's last room, then an apple nobody could reach down
+        // to), the smaller of the two first; that empties its basket for
+        // the other pair.
+        let swap = |white: [f64; 2]| {
+            let mut s = state(&[
+                (1, "mustard_bottle", "red_basket"),
+                (2, "sugar_box", "red_basket"),
+                (3, "cube", "white_basket"),
+                (4, "tennis_ball", "white_basket"),
+            ]);
+            s.containers[1].max = [
+                s.containers[1].min[0] + white[0],
+                s.containers[1].min[1] + white[1],
+                0.1,
+            ];
+            let p = plan(&s, &sort_goal()).expect("plans");
+            let picks: Vec<u32> = p
+                .iter()
+                .filter_map(|a| match a {
+                    Action::Pick { object } => Some(*object),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(p.len(), 8, "as long as any order");
+            picks
+        };
+        // Baskets alike (26 × 23 cm): the white one, holding two small
+        // shapes, has more floor free than the red one with the food.
+        assert_eq!(swap([0.261, 0.23]), [2, 1, 3, 4]);
+        // A 15 × 15 cm white basket: the shapes leave it first, the cube
+        // before the tennis ball.
+        assert_eq!(swap([0.15, 0.15]), [3, 4, 1, 2]);
     }
 
     #[test]
