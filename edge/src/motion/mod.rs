@@ -533,6 +533,68 @@ mod tests {
     }
 
     #[test]
+    fn a_box_lifted_low_far_out_rises_as_high_as_it_can_before_crossing_a_wall() {
+        // Generated scenario G7-0939: a sugar box picked from the table 6 cm
+        // beyond a basket's wall, far out (0.75 m from the base), with
+        // joint 7 at its limit: the lift ended at 0.2 m, the box's bottom
+        // below the rim. The line up to transit height could not be
+        // followed, and the travel into the basket, starting down there,
+        // swept the box through the wall on every try.
+        let (_, mut state) = beside_a_basket(
+            [0.441, 0.388],
+            [0.227, 0.212, 0.096],
+            "sugar_box",
+            [0.611, 0.431],
+            -107.0,
+        );
+        let q0: Joints = [1.2241, 1.0587, -1.0390, -1.2073, 0.8848, 1.8121, 2.8973];
+        let o = &mut state.objects[0];
+        o.pose = proact_protocol::Pose {
+            p: [0.6111, 0.4312, 0.1425],
+            q: [-0.000132, -0.000122, -0.803498, 0.595308],
+        };
+        o.location = proact_protocol::Location::Gripper;
+        state.gripper.holding = Some(o.id);
+        let planner = Planner::default();
+        let scene = Scene::from_state(&state, &[state.objects[0].id]);
+        let held = crate::collision::Held {
+            half: crate::collision::half_extents("sugar_box"),
+            in_tcp: panda::tcp(&q0).inverse() * crate::isometry(&state.objects[0].pose),
+        };
+        let hand = crate::collision::Hand::Holding(&held);
+        let start = panda::tcp(&q0).translation.vector;
+        let up = Vector3::new(start.x, start.y, 0.393);
+        let yaw = Planner::tcp_yaw(&q0);
+        let mut q = q0;
+        assert!(
+            planner
+                .line(&mut q, start, up, yaw, yaw, "up", (&scene, hand))
+                .is_err(),
+            "the line all the way up cannot be followed"
+        );
+        let (mut q, mut segments) = (q0, Vec::new());
+        let (from, _) = planner
+            .rise(
+                &mut q,
+                &mut segments,
+                start,
+                up,
+                yaw,
+                hand,
+                (&scene, &scene),
+            )
+            .expect("rises");
+        assert!(from.z > start.z + 0.03, "rose to {:.3} m", from.z);
+        assert_eq!(segments.len(), 1);
+        assert!((panda::tcp(&q).translation.vector - from).norm() < 1e-3);
+        // From up there the box crosses the wall into the basket.
+        let target = state.containers[0].clone();
+        planner
+            .place(&q0, &state, "sugar_box", hang_of("sugar_box"), &target)
+            .expect("places over the wall");
+    }
+
+    #[test]
     fn an_object_perceived_into_a_wall_beside_it_is_still_lifted() {
         // Generated scenario G2-0080: a mug on the table beside a basket,
         // perceived 2 cm towards it, its box into the wall: lifting it

@@ -308,9 +308,15 @@ impl Floor {
     }
 
     /// The grid of spots for `item` whose footprint, with room to spare,
-    /// keeps off the walls.
+    /// keeps off the walls: none where it is wider than the floor (a
+    /// banana across a narrow basket), the middle line where it fits only
+    /// without the room to spare.
     fn grid(&self, item: &Item) -> Vec<Item> {
+        let spare = 2.0 * self.gap + 1e-9;
         let axis = |from: f64, to: f64, mid: f64| -> Vec<f64> {
+            if to < from - spare {
+                return Vec::new();
+            }
             if to <= from {
                 return vec![mid];
             }
@@ -398,39 +404,70 @@ fn blocks(by: &Item, of: &Item, clear: &[(f64, f64)]) -> bool {
 /// Spots the hand cannot reach at `carry` (the transit height) are
 /// skipped: a basket near the edge of the arm's reach fills from its near
 /// side. When the object fits nowhere clear of the others, the spot
-/// farthest from them.
+/// farthest from them. The object is tried as it hangs, then turned a
+/// quarter ([`Release::turn`]), which is taken only where it leaves more
+/// objects pickable.
 pub(crate) fn release_spot(
     state: &EnvState,
     target: &Container,
     label: &str,
     carry: f64,
-) -> Vector3<f64> {
+) -> Release {
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
     // With the margins, then (a crowded container) without them: the
-    // planner's own checks keep none.
-    let mut best: Option<Choice> = None;
-    for scale in [1.0, 0.0] {
-        let Some(c) = choose(state, target, label, carry, scale) else {
-            continue;
-        };
-        let all = c.pickable == c.total;
-        if best.as_ref().is_none_or(|b| c.pickable > b.pickable) {
-            best = Some(c);
-        }
-        if all {
-            break;
+    // planner's own checks keep none. At each, the object as it hangs
+    // now, then turned a quarter (a banana that lies along the free side
+    // of a basket only across the hand's way now): the turn only where it
+    // leaves more objects pickable.
+    let mut best: Option<(Choice, f64)> = None;
+    'scales: for scale in [1.0, 0.0] {
+        for turn in [0.0, std::f64::consts::FRAC_PI_2] {
+            let Some(c) = choose(state, target, label, carry, scale, turn) else {
+                continue;
+            };
+            let all = c.pickable == c.total;
+            if best.as_ref().is_none_or(|(b, _)| c.pickable > b.pickable) {
+                best = Some((c, turn));
+            }
+            if all {
+                break 'scales;
+            }
         }
     }
-    let Some(best) = best else {
+    let Some((best, turn)) = best else {
         tracing::debug!(
             "release {label} in {}: no reachable spot; at its centre",
             target.id
         );
-        return centre;
+        return Release {
+            at: centre,
+            turn: 0.0,
+        };
     };
-    tracing::debug!("release {label} in {}: {}", target.id, best.why);
-    Vector3::new(best.at.x, best.at.y, 0.0)
+    tracing::debug!(
+        "release {label} in {}: {}{}",
+        target.id,
+        best.why,
+        if turn == 0.0 {
+            ""
+        } else {
+            ", turned a quarter"
+        }
+    );
+    Release {
+        at: Vector3::new(best.at.x, best.at.y, 0.0),
+        turn,
+    }
+}
+
+/// Where to let go of a held object: the spot its centre lands on, and
+/// the turn of the hand about the vertical from its yaw now (0, or a
+/// quarter turn, either way: its footprint is the same), radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Release {
+    pub at: Vector3<f64>,
+    pub turn: f64,
 }
 
 /// A release spot and what it leaves: how many of the objects inside, the
@@ -450,11 +487,13 @@ fn choose(
     label: &str,
     carry: f64,
     scale: f64,
+    turn: f64,
 ) -> Option<Choice> {
     let turned =
         |o: &proact_protocol::Object| crate::collision::box_pose(&o.label, &o.pose).rotation;
     let held = state.gripper.holding.and_then(|id| state.object(id));
-    let rot = held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
+    let rot = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
+        * held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
     let floor = Floor::new(state, target, scale);
     let new = floor.item(label, &rot);
     let mid = floor.mid();
@@ -585,7 +624,7 @@ mod tests {
     use proact_protocol::{Location, Object, Pose};
 
     use super::*;
-    use crate::motion::Planner;
+    use crate::motion::{Grip, Planner, Segment};
 
     /// S1's true state with its objects gone and its first basket resized
     /// to `size` around `centre`.
@@ -634,10 +673,11 @@ mod tests {
                 confidence: 1.0,
             });
             state.gripper.holding = Some(id);
-            let at = release_spot(&state, &target, label, 0.3);
+            let spot = release_spot(&state, &target, label, 0.3);
+            let (at, turn) = (spot.at, spot.turn.to_degrees());
             let rest = WALL + half_height(label);
             let o = state.objects.last_mut().expect("just pushed");
-            o.pose = pose([at.x, at.y, rest], yaw);
+            o.pose = pose([at.x, at.y, rest], yaw + turn);
             o.location = Location::Container(target.id.clone());
             state.gripper.holding = None;
             for o in &state.objects {
@@ -688,6 +728,62 @@ mod tests {
     }
 
     #[test]
+    fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
+        // Generated scenario G7-0497: a banana held across the only free
+        // side of a basket fitted nowhere clear and was let go onto what
+        // was inside. Here the basket is 12 cm wide inside and the banana
+        // 19 cm long, held along y: only turned a quarter does it fit.
+        let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.14, 0.1]);
+        let target = state.containers[0].clone();
+        // Held between the fingers (a thin object: at the TCP).
+        let tcp = proact_model::panda::tcp(&q).translation.vector;
+        state.objects.push(Object {
+            id: 1,
+            label: "banana".into(),
+            pose: pose([tcp.x, tcp.y, tcp.z], 90.0),
+            location: Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(1);
+        let spot = release_spot(&state, &target, "banana", 0.3);
+        assert!(
+            (spot.turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+            "turned by {}",
+            spot.turn
+        );
+        // The hand lets go a quarter turn (or three) from where it was.
+        let planner = Planner::default();
+        let m = planner
+            .place(&q, &state, "banana", hang_of("banana"), &target)
+            .expect("places");
+        let mut at_open = q;
+        for s in &m.segments {
+            match s {
+                Segment::Move(p) => at_open = *p.points.last().expect("points"),
+                Segment::Grip(Grip::Open) => break,
+                Segment::Grip(_) => {}
+            }
+        }
+        let turned = proact_model::panda::wrap(Planner::tcp_yaw(&at_open) - Planner::tcp_yaw(&q));
+        assert!(
+            (turned.abs() - std::f64::consts::FRAC_PI_2).abs() < 0.02,
+            "the hand turned {:.1}°",
+            turned.to_degrees()
+        );
+        // Lying along the basket it can be picked again.
+        let o = &mut state.objects[0];
+        o.pose = pose(
+            [spot.at.x, spot.at.y, WALL + half_height("banana")],
+            90.0 + spot.turn.to_degrees(),
+        );
+        o.location = Location::Container(target.id.clone());
+        state.gripper.holding = None;
+        planner
+            .pick(&q, &state, 1)
+            .expect("picked from along the basket");
+    }
+
+    #[test]
     fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         let (_, mut state) = empty_basket([0.5, 0.3], [0.4, 0.4, 0.1]);
         let target = state.containers[0].clone();
@@ -699,7 +795,7 @@ mod tests {
             confidence: 1.0,
         });
         state.gripper.holding = Some(1);
-        let at = release_spot(&state, &target, "tennis_ball", 0.3);
+        let at = release_spot(&state, &target, "tennis_ball", 0.3).at;
         assert!(
             (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
             "{at:?}"

@@ -28,6 +28,10 @@ pub const PRESHAPE_MARGIN: f64 = 0.012;
 /// taken for a perception error and the hand goes over the spot itself.
 const MAX_HANG_ASIDE: f64 = 0.03;
 
+/// How much lower each try of a rise goes where the arm cannot follow the
+/// line up to transit height, metres.
+const RISE_STEP: f64 = 0.04;
+
 /// Largest joint change between the samples of a joint-space move,
 /// radians (1.6 cm of TCP travel for the base joint at full reach).
 const JOINT_SAMPLE: f64 = 0.02;
@@ -188,8 +192,9 @@ impl Planner {
     /// Up from `start` to `up` (transit height) where the arm is below it:
     /// the straight TCP line, pushed onto `segments`, checked against
     /// `scenes.1` (the scene less what the hand already touches). Where IK
-    /// cannot follow that line (out of reach above a far point) the rise is
-    /// left out and the travel that follows starts from `start` — in joint
+    /// cannot follow that line (out of reach above a far point) the rise
+    /// goes as high as it can ([`RISE_STEP`] lower each try), or is left
+    /// out, and the travel that follows starts from its top — in joint
     /// space, checked against `scenes.1`. Returns where the travel starts
     /// and what it is checked against.
     #[allow(clippy::too_many_arguments)]
@@ -221,6 +226,27 @@ impl Planner {
                 Ok((up, (scenes.0, hand)))
             }
             Err(MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }) => {
+                // As high as IK follows the line up (a low lift far out:
+                // the travel that follows must not sweep what the hand
+                // carries through a basket's wall beside it).
+                let mut z = up.z - RISE_STEP;
+                while z > start.z + 0.01 {
+                    *q = q0;
+                    let top = Vector3::new(start.x, start.y, z);
+                    if let Ok(seg) = self.line(
+                        q,
+                        start,
+                        top,
+                        yaw,
+                        yaw,
+                        "rise to transit height",
+                        (scenes.1, hand),
+                    ) {
+                        segments.push(seg);
+                        return Ok((top, (scenes.1, hand)));
+                    }
+                    z -= RISE_STEP;
+                }
                 *q = q0;
                 Ok((start, (scenes.1, hand)))
             }
@@ -361,7 +387,8 @@ impl Planner {
             hang.max(below.min(hang + 0.02))
         });
         let transit = self.transit(state, hang);
-        let centre = release_spot(state, target, label, transit);
+        let spot = release_spot(state, target, label, transit);
+        let centre = spot.at;
         let scene = Scene::from_state(
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
@@ -391,13 +418,19 @@ impl Planner {
         let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
         let (rise_scene, _) = scene.leaving(q0, hand);
         let name = target.id.as_str();
-        // The gripper is symmetric and where the object faces in the basket
-        // does not matter: when the carried wrist angle cannot be kept all
-        // the way (joint 7 at its limit, an elbow flip), turn the hand by a
-        // half or a quarter turn on the way.
+        // The gripper is symmetric: the hand turns on the way by the turn
+        // the release spot was chosen for (a quarter, where the object
+        // lies better across), or half a turn from it (the same
+        // footprint) where the wrist cannot keep that angle all the way
+        // (joint 7 at its limit, an elbow flip); then by the others.
         let mut first_error = None;
         use std::f64::consts::{FRAC_PI_2, PI};
-        for turn in [0.0, PI, FRAC_PI_2, -FRAC_PI_2] {
+        let turns = if spot.turn == 0.0 {
+            [0.0, PI, FRAC_PI_2, -FRAC_PI_2]
+        } else {
+            [spot.turn, spot.turn - PI, 0.0, PI]
+        };
+        for turn in turns {
             let to_yaw = yaw + turn;
             let aside = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn) * beside;
             let over = Vector3::new(centre.x - aside.x, centre.y - aside.y, transit);
@@ -447,6 +480,19 @@ impl Planner {
             match attempt {
                 Ok(segments) => return Ok(Motion { segments, end: q }),
                 Err(e) => {
+                    tracing::trace!(
+                        "place into {name}: held at {:?} from the TCP, hand turned {:.0}°, \
+                         over ({:.3}, {:.3}) at {:.3} m, down to {:.3} m: {e}",
+                        held.as_ref().map(|h| {
+                            let t = h.in_tcp.translation.vector;
+                            [t.x, t.y, t.z].map(|v| (v * 1e3).round() / 1e3)
+                        }),
+                        turn.to_degrees(),
+                        over.x,
+                        over.y,
+                        over.z,
+                        low.z
+                    );
                     first_error.get_or_insert(e);
                 }
             }
