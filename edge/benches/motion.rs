@@ -60,6 +60,48 @@ fn bench(c: &mut Criterion) {
             )
         })
     });
+    // The worst pick that succeeds: a cube turned 25° against a tall
+    // basket wall (generated G7-0397), every centred grasp refused, then
+    // off its centre.
+    let mut walled = state.clone();
+    walled.objects.truncate(1);
+    walled.objects[0].location = proact_protocol::Location::Table;
+    walled.objects[0].pose = pose_at([0.562, -0.053, 0.025], 65.0);
+    walled.containers[0].min = [0.538 - 0.141, 0.113 - 0.1265, 0.0];
+    walled.containers[0].max = [0.538 + 0.141, 0.113 + 0.1265, 0.119];
+    c.bench_function("pick off centre beside a basket wall", |b| {
+        b.iter(|| black_box(planner.pick(&w.q, &walled, cube).expect("plans")))
+    });
+    // A place into a basket already holding three objects: the release
+    // spot's grid, pickability and room for what may come, at both turns.
+    let mut crowded = held.clone();
+    for (k, (x, y)) in [(0.38, -0.30), (0.50, -0.30), (0.44, -0.20)]
+        .into_iter()
+        .enumerate()
+    {
+        let mut o = state.objects[0].clone();
+        o.id = 100 + k as u32;
+        o.label = ["cube", "tennis_ball", "mug"][k].into();
+        o.location = proact_protocol::Location::Container(bin.id.clone());
+        o.pose = pose_at([x, y, 0.04], 30.0 * k as f64);
+        crowded.objects.push(o);
+    }
+    let (lo, hi) = (crowded.containers[0].min, crowded.containers[0].max);
+    for o in crowded.objects.iter_mut().filter(|o| o.id >= 100) {
+        // Inside the basket wherever S1 has it.
+        let (fx, fy) = ((o.pose.p[0] - 0.38) / 0.12, (o.pose.p[1] + 0.30) / 0.10);
+        o.pose.p[0] = lo[0] + (hi[0] - lo[0]) * (0.25 + 0.5 * fx);
+        o.pose.p[1] = lo[1] + (hi[1] - lo[1]) * (0.3 + 0.4 * fy);
+    }
+    c.bench_function("place into a basket holding three objects", |b| {
+        b.iter(|| {
+            black_box(
+                planner
+                    .place(&pick.end, &crowded, "cube", hang_of("cube"), &bin)
+                    .expect("plans"),
+            )
+        })
+    });
     let scene = Scene::from_state(&state, &[]);
     c.bench_function("collision check of one configuration", |b| {
         b.iter(|| black_box(scene.collision(&w.q, Hand::OPEN)))
@@ -71,6 +113,15 @@ fn bench(c: &mut Criterion) {
         let goal = state_goal(&w);
         b.iter(|| black_box(m.check(Moment::Tick, &state, &goal)))
     });
+}
+
+fn pose_at(p: [f64; 3], yaw_deg: f64) -> proact_protocol::Pose {
+    let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+    let q = q.quaternion();
+    proact_protocol::Pose {
+        p,
+        q: [q.i, q.j, q.k, q.w],
+    }
 }
 
 fn state_goal(w: &World) -> proact_protocol::Goal {

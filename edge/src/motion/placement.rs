@@ -421,8 +421,15 @@ pub(crate) fn release_spot(
     // of a basket only across the hand's way now): the turn only where it
     // leaves more objects pickable.
     let mut best: Option<(Choice, f64)> = None;
+    // A square footprint (a cube, a ball) is the same turned.
+    let [hx, hy, _] = half_extents(label);
+    let turns: &[f64] = if (hx - hy).abs() < 0.005 {
+        &[0.0]
+    } else {
+        &[0.0, std::f64::consts::FRAC_PI_2]
+    };
     'scales: for scale in [1.0, 0.0] {
-        for turn in [0.0, std::f64::consts::FRAC_PI_2] {
+        for &turn in turns {
             let Some(c) = choose(state, target, label, carry, scale, turn) else {
                 continue;
             };
