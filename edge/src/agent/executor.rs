@@ -623,3 +623,45 @@ impl Agent {
         self.send_request(io.link, state, Reason::Initial, Vec::new());
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Running segment `segment` of a move, `grip`, move (`sent`: its
+    /// command has gone to the robot).
+    fn running(grip: Grip, segment: usize, sent: bool) -> Exec {
+        let q = proact_model::panda::READY;
+        let mut b = q;
+        b[0] += 0.1;
+        let path = || Segment::Move(JointPath::timed(vec![q, b], 1.0));
+        Exec::Running {
+            index: 0,
+            motion: Arc::new(Motion {
+                segments: vec![path(), Segment::Grip(grip), path()],
+                end: b,
+            }),
+            segment,
+            sent,
+            elapsed: 0.0,
+            t: 0.0,
+            stopping: None,
+        }
+    }
+
+    #[test]
+    fn a_release_under_way_is_committed_a_closing_grip_only_once_behind_it() {
+        // A place stopped while its release stroke runs is finished (the
+        // stop lets the stroke end, and letting go cannot fail): S5's
+        // banana was otherwise neither counted nor redone.
+        assert!(!running(Grip::Open, 0, true).committed());
+        assert!(!running(Grip::Open, 1, false).committed());
+        assert!(running(Grip::Open, 1, true).committed());
+        assert!(running(Grip::Open, 2, false).committed());
+        // Closing may still find nothing between the fingers: a pick is
+        // done only once its grip is behind it.
+        assert!(!running(Grip::Close, 1, true).committed());
+        assert!(running(Grip::Close, 2, false).committed());
+        assert!(!Exec::Idle.committed());
+    }
+}
