@@ -154,13 +154,26 @@ mod tests {
     }
 
     /// S1's initial world and its true state.
-    fn s1() -> (proact_sim::world::World, EnvState) {
+    /// S1's world and its true state (shared with `placement`'s tests).
+    pub(super) fn s1() -> (proact_sim::world::World, EnvState) {
         let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../config/scenarios/S1.toml");
         let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
         let w = proact_sim::world::World::new(&s, 30.0);
         let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
         (w, state)
+    }
+
+    /// `state`'s first container moved to `centre` and sized `size`
+    /// (shared with `placement`'s tests).
+    pub(super) fn resize_first_container(state: &mut EnvState, centre: [f64; 2], size: [f64; 3]) {
+        let c = &mut state.containers[0];
+        c.min = [centre[0] - size[0] / 2.0, centre[1] - size[1] / 2.0, 0.0];
+        c.max = [
+            centre[0] + size[0] / 2.0,
+            centre[1] + size[1] / 2.0,
+            size[2],
+        ];
     }
 
     #[test]
@@ -396,13 +409,7 @@ mod tests {
         yaw_deg: f64,
     ) -> (proact_sim::world::World, EnvState) {
         let (w, mut state) = s1();
-        let c = &mut state.containers[0];
-        c.min = [centre[0] - size[0] / 2.0, centre[1] - size[1] / 2.0, 0.0];
-        c.max = [
-            centre[0] + size[0] / 2.0,
-            centre[1] + size[1] / 2.0,
-            size[2],
-        ];
+        resize_first_container(&mut state, centre, size);
         state.objects.truncate(1);
         let o = &mut state.objects[0];
         o.label = label.into();

@@ -636,20 +636,10 @@ mod tests {
     /// S1's true state with its objects gone and its first basket resized
     /// to `size` around `centre`.
     fn empty_basket(centre: [f64; 2], size: [f64; 3]) -> (proact_model::panda::Joints, EnvState) {
-        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../config/scenarios/S1.toml");
-        let s = proact_sim::scenario::Scenario::load(&p).expect("S1");
-        let w = proact_sim::world::World::new(&s, 30.0);
-        let mut state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+        let (w, mut state) = crate::motion::tests::s1();
         state.objects.clear();
         state.containers.truncate(1);
-        let c = &mut state.containers[0];
-        c.min = [centre[0] - size[0] / 2.0, centre[1] - size[1] / 2.0, 0.0];
-        c.max = [
-            centre[0] + size[0] / 2.0,
-            centre[1] + size[1] / 2.0,
-            size[2],
-        ];
+        crate::motion::tests::resize_first_container(&mut state, centre, size);
         (w.q, state)
     }
 
