@@ -454,8 +454,9 @@ mod tests {
         );
     }
 
-    /// The joints where `m` closes (or opens) the gripper.
-    fn at_grip(q0: &Joints, m: &Motion, grip: Grip) -> Joints {
+    /// The joints where `m` first does `grip` (shared with `placement`'s
+    /// tests).
+    pub(super) fn at_grip(q0: &Joints, m: &Motion, grip: Grip) -> Joints {
         let mut q = *q0;
         for s in &m.segments {
             match s {

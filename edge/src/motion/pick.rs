@@ -58,8 +58,8 @@ struct Way {
 /// so that a long box does not swing in the fingers.
 pub const MAX_OFF_CENTRE: f64 = 0.02;
 
-/// The fingers' half width along the faces they close on, plus what keeps
-/// 1.5 cm of the pad on the face, metres.
+/// How far inside the edge of the face the middle of an off-centre finger
+/// pad stays, metres: 1.5 cm of the 2 cm pad on the face.
 const PAD_INSIDE: f64 = 0.005;
 
 impl Planner {

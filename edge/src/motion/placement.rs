@@ -631,7 +631,7 @@ mod tests {
     use proact_protocol::{Location, Object, Pose};
 
     use super::*;
-    use crate::motion::{Grip, Planner, Segment};
+    use crate::motion::{Grip, Planner};
 
     /// S1's true state with its objects gone and its first basket resized
     /// to `size` around `centre`.
@@ -753,14 +753,7 @@ mod tests {
         let m = planner
             .place(&q, &state, "banana", hang_of("banana"), &target)
             .expect("places");
-        let mut at_open = q;
-        for s in &m.segments {
-            match s {
-                Segment::Move(p) => at_open = *p.points.last().expect("points"),
-                Segment::Grip(Grip::Open) => break,
-                Segment::Grip(_) => {}
-            }
-        }
+        let at_open = crate::motion::tests::at_grip(&q, &m, Grip::Open);
         let turned = proact_model::panda::wrap(Planner::tcp_yaw(&at_open) - Planner::tcp_yaw(&q));
         assert!(
             (turned.abs() - std::f64::consts::FRAC_PI_2).abs() < 0.02,
