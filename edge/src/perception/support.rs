@@ -29,16 +29,49 @@ struct Level {
 #[derive(Debug, Clone, Copy)]
 enum Region {
     Everywhere,
-    Rect { min: [f64; 2], max: [f64; 2] },
-    Disc { x: f64, y: f64, r: f64 },
+    Rect(Rect),
+    Disc {
+        x: f64,
+        y: f64,
+        r: f64,
+    },
+    /// A container's rim: its walls' top, between `outer` and `inner`
+    /// (the inside of the walls). An object rests on it only where it
+    /// bridges the inside (its footprint over both opposite walls) or its
+    /// centre is over a wall; one smaller than the inside falls in.
+    Rim {
+        outer: Rect,
+        inner: Rect,
+    },
+}
+
+/// An axis-aligned rectangle of the table plane.
+#[derive(Debug, Clone, Copy)]
+struct Rect {
+    min: [f64; 2],
+    max: [f64; 2],
+}
+
+impl Rect {
+    fn contains(&self, x: f64, y: f64) -> bool {
+        x >= self.min[0] && x <= self.max[0] && y >= self.min[1] && y <= self.max[1]
+    }
 }
 
 impl Region {
-    fn contains(&self, x: f64, y: f64) -> bool {
+    /// Whether an object centred at (`x`, `y`) reaching `reach` either way
+    /// along x and y (its footprint's half extents) stands on this region.
+    fn holds(&self, x: f64, y: f64, reach: [f64; 2]) -> bool {
         match *self {
             Region::Everywhere => true,
-            Region::Rect { min, max } => x >= min[0] && x <= max[0] && y >= min[1] && y <= max[1],
+            Region::Rect(rect) => rect.contains(x, y),
             Region::Disc { x: cx, y: cy, r } => (x - cx).hypot(y - cy) <= r,
+            Region::Rim { outer, inner } => {
+                let p = [x, y];
+                let bridges = (0..2)
+                    .any(|k| p[k] - reach[k] <= inner.min[k] && p[k] + reach[k] >= inner.max[k]);
+                outer.contains(x, y) && (bridges || !inner.contains(x, y))
+            }
         }
     }
 }
@@ -61,17 +94,24 @@ impl Supports {
             region: Region::Everywhere,
         }];
         for c in containers {
-            let region = Region::Rect {
+            let outer = Rect {
                 min: [c.min[0], c.min[1]],
                 max: [c.max[0], c.max[1]],
             };
             levels.push(Level {
                 z: c.min[2] + FLOOR_M,
-                region,
+                region: Region::Rect(outer),
             });
+            let wall = crate::collision::WALL;
             levels.push(Level {
                 z: c.max[2],
-                region,
+                region: Region::Rim {
+                    outer,
+                    inner: Rect {
+                        min: [c.min[0] + wall, c.min[1] + wall],
+                        max: [c.max[0] - wall, c.max[1] - wall],
+                    },
+                },
             });
         }
         for (m, pose) in objects {
@@ -94,9 +134,15 @@ impl Supports {
     pub fn holds(&self, model: &Model, pose: &Isometry3<f64>) -> bool {
         let p = pose.translation.vector;
         let bottom = p.z - model.reach_below(&pose.rotation);
+        let r = pose.rotation.to_rotation_matrix();
+        let reach = [0, 1].map(|i| {
+            (0..3)
+                .map(|k| r[(i, k)].abs() * model.half_extents[k])
+                .sum::<f64>()
+        });
         self.levels
             .iter()
-            .any(|l| l.region.contains(p.x, p.y) && (bottom - l.z).abs() <= REST_TOLERANCE_M)
+            .any(|l| (bottom - l.z).abs() <= REST_TOLERANCE_M && l.region.holds(p.x, p.y, reach))
     }
 }
 
@@ -143,6 +189,42 @@ mod tests {
             !s.holds(sugar, &at(0.6, 0.0, h, side)),
             "on its side at the upright height"
         );
+    }
+
+    #[test]
+    fn a_rim_holds_only_what_bridges_the_inside_or_sits_on_a_wall() {
+        // Generated G7-0462: a sugar box set upright into a basket was
+        // estimated lying at rim height over the inside (no wall under it
+        // but the rim's level); it stood there for good, a table object.
+        let lib = pose::library();
+        let sugar = &lib["sugar_box"];
+        let [_, _, long] = sugar.half_extents;
+        // On its side, its long axis along x (the basket's inside is
+        // 0.234 m along x, 0.234 along y).
+        let side = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
+        let high = long;
+        let flat = sugar.reach_below(&side);
+        let rim = basket().max[2];
+        let s = Supports::new(&[basket()], []);
+        assert!(
+            !s.holds(sugar, &at(0.33, -0.47, rim + flat, side)),
+            "over the inside"
+        );
+        // Centred over a wall.
+        assert!(s.holds(sugar, &at(0.2, -0.47, rim + flat, side)));
+        // Across a narrow basket, from wall to wall.
+        let mut narrow = basket();
+        narrow.max[0] = narrow.min[0] + 2.0 * long - 0.01;
+        let s = Supports::new(&[narrow.clone()], []);
+        let mid = (narrow.min[0] + narrow.max[0]) / 2.0;
+        assert!(
+            s.holds(sugar, &at(mid, -0.47, rim + flat, side)),
+            "bridging"
+        );
+        // Upright there, it stands on the floor, not on the rim.
+        let up = UnitQuaternion::identity();
+        assert!(s.holds(sugar, &at(mid, -0.47, FLOOR_M + high, up)));
+        assert!(!s.holds(sugar, &at(mid, -0.47, rim + high, up)));
     }
 
     #[test]
