@@ -663,6 +663,109 @@ yaw_deg = 24
 }
 
 #[test]
+fn boxes_let_go_side_by_side_in_a_basket_keep_their_ids() {
+    // Generated scenario G7-0381: a sugar box let go 30 cm up over a
+    // basket, beside another. On the way down it hid the neighbour's lower
+    // half: the neighbour's surface centroid rose, and after the release
+    // each track's predicted centroid lay nearer the other's detection —
+    // the two tracks swapped, one of them then fitted lying on top of the
+    // other ("on the table"), and every place beside them was refused.
+    // Each box keeps its ID (check_identities, every frame) and stands
+    // where it was let go, on the basket's floor.
+    let text = r#"
+name = "side by side"
+goal = { text = "Put the food items into the white_basket.", assign = { "food" = "white_basket" } }
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.656, 0.34]
+size = [0.254, 0.258, 0.111]
+
+[[object]]
+kind = "sugar_box"
+at = "white_basket"
+
+[[object]]
+kind = "sugar_box"
+at = "white_basket"
+
+[[object]]
+kind = "sugar_box"
+at = [0.549, -0.363]
+yaw_deg = 58
+
+[[object]]
+kind = "baseball"
+at = "white_basket"
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("side.toml")).expect("valid");
+    let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+    // Where the robot had put the first two in that episode.
+    let wall = objects::CONTAINERS[0].wall;
+    let inside: Vec<usize> = (0..rig.world.objects.len())
+        .filter(|&i| rig.world.objects[i].at != proact_sim::world::Where::Table)
+        .collect();
+    assert_eq!(inside.len(), 3);
+    for (&i, (x, y, yaw)) in inside.iter().zip([
+        (0.6033, 0.2913, -58.0_f64),
+        (0.5933, 0.4151, -27.0),
+        (0.7142, 0.2605, 0.0),
+    ]) {
+        let o = &mut rig.world.objects[i];
+        o.pose = Isometry3::from_parts(
+            Translation3::new(x, y, wall + o.kind.size()[2] / 2.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
+        );
+    }
+    rig.idle(3);
+    assert_eq!(rig.est.tracks().len(), 4);
+    let mut q = rig.world.q;
+    let table = rig
+        .world
+        .objects
+        .iter()
+        .find(|o| o.at == proact_sim::world::Where::Table)
+        .expect("on the table")
+        .pose
+        .translation
+        .vector;
+    let (pick, _) = pick_place(&mut q, table, Vector3::new(0.6561, 0.3725, 0.0));
+    rig.run(&pick, 1);
+    let mut q = rig.world.q;
+    // Over the spot at transit height, and let go 30 cm up (above the
+    // neighbours' tops, as the robot did).
+    let (over, low) = (
+        Vector3::new(0.6561, 0.3725, 0.32),
+        Vector3::new(0.6561, 0.3725, 0.30),
+    );
+    let mut place = Vec::new();
+    let lifted = panda::tcp(&q).translation.vector;
+    line(&mut q, lifted, over, &mut place);
+    line(&mut q, over, low, &mut place);
+    place.push(Cmd::Open);
+    line(&mut q, low, over, &mut place);
+    rig.run(&place, 2);
+    rig.idle(10);
+    let state = rig.est.state(&rig.robot, 0);
+    for o in &rig.world.objects {
+        let truth = o.pose.translation.vector;
+        let seen = state
+            .objects
+            .iter()
+            .min_by(|a, b| {
+                let d = |p: [f64; 3]| (Vector3::from(p) - truth).norm();
+                d(a.pose.p).total_cmp(&d(b.pose.p))
+            })
+            .expect("tracked");
+        assert_eq!(seen.location.as_str(), "white_basket", "{seen:?}");
+        let off = (Vector3::from(seen.pose.p) - truth).norm();
+        assert!(off < 0.02, "{off:.3} m from where it stands: {seen:?}");
+    }
+}
+
+#[test]
 fn an_object_taken_from_the_hand_over_a_hidden_spot_leaves_the_state() {
     // Generated scenario G1-0048: a person took an apple from the gripper
     // while the hand was over a spot right behind a basket's far wall (as

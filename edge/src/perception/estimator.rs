@@ -309,7 +309,7 @@ impl<S: Segmenter> Estimator<S> {
                             cost[ti][*di]
                         );
                     }
-                    let runs = self.continue_track(ti, &observed[*di]);
+                    let runs = self.continue_track(ti, &observed[*di], frame.depth);
                     report.icp_runs += runs;
                 }
                 None => self.unseen(ti, frame.depth, dt),
@@ -363,7 +363,7 @@ impl<S: Segmenter> Estimator<S> {
                             tr.id,
                             tr.id
                         );
-                        report.icp_runs += self.continue_track(ti, o);
+                        report.icp_runs += self.continue_track(ti, o, frame.depth);
                     } else {
                         tracing::debug!(
                             "a {} inside object {}'s box: part of it, not a new object",
@@ -377,7 +377,10 @@ impl<S: Segmenter> Estimator<S> {
                     continue;
                 };
                 let supports = self.supports(None);
-                let rests = |p: &Isometry3<f64>| supports.holds(model, p);
+                let (camera, eye) = (&self.camera, &self.eye);
+                let rests = |p: &Isometry3<f64>| {
+                    supports.holds(model, p) && !seen_through(model, p, camera, eye, frame.depth)
+                };
                 let Some(fit) = pose::estimate_where(
                     model,
                     &o.points,
@@ -487,7 +490,11 @@ impl<S: Segmenter> Estimator<S> {
 
     fn cost(&self, tr: &Track, o: &Observed) -> f64 {
         let reach = tr.held.is_some().then(|| self.held_reach(tr));
-        track::pair_cost(tr, o, self.params.gate_m, reach)
+        let from_box = o.centroid.and_then(|c| {
+            let m = self.models.get(tr.label())?;
+            Some(box_distance(&tr.pose, m.half_extents, &c.coords))
+        });
+        track::pair_cost(tr, o, self.params.gate_m, reach, from_box)
     }
 
     /// How far from its centre a held object's surface reaches.
@@ -527,8 +534,7 @@ impl<S: Segmenter> Estimator<S> {
     }
 
     /// A track continues with detection `o`; returns the ICP runs made.
-    fn continue_track(&mut self, ti: usize, o: &Observed) -> u32 {
-        let eye = self.eye;
+    fn continue_track(&mut self, ti: usize, o: &Observed, depth: &[f32]) -> u32 {
         let icp = self.params.icp;
         let model = self
             .models
@@ -568,13 +574,16 @@ impl<S: Segmenter> Estimator<S> {
             .map_or(f64::INFINITY, |c| (c - tr.centroid).norm());
         let (id, last, pose_mask) = (tr.id, tr.pose, tr.pose_mask.is_some());
         let supports = self.supports(Some(id));
-        let rests = |p: &Isometry3<f64>| supports.holds(model, p);
+        let (camera, eye) = (&self.camera, &self.eye);
+        let rests = |p: &Isometry3<f64>| {
+            supports.holds(model, p) && !seen_through(model, p, camera, eye, depth)
+        };
         let refined = (pose_mask && shift < 0.02).then(|| pose::icp(model, &o.points, last, icp));
         let fit = match refined {
             // ICP from the last pose that slid off every support (along a
             // partial view) is no refinement: estimate afresh.
             Some(f) if rests(&f.pose) || !rests(&last) => Some(f),
-            _ => pose::estimate_where(model, &o.points, &eye, Some(last), icp, &rests),
+            _ => pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests),
         };
         let tr = &mut self.tracks[ti];
         if let Some(fit) = fit {
@@ -785,6 +794,58 @@ fn container_seen(c: &Container, camera: &Camera, eye: &Point3<f64>, depth: &[f3
     }
 }
 
+/// Whether the camera sees through much of where an object at `pose`
+/// would be: its camera-facing surface shows depth [`SEE_THROUGH_M`] or
+/// more beyond it at over [`SEE_THROUGH_SHARE`] of the points in view. A
+/// fit of a partial view can put an object where nothing is (generated
+/// G7-0381: an upright sugar box beside another, estimated lying on top
+/// of it: the camera saw both tops 4 cm below the estimate's).
+fn seen_through(
+    model: &Model,
+    pose: &Isometry3<f64>,
+    camera: &Camera,
+    eye: &Point3<f64>,
+    depth: &[f32],
+) -> bool {
+    let stride = (model.points.len() / VISIBILITY_POINTS).max(1);
+    let (mut through, mut total) = (0u32, 0u32);
+    for (p, n) in model.points.iter().zip(&model.normals).step_by(stride) {
+        let w = pose * p;
+        if (pose.rotation * n).dot(&(eye - w)) <= 0.0 {
+            continue;
+        }
+        let c = camera.to_camera(&w);
+        let Some((u, v)) = camera.project(&c) else {
+            continue;
+        };
+        if u < 0.0 || v < 0.0 || u >= f64::from(camera.width) || v >= f64::from(camera.height) {
+            continue;
+        }
+        let i = v as usize * camera.width as usize + u as usize;
+        let Some(&d) = depth.get(i) else {
+            continue;
+        };
+        let d = f64::from(d);
+        if d <= 0.0 {
+            continue;
+        }
+        total += 1;
+        if d > c.z + SEE_THROUGH_M {
+            through += 1;
+        }
+    }
+    total > 0 && f64::from(through) > SEE_THROUGH_SHARE * f64::from(total)
+}
+
+/// How far beyond a surface point the depth must show for the camera to
+/// see through it, metres: a few times the depth noise and a good fit's
+/// error at the object's outline.
+const SEE_THROUGH_M: f64 = 0.02;
+/// The share of the camera-facing points seen through that makes a pose
+/// implausible: an outline a few millimetres off shows the background at
+/// a few of them.
+const SEE_THROUGH_SHARE: f64 = 0.3;
+
 /// Whether an object at `pose` is hidden (`Occluded`), still there
 /// (`Undetected`), or gone (`Absent`), from the depth where its
 /// camera-facing surface should appear.
@@ -835,5 +896,65 @@ fn visibility(
         Seen::Undetected
     } else {
         Seen::Absent
+    }
+}
+
+#[cfg(all(test, feature = "sim"))]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use proact_sim::render::{Frame, Renderer};
+    use proact_sim::scenario::Scenario;
+    use proact_sim::world::World;
+
+    use super::*;
+
+    #[test]
+    fn a_box_put_where_the_camera_sees_the_floor_or_a_lower_top_is_seen_through() {
+        // Generated G7-0381's fit: an upright sugar box (top 18.3 cm up)
+        // beside another, estimated lying on top of the neighbour (its
+        // camera-facing side 22.7 cm up). The camera sees both tops below
+        // that surface; the true pose is not seen through.
+        let text = "name = \"t\"\ngoal = { text = \"t\" }\n[[container]]\nid = \"b\"\nkind = \"basket\"\n\
+                    center = [0.656, 0.34]\nsize = [0.254, 0.258, 0.111]\n\
+                    [[object]]\nkind = \"sugar_box\"\nat = \"b\"\n[[object]]\nkind = \"sugar_box\"\nat = \"b\"\n";
+        let s = Scenario::parse(text, std::path::Path::new("t.toml")).expect("valid");
+        let mut w = World::new(&s, 30.0);
+        let floor = proact_model::objects::CONTAINERS[0].wall;
+        let h = w.objects[0].kind.size()[2] / 2.0;
+        for (o, (x, y, yaw)) in w
+            .objects
+            .iter_mut()
+            .zip([(0.5933, 0.4151, -27.0_f64), (0.6561, 0.3724, 58.0)])
+        {
+            o.pose = Isometry3::from_parts(
+                Translation3::new(x, y, floor + h),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
+            );
+        }
+        let camera = Camera::default_tabletop();
+        let mut f = Frame::new(camera.width, camera.height);
+        Renderer::new(camera, 0.0, 0).render(&w, &mut f);
+        let eye = Point3::from(camera.base_from_camera.translation.vector);
+        let model = Model::of(w.objects[0].kind);
+        for o in &w.objects {
+            assert!(
+                !seen_through(&model, &o.pose, &camera, &eye, &f.depth),
+                "{:?}",
+                o.pose
+            );
+        }
+        // Lying on its side across the tops, where G7-0381's fit had it.
+        let lying = Isometry3::from_parts(
+            Translation3::new(0.631, 0.39, 0.204),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(-0.34, -0.34, 0.61, 0.63)),
+        );
+        assert!(seen_through(&model, &lying, &camera, &eye, &f.depth));
+        // Half a box length aside on the floor, where a neighbour or the
+        // floor shows beyond it.
+        let aside = Isometry3::from_parts(
+            Translation3::new(0.70, 0.30, floor + h),
+            w.objects[1].pose.rotation,
+        );
+        assert!(seen_through(&model, &aside, &camera, &eye, &f.depth));
     }
 }

@@ -96,13 +96,29 @@ pub const MISMATCH_MIN_IOU: f64 = 0.5;
 
 /// The cost of continuing `tr` with `o` ([`FORBIDDEN`] where it may not):
 /// mask overlap, distance from where the track's surface centroid is
-/// predicted (gated at `gate`, plus `held_reach` — how far a held object's
-/// surface reaches from its centre — for the object in the hand) and label
-/// agreement.
-pub(super) fn pair_cost(tr: &Track, o: &Observed, gate_m: f64, held_reach: Option<f64>) -> f64 {
+/// predicted or, if less, `from_box` — how far the detection's centroid
+/// lies from the track's box at its pose — (gated at `gate`, plus
+/// `held_reach` — how far a held object's surface reaches from its centre
+/// — for the object in the hand) and label agreement.
+///
+/// The surface centroid moves with what hides the object: an object let
+/// go high over a basket beside a box hid the box's lower half on the way
+/// down, and each track's predicted centroid lay nearer the other's
+/// detection — they swapped (generated G7-0381). Where the centroid of
+/// what is seen lies inside the track's box, it is a view of that object.
+pub(super) fn pair_cost(
+    tr: &Track,
+    o: &Observed,
+    gate_m: f64,
+    held_reach: Option<f64>,
+    from_box: Option<f64>,
+) -> f64 {
     let predicted =
         tr.centroid + (tr.pose.translation.vector - tr.pose_at_centroid.translation.vector);
-    let dist = o.centroid.map_or(f64::INFINITY, |c| (c - predicted).norm());
+    let dist = o
+        .centroid
+        .map_or(f64::INFINITY, |c| (c - predicted).norm())
+        .min(from_box.unwrap_or(f64::INFINITY));
     let (iou, gate) = match held_reach {
         // Between the fingers the visible part changes as the hand and the
         // basket walls hide and uncover it: the centroid of what is seen
@@ -213,25 +229,26 @@ mod tests {
         let boxed = track("sugar_box", mask(0, 20), [0.5, 0.0, 0.1]);
         // A bottle let go 3 cm from the box, its mask touching the box's.
         let bottle = seen("mustard_bottle", mask(15, 40), [0.5, 0.03, 0.1]);
-        assert_eq!(pair_cost(&boxed, &bottle, gate, None), FORBIDDEN);
+        assert_eq!(pair_cost(&boxed, &bottle, gate, None, None), FORBIDDEN);
         // The same place seen as a box: continued.
         let same = seen("sugar_box", mask(15, 40), [0.5, 0.03, 0.1]);
-        assert!(pair_cost(&boxed, &same, gate, None) < FORBIDDEN);
+        assert!(pair_cost(&boxed, &same, gate, None, None) < FORBIDDEN);
         // A look-alike label on the box's own mask (a detector's confusion):
         // continued, at a price.
         let look_alike = seen("mustard_bottle", mask(0, 20), [0.5, 0.0, 0.1]);
         let (a, b) = (
-            pair_cost(&boxed, &look_alike, gate, None),
+            pair_cost(&boxed, &look_alike, gate, None, None),
             pair_cost(
                 &boxed,
                 &seen("sugar_box", mask(0, 20), [0.5, 0.0, 0.1]),
                 gate,
                 None,
+                None,
             ),
         );
         assert!(a < FORBIDDEN && a > b, "{a} {b}");
         // In the hand, what shows is whatever the fingers let through.
-        assert!(pair_cost(&boxed, &bottle, gate, Some(0.1)) < FORBIDDEN);
+        assert!(pair_cost(&boxed, &bottle, gate, Some(0.1), None) < FORBIDDEN);
     }
 
     #[test]
@@ -259,6 +276,6 @@ mod tests {
     fn far_and_apart_is_no_continuation() {
         let t = track("cube", mask(0, 10), [0.5, 0.0, 0.03]);
         let far = seen("cube", mask(50, 60), [0.5, 0.2, 0.03]);
-        assert_eq!(pair_cost(&t, &far, 0.06, None), FORBIDDEN);
+        assert_eq!(pair_cost(&t, &far, 0.06, None, None), FORBIDDEN);
     }
 }
