@@ -766,6 +766,63 @@ at = "white_basket"
 }
 
 #[test]
+fn an_object_in_the_hand_at_the_start_is_seen_held_where_it_hangs() {
+    // Generated scenario G7-0583: a sugar box between the fingers at the
+    // start. Fitted as if at rest, it slid to the table behind the robot
+    // (x = -0.24 m); the hand held nothing for good, and every pick of the
+    // box there closed on nothing. It is held, where it hangs.
+    let text = r#"
+name = "in the hand"
+goal = { text = "Put the food items into the red_basket.", assign = { "food" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.554, -0.377]
+size = [0.23, 0.239, 0.098]
+
+[[object]]
+kind = "sugar_box"
+at = "gripper"
+yaw_deg = -88
+
+[[object]]
+kind = "cube"
+at = "red_basket"
+yaw_deg = 89
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("hand.toml")).expect("valid");
+    let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+    rig.idle(5);
+    let state = rig.est.state(&rig.robot, 0);
+    let held = state.gripper.holding.expect("something held");
+    let box_ = state
+        .objects
+        .iter()
+        .find(|o| o.id == held)
+        .expect("the held object");
+    assert_eq!(box_.label, "sugar_box", "{state:?}");
+    // Upright, and over the TCP: how far it reaches above the fingers the
+    // hand hides (the estimate may slide along the unseen part).
+    let pose = proact_edge::isometry(&box_.pose);
+    let up = pose.rotation * Vector3::z();
+    assert!(up.z.abs() > 0.98, "tilted: {box_:?}");
+    let tcp = panda::tcp(&rig.world.q).translation.vector;
+    let local = pose.inverse() * Point3::from(tcp);
+    let half = objects::object("sugar_box")
+        .expect("kind")
+        .size()
+        .map(|v| v / 2.0);
+    for k in 0..3 {
+        assert!(
+            local[k].abs() <= half[k] + 0.01,
+            "the TCP is outside it: {local:?}"
+        );
+    }
+}
+
+#[test]
 fn an_object_taken_from_the_hand_over_a_hidden_spot_leaves_the_state() {
     // Generated scenario G1-0048: a person took an apple from the gripper
     // while the hand was over a spot right behind a basket's far wall (as

@@ -27,7 +27,7 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proact_model::camera::Camera;
 use proact_protocol::{Container, ContainerId, EnvState, Gripper, Location, Object, RobotId, V1};
 
@@ -378,14 +378,39 @@ impl<S: Segmenter> Estimator<S> {
                 };
                 let supports = self.supports(None);
                 let (camera, eye) = (&self.camera, &self.eye);
+                // First seen between the closed fingers, nothing tracked in
+                // them: it hangs in the hand, on nothing; its box holds the
+                // TCP (generated G7-0583: a sugar box held at the start, fitted
+                // "at rest", slid off to the table behind the robot, and the
+                // hand held nothing for good).
+                let tcp = robot.tcp.translation.vector;
+                let in_hand = robot.grasped
+                    && self.tracks.iter().all(|t| t.held.is_none())
+                    && o.centroid
+                        .is_some_and(|c| (c.coords - tcp).norm() <= model.radius + HELD_MARGIN_M);
                 let rests = |p: &Isometry3<f64>| {
-                    supports.holds(model, p) && !seen_through(model, p, camera, eye, frame.depth)
+                    let placed = if in_hand {
+                        box_distance(p, model.half_extents, &tcp) <= IN_HAND_M
+                    } else {
+                        supports.holds(model, p)
+                    };
+                    placed && !seen_through(model, p, camera, eye, frame.depth)
                 };
+                // In the hand the first guess is a grasp's: upright, centred
+                // between the fingers, across them.
+                let grasp = in_hand.then(|| {
+                    let across = robot.tcp.rotation * Vector3::y();
+                    let yaw = across.y.atan2(across.x) - std::f64::consts::FRAC_PI_2;
+                    Isometry3::from_parts(
+                        Translation3::from(tcp),
+                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+                    )
+                });
                 let Some(fit) = pose::estimate_where(
                     model,
                     &o.points,
                     &self.eye,
-                    None,
+                    grasp,
                     self.params.icp,
                     &rests,
                 ) else {
@@ -692,7 +717,7 @@ impl<S: Segmenter> Estimator<S> {
 }
 
 /// How far `p` is from the box of half extents `half` at `pose` (0 inside).
-fn box_distance(pose: &Isometry3<f64>, half: [f64; 3], p: &nalgebra::Vector3<f64>) -> f64 {
+fn box_distance(pose: &Isometry3<f64>, half: [f64; 3], p: &Vector3<f64>) -> f64 {
     let q = pose.inverse() * Point3::from(*p);
     (0..3)
         .map(|k| (q[k].abs() - half[k]).max(0.0).powi(2))
@@ -707,10 +732,7 @@ fn inside_xy(c: &Container, x: f64, y: f64) -> bool {
 fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
     (!points.is_empty()).then(|| {
         Point3::from(
-            points
-                .iter()
-                .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
-                / points.len() as f64,
+            points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / points.len() as f64,
         )
     })
 }
@@ -718,6 +740,10 @@ fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
 /// How far outside the held object's box (pose error of the grasp, the arm
 /// and the camera) points still count as the held object's.
 const HELD_MARGIN_M: f64 = 0.03;
+
+/// How far outside an object's box the TCP may be for a fit to have it
+/// between the fingers (the pads close on its faces, the TCP between them).
+const IN_HAND_M: f64 = 0.01;
 
 /// Model points facing the camera used by the visibility test.
 const VISIBILITY_POINTS: usize = 300;
