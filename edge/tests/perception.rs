@@ -881,3 +881,65 @@ remove = { kind = "apple" }
     );
     assert_eq!(rig.est.tracks().len(), 1, "the cube stays, nothing new");
 }
+
+#[test]
+fn a_grasp_that_closed_on_nothing_leaves_the_object_to_be_seen_again() {
+    // Generated scenario G7-0453: a cube taken from a deep basket as the
+    // hand came down for it. The hand hid the spot after each try, the
+    // removal was never seen, and the grasp closed on nothing four times.
+    // Told that the fingers closed on nothing there, the estimator keeps
+    // the cube only if a detection confirms it: hidden under the hand, it
+    // leaves the state after the removal timeout.
+    let text = r#"
+name = "deep"
+goal = { text = "Put the cubes into the green basket.", assign = { cube = "green_basket" } }
+[[container]]
+id = "green_basket"
+kind = "basket"
+color = [50, 160, 70]
+center = [0.305, -0.162]
+size = [0.201, 0.223, 0.118]
+[[object]]
+kind = "cube"
+at = "green_basket"
+yaw_deg = 13
+[[object]]
+kind = "cube"
+at = [0.6, 0.3]
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("deep.toml")).expect("valid");
+    let run = |missed: bool| {
+        let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+        let wall = objects::CONTAINERS[0].wall;
+        let spot = Vector3::new(0.347, -0.2106, wall + 0.025);
+        rig.world.objects[0].pose = Isometry3::from_parts(
+            Translation3::from(spot),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 13f64.to_radians()),
+        );
+        rig.idle(5);
+        let cube = rig
+            .ids
+            .iter()
+            .find(|(_, uid)| **uid == 1)
+            .map(|(id, _)| *id)
+            .expect("tracked");
+        // Down to it; it is taken meanwhile; the fingers close on nothing
+        // and the hand stays there, over the spot.
+        let mut q = rig.world.q;
+        let mut down = Vec::new();
+        let start = panda::tcp(&q).translation.vector;
+        let low = spot + Vector3::new(0.0, 0.0, 0.03);
+        line(&mut q, start, low, &mut down);
+        rig.run(&down, 1);
+        let uid = rig.world.objects[0].uid;
+        rig.world.objects.retain(|o| o.uid != uid);
+        rig.run(&[Cmd::Close, Cmd::Open], 1);
+        if missed {
+            rig.est.grasp_missed(cube);
+        }
+        rig.idle(60);
+        rig.removed_at.contains_key(&cube)
+    };
+    assert!(!run(false), "hidden by the hand, kept (the test's premise)");
+    assert!(run(true), "not confirmed after the missed grasp: removed");
+}

@@ -472,6 +472,9 @@ impl Agent {
                                         .cloned(),
                                 );
                                 self.failing = Some(EMPTY_GRASP.to_owned());
+                                if let Some(Action::Pick { object }) = self.plan.get(index) {
+                                    self.estimator.grasp_missed(*object);
+                                }
                                 self.exec = Exec::Running {
                                     index,
                                     motion: Arc::new(Motion {

@@ -215,6 +215,24 @@ impl<S: Segmenter> Estimator<S> {
         });
     }
 
+    /// The fingers closed on nothing where object `id` was believed: it is
+    /// there only once a detection confirms it again (then with a fresh
+    /// pose estimate). Until then neither occlusion nor depth that agrees
+    /// keeps it, as for an object let go (generated G7-0453: a cube taken
+    /// from a deep basket as the hand came down for it; the hand hid the
+    /// spot between the tries, the removal was never seen, and the grasp
+    /// closed on nothing four times).
+    pub fn grasp_missed(&mut self, id: u32) {
+        if let Some(tr) = self
+            .tracks
+            .iter_mut()
+            .find(|t| t.id == id && t.held.is_none())
+        {
+            tr.pose_mask = None;
+        }
+        self.request_update();
+    }
+
     /// Makes the next step an environment update, whatever the frame count.
     pub fn request_update(&mut self) {
         self.force_update = true;
