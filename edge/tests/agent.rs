@@ -515,6 +515,79 @@ fn an_object_added_during_the_last_actions_final_frames_is_sorted_before_the_end
     assert_eq!(outcome.wasted_actions, 0, "{outcome:?}");
 }
 
+#[test]
+fn an_object_added_behind_the_hand_during_the_last_place_is_seen_before_the_end() {
+    // Generated scenario G7-0943: a sugar box added (and the goal changed)
+    // as the last place ends, at a spot the hand over the green basket
+    // hides from the camera. The episode ended there, "reached" as
+    // perceived, the box never seen. The arm goes out of the camera's way
+    // before the end look.
+    let text = r#"
+name = "G7-0943"
+description = "3 objects, 3 baskets, 4 disturbances (generated)"
+goal = { text = "Put the shape items into the white_basket, the food items into the red_basket.", assign = { "shape" = "white_basket", "food" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.397, -0.401]
+size = [0.288, 0.234, 0.101]
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.382, 0.36]
+size = [0.209, 0.225, 0.098]
+
+[[container]]
+id = "green_basket"
+kind = "basket"
+color = [50, 160, 70]
+center = [0.672, -0.13]
+size = [0.208, 0.233, 0.114]
+
+[[object]]
+kind = "mug"
+at = [0.418, -0.02]
+yaw_deg = -83
+
+[[object]]
+kind = "cube"
+at = [0.508, 0.049]
+yaw_deg = -102
+
+[[object]]
+kind = "cube"
+at = [0.44, -0.145]
+yaw_deg = 58
+
+[[disturbance]]
+when = { action = 3, progress = 0.88 }
+goal = { text = "Put the shape items into the green_basket, the food items into the red_basket, every baseball into the red_basket.", assign = { "shape" = "green_basket", "food" = "red_basket", "baseball" = "red_basket" } }
+
+[[disturbance]]
+when = { action = 3, progress = 0.01 }
+add = { kind = "cube", at = "green_basket", yaw_deg = 65 }
+
+[[disturbance]]
+when = { action = 6, progress = 0.94 }
+goal = { text = "Put the shape items into the green_basket, the food items into the red_basket.", assign = { "shape" = "green_basket", "food" = "red_basket" } }
+
+[[disturbance]]
+when = { action = 6, progress = 0.94 }
+add = { kind = "sugar_box", at = [0.341, -0.138], yaw_deg = -113 }
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("behind-the-hand.toml")).expect("valid");
+    let mut agent = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let outcome = agent.run(&mut link);
+    // The world's goal counts the box: success means it was sorted.
+    assert!(outcome.success, "{outcome:?}");
+    assert_eq!(outcome.wasted_actions, 0, "{outcome:?}");
+}
+
 /// A model that reads the text of a goal the agent cannot check: it plans
 /// with `meaning` (what the text says, as containers).
 struct Reader {

@@ -16,6 +16,8 @@ use crate::perception::track::Seen;
 
 /// Where the TCP shows a held object to the camera when the hand hides it.
 const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
+/// How near the ready pose's TCP the arm is out of the camera's way, m.
+const PARKED_WITHIN_M: f64 = 0.05;
 
 /// Where the executor is.
 #[derive(Debug, Clone)]
@@ -31,6 +33,17 @@ pub enum Exec {
         stopping: bool,
         /// Frames left to look after the move.
         settle: u32,
+    },
+    /// The plan ran out: moving the arm out of the camera's way (to the
+    /// ready pose) before the end look, so that what it hid is seen before
+    /// the goal is judged (generated G7-0943: a sugar box added during the
+    /// last place, behind the hand as the camera saw it; the episode ended
+    /// with the arm parked there and the box never seen).
+    Parking {
+        /// The move (none where it could not be planned).
+        path: Option<Arc<JointPath>>,
+        /// A controlled stop is in progress (something changed).
+        stopping: bool,
     },
     /// Waiting for the reply to the newest request, holding still.
     Waiting {
@@ -129,6 +142,9 @@ impl Agent {
     ) {
         match self.exec.clone() {
             Exec::Idle | Exec::Finished | Exec::Inspecting { .. } => {}
+            Exec::Parking { path, stopping } => {
+                self.park_step(io, state, path, stopping, disturbances)
+            }
             Exec::Waiting { .. } => self.wait_tick(io.link, state, disturbances),
             Exec::Reobserving {
                 index,
@@ -324,6 +340,12 @@ impl Agent {
         // A retreat stopped part way (a disturbance) reported nothing.
         self.failing = None;
         if index >= self.plan.len() {
+            if !self.parked && !self.external {
+                self.parked = true;
+                if self.begin_park(io, state) {
+                    return;
+                }
+            }
             self.plan_done(io.link, state);
             return;
         }
@@ -536,6 +558,90 @@ impl Agent {
         self.outcome.steps += 1;
         self.repeated = None;
         self.exec = Exec::Between { index: index + 1 };
+    }
+
+    /// Moves the arm to the ready pose (its TCP), out of the camera's way,
+    /// unless it is there already or holds something. Returns whether a
+    /// move began.
+    fn begin_park(&mut self, io: &mut Io<'_>, state: &EnvState) -> bool {
+        let ready = proact_model::panda::tcp(&proact_model::panda::READY)
+            .translation
+            .vector;
+        let tcp = proact_model::panda::tcp(&self.joints).translation.vector;
+        if state.gripper.holding.is_some() || (tcp - ready).norm() < PARKED_WITHIN_M {
+            return false;
+        }
+        let scene = crate::collision::Scene::from_state(state, &[]);
+        let path =
+            match self
+                .planner
+                .move_to(&self.joints, ready, "clear the camera's view", &scene, None)
+            {
+                Ok(m) => m.segments.into_iter().find_map(|s| match s {
+                    Segment::Move(p) => Some(Arc::new(p)),
+                    Segment::Grip(_) => None,
+                }),
+                Err(e) => {
+                    tracing::debug!("out of the camera's way: {e}; judging from here");
+                    None
+                }
+            };
+        let Some(path) = path else {
+            return false;
+        };
+        if let Err(e) = self.guard.follow(io.driver, path.clone()) {
+            tracing::warn!("out of the camera's way: {e}");
+            return false;
+        }
+        self.exec = Exec::Parking {
+            path: Some(path),
+            stopping: false,
+        };
+        true
+    }
+
+    /// One tick of the move out of the camera's way: a change seen stops it
+    /// (within the deceleration limit) and asks for a plan once the arm is
+    /// still; at its end the plan's end look follows.
+    fn park_step(
+        &mut self,
+        io: &mut Io<'_>,
+        state: &EnvState,
+        path: Option<Arc<JointPath>>,
+        stopping: bool,
+        disturbances: Vec<Disturbance>,
+    ) {
+        self.carry.extend(disturbances);
+        let status = match io.driver.motion_status() {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("out of the camera's way: {e}");
+                MotionStatus::Idle
+            }
+        };
+        if let MotionStatus::Following { t } = status {
+            if !self.carry.is_empty()
+                && !stopping
+                && let Some(p) = &path
+            {
+                let stop = Arc::new(p.stopping_from(t));
+                if let Err(e) = self.guard.stop(io.driver, stop) {
+                    tracing::warn!("out of the camera's way: {e}");
+                }
+                self.exec = Exec::Parking {
+                    path,
+                    stopping: true,
+                };
+            }
+            return;
+        }
+        self.exec = Exec::Between {
+            index: self.plan.len(),
+        };
+        if !self.carry.is_empty() {
+            let found = std::mem::take(&mut self.carry);
+            self.send_request(io.link, state, Reason::Replan, found);
+        }
     }
 
     /// The gripper is closed on something the camera cannot see (the hand

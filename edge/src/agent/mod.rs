@@ -210,6 +210,9 @@ pub struct Agent {
     /// once it has run (what changed during the last action's final frames
     /// is seen first).
     end_looked: bool,
+    /// The arm went out of the camera's way for this plan's end look
+    /// ([`Exec::Parking`]), or did not need to.
+    parked: bool,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
     /// Replies refusing the newest request outright (no valid plan, a goal
@@ -280,6 +283,7 @@ impl Agent {
             failure: None,
             failing: None,
             end_looked: false,
+            parked: false,
             repeated: None,
             refusals: 0,
             guard: LimitGuard::default(),

@@ -276,10 +276,10 @@ impl Agent {
                     self.plan.drain(..done);
                 }
                 self.end_looked = false;
+                self.parked = false;
+                // An empty plan ends at the next tick, after the end look
+                // (with the arm out of the camera's way).
                 self.exec = Exec::Between { index: 0 };
-                if self.plan.is_empty() {
-                    self.plan_done(link, state);
-                }
             }
             ReplyStatus::Superseded => {}
             ReplyStatus::Error => {
