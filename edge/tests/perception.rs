@@ -823,6 +823,60 @@ yaw_deg = 89
 }
 
 #[test]
+fn an_object_put_down_where_a_wall_hides_it_is_kept() {
+    // Generated scenario G7-0124: a banana put into a basket right behind
+    // a mustard bottle (as the camera sees it). Believed only once a
+    // detection confirmed it, it was removed a second after the release,
+    // while the arm went out of the camera's way. Here it lies along the
+    // basket's near wall, which hides it. Put down by the hand opening (the
+    // agent says so), it is kept while hidden; taken from the hand there,
+    // it leaves the state (as in the next test).
+    let text = r#"
+name = "put down behind the wall"
+goal = { text = "Put the food items into the white_basket.", assign = { "food" = "white_basket" } }
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.643, 0.126]
+size = [0.285, 0.206, 0.118]
+
+[[object]]
+kind = "banana"
+at = [0.45, -0.35]
+yaw_deg = 90
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("put-down.toml")).expect("valid");
+    let run = |told: bool| {
+        let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+        rig.idle(3);
+        let mut q = rig.world.q;
+        // Along the near wall (the camera looks from x = 1.2 m).
+        let spot = Vector3::new(0.752, 0.126, 0.0);
+        let (pick, place) = pick_place(&mut q, rig.centre_of("banana"), spot);
+        rig.run(&pick, 1);
+        let open = place
+            .iter()
+            .position(|c| matches!(c, Cmd::Open))
+            .expect("a release");
+        rig.run(&place[..open], 2);
+        if told {
+            rig.est.letting_go();
+        }
+        rig.run(&place[open..], 2);
+        rig.idle(60);
+        let state = rig.est.state(&rig.robot, 0);
+        state.objects.iter().any(|o| o.label == "banana")
+    };
+    assert!(
+        !run(false),
+        "taken from the hand, it leaves (the test's premise)"
+    );
+    assert!(run(true), "put down, it is kept while hidden");
+}
+
+#[test]
 fn an_object_taken_from_the_hand_over_a_hidden_spot_leaves_the_state() {
     // Generated scenario G1-0048: a person took an apple from the gripper
     // while the hand was over a spot right behind a basket's far wall (as

@@ -471,6 +471,9 @@ impl Agent {
                             fail(self, io, format!("gripper: {e}"));
                             return;
                         }
+                        if *g == Grip::Open {
+                            self.estimator.letting_go();
+                        }
                         sent = true;
                         t = 0.0;
                         break;

@@ -124,6 +124,8 @@ pub struct Estimator<S> {
     next_id: u32,
     frame: u64,
     force_update: bool,
+    /// The hand was told to open: the object leaving it now is put down.
+    letting_go: bool,
     last_t: Option<f64>,
     seq: u64,
     labels: LabelMap,
@@ -144,6 +146,7 @@ impl<S: Segmenter> Estimator<S> {
             segmenter,
             eye: Point3::from(camera.base_from_camera.translation.vector),
             labels: LabelMap::new(camera.width, camera.height),
+            letting_go: false,
             camera,
             container_absent: vec![(0.0, false); containers.len()],
             containers,
@@ -229,8 +232,20 @@ impl<S: Segmenter> Estimator<S> {
             .find(|t| t.id == id && t.held.is_none())
         {
             tr.pose_mask = None;
+            tr.put_down = false;
         }
         self.request_update();
+    }
+
+    /// The hand is told to open: the object that leaves it next is put down
+    /// where it hangs. Hidden there (behind a basket wall, under the arm
+    /// going away), it is kept as occlusion keeps any object — unlike one
+    /// taken from the hand, which is believed where it would have come to
+    /// rest only once a detection confirms it there (generated G7-0124: a
+    /// banana put into a basket, hidden by its wall, was removed a second
+    /// after the release while the arm went out of the camera's way).
+    pub fn letting_go(&mut self) {
+        self.letting_go = true;
     }
 
     /// Makes the next step an environment update, whatever the frame count.
@@ -452,6 +467,7 @@ impl<S: Segmenter> Estimator<S> {
                     held: None,
                     absent_s: 0.0,
                     seen: Seen::Detected,
+                    put_down: false,
                 };
                 tr.vote(&o.det.label, o.det.score);
                 // Eq. (7): Tⁿ = Tⁿ⁻¹ + N.
@@ -493,6 +509,7 @@ impl<S: Segmenter> Estimator<S> {
                     })
                     .map(|(i, t)| (i, (t.pose.translation.vector - tcp).norm()))
                     .min_by(|a, b| a.1.total_cmp(&b.1));
+                self.letting_go = false;
                 if let Some((i, _)) = nearest {
                     let tr = &mut self.tracks[i];
                     tr.held = Some(robot.tcp.inverse() * tr.pose);
@@ -508,10 +525,12 @@ impl<S: Segmenter> Estimator<S> {
             }
             (false, Some(i)) => {
                 let settled = self.settle(&self.tracks[i]);
+                let put_down = std::mem::take(&mut self.letting_go);
                 let tr = &mut self.tracks[i];
                 tr.held = None;
                 tr.pose = settled;
                 tr.pose_mask = None;
+                tr.put_down = put_down;
             }
             (false, None) => {}
         }
@@ -657,7 +676,7 @@ impl<S: Segmenter> Estimator<S> {
         // flawed place let go onto a hidden object stand for good: the same
         // pick, 108 times; not done.)
         let seen = match self.models.get(tr.label()) {
-            _ if tr.unconfirmed() => Seen::Absent,
+            _ if tr.unconfirmed() && !tr.put_down => Seen::Absent,
             Some(model) => visibility(model, &tr.pose, &self.camera, &self.eye, depth),
             None => Seen::Occluded,
         };

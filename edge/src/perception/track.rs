@@ -43,6 +43,11 @@ pub struct Track {
     pub(super) held: Option<Isometry3<f64>>,
     pub(super) absent_s: f64,
     pub seen: Seen,
+    /// Let go by the hand opening ([`Estimator::letting_go`]), not taken
+    /// from it: where it should have come to rest is believed while hidden.
+    ///
+    /// [`Estimator::letting_go`]: super::estimator::Estimator::letting_go
+    pub(super) put_down: bool,
 }
 
 impl Track {
@@ -206,6 +211,7 @@ mod tests {
             held: None,
             absent_s: 0.0,
             seen: Seen::Detected,
+            put_down: false,
         };
         t.vote(label, 0.9);
         t
