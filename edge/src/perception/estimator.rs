@@ -859,7 +859,8 @@ fn container_seen(c: &Container, camera: &Camera, eye: &Point3<f64>, depth: &[f3
 
 /// Whether the camera sees through much of where an object at `pose`
 /// would be: its camera-facing surface shows depth [`SEE_THROUGH_M`] or
-/// more beyond it at over [`SEE_THROUGH_SHARE`] of the points in view. A
+/// more beyond it at over [`SEE_THROUGH_SHARE`] of the points in clear
+/// sight (nothing in front of them; at least [`VISIBILITY_MIN_CLEAR`]). A
 /// fit of a partial view can put an object where nothing is (generated
 /// G7-0381: an upright sugar box beside another, estimated lying on top
 /// of it: the camera saw both tops 4 cm below the estimate's).
@@ -889,7 +890,8 @@ fn seen_through(
             continue;
         };
         let d = f64::from(d);
-        if d <= 0.0 {
+        // Something in front (a wall, the arm) says nothing either way.
+        if d <= 0.0 || d < c.z - 0.01 {
             continue;
         }
         total += 1;
@@ -897,7 +899,7 @@ fn seen_through(
             through += 1;
         }
     }
-    total > 0 && f64::from(through) > SEE_THROUGH_SHARE * f64::from(total)
+    total >= VISIBILITY_MIN_CLEAR && f64::from(through) > SEE_THROUGH_SHARE * f64::from(total)
 }
 
 /// How far beyond a surface point the depth must show for the camera to
@@ -1019,5 +1021,32 @@ mod tests {
             w.objects[1].pose.rotation,
         );
         assert!(seen_through(&model, &aside, &camera, &eye, &f.depth));
+    }
+
+    #[test]
+    fn what_a_wall_hides_does_not_vouch_for_a_fit() {
+        // Generated G7-0971: a cube 6 cm behind a basket (as the camera sees
+        // it), its front face hidden by the wall, fitted 1.8 cm towards the
+        // robot. Counting the hidden face's points as "not seen through"
+        // passed that fit; the arm later hid the cube's top, what stayed in
+        // sight of the predicted surface showed the table beyond, and the
+        // cube was reported removed. Only points in clear sight count.
+        let text = "name = \"t\"\ngoal = { text = \"t\" }\n[[container]]\nid = \"b\"\nkind = \"basket\"\n\
+                    center = [0.512, -0.162]\nsize = [0.262, 0.245, 0.105]\n\
+                    [[object]]\nkind = \"cube\"\nat = [0.317, -0.115]\nyaw_deg = -99\n";
+        let s = Scenario::parse(text, std::path::Path::new("t.toml")).expect("valid");
+        let w = World::new(&s, 30.0);
+        let camera = Camera::default_tabletop();
+        let mut f = Frame::new(camera.width, camera.height);
+        Renderer::new(camera, 0.0, 0).render(&w, &mut f);
+        let eye = Point3::from(camera.base_from_camera.translation.vector);
+        let model = Model::of(w.objects[0].kind);
+        let truth = w.objects[0].pose;
+        assert!(!seen_through(&model, &truth, &camera, &eye, &f.depth));
+        let off = Isometry3::from_parts(
+            Translation3::new(0.299, -0.113, truth.translation.z),
+            truth.rotation,
+        );
+        assert!(seen_through(&model, &off, &camera, &eye, &f.depth));
     }
 }
