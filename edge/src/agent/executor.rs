@@ -40,8 +40,8 @@ pub enum Exec {
     /// last place, behind the hand as the camera saw it; the episode ended
     /// with the arm parked there and the box never seen).
     Parking {
-        /// The move (none where it could not be planned).
-        path: Option<Arc<JointPath>>,
+        /// The move.
+        path: Arc<JointPath>,
         /// A controlled stop is in progress (something changed).
         stopping: bool,
     },
@@ -597,7 +597,7 @@ impl Agent {
             return false;
         }
         self.exec = Exec::Parking {
-            path: Some(path),
+            path,
             stopping: false,
         };
         true
@@ -610,7 +610,7 @@ impl Agent {
         &mut self,
         io: &mut Io<'_>,
         state: &EnvState,
-        path: Option<Arc<JointPath>>,
+        path: Arc<JointPath>,
         stopping: bool,
         disturbances: Vec<Disturbance>,
     ) {
@@ -623,11 +623,8 @@ impl Agent {
             }
         };
         if let MotionStatus::Following { t } = status {
-            if !self.carry.is_empty()
-                && !stopping
-                && let Some(p) = &path
-            {
-                let stop = Arc::new(p.stopping_from(t));
+            if !self.carry.is_empty() && !stopping {
+                let stop = Arc::new(path.stopping_from(t));
                 if let Err(e) = self.guard.stop(io.driver, stop) {
                     tracing::warn!("out of the camera's way: {e}");
                 }

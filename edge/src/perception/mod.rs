@@ -5,7 +5,8 @@
 //! ([`mask`]), tracks and their pairing costs ([`track`]), optimal
 //! assignment ([`assign`]), the paper's CMR new-object
 //! test ([`cmr`]), model-based poses ([`pose`], [`kdtree`]: ICP against CAD
-//! samples; [`support`]: a pose at rest stands on something) and the
+//! samples; [`support`]: a pose at rest stands on something;
+//! [`visibility`]: what depth says about where something should be) and the
 //! augmented image ([`augment`]). The simulated camera
 //! lives with the rest of the simulation in `crate::sim`.
 
@@ -20,3 +21,4 @@ pub mod pose;
 pub mod segment;
 pub mod support;
 pub mod track;
+pub mod visibility;
