@@ -14,6 +14,7 @@ use proact_protocol::{ContainerId, EnvState, Goal, Gripper, Location, Object, Ro
 use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget, Scenario, When};
 use proact_model::objects::ObjectKind;
 use proact_model::panda::{self, Joints};
+use proact_model::reach;
 
 /// How far from an object's centre fully open fingers reach (half the
 /// 8 cm opening, the 5 mm finger, 1 cm to spare), metres.
@@ -93,6 +94,10 @@ fn yaw(a: f64) -> UnitQuaternion<f64> {
 
 /// How many floor slots a container has ([`World::slot`]).
 const SLOTS: usize = 5;
+
+/// How much of the way to a container's centre a slot out of the arm's
+/// reach is pulled at a time ([`World::slot`]).
+const REACH_PULL: f64 = 0.05;
 
 /// Spots along each side of a container's floor searched for room when no
 /// slot has any (this many intervals: 9 × 9 spots).
@@ -189,7 +194,14 @@ impl World {
 
     /// Where the n-th object placed into container `i` goes: a 2 × 2 grid
     /// of the floor, then the centre — each spot at least [`FINGER_ROOM`]
-    /// inside the walls, so that open fingers fit down beside it.
+    /// inside the walls, so that open fingers fit down beside it, and
+    /// within the arm's reach ([`World::within_reach`]): a corner of a
+    /// basket near the edge of the reach is pulled towards its centre
+    /// (which the scenario validator checks) until a top-down hand gets
+    /// there. A person laying out the scene puts things where the robot
+    /// can take them; the validator accepting a scenario whose objects the
+    /// arm cannot reach would be a promise broken (G7-0248: a tennis ball
+    /// in the far corner of a basket 0.83 m out).
     fn slot(&self, i: usize, n: usize) -> (f64, f64) {
         let c = &self.containers[i];
         let room = |size: f64| {
@@ -200,7 +212,28 @@ impl World {
         let (dx, dy) = (room(c.size[0]), room(c.size[1]));
         let offsets: [(f64, f64); SLOTS] = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
         let (ox, oy) = offsets[n % SLOTS];
-        (c.center[0] + ox, c.center[1] + oy)
+        let mut k = 0.0;
+        while k < 1.0
+            && !self.within_reach(
+                i,
+                (c.center[0] + ox * (1.0 - k), c.center[1] + oy * (1.0 - k)),
+            )
+        {
+            k += REACH_PULL;
+        }
+        let k = k.min(1.0);
+        (c.center[0] + ox * (1.0 - k), c.center[1] + oy * (1.0 - k))
+    }
+
+    /// Whether a top-down hand reaches `(x, y)` in container `i` at any
+    /// finger yaw ([`reach::reachable`]) both low (fingertips 2 cm over
+    /// its floor) and at its rim, where the hand comes down past the
+    /// walls.
+    fn within_reach(&self, i: usize, (x, y): (f64, f64)) -> bool {
+        let c = &self.containers[i];
+        [c.kind.wall + 0.02, c.size[2]]
+            .iter()
+            .all(|&z| reach::reachable(x, y, z))
     }
 
     /// Where a person adding an object of `kind` to container `i` (one the
@@ -254,7 +287,7 @@ impl World {
                         c.center[1] + ay * (f64::from(b) / n - 1.0),
                     );
                     let free = fits(at);
-                    if free > best.1 + 1e-9 {
+                    if free > best.1 + 1e-9 && self.within_reach(i, at) {
                         best = (at, free);
                     }
                 }
@@ -575,6 +608,82 @@ mod tests {
                 && cube.pose.p[0] < truth.containers[0].max[0]
         );
         assert!(!w.goal_reached());
+    }
+
+    #[test]
+    fn objects_laid_into_a_basket_near_the_edge_of_reach_are_within_reach() {
+        // G7-0248's red basket: its centre 0.75 m out, its far corner
+        // 0.93 m; the second slot of the 2 × 2 grid (0.648, 0.515) is
+        // beyond a top-down hand (the arm reaches ~0.80 m there).
+        let text = r#"
+name = "far-basket"
+goal = { text = "Put the shape items into the red_basket.", assign = { "shape" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.576, 0.473]
+size = [0.288, 0.213, 0.1]
+
+[[object]]
+kind = "baseball"
+at = "red_basket"
+
+[[object]]
+kind = "tennis_ball"
+at = "red_basket"
+
+[[object]]
+kind = "cube"
+at = "red_basket"
+
+[[object]]
+kind = "cube"
+at = "red_basket"
+
+[[disturbance]]
+when = { time_s = 0.1 }
+add = { kind = "cube", at = "red_basket" }
+"#;
+        let s = Scenario::parse(text, std::path::Path::new("far-basket.toml")).expect("valid");
+        let mut w = World::new(&s, 30.0);
+        for _ in 0..10 {
+            w.tick();
+        }
+        assert_eq!(w.objects.len(), 5, "the cube was added");
+        let c = &w.containers[0];
+        let (lo, hi) = (
+            [c.center[0] - c.size[0] / 2.0, c.center[1] - c.size[1] / 2.0],
+            [c.center[0] + c.size[0] / 2.0, c.center[1] + c.size[1] / 2.0],
+        );
+        let mut spots = Vec::new();
+        for o in &w.objects {
+            let p = o.pose.translation.vector;
+            assert!(
+                lo[0] < p.x && p.x < hi[0] && lo[1] < p.y && p.y < hi[1],
+                "{} at ({:.3}, {:.3}) is in the basket",
+                o.kind.label,
+                p.x,
+                p.y
+            );
+            let grasp = c.kind.wall + o.kind.size()[2] - reach::GRASP_BELOW_TOP;
+            assert!(
+                reach::reachable(p.x, p.y, grasp) && reach::reachable(p.x, p.y, c.size[2]),
+                "{} at ({:.3}, {:.3}) is out of reach ({:.3} m out)",
+                o.kind.label,
+                p.x,
+                p.y,
+                p.x.hypot(p.y)
+            );
+            spots.push((p.x, p.y));
+        }
+        // Pulled in, the slots stay apart.
+        for (a, pa) in spots.iter().enumerate() {
+            for pb in &spots[a + 1..] {
+                assert!((pa.0 - pb.0).hypot(pa.1 - pb.1) > 0.03, "{pa:?} and {pb:?}");
+            }
+        }
     }
 
     #[test]

@@ -405,8 +405,9 @@ fn blocks(by: &Item, of: &Item, clear: &[(f64, f64)]) -> bool {
 /// skipped: a basket near the edge of the arm's reach fills from its near
 /// side. When the object fits nowhere clear of the others, the spot
 /// farthest from them. The object is tried as it hangs, then turned a
-/// quarter ([`Release::turn`]), which is taken only where it leaves more
-/// objects pickable.
+/// quarter, then an eighth either way (a banana longer than a square
+/// basket is wide lies across its diagonal) ([`Release::turn`]): a turn is
+/// taken only where it leaves more objects pickable.
 pub(crate) fn release_spot(
     state: &EnvState,
     target: &Container,
@@ -423,10 +424,11 @@ pub(crate) fn release_spot(
     let mut best: Option<(Choice, f64)> = None;
     // A square footprint (a cube, a ball) is the same turned.
     let [hx, hy, _] = half_extents(label);
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
     let turns: &[f64] = if (hx - hy).abs() < 0.005 {
         &[0.0]
     } else {
-        &[0.0, std::f64::consts::FRAC_PI_2]
+        &[0.0, FRAC_PI_2, FRAC_PI_4, -FRAC_PI_4]
     };
     'scales: for scale in [1.0, 0.0] {
         for &turn in turns {
@@ -469,8 +471,8 @@ pub(crate) fn release_spot(
 }
 
 /// Where to let go of a held object: the spot its centre lands on, and
-/// the turn of the hand about the vertical from its yaw now (0, or a
-/// quarter turn, either way: its footprint is the same), radians.
+/// the turn of the hand about the vertical from its yaw now (0, a
+/// quarter turn or an eighth, either way), radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Release {
     pub at: Vector3<f64>,
@@ -771,6 +773,52 @@ mod tests {
         planner
             .pick(&q, &state, 1)
             .expect("picked from along the basket");
+    }
+
+    #[test]
+    fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
+        // A 20 × 20 cm basket: 18.4 cm of floor between the walls, less
+        // than the banana's 19 cm either way; across the diagonal (26 cm)
+        // it fits, and can be picked again from there.
+        let (q, mut state) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
+        let target = state.containers[0].clone();
+        let tcp = proact_model::panda::tcp(&q).translation.vector;
+        state.objects.push(Object {
+            id: 1,
+            label: "banana".into(),
+            pose: pose([tcp.x, tcp.y, tcp.z], 0.0),
+            location: Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(1);
+        let spot = release_spot(&state, &target, "banana", 0.3);
+        assert!(
+            (spot.turn.abs() - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
+            "turned by {:.1}°",
+            spot.turn.to_degrees()
+        );
+        let planner = Planner::default();
+        let m = planner
+            .place(&q, &state, "banana", hang_of("banana"), &target)
+            .expect("places");
+        let at_open = crate::motion::tests::at_grip(&q, &m, Grip::Open);
+        let turned = proact_model::panda::wrap(Planner::tcp_yaw(&at_open) - Planner::tcp_yaw(&q));
+        assert!(
+            (proact_model::panda::wrap(2.0 * (turned - spot.turn))).abs() < 0.04,
+            "the hand turned {:.1}° (or half a turn more), not {:.1}°",
+            turned.to_degrees(),
+            spot.turn.to_degrees()
+        );
+        let o = &mut state.objects[0];
+        o.pose = pose(
+            [spot.at.x, spot.at.y, WALL + half_height("banana")],
+            spot.turn.to_degrees(),
+        );
+        o.location = Location::Container(target.id.clone());
+        state.gripper.holding = None;
+        planner
+            .pick(&q, &state, 1)
+            .expect("picked from across the basket");
     }
 
     #[test]
