@@ -111,11 +111,17 @@ fn must_precede(b: &Object, a: &Object) -> bool {
 /// 1. Objects whose target still holds objects that must leave it wait for
 ///    them (nothing goes into a container beside what the fingers must
 ///    still reach down to), the first in order going first. Where every
-///    object waits (a cycle: two baskets' contents to be swapped), one is
-///    taken out of the container with the fewest left to leave (emptying
-///    it frees everything that waits on it); among as few, one going where
-///    the most floor is free (it lands beside what has yet to leave
-///    there), the smallest of them: it is the likeliest to fit.
+///    object waits (a cycle: two baskets' contents to be swapped), one
+///    goes where the most floor is free as things stand then, the fingers'
+///    room around each object counted ([`free_floor`]): it lands beside
+///    what has yet to leave there. The swap so goes back and forth, each
+///    basket gaining one only where it has the room, rather than one
+///    basket taking all of the other's contents beside its own (generated
+///    scenarios G7-0745, G7-0554: two mugs, a banana and an apple each put
+///    into a basket still holding two balls, then neither could be
+///    picked). Among as roomy, one from the container with the fewest left
+///    to leave (emptying it frees everything that waits on it), the
+///    smallest of them: it is the likeliest to fit.
 /// 2. An object that must precede that one ([`must_precede`]) goes before
 ///    it, followed along the chain; where the chain comes back on itself,
 ///    the object reached last goes.
@@ -170,9 +176,9 @@ fn motion_order<'a, 't>(
                     .filter(|&i| objects[i].location.container().is_some())
                     .min_by(|&i, &j| {
                         let (a, b) = (objects[i], objects[j]);
-                        left_in(a)
-                            .cmp(&left_in(b))
-                            .then(room(b).total_cmp(&room(a)))
+                        room(b)
+                            .total_cmp(&room(a))
+                            .then(left_in(a).cmp(&left_in(b)))
                             .then(footprint(a).total_cmp(&footprint(b)))
                     })
                     .unwrap_or(0)
@@ -191,7 +197,8 @@ fn motion_order<'a, 't>(
 }
 
 /// The floor of container `id` in `state` not covered by `inside`
-/// (bounding-box footprints; 8 × 8 cm for an unknown label), m².
+/// (bounding-box footprints, 8 × 8 cm for an unknown label, each grown by
+/// [`FINGER_PAD`] on every side), m²; negative when overfull.
 fn free_floor<'a>(
     state: &EnvState,
     id: &ContainerId,
@@ -200,16 +207,24 @@ fn free_floor<'a>(
     let Some(c) = state.containers.iter().find(|c| c.id == *id) else {
         return 0.0;
     };
+    let pad = 2.0 * FINGER_PAD;
     let covered: f64 = inside
         .map(|o| {
-            proact_model::objects::object(&o.label).map_or(0.0064, |k| {
+            let [x, y] = proact_model::objects::object(&o.label).map_or([0.08, 0.08], |k| {
                 let [x, y, _] = k.size();
-                x * y
-            })
+                [x, y]
+            });
+            (x + pad) * (y + pad)
         })
         .sum();
     (c.max[0] - c.min[0]) * (c.max[1] - c.min[1]) - covered
 }
+
+/// How much room each object takes beyond its footprint on every side in
+/// [`free_floor`], metres: the fingers that come down beside it (1 cm
+/// thick, and a little play) — a floor half covered by two mugs and two
+/// balls has no room left to pick them from.
+const FINGER_PAD: f64 = 0.02;
 
 /// The radius of `o`'s footprint (4 cm for an unknown label), metres.
 fn footprint(o: &Object) -> f64 {
@@ -321,15 +336,56 @@ mod tests {
         assert_eq!(picks, [3, 4, 1, 2]);
     }
 
+    /// The most objects each container holds at once while `plan` runs
+    /// from `s`.
+    fn peaks(s: &EnvState, plan: &[Action]) -> BTreeMap<String, usize> {
+        let mut at: BTreeMap<u32, Option<String>> = s
+            .objects
+            .iter()
+            .map(|o| (o.id, o.location.container().map(|c| c.as_str().to_owned())))
+            .collect();
+        let count = |at: &BTreeMap<u32, Option<String>>, c: &str| {
+            at.values().filter(|v| v.as_deref() == Some(c)).count()
+        };
+        let mut peak: BTreeMap<String, usize> = s
+            .containers
+            .iter()
+            .map(|c| (c.id.as_str().to_owned(), count(&at, c.id.as_str())))
+            .collect();
+        for a in plan {
+            match a {
+                Action::Pick { object } => {
+                    at.insert(*object, None);
+                }
+                Action::Place { object, target } => {
+                    at.insert(*object, Some(target.as_str().to_owned()));
+                    let n = count(&at, target.as_str());
+                    let p = peak.entry(target.as_str().to_owned()).or_default();
+                    *p = (*p).max(n);
+                }
+            }
+        }
+        peak
+    }
+
+    fn picks(p: &[Action]) -> Vec<u32> {
+        p.iter()
+            .filter_map(|a| match a {
+                Action::Pick { object } => Some(*object),
+                _ => None,
+            })
+            .collect()
+    }
+
     #[test]
-    fn two_baskets_swap_contents_into_the_roomier_first_smallest_first() {
+    fn two_baskets_swap_contents_back_and_forth_where_the_room_is() {
         // Each basket's pair is wanted in the other: every move waits on
-        // another, and as many have to leave each. What goes first lands
-        // beside what has yet to leave, so it goes where more floor is free
-        // (generated scenario G7-0554: a banana and an apple put into a
-        // small basket's last room, then an apple nobody could reach down
-        // to), the smaller of the two first; that empties its basket for
-        // the other pair.
+        // another. Each goes where the most floor is free then (the
+        // fingers' room around every object counted), so the swap goes
+        // back and forth and neither basket ever holds more than one extra
+        // (generated scenario G7-0745: two mugs put into a basket beside
+        // the two balls still to leave it; then neither mug could be
+        // picked).
         let swap = |white: [f64; 2]| {
             let mut s = state(&[
                 (1, "mustard_bottle", "red_basket"),
@@ -343,29 +399,28 @@ mod tests {
                 0.1,
             ];
             let p = plan(&s, &sort_goal()).expect("plans");
-            let picks: Vec<u32> = p
-                .iter()
-                .filter_map(|a| match a {
-                    Action::Pick { object } => Some(*object),
-                    _ => None,
-                })
-                .collect();
             assert_eq!(p.len(), 8, "as long as any order");
-            picks
+            (picks(&p), peaks(&s, &p))
         };
         // Baskets alike (26 × 23 cm): the white one, holding two small
-        // shapes, has more floor free than the red one with the food.
-        assert_eq!(swap([0.261, 0.23]), [2, 1, 3, 4]);
+        // shapes, has more floor free; the sugar box goes first, then the
+        // cube into the red one it left room in.
+        let (order, peak) = swap([0.261, 0.23]);
+        assert_eq!(order, [2, 3, 4, 1]);
+        assert!(peak.values().all(|&n| n <= 3), "{peak:?}");
         // A 15 × 15 cm white basket: the shapes leave it first, the cube
-        // before the tennis ball.
-        assert_eq!(swap([0.15, 0.15]), [3, 4, 1, 2]);
+        // before the tennis ball; it never holds three.
+        let (order, peak) = swap([0.15, 0.15]);
+        assert_eq!(order, [3, 4, 1, 2]);
+        assert_eq!(peak["white_basket"], 2, "{peak:?}");
     }
 
     #[test]
-    fn a_swap_empties_the_basket_with_fewer_to_leave_first() {
-        // Three food items in the red basket, two shapes in the white one.
-        // The white one empties first (the cube, then the baseball), though
-        // the sugar boxes are smaller than the baseball.
+    fn a_swap_does_not_pile_one_baskets_contents_onto_the_others() {
+        // Three food items in the red basket, two shapes in the white one
+        // (baskets alike). Emptying the white one first would leave the
+        // red one holding all five; going where the room is, no basket
+        // holds more than four.
         let mut s = state(&[
             (1, "mustard_bottle", "red_basket"),
             (2, "sugar_box", "red_basket"),
@@ -385,15 +440,11 @@ mod tests {
                 o.pose.p = [x, y, 0.03];
             }
         }
-        let picks: Vec<u32> = plan(&s, &sort_goal())
-            .expect("plans")
-            .iter()
-            .filter_map(|a| match a {
-                Action::Pick { object } => Some(*object),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(picks, [5, 4, 1, 2, 3]);
+        let p = plan(&s, &sort_goal()).expect("plans");
+        assert_eq!(p.len(), 10, "as long as any order");
+        assert_eq!(picks(&p), [2, 5, 3, 4, 1]);
+        let peak = peaks(&s, &p);
+        assert!(peak.values().all(|&n| n <= 4), "{peak:?}");
     }
 
     #[test]

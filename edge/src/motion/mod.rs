@@ -242,6 +242,74 @@ mod tests {
     }
 
     #[test]
+    fn a_cube_grasped_close_in_front_of_the_base_is_carried_over_a_basket_wall_beside_it() {
+        // Generated scenario G7-0004, as the executor had it: a pick
+        // stopped just after the fingers closed on a cube 24 cm in front
+        // of the base (a change seen). The arm cannot rise straight up
+        // there (the forearm folds onto the upper arm), and from as high
+        // as it got the straight line over the basket carried the cube
+        // through the wall: refused four times. The joint-space move over
+        // it is clear.
+        let (_, mut state) = s1();
+        state.objects.clear();
+        state.containers.truncate(1);
+        resize_first_container(&mut state, [0.487, -0.15], [0.283, 0.249, 0.098]);
+        let yawed = |p: [f64; 3], yaw: f64| {
+            let q = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+            let q = q.quaternion();
+            proact_protocol::Pose {
+                p,
+                q: [q.i, q.j, q.k, q.w],
+            }
+        };
+        let target = state.containers[0].clone();
+        state.objects.push(proact_protocol::Object {
+            id: 6,
+            label: "cube".into(),
+            pose: yawed([0.4162, -0.2114, 0.033], 2.204),
+            location: proact_protocol::Location::Container(target.id.clone()),
+            confidence: 1.0,
+        });
+        state.objects.push(proact_protocol::Object {
+            id: 2,
+            label: "cube".into(),
+            pose: yawed([0.239, -0.017, 0.0252], 0.436),
+            location: proact_protocol::Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(2);
+        let q: Joints = [
+            -1.890_009, -0.371_261, 2.283_240, -2.935_171, 1.719_079, 2.860_321, 0.623_560,
+        ];
+        let planner = Planner::default();
+        let m = planner
+            .place(&q, &state, "cube", hang_of("cube"), &target)
+            .expect("carried into the basket");
+        // Every sample clear of the wall with the cube in the hand.
+        let scene = Scene::from_state(&state, &[2]);
+        let held = crate::collision::Held {
+            half: crate::collision::half_extents("cube"),
+            in_tcp: panda::tcp(&q).inverse() * crate::isometry(&state.objects[1].pose),
+        };
+        for seg in &m.segments {
+            match seg {
+                Segment::Move(path) => {
+                    for p in &path.points[1..] {
+                        assert_eq!(
+                            scene.collision(p, crate::collision::Hand::Holding(&held)),
+                            None,
+                            "at {:?}",
+                            panda::tcp(p).translation.vector
+                        );
+                    }
+                }
+                Segment::Grip(Grip::Open) => break,
+                Segment::Grip(_) => {}
+            }
+        }
+    }
+
+    #[test]
     fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
         // Two sugar boxes side by side along their narrow (4.5 cm) side,
         // 2 cm apart: too long across x for the hand, so the fingers must

@@ -255,9 +255,11 @@ impl Planner {
     }
 
     /// A move at transit height from `from` to `to`, the finger yaw turning
-    /// from `yaw0` to `yaw1`: the straight TCP line where IK follows it;
-    /// where it cannot (an IK branch change, a point on the way out of
-    /// reach) a straight line in joint space to an IK solution at `to`,
+    /// from `yaw0` to `yaw1`: the straight TCP line where IK follows it and
+    /// it is clear; where it is not (an IK branch change, a point on the
+    /// way out of reach, or — from a low start the arm could not rise
+    /// from, close in front of the base — what the hand carries crossing a
+    /// basket's wall) a straight line in joint space to an IK solution at `to`,
     /// sampled at most [`JOINT_SAMPLE`] apart in every joint (under 2 cm of
     /// TCP travel), each sample collision-checked, the hand kept above
     /// half the clearance below the lower end and within [`MAX_TILT`] of
@@ -276,7 +278,11 @@ impl Planner {
         let q0 = *q;
         let line_error = match self.line(q, from, to, yaw0, yaw1, what, check) {
             Ok(seg) => return Ok(seg),
-            Err(e @ (MotionError::Discontinuous { .. } | MotionError::Unreachable { .. })) => e,
+            Err(
+                e @ (MotionError::Discontinuous { .. }
+                | MotionError::Unreachable { .. }
+                | MotionError::Collision { .. }),
+            ) => e,
             Err(e) => return Err(e),
         };
         *q = q0;
