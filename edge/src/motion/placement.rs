@@ -404,10 +404,9 @@ fn blocks(by: &Item, of: &Item, clear: &[(f64, f64)]) -> bool {
 /// Spots the hand cannot reach at `carry` (the transit height) are
 /// skipped: a basket near the edge of the arm's reach fills from its near
 /// side. When the object fits nowhere clear of the others, the spot
-/// farthest from them. The object is tried as it hangs, then turned a
-/// quarter, then an eighth either way (a banana longer than a square
-/// basket is wide lies across its diagonal) ([`Release::turn`]): a turn is
-/// taken only where it leaves more objects pickable.
+/// farthest from them. The object is tried as it hangs, then turned
+/// ([`release_turns`], [`Release::turn`]): a turn is taken only where it
+/// leaves more objects pickable.
 pub(crate) fn release_spot(
     state: &EnvState,
     target: &Container,
@@ -419,19 +418,13 @@ pub(crate) fn release_spot(
     // With the margins, then (a crowded container) without them: the
     // planner's own checks keep none. At each, the object as it hangs
     // now, then turned a quarter (a banana that lies along the free side
-    // of a basket only across the hand's way now): the turn only where it
+    // of a basket only across the hand's way now), an eighth either way,
+    // and to lie square with the container's sides: a turn only where it
     // leaves more objects pickable.
     let mut best: Option<(Choice, f64)> = None;
-    // A square footprint (a cube, a ball) is the same turned.
-    let [hx, hy, _] = half_extents(label);
-    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
-    let turns: &[f64] = if (hx - hy).abs() < 0.005 {
-        &[0.0]
-    } else {
-        &[0.0, FRAC_PI_2, FRAC_PI_4, -FRAC_PI_4]
-    };
+    let turns = release_turns(state, label);
     'scales: for scale in [1.0, 0.0] {
-        for &turn in turns {
+        for &turn in &turns {
             let Some(c) = choose(state, target, label, carry, scale, turn) else {
                 continue;
             };
@@ -459,9 +452,9 @@ pub(crate) fn release_spot(
         target.id,
         best.why,
         if turn == 0.0 {
-            ""
+            String::new()
         } else {
-            ", turned a quarter"
+            format!(", the hand turned {:.0}°", turn.to_degrees())
         }
     );
     Release {
@@ -470,9 +463,47 @@ pub(crate) fn release_spot(
     }
 }
 
+/// The turns of the hand [`release_spot`] tries for the held object of
+/// `label`, radians from how it hangs now: none; a quarter; an eighth
+/// either way (a banana longer than a square basket is wide, across its
+/// diagonal); and the two that lay its footprint square with the
+/// container's sides (a banana held at −70° goes into the strip beside two
+/// balls along a basket's long side only lying along it: G7-0554). Each is
+/// taken modulo a half turn (the footprint is the same), duplicates
+/// dropped. A square footprint (a cube, a ball) is the same turned.
+fn release_turns(state: &EnvState, label: &str) -> Vec<f64> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let [hx, hy, _] = half_extents(label);
+    if (hx - hy).abs() < 0.005 {
+        return vec![0.0];
+    }
+    let half_wrap = |a: f64| a - PI * (a / PI).round();
+    let yaw = state
+        .gripper
+        .holding
+        .and_then(|id| state.object(id))
+        .map_or(0.0, |o| {
+            crate::collision::box_pose(&o.label, &o.pose)
+                .rotation
+                .euler_angles()
+                .2
+        });
+    let mut turns: Vec<f64> = Vec::with_capacity(5);
+    for t in [0.0, FRAC_PI_2, FRAC_PI_4, -FRAC_PI_4, -yaw, FRAC_PI_2 - yaw] {
+        let t = half_wrap(t);
+        if !turns
+            .iter()
+            .any(|u| half_wrap(u - t).abs() < 1f64.to_radians())
+        {
+            turns.push(t);
+        }
+    }
+    turns
+}
+
 /// Where to let go of a held object: the spot its centre lands on, and
-/// the turn of the hand about the vertical from its yaw now (0, a
-/// quarter turn or an eighth, either way), radians.
+/// the turn of the hand about the vertical from its yaw now (one of
+/// [`release_turns`]), radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Release {
     pub at: Vector3<f64>,
@@ -819,6 +850,62 @@ mod tests {
         planner
             .pick(&q, &state, 1)
             .expect("picked from across the basket");
+    }
+
+    #[test]
+    fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
+        // Generated scenario G7-0554 after its goal change: two baseballs
+        // along one long side of a 30 × 19 cm basket, a banana held at
+        // −70°. Turned as it hangs, a quarter or an eighth it fits nowhere
+        // clear (it was let go over the balls, which then could not be
+        // picked); lying along the basket it fits the strip beside them.
+        let (q, mut state) = empty_basket([0.421, 0.48], [0.297, 0.189, 0.115]);
+        let target = state.containers[0].clone();
+        for (id, x) in [(1, 0.371), (2, 0.495)] {
+            state.objects.push(Object {
+                id,
+                label: "baseball".into(),
+                pose: pose([x, 0.525, WALL + half_height("baseball")], 0.0),
+                location: Location::Container(target.id.clone()),
+                confidence: 1.0,
+            });
+        }
+        let tcp = proact_model::panda::tcp(&q).translation.vector;
+        state.objects.push(Object {
+            id: 3,
+            label: "banana".into(),
+            pose: pose([tcp.x, tcp.y, tcp.z], -70.0),
+            location: Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(3);
+        let spot = release_spot(&state, &target, "banana", 0.3);
+        let lies = proact_model::panda::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
+        assert!(
+            lies.abs() < 1e-6,
+            "lies at {:.1}° (turned {:.1}°)",
+            lies.to_degrees(),
+            spot.turn.to_degrees()
+        );
+        let planner = Planner::default();
+        planner
+            .place(&q, &state, "banana", hang_of("banana"), &target)
+            .expect("places");
+        let o = &mut state.objects[2];
+        o.pose = pose(
+            [spot.at.x, spot.at.y, WALL + half_height("banana")],
+            -70.0 + spot.turn.to_degrees(),
+        );
+        o.location = Location::Container(target.id.clone());
+        state.gripper.holding = None;
+        for o in &state.objects {
+            if let Err(e) = planner.pick(&q, &state, o.id) {
+                panic!(
+                    "with the banana at ({:.3}, {:.3}), {} ({}) cannot be picked: {e}",
+                    spot.at.x, spot.at.y, o.id, o.label
+                );
+            }
+        }
     }
 
     #[test]
