@@ -904,3 +904,58 @@ yaw_deg = 179
         "{o:?}\n{kinds:?}"
     );
 }
+
+#[test]
+fn an_object_taken_from_the_hand_during_the_lift_is_not_carried_on_to_its_place() {
+    use proact_protocol::{Action, EventBody};
+    // Generated G7-0215: a person takes the object out of the hand as the
+    // pick lifts it (83 % of the pick). The camera needs a moment to see
+    // it gone; the place set off meanwhile with nothing in the hand — a
+    // wasted action. The gripper says at once that it is empty: the pick
+    // fails, and the new plan leaves the object out.
+    let s1 = scenario("S1");
+    let mut first = rig(config(MonitorMode::Continuous), &s1);
+    let mut link = Instant::default();
+    assert!(first.run(&mut link).success);
+    let plan = link
+        .events
+        .iter()
+        .find_map(|e| match &e.body {
+            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+        .expect("a plan");
+    let Some(Action::Pick { object }) = plan.first() else {
+        panic!("the first action is a pick: {plan:?}");
+    };
+    let label = first
+        .agent()
+        .latest_state()
+        .and_then(|st| st.object(*object))
+        .map(|o| o.label.clone())
+        .expect("tracked");
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + &format!(
+            "\n[[disturbance]]\nwhen = {{ action = 1, progress = 0.95 }}\nremove = {{ kind = \"{label}\" }}\n"
+        );
+    let s = Scenario::parse(&text, std::path::Path::new("S1-from-the-hand.toml")).expect("valid");
+    let mut second = rig(config(MonitorMode::Continuous), &s);
+    let mut link = Instant::default();
+    let o = second.run(&mut link);
+    let kinds: Vec<&str> = link.events.iter().map(|e| e.body.kind()).collect();
+    assert!(o.success, "{o:?}\n{kinds:?}");
+    assert_eq!(o.wasted_actions, 0, "carried the {label} on: {kinds:?}");
+    let placed = link.events.iter().any(|e| {
+        matches!(&e.body, EventBody::ActionStarted { action: Action::Place { object: p, .. }, .. }
+            if p == object)
+    });
+    assert!(!placed, "a place of the {label} began: {kinds:?}");
+    let failed = link.events.iter().any(|e| {
+        matches!(&e.body, EventBody::ActionFailed { action: Action::Pick { object: p }, reason, .. }
+            if p == object && reason.contains("no longer in the hand"))
+    });
+    assert!(failed, "{kinds:?}");
+}

@@ -354,6 +354,13 @@ impl Agent {
             self.send_request(io.link, state, Reason::Replan, before);
             return;
         }
+        // A place whose object left the hand since its pick ended.
+        if !self.plan[index].is_pick()
+            && let Some(why) = self.lost_from_hand(io, index)
+        {
+            self.action_failed(io, index, why, state);
+            return;
+        }
         let action = self.plan[index].clone();
         let step = self.done.len() as u32 + 1;
         let q = self.joints;
@@ -434,7 +441,14 @@ impl Agent {
             let Some(seg) = motion.segments.get(segment) else {
                 match self.failing.take() {
                     Some(why) => fail(self, io, why),
-                    None => self.finish_action(io.link, index),
+                    None => match self.plan[index]
+                        .is_pick()
+                        .then(|| self.lost_from_hand(io, index))
+                        .flatten()
+                    {
+                        Some(why) => fail(self, io, why),
+                        None => self.finish_action(io.link, index),
+                    },
                 }
                 return;
             };
@@ -545,6 +559,34 @@ impl Agent {
             t,
             stopping,
         };
+    }
+
+    /// Why `plan[index]`, a pick whose motion has ended or a place about to
+    /// begin, cannot go on: the gripper is not closed on anything. After a
+    /// pick the object was taken from the hand (or dropped) on the way; a
+    /// place needs its object in the hand whatever perception believes.
+    /// The gripper says so at once, before the camera can: the action
+    /// fails rather than a place setting off with nothing (what the
+    /// observer would not start, a wasted action), and an object believed
+    /// in the hand needs a detection to be believed again
+    /// ([`crate::perception::Estimator::grasp_missed`]). Not where the
+    /// state comes from elsewhere: the hand is then what that state says.
+    pub(super) fn lost_from_hand(&mut self, io: &mut Io<'_>, index: usize) -> Option<String> {
+        let object = self.plan.get(index).map(Action::object)?;
+        if self.external || io.driver.grasped() {
+            return None;
+        }
+        let believed = self.latest.as_ref().and_then(|s| s.gripper.holding) == Some(object);
+        if self.plan[index].is_pick() || believed {
+            self.estimator.grasp_missed(object);
+            Some(format!(
+                "object {object} is no longer in the hand (taken from it, or dropped)"
+            ))
+        } else {
+            Some(format!(
+                "the hand holds nothing to place (object {object} is not in it)"
+            ))
+        }
     }
 
     fn finish_action(&mut self, link: &mut dyn super::PlanLink, index: usize) {
