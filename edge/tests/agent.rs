@@ -22,6 +22,45 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(&p).expect("valid scenario")
 }
 
+/// The object of S1's first plan's action `index`, a pick, and its label,
+/// as a clean run plans and tracks them.
+fn s1_pick(index: usize) -> (u32, String) {
+    use proact_protocol::{Action, EventBody};
+    let mut first = rig(config(MonitorMode::Continuous), &scenario("S1"));
+    let mut link = Instant::default();
+    assert!(first.run(&mut link).success);
+    let plan = link
+        .events
+        .iter()
+        .find_map(|e| match &e.body {
+            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+        .expect("a plan");
+    let Some(Action::Pick { object }) = plan.get(index) else {
+        panic!("action {} is a pick: {plan:?}", index + 1);
+    };
+    let label = first
+        .agent()
+        .latest_state()
+        .and_then(|st| st.object(*object))
+        .map(|o| o.label.clone())
+        .expect("tracked");
+    (*object, label)
+}
+
+/// S1 with one more disturbance (its TOML body), named `name`.
+fn s1_with(disturbance: &str, name: &str) -> Scenario {
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\n"
+        + disturbance
+        + "\n";
+    Scenario::parse(&text, std::path::Path::new(name)).expect("valid")
+}
+
 /// The builtin planner answering at once; events kept.
 #[derive(Default)]
 struct Instant {
@@ -791,35 +830,11 @@ fn a_pick_waits_for_the_verdict_on_an_object_whose_place_looks_empty() {
     // it; the robot used to reach for it meanwhile — a wasted action. It
     // now holds off a pick whose object's place looks empty until
     // perception decides.
-    let s1 = scenario("S1");
-    let mut first = rig(config(MonitorMode::Continuous), &s1);
-    let mut link = Instant::default();
-    assert!(first.run(&mut link).success);
-    let plan = link
-        .events
-        .iter()
-        .find_map(|e| match &e.body {
-            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
-            _ => None,
-        })
-        .expect("a plan");
-    let Some(Action::Pick { object }) = plan.get(2) else {
-        panic!("the third action is a pick: {plan:?}");
-    };
-    let label = first
-        .agent()
-        .latest_state()
-        .and_then(|st| st.object(*object))
-        .map(|o| o.label.clone())
-        .expect("tracked");
-    let text = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
-    )
-    .expect("S1")
-        + &format!(
-            "\n[[disturbance]]\nwhen = {{ action = 2, progress = 0.97 }}\nremove = {{ kind = \"{label}\" }}\n"
-        );
-    let s = Scenario::parse(&text, std::path::Path::new("S1-taken.toml")).expect("valid");
+    let (object, label) = s1_pick(2);
+    let s = s1_with(
+        &format!("when = {{ action = 2, progress = 0.97 }}\nremove = {{ kind = \"{label}\" }}"),
+        "S1-taken.toml",
+    );
     let mut second = rig(config(MonitorMode::Continuous), &s);
     let mut link = Instant::default();
     let o = second.run(&mut link);
@@ -830,7 +845,7 @@ fn a_pick_waits_for_the_verdict_on_an_object_whose_place_looks_empty() {
     // It was never started on: the next pick after the removal is another.
     let picked = link.events.iter().any(|e| {
         matches!(&e.body, EventBody::ActionStarted { action: Action::Pick { object: p }, step, .. }
-            if p == object && *step == 3)
+            if *p == object && *step == 3)
     });
     assert!(!picked, "{kinds:?}");
 }
@@ -913,35 +928,11 @@ fn an_object_taken_from_the_hand_during_the_lift_is_not_carried_on_to_its_place(
     // it gone; the place set off meanwhile with nothing in the hand — a
     // wasted action. The gripper says at once that it is empty: the pick
     // fails, and the new plan leaves the object out.
-    let s1 = scenario("S1");
-    let mut first = rig(config(MonitorMode::Continuous), &s1);
-    let mut link = Instant::default();
-    assert!(first.run(&mut link).success);
-    let plan = link
-        .events
-        .iter()
-        .find_map(|e| match &e.body {
-            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
-            _ => None,
-        })
-        .expect("a plan");
-    let Some(Action::Pick { object }) = plan.first() else {
-        panic!("the first action is a pick: {plan:?}");
-    };
-    let label = first
-        .agent()
-        .latest_state()
-        .and_then(|st| st.object(*object))
-        .map(|o| o.label.clone())
-        .expect("tracked");
-    let text = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
-    )
-    .expect("S1")
-        + &format!(
-            "\n[[disturbance]]\nwhen = {{ action = 1, progress = 0.95 }}\nremove = {{ kind = \"{label}\" }}\n"
-        );
-    let s = Scenario::parse(&text, std::path::Path::new("S1-from-the-hand.toml")).expect("valid");
+    let (object, label) = s1_pick(0);
+    let s = s1_with(
+        &format!("when = {{ action = 1, progress = 0.95 }}\nremove = {{ kind = \"{label}\" }}"),
+        "S1-from-the-hand.toml",
+    );
     let mut second = rig(config(MonitorMode::Continuous), &s);
     let mut link = Instant::default();
     let o = second.run(&mut link);
@@ -950,12 +941,12 @@ fn an_object_taken_from_the_hand_during_the_lift_is_not_carried_on_to_its_place(
     assert_eq!(o.wasted_actions, 0, "carried the {label} on: {kinds:?}");
     let placed = link.events.iter().any(|e| {
         matches!(&e.body, EventBody::ActionStarted { action: Action::Place { object: p, .. }, .. }
-            if p == object)
+            if *p == object)
     });
     assert!(!placed, "a place of the {label} began: {kinds:?}");
     let failed = link.events.iter().any(|e| {
         matches!(&e.body, EventBody::ActionFailed { action: Action::Pick { object: p }, reason, .. }
-            if p == object && reason.contains("no longer in the hand"))
+            if *p == object && reason.contains("no longer in the hand"))
     });
     assert!(failed, "{kinds:?}");
 }

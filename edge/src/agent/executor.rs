@@ -441,14 +441,18 @@ impl Agent {
             let Some(seg) = motion.segments.get(segment) else {
                 match self.failing.take() {
                     Some(why) => fail(self, io, why),
-                    None => match self.plan[index]
-                        .is_pick()
-                        .then(|| self.lost_from_hand(io, index))
-                        .flatten()
-                    {
-                        Some(why) => fail(self, io, why),
-                        None => self.finish_action(io.link, index),
-                    },
+                    None => {
+                        // A pick ends with its object in the hand.
+                        let lost = if self.plan[index].is_pick() {
+                            self.lost_from_hand(io, index)
+                        } else {
+                            None
+                        };
+                        match lost {
+                            Some(why) => fail(self, io, why),
+                            None => self.finish_action(io.link, index),
+                        }
+                    }
                 }
                 return;
             };

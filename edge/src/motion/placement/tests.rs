@@ -1,0 +1,258 @@
+use nalgebra::UnitQuaternion;
+use proact_protocol::{Location, Object, Pose};
+
+use super::*;
+use crate::motion::{Grip, Planner};
+
+/// S1's true state with its objects gone and its first basket resized
+/// to `size` around `centre`.
+fn empty_basket(centre: [f64; 2], size: [f64; 3]) -> (proact_model::panda::Joints, EnvState) {
+    let (w, mut state) = crate::motion::tests::s1();
+    state.objects.clear();
+    state.containers.truncate(1);
+    crate::motion::tests::resize_first_container(&mut state, centre, size);
+    (w.q, state)
+}
+
+fn pose(p: [f64; 3], yaw_deg: f64) -> Pose {
+    let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians());
+    let q = q.quaternion();
+    Pose {
+        p,
+        q: [q.i, q.j, q.k, q.w],
+    }
+}
+
+/// Puts objects of `labels` (each turned by its yaw in the hand) one by
+/// one where [`release_spot`] says, resting on the floor, and after
+/// each checks with the motion planner that every object inside can
+/// still be picked.
+fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
+    let (q, mut state) = empty_basket(centre, size);
+    let target = state.containers[0].clone();
+    let planner = Planner::default();
+    for (k, &(label, yaw)) in labels.iter().enumerate() {
+        let id = k as u32 + 1;
+        state.objects.push(Object {
+            id,
+            label: label.into(),
+            pose: pose([0.4, 0.0, 0.3], yaw),
+            location: Location::Gripper,
+            confidence: 1.0,
+        });
+        state.gripper.holding = Some(id);
+        let spot = release_spot(&state, &target, label, 0.3);
+        let (at, turn) = (spot.at, spot.turn.to_degrees());
+        let rest = WALL + half_height(label);
+        let o = state.objects.last_mut().expect("just pushed");
+        o.pose = pose([at.x, at.y, rest], yaw + turn);
+        o.location = Location::Container(target.id.clone());
+        state.gripper.holding = None;
+        for o in &state.objects {
+            if let Err(e) = planner.pick(&q, &state, o.id) {
+                panic!(
+                    "after putting {label} at ({:.3}, {:.3}), {} ({}) at ({:.3}, {:.3}) \
+                     cannot be picked: {e}",
+                    at.x, at.y, o.id, o.label, o.pose.p[0], o.pose.p[1]
+                );
+            }
+        }
+    }
+}
+
+/// An object `label` held between the fingers at the TCP of `q`
+/// (thin across them), turned `yaw_deg`.
+fn hold(state: &mut EnvState, q: &proact_model::panda::Joints, id: u32, label: &str, yaw_deg: f64) {
+    let tcp = proact_model::panda::tcp(q).translation.vector;
+    state.objects.push(Object {
+        id,
+        label: label.into(),
+        pose: pose([tcp.x, tcp.y, tcp.z], yaw_deg),
+        location: Location::Gripper,
+        confidence: 1.0,
+    });
+    state.gripper.holding = Some(id);
+}
+
+/// The held object let go at `spot` in `target`, resting on the floor
+/// turned `yaw_deg`.
+fn let_go(state: &mut EnvState, target: &Container, spot: &Release, yaw_deg: f64) {
+    let id = state.gripper.holding.take().expect("something held");
+    let o = state
+        .objects
+        .iter_mut()
+        .find(|o| o.id == id)
+        .expect("held object");
+    o.pose = pose(
+        [spot.at.x, spot.at.y, WALL + half_height(&o.label)],
+        yaw_deg,
+    );
+    o.location = Location::Container(target.id.clone());
+}
+
+/// How far the hand has turned about the vertical from `q` when `m`
+/// opens the gripper, radians.
+fn turn_at_release(q: &proact_model::panda::Joints, m: &crate::motion::Motion) -> f64 {
+    let at_open = crate::motion::tests::at_grip(q, m, Grip::Open);
+    proact_model::panda::wrap(Planner::tcp_yaw(&at_open) - Planner::tcp_yaw(q))
+}
+
+#[test]
+fn a_small_basket_keeps_every_object_pickable() {
+    // Generated scenario G3-0004's basket: a mug was put in its middle
+    // and a tennis ball beside it, where the fingers closing across
+    // the mug would touch the ball; the mug could not be taken out.
+    fill(
+        [0.553, -0.434],
+        [0.226, 0.246, 0.093],
+        &[("mug", 134.0), ("tennis_ball", -82.0), ("apple", 54.0)],
+    );
+}
+
+#[test]
+fn crowded_baskets_of_every_kind_keep_their_objects_pickable() {
+    fill(
+        [0.45, 0.3],
+        [0.24, 0.2, 0.1],
+        &[
+            ("cube", 30.0),
+            ("baseball", 0.0),
+            ("cube", -70.0),
+            ("tennis_ball", 0.0),
+        ],
+    );
+    fill(
+        [0.5, -0.3],
+        [0.27, 0.19, 0.09],
+        &[
+            ("mustard_bottle", -139.0),
+            ("sugar_box", 167.0),
+            ("apple", 0.0),
+        ],
+    );
+}
+
+#[test]
+fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
+    // Generated scenario G7-0497: a banana held across the only free
+    // side of a basket fitted nowhere clear and was let go onto what
+    // was inside. Here the basket is 12 cm wide inside and the banana
+    // 19 cm long, held along y: only turned a quarter does it fit.
+    let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.14, 0.1]);
+    let target = state.containers[0].clone();
+    hold(&mut state, &q, 1, "banana", 90.0);
+    let spot = release_spot(&state, &target, "banana", 0.3);
+    assert!(
+        (spot.turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+        "turned by {}",
+        spot.turn
+    );
+    // The hand lets go a quarter turn (or three) from where it was.
+    let planner = Planner::default();
+    let m = planner
+        .place(&q, &state, "banana", hang_of("banana"), &target)
+        .expect("places");
+    let turned = turn_at_release(&q, &m);
+    assert!(
+        (turned.abs() - std::f64::consts::FRAC_PI_2).abs() < 0.02,
+        "the hand turned {:.1}°",
+        turned.to_degrees()
+    );
+    // Lying along the basket it can be picked again.
+    let_go(&mut state, &target, &spot, 90.0 + spot.turn.to_degrees());
+    planner
+        .pick(&q, &state, 1)
+        .expect("picked from along the basket");
+}
+
+#[test]
+fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
+    // A 20 × 20 cm basket: 18.4 cm of floor between the walls, less
+    // than the banana's 19 cm either way; across the diagonal (26 cm)
+    // it fits, and can be picked again from there.
+    let (q, mut state) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
+    let target = state.containers[0].clone();
+    hold(&mut state, &q, 1, "banana", 0.0);
+    let spot = release_spot(&state, &target, "banana", 0.3);
+    assert!(
+        (spot.turn.abs() - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
+        "turned by {:.1}°",
+        spot.turn.to_degrees()
+    );
+    let planner = Planner::default();
+    let m = planner
+        .place(&q, &state, "banana", hang_of("banana"), &target)
+        .expect("places");
+    let turned = turn_at_release(&q, &m);
+    assert!(
+        (proact_model::panda::wrap(2.0 * (turned - spot.turn))).abs() < 0.04,
+        "the hand turned {:.1}° (or half a turn more), not {:.1}°",
+        turned.to_degrees(),
+        spot.turn.to_degrees()
+    );
+    let_go(&mut state, &target, &spot, spot.turn.to_degrees());
+    planner
+        .pick(&q, &state, 1)
+        .expect("picked from across the basket");
+}
+
+#[test]
+fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
+    // Generated scenario G7-0554 after its goal change: two baseballs
+    // along one long side of a 30 × 19 cm basket, a banana held at
+    // −70°. Turned as it hangs, a quarter or an eighth it fits nowhere
+    // clear (it was let go over the balls, which then could not be
+    // picked); lying along the basket it fits the strip beside them.
+    let (q, mut state) = empty_basket([0.421, 0.48], [0.297, 0.189, 0.115]);
+    let target = state.containers[0].clone();
+    for (id, x) in [(1, 0.371), (2, 0.495)] {
+        state.objects.push(Object {
+            id,
+            label: "baseball".into(),
+            pose: pose([x, 0.525, WALL + half_height("baseball")], 0.0),
+            location: Location::Container(target.id.clone()),
+            confidence: 1.0,
+        });
+    }
+    hold(&mut state, &q, 3, "banana", -70.0);
+    let spot = release_spot(&state, &target, "banana", 0.3);
+    let lies = proact_model::panda::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
+    assert!(
+        lies.abs() < 1e-6,
+        "lies at {:.1}° (turned {:.1}°)",
+        lies.to_degrees(),
+        spot.turn.to_degrees()
+    );
+    let planner = Planner::default();
+    planner
+        .place(&q, &state, "banana", hang_of("banana"), &target)
+        .expect("places");
+    let_go(&mut state, &target, &spot, -70.0 + spot.turn.to_degrees());
+    for o in &state.objects {
+        if let Err(e) = planner.pick(&q, &state, o.id) {
+            panic!(
+                "with the banana at ({:.3}, {:.3}), {} ({}) cannot be picked: {e}",
+                spot.at.x, spot.at.y, o.id, o.label
+            );
+        }
+    }
+}
+
+#[test]
+fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
+    let (_, mut state) = empty_basket([0.5, 0.3], [0.4, 0.4, 0.1]);
+    let target = state.containers[0].clone();
+    state.objects.push(Object {
+        id: 1,
+        label: "tennis_ball".into(),
+        pose: pose([0.4, 0.0, 0.3], 0.0),
+        location: Location::Gripper,
+        confidence: 1.0,
+    });
+    state.gripper.holding = Some(1);
+    let at = release_spot(&state, &target, "tennis_ball", 0.3).at;
+    assert!(
+        (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
+        "{at:?}"
+    );
+}
