@@ -173,11 +173,12 @@ fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
                 let max = lat["by_kind"][k]["max"].as_f64().expect("max");
                 assert!(max <= lat["max"].as_f64().expect("max"), "{lat}");
             }
-            // Additions are seen within a second of the simulated clock.
+            // Additions are seen within a second of the simulated clock (0:
+            // in the frame the object appeared, an environment update's).
             if want.contains(&"object_added") {
                 let added = lat["by_kind"]["object_added"]["max"].as_f64();
                 assert!(
-                    added.is_some_and(|m| m > 0.0 && m < 1000.0),
+                    added.is_some_and(|m| (0.0..1000.0).contains(&m)),
                     "{name}: {lat}"
                 );
             }

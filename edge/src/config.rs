@@ -317,7 +317,7 @@ impl Default for PerceptionRaw {
             update_every: 5,
             cmr_threshold: 0.5,
             min_area_px: 150,
-            removal_timeout_s: 1.0,
+            removal_timeout_s: 0.25,
             onnx: OnnxRaw::default(),
             sim: SimSegRaw::default(),
         }

@@ -220,20 +220,7 @@ impl LimitGuard {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::{JointPath, Profile};
-
-    fn path(points: Vec<Joints>, vmax: f64) -> JointPath {
-        JointPath {
-            profile: Profile {
-                length: (points.len() - 1) as f64,
-                v0: 0.0,
-                vmax,
-                a: 1e4,
-            },
-            points,
-            offset: 0.0,
-        }
-    }
+    use crate::motion::JointPath;
 
     #[test]
     fn the_guard_refuses_limit_breaking_trajectories_and_passes_the_rest() {
@@ -246,15 +233,15 @@ mod tests {
             .check(&ok, &q0)
             .expect("a timed path is within limits");
 
-        // 0.3 rad in waypoint units at 100 waypoints/s: 30 rad/s.
-        let fast = path(vec![q0, q1], 100.0);
+        // Timed for 40 times the limits: 0.3 rad peaks at ~13 rad/s.
+        let fast = JointPath::timed(vec![q0, q1], 40.0);
         assert!(matches!(
             guard.check(&fast, &q0),
             Err(DriverError::Velocity { joint: 0, .. })
         ));
         let mut out = q0;
         out[3] = 0.5; // joint 4 must stay below -0.0698
-        let outside = path(vec![q0, out], 0.05);
+        let outside = JointPath::timed(vec![q0, out], 0.05);
         assert!(matches!(
             guard.check(&outside, &q0),
             Err(DriverError::JointLimit { joint: 3, .. })

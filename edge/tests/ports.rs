@@ -487,7 +487,7 @@ fn a_scene_change_mid_motion_stops_the_arm_within_its_deceleration_limit() {
         );
     }
     assert!(
-        stop.at(stop.duration()).1.abs() < 1e-9,
+        stop.at(stop.duration()).1.iter().all(|v| v.abs() < 1e-9),
         "at rest at the end"
     );
     // Joint accelerations along the stop stay within the Franka's limits.

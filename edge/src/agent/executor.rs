@@ -19,6 +19,10 @@ const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
 /// How near the ready pose's TCP the arm is out of the camera's way, m.
 const PARKED_WITHIN_M: f64 = 0.05;
 
+/// Longest a stopped action waits for perception to see a grasp the
+/// gripper reports before it asks for a plan anyway, seconds.
+const HAND_WAIT_S: f64 = 0.5;
+
 /// Where the executor is.
 #[derive(Debug, Clone)]
 pub enum Exec {
@@ -262,7 +266,37 @@ impl Agent {
         if moving || gripping {
             return;
         }
+        // A stop that let the fingers finish closing on the object: the
+        // pick's effect is done (the new plan starts from the object in
+        // the hand), and the plan is asked with a state that knows it — the
+        // estimator sees the grasp on its next frame (generated G3-0024:
+        // the request went with the hand believed empty, the new plan
+        // picked another object with the mug still held).
+        let grasped = !self.external && io.driver.grasped();
+        if grasped
+            && let Exec::Running {
+                motion,
+                segment,
+                sent: true,
+                ..
+            } = &mut self.exec
+            && matches!(
+                motion.segments.get(*segment),
+                Some(Segment::Grip(Grip::Close))
+            )
+        {
+            *segment += 1;
+        }
         let state = self.state_now();
+        if grasped && state.gripper.holding.is_none() {
+            let since = *self.hand_wait.get_or_insert(self.now);
+            if self.now - since < HAND_WAIT_S {
+                self.estimator.request_update();
+                return;
+            }
+            tracing::warn!("the gripper holds something perception has not placed in the hand");
+        }
+        self.hand_wait = None;
         self.abort(
             io,
             index,

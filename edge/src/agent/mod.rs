@@ -247,6 +247,9 @@ pub struct Agent {
     /// Since when a pick is held off because its object's place looks empty
     /// (the executor's `doubtful_pick`).
     doubt_since: Option<f64>,
+    /// Since when a stopped action waits for perception to see the grasp
+    /// the gripper reports (the executor's `stop_tick`).
+    hand_wait: Option<f64>,
     /// Since when (agent clock) the robot cannot be commanded (no fresh
     /// joint state): the agent holds and begins nothing.
     holding: Option<f64>,
@@ -298,6 +301,7 @@ impl Agent {
             driver_fault: None,
             blocked: None,
             doubt_since: None,
+            hand_wait: None,
             holding: None,
             events: Vec::new(),
             cfg,

@@ -30,7 +30,7 @@ use proact_protocol::ObjectId;
 
 pub use placement::hang_of;
 pub use planner::Planner;
-pub use trajectory::{GRIP_TIME, Grip, JointPath, MAX_JOINT_STEP, Motion, Profile, Segment};
+pub use trajectory::{GRIP_TIME, Grip, JointPath, JointSample, MAX_JOINT_STEP, Motion, Segment};
 
 /// Motion knobs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,46 +93,9 @@ mod tests {
     use super::*;
     use crate::collision::Scene;
     use nalgebra::{Isometry3, Vector3};
-    use proact_model::panda::{self, DDQ_MAX, DOF, DQ_MAX, Joints};
+    use proact_model::panda::{self, DDDQ_MAX, DDQ_MAX, DOF, DQ_MAX, Joints};
     use proact_model::pose::pose_of as model_pose;
     use proact_protocol::EnvState;
-
-    #[test]
-    fn profiles_reach_the_end_at_rest_within_limits() {
-        for p in [
-            Profile {
-                length: 10.0,
-                v0: 0.0,
-                vmax: 2.0,
-                a: 1.0,
-            },
-            Profile {
-                length: 1.0,
-                v0: 0.0,
-                vmax: 5.0,
-                a: 1.0,
-            },
-            Profile {
-                length: 0.5,
-                v0: 1.0,
-                vmax: 1.0,
-                a: 1.0,
-            },
-        ] {
-            let d = p.duration();
-            let (s, v) = p.at(d);
-            assert!((s - p.length).abs() < 1e-9, "{p:?}: ends at {s}");
-            assert!(v.abs() < 1e-9);
-            let dt = d / 1000.0;
-            let mut prev = p.at(0.0);
-            for k in 1..=1000 {
-                let cur = p.at(k as f64 * dt);
-                assert!(cur.1 <= p.vmax.max(p.v0) + 1e-9);
-                assert!(((cur.1 - prev.1) / dt).abs() <= p.a * 1.0001 + 1e-6);
-                prev = cur;
-            }
-        }
-    }
 
     #[test]
     fn a_stop_decelerates_within_the_limit() {
@@ -149,7 +112,7 @@ mod tests {
         assert_eq!(stop.at(0.0).0, path.at(t).0, "starts where the motion was");
         assert!(stop.duration() > 0.0 && stop.duration() < path.duration() / 2.0);
         let (end, v) = stop.at(stop.duration());
-        assert!(v.abs() < 1e-9);
+        assert!(v.iter().all(|v| v.abs() < 1e-9));
         assert!(end[0] < q1[0], "stops before the end");
     }
 
@@ -377,17 +340,29 @@ mod tests {
                 let qs: Vec<Joints> = (0..=steps).map(|k| path.at(k as f64 * dt).0).collect();
                 for k in 1..qs.len() {
                     for j in 0..DOF {
+                        // Finite differences at 1 kHz within the scaled
+                        // velocity, acceleration and jerk limits.
                         let v = (qs[k][j] - qs[k - 1][j]) / dt;
                         assert!(
-                            v.abs() <= DQ_MAX[j] * scale * 1.01 + 1e-6,
+                            v.abs() <= DQ_MAX[j] * scale * 1.001,
                             "{}: joint {j} at {v}",
                             o.label
                         );
                         if k >= 2 {
                             let a = (qs[k][j] - 2.0 * qs[k - 1][j] + qs[k - 2][j]) / (dt * dt);
                             assert!(
-                                a.abs() <= DDQ_MAX[j] * 1.5,
+                                a.abs() <= DDQ_MAX[j] * scale * 1.001,
                                 "{}: joint {j} accelerates at {a}",
+                                o.label
+                            );
+                        }
+                        if k >= 3 {
+                            let jerk = (qs[k][j] - 3.0 * qs[k - 1][j] + 3.0 * qs[k - 2][j]
+                                - qs[k - 3][j])
+                                / (dt * dt * dt);
+                            assert!(
+                                jerk.abs() <= DDDQ_MAX[j] * scale * 1.001,
+                                "{}: joint {j} jerks at {jerk}",
                                 o.label
                             );
                         }

@@ -61,7 +61,7 @@ impl Default for EstimatorParams {
         Self {
             update_every: 5,
             cmr: CmrParams::default(),
-            removal_timeout_s: 1.0,
+            removal_timeout_s: 0.25,
             gate_m: 0.06,
             max_points: 2000,
             icp: IcpParams::default(),

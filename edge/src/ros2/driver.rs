@@ -268,26 +268,21 @@ fn hand_phase(res: GetResultResponse<GripperResult>) -> Phase {
 }
 
 /// A FollowJointTrajectory goal for `path`: points every `dt` seconds
-/// (and at the end) with positions and velocities.
+/// (and at the end) with the trajectory's positions, velocities and
+/// accelerations. A path that does not move holds its position for one
+/// period (a goal's times must increase from 0).
 pub fn trajectory_of(path: &JointPath, names: &[String], dt: f64) -> JointTrajectory {
     let end = path.duration();
-    let n = (end / dt).ceil().max(1.0) as usize;
+    let span = end.max(dt);
+    let n = (span / dt).ceil().max(1.0) as usize;
     let mut points = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let t = (k as f64 * dt).min(end);
-        let (q, _) = path.at(t);
-        let q2 = path.at((t + 1e-3).min(end)).0;
-        let q0 = path.at((t - 1e-3).max(0.0)).0;
-        let h = ((t + 1e-3).min(end) - (t - 1e-3).max(0.0)).max(1e-9);
-        let v: Vec<f64> = if k == 0 || k == n {
-            vec![0.0; DOF]
-        } else {
-            (0..DOF).map(|j| (q2[j] - q0[j]) / h).collect()
-        };
+        let t = (k as f64 * dt).min(span);
+        let s = path.state(t.min(end));
         points.push(JointTrajectoryPoint {
-            positions: q.to_vec(),
-            velocities: v,
-            accelerations: vec![],
+            positions: s.q.to_vec(),
+            velocities: s.dq.to_vec(),
+            accelerations: s.ddq.to_vec(),
             effort: vec![],
             time_from_start: Time::from_secs_f64(t),
         });
