@@ -43,6 +43,15 @@ fn bench(c: &mut Criterion) {
     c.bench_function("pick motion plan with collision checks", |b| {
         b.iter(|| black_box(planner.pick(&w.q, &state, cube).expect("plans")))
     });
+    // The same with its trajectories timed (time-optimal, jerk-limited):
+    // the timing is computed on first use, so a planner's discarded
+    // candidates never pay for it; an executed motion does, once.
+    c.bench_function("pick motion plan, trajectories timed", |b| {
+        b.iter(|| {
+            let m = planner.pick(&w.q, &state, cube).expect("plans");
+            black_box(m.duration())
+        })
+    });
     let pick = planner.pick(&w.q, &state, cube).expect("plans");
     let mut held = state.clone();
     held.gripper.holding = Some(cube);
@@ -58,6 +67,14 @@ fn bench(c: &mut Criterion) {
                     .place(&pick.end, &held, "cube", hang_of("cube"), &bin)
                     .expect("plans"),
             )
+        })
+    });
+    c.bench_function("place motion plan, trajectories timed", |b| {
+        b.iter(|| {
+            let m = planner
+                .place(&pick.end, &held, "cube", hang_of("cube"), &bin)
+                .expect("plans");
+            black_box(m.duration())
         })
     });
     // The worst pick that succeeds: a cube turned 25° against a tall

@@ -37,7 +37,7 @@
 //! switch, so position, velocity and acceleration are continuous and the
 //! jerk stays within its limit.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use proact_model::panda::{self, DDDQ_MAX, DDQ_MAX, DOF, DQ_MAX, Joints};
 
@@ -193,17 +193,41 @@ impl Span {
     }
 
     /// The largest x at the start from which some admissible u arrives
-    /// at the end with x₁ ≤ `next`, at most `cap`.
+    /// at the end with x₁ ≤ `next`, at most `cap`. The admissible x are
+    /// where g(x) = min(upper) − max(lower) ≥ 0, g concave and g(0) ≥ 0:
+    /// Newton's method on g from the right, which on a piecewise-linear
+    /// concave function ends in a few exact steps.
     fn controllable(&self, ds: f64, next: f64, cap: f64) -> f64 {
         let mut sp = Self { ..*self };
         sp.push_upper(next / (2.0 * ds), -1.0 / (2.0 * ds));
         let mut x = cap.min(self.xcap);
-        for &(pl, rl) in &sp.lower[..sp.nl] {
-            for &(pu, ru) in &sp.upper[..sp.nu] {
-                if rl > ru {
-                    x = x.min((pu - pl) / (rl - ru));
+        for _ in 0..64 {
+            let (mut lo, mut hi) = ((f64::NEG_INFINITY, 0.0, 0.0), (f64::INFINITY, 0.0, 0.0));
+            for &(p, r) in &sp.lower[..sp.nl] {
+                let v = p + r * x;
+                if v > lo.0 {
+                    lo = (v, p, r);
                 }
             }
+            for &(p, r) in &sp.upper[..sp.nu] {
+                let v = p + r * x;
+                if v < hi.0 {
+                    hi = (v, p, r);
+                }
+            }
+            if lo.0 <= hi.0 + 1e-12 * (1.0 + hi.0.abs()) {
+                return x;
+            }
+            // The active lines cross where g's root is at the latest.
+            let (slope, gap) = (lo.2 - hi.2, hi.1 - lo.1);
+            if slope <= 0.0 {
+                return 0.0;
+            }
+            let next_x = gap / slope;
+            if next_x >= x {
+                return x.max(0.0);
+            }
+            x = next_x;
         }
         x
     }
@@ -264,14 +288,24 @@ const GAUSS: [(f64, f64); 4] = [
 ];
 
 /// A joint trajectory: the spline through `points`, its raw time-optimal
-/// profile and the jerk-limiting filter. Time 0 is the raw clock's `t0`
-/// (a stop's history is kept before it for the filter).
+/// profile and the jerk-limiting filter. The timing is computed when it is
+/// first needed: a planner builds and checks many candidate paths, and
+/// only the ones it keeps are ever timed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointPath {
     pub points: Vec<Joints>,
+    /// The share of the Franka's limits it is timed for.
+    scale: f64,
+    timing: OnceLock<Timing>,
+}
+
+/// A path's timing. Time 0 is the raw clock's `t0` (a stop's history is
+/// kept before it for the filter).
+#[derive(Debug, Clone, PartialEq)]
+struct Timing {
     grid: Arc<Grid>,
     pieces: Vec<Piece>,
-    /// Raw time of this path's t = 0.
+    /// Raw time of the path's t = 0.
     t0: f64,
     /// The filter window, seconds (0 for a path that does not move).
     window: f64,
@@ -313,8 +347,21 @@ impl JointPath {
         } else {
             1.0
         };
-        let mut path = Self {
+        Self {
             points,
+            scale,
+            timing: OnceLock::new(),
+        }
+    }
+
+    fn tm(&self) -> &Timing {
+        self.timing.get_or_init(|| self.time_optimal())
+    }
+
+    /// The time-optimal, jerk-limited timing of the spline.
+    fn time_optimal(&self) -> Timing {
+        let (path, scale) = (self, self.scale);
+        let mut timing = Timing {
             grid: Arc::new(Grid {
                 rows: Vec::new(),
                 beta: Vec::new(),
@@ -331,7 +378,7 @@ impl JointPath {
             .windows(2)
             .any(|w| (0..DOF).any(|j| (w[1][j] - w[0][j]).abs() > 1e-12));
         if n < 2 || !moves {
-            return path;
+            return timing;
         }
         let v: Joints = std::array::from_fn(|j| DQ_MAX[j] * scale * MARGIN);
         let a: Joints = std::array::from_fn(|j| DDQ_MAX[j] * scale * MARGIN);
@@ -361,9 +408,12 @@ impl JointPath {
         let limit: Joints = std::array::from_fn(|j| DDQ_MAX[j] * scale);
         let speed: Joints = std::array::from_fn(|j| DQ_MAX[j] * scale);
         let mut caps = vec![X_CAP; m + 1];
+        let spans: Vec<Span> = (0..m)
+            .map(|g| Span::new([&rows[g][1], &rows[g][2], &rows[g + 1][0]], ds))
+            .collect();
         let (mut beta, mut pieces) = (Vec::new(), Vec::new());
         for _ in 0..REPAIRS {
-            (beta, pieces) = Self::profile(&rows, &caps, ds);
+            (beta, pieces) = Self::profile(&rows, &spans, &caps, ds);
             // Between the constraint points the spline's derivatives
             // change: where a joint's speed or acceleration at a quarter
             // point breaks its limit, that stretch is slowed and timed
@@ -393,32 +443,30 @@ impl JointPath {
                 break;
             }
         }
-        path.grid = Arc::new(Grid { rows, beta, v, a });
-        path.pieces = pieces;
-        path.window = (0..DOF)
+        timing.grid = Arc::new(Grid { rows, beta, v, a });
+        timing.pieces = pieces;
+        timing.window = (0..DOF)
             .map(|j| 2.0 * DDQ_MAX[j] / DDDQ_MAX[j])
             .fold(0.0, f64::max);
-        path
+        timing
     }
 
     /// The time-optimal profile on the grid within `caps` on ṡ²: the
     /// controllable set's bound and the pieces from rest to rest.
-    fn profile(rows: &[[Row; 3]], caps: &[f64], ds: f64) -> (Vec<f64>, Vec<Piece>) {
+    fn profile(rows: &[[Row; 3]], spans: &[Span], caps: &[f64], ds: f64) -> (Vec<f64>, Vec<Piece>) {
         let m = rows.len() - 1;
         // Backward: the largest ṡ² at each grid point from which the
         // hardest deceleration still comes to rest at the end.
         let mut beta = vec![0.0; m + 1];
         for g in (0..m).rev() {
             let cap = rows[g][0].xmax.min(rows[g][1].xmax).min(caps[g]);
-            let span = Span::new([&rows[g][1], &rows[g][2], &rows[g + 1][0]], ds);
-            beta[g] = span.controllable(ds, beta[g + 1], cap).max(0.0);
+            beta[g] = spans[g].controllable(ds, beta[g + 1], cap).max(0.0);
         }
         // Forward: from rest, as hard as the limits allow within that set.
         let mut pieces = Vec::with_capacity(m);
         let (mut t, mut x) = (0.0, 0.0);
         for g in 0..m {
-            let span = Span::new([&rows[g][1], &rows[g][2], &rows[g + 1][0]], ds);
-            let mut next = (x + 2.0 * ds * span.hi(x)).min(beta[g + 1]).max(0.0);
+            let mut next = (x + 2.0 * ds * spans[g].hi(x)).min(beta[g + 1]).max(0.0);
             if g + 1 < m && next <= 0.0 && x <= 0.0 {
                 // Never stall inside the path (a degenerate constraint).
                 next = 1e-12;
@@ -500,20 +548,20 @@ impl JointPath {
 
     /// Raw time at which the raw profile comes to rest.
     fn raw_end(&self) -> f64 {
-        self.pieces.last().map_or(self.t0, Piece::end)
+        self.tm().pieces.last().map_or(self.tm().t0, Piece::end)
     }
 
     /// The raw profile at raw time `tau`: s and ṡ.
     fn raw(&self, tau: f64) -> (f64, f64) {
-        let Some(first) = self.pieces.first() else {
+        let Some(first) = self.tm().pieces.first() else {
             return (0.0, 0.0);
         };
         if tau < first.t {
             return (first.s, 0.0);
         }
-        let i = self.pieces.partition_point(|p| p.t <= tau).max(1) - 1;
-        let p = &self.pieces[i];
-        if tau >= p.end() && i + 1 == self.pieces.len() {
+        let i = self.tm().pieces.partition_point(|p| p.t <= tau).max(1) - 1;
+        let p = &self.tm().pieces[i];
+        if tau >= p.end() && i + 1 == self.tm().pieces.len() {
             return (p.at(p.end()).0, 0.0);
         }
         p.at(tau)
@@ -532,8 +580,8 @@ impl JointPath {
     /// The filtered position at raw time `tt`: the raw trajectory's mean
     /// over [tt − w, tt], integrated piece by piece.
     fn filtered(&self, tt: f64) -> Joints {
-        let w = self.window;
-        if w <= 0.0 || self.pieces.is_empty() {
+        let w = self.tm().window;
+        if w <= 0.0 || self.tm().pieces.is_empty() {
             return self.raw_q(tt);
         }
         let (a, b) = (tt - w, tt);
@@ -543,7 +591,7 @@ impl JointPath {
                 sum[j] += q[j] * weight;
             }
         };
-        let first = self.pieces[0].t;
+        let first = self.tm().pieces[0].t;
         if a < first {
             add(self.raw_q(first - 1.0), b.min(first) - a);
         }
@@ -551,8 +599,8 @@ impl JointPath {
         if b > end {
             add(self.raw_q(end + 1.0), b - a.max(end));
         }
-        let start = self.pieces.partition_point(|p| p.end() <= a);
-        for p in self.pieces[start..].iter().take_while(|p| p.t < b) {
+        let start = self.tm().pieces.partition_point(|p| p.end() <= a);
+        for p in self.tm().pieces[start..].iter().take_while(|p| p.t < b) {
             let (lo, hi) = (a.max(p.t), b.min(p.end()));
             if hi <= lo {
                 continue;
@@ -569,17 +617,17 @@ impl JointPath {
 
     /// Seconds the trajectory takes, to rest at its end.
     pub fn duration(&self) -> f64 {
-        if self.pieces.is_empty() {
+        if self.tm().pieces.is_empty() {
             return 0.0;
         }
-        (self.raw_end() + self.window - self.t0).max(0.0)
+        (self.raw_end() + self.tm().window - self.tm().t0).max(0.0)
     }
 
     /// Position, velocity and acceleration of every joint `t` seconds in.
     pub fn state(&self, t: f64) -> JointSample {
-        let tt = self.t0 + t.clamp(0.0, self.duration());
-        let w = self.window;
-        if w <= 0.0 || self.pieces.is_empty() {
+        let tt = self.tm().t0 + t.clamp(0.0, self.duration());
+        let w = self.tm().window;
+        if w <= 0.0 || self.tm().pieces.is_empty() {
             return JointSample {
                 q: self.raw_q(tt),
                 dq: [0.0; DOF],
@@ -605,47 +653,54 @@ impl JointPath {
     /// then the hardest deceleration the limits allow along the rest of the
     /// path, to rest (at the path's end at the latest).
     pub fn stopping_from(&self, t: f64) -> JointPath {
-        let tt = self.t0 + t.clamp(0.0, self.duration());
-        let w = self.window;
-        let mut stop = JointPath {
+        JointPath {
             points: self.points.clone(),
-            grid: Arc::clone(&self.grid),
+            scale: self.scale,
+            timing: OnceLock::from(self.stop_timing(t)),
+        }
+    }
+
+    fn stop_timing(&self, t: f64) -> Timing {
+        let tt = self.tm().t0 + t.clamp(0.0, self.duration());
+        let w = self.tm().window;
+        let mut stop = Timing {
+            grid: Arc::clone(&self.tm().grid),
             pieces: Vec::new(),
             t0: tt,
             window: w,
         };
         // The history the filter still reads.
-        for p in &self.pieces {
+        for p in &self.tm().pieces {
             if p.end() > tt - w - 1e-12 && p.t < tt {
                 let mut p = *p;
                 p.dur = p.dur.min(tt - p.t);
                 stop.pieces.push(p);
             }
         }
-        if tt >= self.raw_end() || self.grid.rows.is_empty() {
+        if tt >= self.raw_end() || self.tm().grid.rows.is_empty() {
             // At rest already, in the filter's tail or after it.
             if stop.pieces.is_empty() {
-                stop.pieces.extend(self.pieces.last().copied());
+                stop.pieces.extend(self.tm().pieces.last().copied());
             }
             return stop;
         }
         let (s0, v0) = self.raw(tt);
         let ds = 1.0 / GRID as f64;
-        let m = self.grid.rows.len() - 1;
+        let m = self.tm().grid.rows.len() - 1;
         let (mut s, mut x, mut at) = (s0, v0 * v0, tt);
         let mut g = ((s / ds).floor() as usize).min(m - 1);
         loop {
             let s1 = (g + 1) as f64 * ds;
             let len = s1 - s;
             if len > 1e-12 {
-                let rows = &self.grid.rows;
+                let rows = &self.tm().grid.rows;
                 let span = if (s - g as f64 * ds).abs() > 1e-12 {
                     // Part-way into a grid interval: its constraints where
                     // the stop starts and half-way to the interval's end.
                     let (i, f) = (g / GRID, s - (g / GRID) as f64);
                     let row = |f: f64| {
                         let (_, d, e) = self.eval_in(i, f);
-                        Row::new(&d, &e, &self.grid.v, &self.grid.a)
+                        Row::new(&d, &e, &self.tm().grid.v, &self.tm().grid.a)
                     };
                     let (here, half) = (row(f), row(f + len / 2.0));
                     Span::new([&here, &half, &rows[g + 1][0]], len)
@@ -665,7 +720,7 @@ impl JointPath {
                     stop.pieces.push(Piece::between(at, s, x, d, 0.0));
                     break;
                 }
-                let x1 = x1.min(self.grid.beta[g + 1]);
+                let x1 = x1.min(self.tm().grid.beta[g + 1]);
                 let p = Piece::between(at, s, x, len, x1);
                 at = p.end();
                 stop.pieces.push(p);

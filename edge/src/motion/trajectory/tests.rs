@@ -333,3 +333,37 @@ fn stopping_a_stop_or_a_finished_path_is_at_rest() {
     assert!(tail.duration() <= 0.001 + 1e-9);
     assert_eq!(tail.at(0.0).0, path.at(path.duration() - 0.001).0);
 }
+
+#[test]
+fn the_controllable_bound_is_the_largest_x_with_an_admissible_u() {
+    // Newton's method on the concave gap against every pair of lines.
+    let mut rng = Lcg(11);
+    let (v, a): (Joints, Joints) = (DQ_MAX, DDQ_MAX);
+    for _ in 0..500 {
+        let mut row = || {
+            let d: Joints = std::array::from_fn(|_| rng.next() * 2.0 - 1.0);
+            let e: Joints = std::array::from_fn(|_| (rng.next() * 2.0 - 1.0) * 3.0);
+            Row::new(&d, &e, &v, &a)
+        };
+        let (r0, r1, r2) = (row(), row(), row());
+        let ds = 0.25;
+        let span = Span::new([&r0, &r1, &r2], ds);
+        let next = rng.next() * 10.0;
+        let cap = r0.xmax;
+        let x = span.controllable(ds, next, cap);
+        let mut brute = Span { ..span };
+        brute.push_upper(next / (2.0 * ds), -1.0 / (2.0 * ds));
+        let mut best = cap.min(span.xcap);
+        for &(pl, rl) in &brute.lower[..brute.nl] {
+            for &(pu, ru) in &brute.upper[..brute.nu] {
+                if rl > ru {
+                    best = best.min((pu - pl) / (rl - ru));
+                }
+            }
+        }
+        assert!(
+            (x - best.max(0.0)).abs() <= 1e-9 * (1.0 + best.abs()),
+            "Newton {x}, every pair {best}"
+        );
+    }
+}
