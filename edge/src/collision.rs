@@ -57,6 +57,12 @@ struct Obstacle {
 }
 
 impl Obstacle {
+    /// The table: the one obstacle that is neither an object nor part of a
+    /// container.
+    fn is_table(&self) -> bool {
+        !self.object && self.container.is_none()
+    }
+
     fn new(
         what: String,
         pose: Pose,
@@ -142,6 +148,9 @@ pub struct Scene {
     /// A container a held object is being lifted straight out of: it fits
     /// there, so its walls are not checked against it.
     lifting_from: Option<String>,
+    /// A held object rising straight up off the table it stands on (a
+    /// pick stopped just after the grasp): not checked against the table.
+    off_table: bool,
 }
 
 /// Half extents of a library object (a 5 cm cube for unknown labels).
@@ -219,6 +228,7 @@ impl Scene {
         Self {
             obstacles,
             lifting_from: None,
+            off_table: false,
         }
     }
 
@@ -227,6 +237,7 @@ impl Scene {
         Self {
             obstacles: self.obstacles.clone(),
             lifting_from: container.map(str::to_owned),
+            off_table: self.off_table,
         }
     }
 
@@ -260,6 +271,7 @@ impl Scene {
             Self {
                 obstacles,
                 lifting_from: self.lifting_from.clone(),
+                off_table: self.off_table,
             },
             cleared,
         )
@@ -269,6 +281,28 @@ impl Scene {
     pub fn collision(&self, q: &Joints, hand: Hand) -> Option<String> {
         self.first_hit(q, hand)
             .map(|(part, k)| format!("{part} would hit {}", self.obstacles[k].what))
+    }
+
+    /// Whether the object held at `q` touches the table (it still stands
+    /// on it: the hand closed on it and has not lifted it yet).
+    pub fn held_on_table(&self, q: &Joints, hand: Hand) -> bool {
+        let Some(h) = hand.held() else {
+            return false;
+        };
+        let at = pose(&(panda::tcp(q) * h.in_tcp));
+        self.obstacles.iter().filter(|ob| ob.is_table()).any(|ob| {
+            query::intersection_test(&at, &cuboid(h.half), &ob.pose, &ob.shape)
+                .map(|r| r.intersecting)
+                .unwrap_or(false)
+        })
+    }
+
+    /// The same scene for a held object rising straight up off the table.
+    pub fn rising_off_table(&self) -> Self {
+        Self {
+            off_table: true,
+            ..self.clone()
+        }
     }
 
     /// The same scene without the objects the arm at `q` already touches,
@@ -342,6 +376,9 @@ impl Scene {
                     continue;
                 }
                 if is_held && ob.container.is_some() && ob.container == self.lifting_from {
+                    continue;
+                }
+                if is_held && self.off_table && ob.is_table() {
                     continue;
                 }
                 let hit = query::intersection_test(p, shape.as_ref(), &ob.pose, &ob.shape)

@@ -273,6 +273,38 @@ mod tests {
     }
 
     #[test]
+    fn a_place_from_a_pick_stopped_right_after_the_grasp_lifts_the_object_off_the_table() {
+        // Generated G7-0084, as the executor had it: a removal elsewhere
+        // stopped the pick of a baseball 25 cm in front of the base as the
+        // fingers closed; the ball still stood on the table in the hand and
+        // the place's straight rise was refused ("the held object would hit
+        // the table") four times.
+        let state: EnvState = serde_json::from_str(
+            r#"{"v":1,"robot":"r1","seq":184,"stamp_ms":12133,"objects":[{"id":1,"label":"mug","pose":{"p":[0.5866110184836066,-0.4630156388950267,0.0480000501102866],"q":[-0.0002913128208538383,-0.00023384019811321596,-0.5365725707219595,0.8438540968700872]},"location":"red_basket","confidence":0.9210864},{"id":2,"label":"baseball","pose":{"p":[0.25304747542462863,-0.026046378561671253,0.0482195659294577],"q":[-0.07928715740616346,-0.15462105896947106,0.019697502180148093,0.9845902107991277]},"location":"gripper","confidence":0.91935354},{"id":3,"label":"sugar_box","pose":{"p":[0.4079618895754017,-0.09608324375797603,0.08745979500004723],"q":[-0.0009727595608577777,-0.0006382509886798845,-0.8387609950286725,0.5444985212037076]},"location":"table","confidence":0.9210807},{"id":5,"label":"mustard_bottle","pose":{"p":[0.6449851258281402,-0.16701752942358095,0.09497455118044547],"q":[0.00048378340324829294,0.00006506930296753738,0.9401276392460075,-0.34082221706533855]},"location":"table","confidence":0.92268264}],"containers":[{"id":"red_basket","label":"basket","min":[0.41050000000000003,-0.56,0.0],"max":[0.6575,-0.366,0.087]},{"id":"white_basket","label":"basket","min":[0.21750000000000003,0.308,0.0],"max":[0.4545,0.546,0.09]}],"gripper":{"holding":2}}"#,
+        )
+        .expect("state");
+        let q: Joints = [
+            -2.0262260987750653,
+            -0.06201887949603411,
+            2.2184727937759843,
+            -3.0672462957744973,
+            0.9345011646929121,
+            3.0803194333346293,
+            1.5493819519425396,
+        ];
+        let target = state.container("white_basket").expect("basket").clone();
+        let m = Planner::default()
+            .place(&q, &state, "baseball", hang_of("baseball"), &target)
+            .expect("lifted off the table and carried to the basket");
+        // It rises first: the TCP goes straight up from where it closed.
+        let Some(Segment::Move(first)) = m.segments.first() else {
+            panic!("a move first");
+        };
+        let (a, b) = (panda::tcp(&first.points[0]), panda::tcp(&first.points[1]));
+        assert!(b.translation.z > a.translation.z, "up, off the table");
+    }
+
+    #[test]
     fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
         // Two sugar boxes side by side along their narrow (4.5 cm) side,
         // 2 cm apart: too long across x for the hand, so the fingers must

@@ -212,6 +212,18 @@ impl Planner {
             return Ok((start, (scenes.0, hand)));
         }
         let q0 = *q;
+        // A pick stopped just after the grasp leaves the object standing on
+        // the table in the hand: the straight rise takes it off the table,
+        // which it touches at the start (generated G7-0084: "the held
+        // object would hit the table", four times, once the arm stopped
+        // that early in the lift).
+        let off_table;
+        let straight_up = if scenes.1.held_on_table(q, hand) {
+            off_table = scenes.1.rising_off_table();
+            &off_table
+        } else {
+            scenes.1
+        };
         match self.line(
             q,
             start,
@@ -219,7 +231,7 @@ impl Planner {
             yaw,
             yaw,
             "rise to transit height",
-            (scenes.1, hand),
+            (straight_up, hand),
         ) {
             Ok(seg) => {
                 segments.push(seg);
@@ -240,7 +252,7 @@ impl Planner {
                         yaw,
                         yaw,
                         "rise to transit height",
-                        (scenes.1, hand),
+                        (straight_up, hand),
                     ) {
                         segments.push(seg);
                         return Ok((top, (scenes.1, hand)));
