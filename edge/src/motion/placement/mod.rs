@@ -572,10 +572,14 @@ fn choose(
             kinds.push((&o.label, turned(o)));
         }
     }
+    // Room counts only where the hand reaches (generated G7-0282: a banana
+    // laid across a basket at the side of the reach left "room for 1 more"
+    // beyond the hand; the tennis ball that came next had no reachable spot
+    // and was dropped onto the banana, which could not be picked again).
     let probes: Vec<Spot> = kinds
         .iter()
         .flat_map(|(l, r)| floor.spots(&floor.item(l, r)))
-        .filter(|p| !p.clear.is_empty())
+        .filter(|p| !p.clear.is_empty() && reachable(&p.item.foot.c))
         .collect();
     let inside_clear = floor.inside_clear();
     struct Scored {

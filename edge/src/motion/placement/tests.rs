@@ -256,3 +256,44 @@ fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         "{at:?}"
     );
 }
+
+#[test]
+fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object() {
+    // Generated G7-0282, as the executor had it: the banana went into a
+    // basket 0.4 m to the side beside an apple, leaving room only beyond
+    // the hand; the tennis ball after it had no reachable spot and was
+    // dropped onto the banana, which could not be picked again.
+    let mut state: EnvState = serde_json::from_str(r#"{"v":1,"robot":"r1","seq":302,"stamp_ms":20000,"objects":[{"id":1,"label":"apple","pose":{"p":[0.525018042179101,0.38604829956563985,0.045432705128551513],"q":[0.040674641530654185,-0.12788143619512787,-0.0966996114563458,0.9862256825682525]},"location":"white_basket","confidence":0.9206066},{"id":2,"label":"tennis_ball","pose":{"p":[0.5543626564674953,-0.14635175078273027,0.040616974332170076],"q":[-0.026099132391761204,-0.14093936809440602,-0.27683383331954237,0.9501673318627382]},"location":"red_basket","confidence":0.923164},{"id":3,"label":"banana","pose":{"p":[0.6248586762658053,0.1651575251291605,0.2991146271731645],"q":[-0.0036745048032902168,0.0013074976320267846,-0.4619906294373693,0.8868762296828436]},"location":"gripper","confidence":0.91740423}],"containers":[{"id":"red_basket","label":"basket","min":[0.45899999999999996,-0.192,0.0],"max":[0.749,0.0020000000000000018,0.101]},{"id":"white_basket","label":"basket","min":[0.4745,0.28450000000000003,0.0],"max":[0.7195,0.5215000000000001,0.081]},{"id":"green_basket","label":"basket","min":[0.3445,-0.5415,0.0],"max":[0.5954999999999999,-0.3005,0.116]}],"gripper":{"holding":3}}"#).expect("state");
+    let target = state.container("white_basket").expect("basket").clone();
+    let banana = release_spot(&state, &target, "banana", 0.3);
+    let_go(
+        &mut state,
+        &target,
+        &banana,
+        -55.0 + banana.turn.to_degrees(),
+    );
+    // The ball from the other basket into the hand, then here.
+    let ball = state
+        .objects
+        .iter_mut()
+        .find(|o| o.label == "tennis_ball")
+        .expect("ball");
+    ball.location = Location::Gripper;
+    state.gripper.holding = Some(ball.id);
+    let spot = release_spot(&state, &target, "tennis_ball", 0.3);
+    assert!(
+        proact_model::reach::reachable(spot.at.x, spot.at.y, 0.3),
+        "the ball goes to ({:.3}, {:.3}), beyond the hand",
+        spot.at.x,
+        spot.at.y
+    );
+    let_go(&mut state, &target, &spot, 0.0);
+    let (q, _) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
+    for o in &state.objects {
+        if o.location.container() == Some(&target.id) {
+            Planner::default()
+                .pick(&q, &state, o.id)
+                .unwrap_or_else(|e| panic!("{} cannot be picked: {e}", o.label));
+        }
+    }
+}
