@@ -286,12 +286,16 @@ impl Scene {
     /// Whether the object held at `q` touches the table (it still stands
     /// on it: the hand closed on it and has not lifted it yet).
     pub fn held_on_table(&self, q: &Joints, hand: Hand) -> bool {
-        let Some(h) = hand.held() else {
-            return false;
-        };
-        let at = pose(&(panda::tcp(q) * h.in_tcp));
+        hand.held()
+            .is_some_and(|h| self.box_on_table(&(panda::tcp(q) * h.in_tcp), h.half))
+    }
+
+    /// Whether a box of half extents `half` at `at` touches the table (an
+    /// object standing on it, or perceived a millimetre into it).
+    pub fn box_on_table(&self, at: &Isometry3<f64>, half: [f64; 3]) -> bool {
+        let (p, shape) = (pose(at), cuboid(half));
         self.obstacles.iter().filter(|ob| ob.is_table()).any(|ob| {
-            query::intersection_test(&at, &cuboid(h.half), &ob.pose, &ob.shape)
+            query::intersection_test(&p, &shape, &ob.pose, &ob.shape)
                 .map(|r| r.intersecting)
                 .unwrap_or(false)
         })

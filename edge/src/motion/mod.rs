@@ -305,6 +305,29 @@ mod tests {
     }
 
     #[test]
+    fn an_object_perceived_a_millimetre_into_the_table_is_lifted_off_it() {
+        // Generated G7-0563, as the executor had it: a banana whose box was
+        // perceived 0.6 mm into the table; its lift was refused ("the held
+        // object would hit the table") four times.
+        let state: EnvState = serde_json::from_str(
+            r#"{"v":1,"robot":"r1","seq":841,"stamp_ms":55933,"objects":[{"id":1,"label":"mustard_bottle","pose":{"p":[0.686134516247507,0.31700284878205537,0.10297377464522776],"q":[0.000045764837057436634,0.00011606686420021465,0.7540780838919696,0.6567847652221224]},"location":"white_basket","confidence":0.9205123},{"id":2,"label":"baseball","pose":{"p":[0.43971930984880186,-0.11990513187799656,0.044438018911832605],"q":[-0.04567198817942598,-0.24762104069008184,0.08962563495658828,0.9636208462159414]},"location":"red_basket","confidence":0.9176926},{"id":3,"label":"cube","pose":{"p":[0.42243954469140627,-0.0032324585877684677,0.03297995671600968],"q":[0.0010832032016034642,-0.0002385369472941396,0.7926081434838851,0.6097303507731747]},"location":"red_basket","confidence":0.922023},{"id":4,"label":"mug","pose":{"p":[0.5665533646837314,0.3129123900819044,0.047943729630408806],"q":[0.0004266241523238079,0.0009709275210323197,0.3142514071447234,0.9493392061845665]},"location":"white_basket","confidence":0.9178075},{"id":5,"label":"baseball","pose":{"p":[0.32133075242437625,0.015479705075329532,0.04446934836091471],"q":[-0.09270032898232158,-0.1509047548889755,0.0464870640822545,0.9830937680768203]},"location":"red_basket","confidence":0.9197588},{"id":6,"label":"cube","pose":{"p":[0.2749432681846577,-0.06396510499314141,0.03301773141630857],"q":[0.0013391396744498812,-0.002361843239951179,-0.42981337996869895,0.9029136651980214]},"location":"red_basket","confidence":0.9182142},{"id":7,"label":"cube","pose":{"p":[0.32135304979432505,-0.1239122613284336,0.032954916204410836],"q":[0.0010044984317245963,0.002226371352514198,0.5953372085956228,0.8034722411602492]},"location":"red_basket","confidence":0.92023474},{"id":8,"label":"banana","pose":{"p":[0.41195777791207755,0.44653658023566883,0.017872966184551822],"q":[-0.12002641078163759,-0.1170636743323201,0.9798777438933457,0.10830218783192547]},"location":"table","confidence":0.91985536}],"containers":[{"id":"red_basket","label":"basket","min":[0.20299999999999999,-0.188,0.0],"max":[0.489,0.06,0.108]},{"id":"white_basket","label":"basket","min":[0.489,0.2375,0.0],"max":[0.735,0.4885,0.085]}],"gripper":{"holding":null}}"#,
+        )
+        .expect("state");
+        let q: Joints = [
+            0.19601338501649315,
+            -0.7939360257604442,
+            -0.12618268185370934,
+            -2.3549323734683276,
+            -0.08986715438886127,
+            1.5650105641239065,
+            0.020025377161860997,
+        ];
+        Planner::default()
+            .pick(&q, &state, 8)
+            .expect("picked and lifted off the table");
+    }
+
+    #[test]
     fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
         // Two sugar boxes side by side along their narrow (4.5 cm) side,
         // 2 cm apart: too long across x for the hand, so the fingers must

@@ -188,6 +188,15 @@ impl Planner {
                 cleared.join(", ")
             );
         }
+        // An object perceived a millimetre into the table rises straight
+        // off it all the same (generated G7-0563: a banana's box 0.6 mm into
+        // the table refused its lift four times, "the held object would hit
+        // the table").
+        let lift_scene = if lift_scene.box_on_table(&obj_pose, half) {
+            lift_scene.rising_off_table()
+        } else {
+            lift_scene
+        };
         // Stopped part way down to something (a replan mid-motion): rising
         // straight up out of it is the way out.
         let (rise_scene, left) = scene.leaving(q0, Hand::OPEN);
