@@ -187,6 +187,14 @@ fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
                 matches!((time, longest), (Some(t), Some(l)) if l > 0.0 && l < t),
                 "{level} {name}: {s}"
             );
+            // The arm moves like a Franka: no action over 8 s simulated,
+            // S7 (8 actions, two replans) within 45 s.
+            if level == "episode" {
+                assert!(longest.is_some_and(|l| l <= 8.0), "{name}: {s}");
+                if name == "S7" {
+                    assert!(time.is_some_and(|t| t <= 45.0), "{name}: {s}");
+                }
+            }
             if level == "plan" {
                 assert_eq!(s["first_attempt_success_rate"], 100.0, "{name}: {s}");
             }
