@@ -375,13 +375,8 @@ impl<S: Segmenter> Estimator<S> {
             !gone
         });
 
-        // Environment update: CMR on what no track took — on the update
-        // frames, and on any frame where a detection is left over (the
-        // cheap change test: a new object is looked at on the first frame
-        // that shows it, not up to `update_every` frames later).
-        let leftover = used.iter().any(|u| !u);
-        report.updated = update || leftover;
-        if update || leftover {
+        // Environment update: CMR on what no track took.
+        if update {
             self.labels.clear();
             for tr in &self.tracks {
                 self.labels.paint(&tr.mask, tr.id);
