@@ -2,7 +2,9 @@
 //! into the state estimator, a scripted arm (straight TCP lines, IK at
 //! every point) and a check on every frame that each track stays on one
 //! true object. Identities are judged against the simulator's ground
-//! truth, which the estimator never sees.
+//! truth, which the estimator never sees. Shared by `perception.rs` and
+//! `removals.rs`: each test binary uses part of it.
+#![allow(dead_code)]
 
 use std::collections::HashMap;
 use std::path::PathBuf;
