@@ -389,3 +389,69 @@ at = [0.6, 0.3]
     assert!(!run(false), "hidden by the hand, kept (the test's premise)");
     assert!(run(true), "not confirmed after the missed grasp: removed");
 }
+
+#[test]
+fn an_object_taken_from_the_hand_over_one_of_its_kind_makes_no_second_track() {
+    // Generated scenario G1-0093: a person took a mustard bottle from the
+    // hand while it passed right over the other mustard bottle. The taken
+    // one was believed to have dropped onto the table below the hand; the
+    // other bottle's detection there "confirmed" it: two tracks for one
+    // bottle, every pick of either refused ("the fingers would hit object
+    // 2 (mustard_bottle)"). A detection the tracked object there explains
+    // confirms nothing else.
+    let text = r#"
+name = "taken over a twin"
+goal = { text = "Put the mustard_bottle into the white_basket.", assign = { "mustard_bottle" = "white_basket" } }
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.45, 0.4]
+size = [0.24, 0.2, 0.08]
+
+[[object]]
+kind = "mustard_bottle"
+at = [0.5, 0.12]
+yaw_deg = 30
+
+[[object]]
+kind = "mustard_bottle"
+at = [0.38, -0.2]
+yaw_deg = 60
+
+[[disturbance]]
+when = { action = 2, progress = 0.7 }
+remove = { kind = "mustard_bottle" }
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("twin.toml")).expect("valid");
+    let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+    rig.idle(3);
+    assert_eq!(rig.est.tracks().len(), 2);
+    let mut q = rig.world.q;
+    let first = rig
+        .world
+        .objects
+        .iter()
+        .find(|o| o.kind.label == "mustard_bottle")
+        .map(|o| o.pose.translation.vector)
+        .expect("present");
+    // Over the other bottle, then down towards it: the first is taken on
+    // the way.
+    let twin = Vector3::new(0.38, -0.2, 0.0);
+    let (pick, place) = pick_place(&mut q, first, twin);
+    rig.run(&pick, 1);
+    assert!(
+        rig.world.held().is_some(),
+        "the first bottle is in the hand"
+    );
+    rig.run(&place, 2);
+    assert_eq!(rig.fired.len(), 1, "the bottle was taken from the hand");
+    rig.idle(45);
+    assert_eq!(
+        rig.est.tracks().len(),
+        1,
+        "one bottle, one track: {:?}",
+        rig.est.state(&rig.robot, 0).objects
+    );
+}

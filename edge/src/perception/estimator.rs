@@ -538,8 +538,12 @@ impl<S: Segmenter> Estimator<S> {
     }
 
     /// Where a released object comes to rest: straight down onto a
-    /// container's floor or the table, orientation kept. A prediction until
-    /// the camera sees it again.
+    /// container's floor or the table — or onto the top of a tracked
+    /// object below, never into it — orientation kept. A prediction until
+    /// the camera sees it again (generated G1-0093: a mustard bottle taken
+    /// from the hand right over another was believed on the table inside
+    /// the other, whose detection then confirmed it: two tracks for one
+    /// bottle).
     fn settle(&self, tr: &Track) -> Isometry3<f64> {
         let p = tr.pose.translation.vector;
         let half = self.models.get(tr.label()).map_or(0.03, |m| m.half_height);
@@ -548,6 +552,17 @@ impl<S: Segmenter> Estimator<S> {
             .iter()
             .find(|c| inside_xy(c, p.x, p.y))
             .map_or(0.0, |c| c.min[2] + support::FLOOR_M);
+        let floor = self
+            .tracks
+            .iter()
+            .filter(|t| t.id != tr.id && t.held.is_none())
+            .filter_map(|t| {
+                let m = self.models.get(t.label())?;
+                let c = t.pose.translation.vector;
+                let under = box_distance(&t.pose, m.half_extents, &Vector3::new(p.x, p.y, c.z));
+                (under <= 0.0 && c.z < p.z).then_some(c.z + m.half_height)
+            })
+            .fold(floor, f64::max);
         Isometry3::from_parts(Translation3::new(p.x, p.y, floor + half), tr.pose.rotation)
     }
 

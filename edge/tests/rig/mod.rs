@@ -245,12 +245,18 @@ impl Rig {
                     self.ids
                         .get(&o.id)
                         .is_some_and(|u| self.world.object(*u).is_none()),
-                    "frame {}: track {} ({} at {:?}) matches nothing (nearest {} at {d:.3} m)",
+                    "frame {}: track {} ({} at {:?}) matches nothing (nearest {} at {d:.3} m; ids {:?}; world {:?})",
                     self.frames,
                     o.id,
                     o.label,
                     o.pose.p,
-                    truth.kind.label
+                    truth.kind.label,
+                    self.ids,
+                    self.world
+                        .objects
+                        .iter()
+                        .map(|o| (o.uid, o.pose.translation.vector))
+                        .collect::<Vec<_>>()
                 );
                 continue;
             }
