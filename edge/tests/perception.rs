@@ -243,6 +243,58 @@ fn poses_on_rendered_frames_are_within_a_centimetre_and_ten_degrees() {
 }
 
 #[test]
+fn an_object_seen_only_past_a_tall_near_wall_is_estimated_where_it_stands() {
+    // Generated G1-0009: a cube 1.5 cm inside a 12 cm basket wall on the
+    // camera's side shows only a 2 cm strip of the far side of its top
+    // (a little more here, where it is first found).
+    // Every first guess lies away from the camera, where the camera would
+    // see the floor through the cube; the best of them, 4 cm off, stood,
+    // and the grasp closed on nothing four times.
+    let text = r#"
+name = "past the near wall"
+goal = { text = "Put the shape items into the white_basket.", assign = { "shape" = "white_basket" } }
+
+[[container]]
+id = "white_basket"
+kind = "basket"
+color = [235, 235, 235]
+center = [0.371, -0.47]
+size = [0.233, 0.256, 0.118]
+
+[[object]]
+kind = "cube"
+at = "white_basket"
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("near.toml")).expect("valid");
+    for (x, y, yaw) in [
+        (0.43, -0.534, -81.0_f64),
+        (0.435, -0.534, -81.0),
+        (0.425, -0.45, 10.0),
+        (0.43, -0.40, 45.0),
+        (0.42, -0.50, 0.0),
+    ] {
+        let mut rig = Rig::new(&s, EstimatorParams::default(), ErrorModel::default());
+        let cube = &mut rig.world.objects[0];
+        let floor = objects::container("basket").map_or(0.008, |k| k.wall);
+        cube.pose = Isometry3::from_parts(
+            Translation3::new(x, y, floor + cube.kind.size()[2] / 2.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
+        );
+        let truth = cube.pose;
+        let model = Model::of(cube.kind);
+        rig.idle(3);
+        let tracks = rig.est.tracks();
+        assert_eq!(tracks.len(), 1, "({x}, {y}): the cube is seen");
+        let (dp, _) = pose::pose_error(&model, &tracks[0].pose, &truth);
+        assert!(
+            dp <= 0.01,
+            "({x}, {y}): estimated at {:?}, {dp:.3} m off",
+            tracks[0].pose.translation.vector
+        );
+    }
+}
+
+#[test]
 fn the_augmented_image_numbers_every_object() {
     let mut rig = Rig::new(
         &scenario("S1"),

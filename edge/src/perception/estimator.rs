@@ -658,10 +658,21 @@ impl<S: Segmenter> Estimator<S> {
         };
         let refined = (pose_mask && shift < 0.02).then(|| pose::icp(model, &o.points, last, icp));
         let fit = match refined {
+            Some(f) if rests(&f.pose) => Some(f),
             // ICP from the last pose that slid off every support (along a
-            // partial view) is no refinement: estimate afresh.
-            Some(f) if rests(&f.pose) || !rests(&last) => Some(f),
-            _ => pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests),
+            // partial view) is no refinement: estimate afresh — and where
+            // the last pose rested nowhere either, keep the refinement
+            // unless a fresh estimate finds a pose at rest (generated
+            // G1-0009: a cube behind a tall wall refined from an estimate
+            // the camera saw through, 4 cm from where it stood).
+            Some(f) => {
+                let fresh = pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests);
+                match fresh {
+                    Some(n) if rests(&n.pose) || rests(&last) => Some(n),
+                    _ => Some(f),
+                }
+            }
+            None => pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests),
         };
         let tr = &mut self.tracks[ti];
         if let Some(fit) = fit {

@@ -579,22 +579,26 @@ pub fn estimate_where(
         c.y + level.y * model.min_half_extent,
         top - model.half_height,
     );
-    let mut hypotheses = Vec::with_capacity(17);
-    for centre in [pushed, below_top] {
-        if model.rotation_free {
-            hypotheses.push(Isometry3::translation(centre.x, centre.y, centre.z));
-            continue;
+    let hypotheses_at = |centres: &[Vector3<f64>]| {
+        let mut out = Vec::with_capacity(centres.len() * 8 + 1);
+        for centre in centres {
+            if model.rotation_free {
+                out.push(Isometry3::translation(centre.x, centre.y, centre.z));
+                continue;
+            }
+            for k in 0..8 {
+                out.push(Isometry3::from_parts(
+                    Translation3::from(*centre),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::z_axis(),
+                        theta + f64::from(k) * std::f64::consts::FRAC_PI_4,
+                    ),
+                ));
+            }
         }
-        for k in 0..8 {
-            hypotheses.push(Isometry3::from_parts(
-                Translation3::from(centre),
-                UnitQuaternion::from_axis_angle(
-                    &Vector3::z_axis(),
-                    theta + f64::from(k) * std::f64::consts::FRAC_PI_4,
-                ),
-            ));
-        }
-    }
+        out
+    };
+    let mut hypotheses = hypotheses_at(&[pushed, below_top]);
     // The prior's hypothesis, by index: its fit is weighed apart below.
     let prior_at = prior.map(|p| {
         hypotheses.push(p);
@@ -606,10 +610,30 @@ pub fn estimate_where(
         max_iterations: 15,
         ..params
     };
-    let fits: Vec<Fit> = hypotheses
+    let mut fits: Vec<Fit> = hypotheses
         .into_iter()
         .map(|h| icp(model, &coarse, h, coarse_params))
         .collect();
+    // Seen past an occluder between it and the camera (a basket's near
+    // wall), the part in view is the far side of its top: the centre lies
+    // towards the camera, not away. Tried only when nothing above is
+    // plausible (generated G1-0009: a cube behind a 12 cm wall showed a
+    // 2 cm strip of its top; every fit away from the camera was seen
+    // through, the best of them stood 4 cm off, and the grasp closed on
+    // nothing four times).
+    if !fits.iter().any(|f| plausible(&f.pose)) {
+        let near_top = Vector3::new(
+            c.x - level.x * model.min_half_extent,
+            c.y - level.y * model.min_half_extent,
+            top - model.half_height,
+        );
+        let below_centroid = Vector3::new(c.x, c.y, top - model.half_height);
+        fits.extend(
+            hypotheses_at(&[near_top, below_centroid])
+                .into_iter()
+                .map(|h| icp(model, &coarse, h, coarse_params)),
+        );
+    }
     let best_of = |ok: &dyn Fn(&Fit) -> bool| {
         fits.iter()
             .filter(|f| ok(f))
