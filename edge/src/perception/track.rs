@@ -129,6 +129,12 @@ pub(super) fn pair_cost(
         // basket walls hide and uncover it: the centroid of what is seen
         // can lie anywhere within the object's extent.
         Some(reach) => (0.0, gate_m + reach),
+        // Let go or taken from the hand and not seen since, its last mask
+        // shows it in the air, over whatever lies beyond it as the camera
+        // sees it: overlap with that says nothing (generated G2-0060: a
+        // baseball taken from the hand high over a basket took, by its
+        // mask from the air, the detection of the baseball 13 cm beyond).
+        None if tr.unconfirmed() => (0.0, gate_m),
         None => (tr.mask.iou(&o.det.mask), gate_m),
     };
     if iou < 0.05 && dist > gate {
@@ -203,11 +209,11 @@ mod tests {
             votes: Vec::new(),
             detections: 0,
             score_sum: 0.0,
+            pose_mask: Some(m.clone()),
             mask: m,
             centroid: Point3::new(at[0], at[1], at[2]),
             pose_at_centroid: pose,
             pose,
-            pose_mask: None,
             held: None,
             absent_s: 0.0,
             seen: Seen::Detected,
@@ -276,6 +282,26 @@ mod tests {
             associate(&[vec![], vec![]], 0, &[MISS, MISS]),
             vec![None, None]
         );
+    }
+
+    #[test]
+    fn a_track_let_go_is_continued_by_where_it_fell_not_by_its_mask_from_the_air() {
+        let gate = 0.06;
+        // G2-0060: taken from the hand 19 cm up over a basket, believed
+        // fallen straight down; its mask from the air covered the baseball
+        // in the basket 13 cm beyond (7 cm from its box).
+        let mut taken = track("baseball", mask(0, 20), [0.539, 0.014, 0.045]);
+        taken.pose_mask = None;
+        let beyond = seen("baseball", mask(2, 20), [0.432, 0.014, 0.058]);
+        let from_box = Some(0.07);
+        assert_eq!(pair_cost(&taken, &beyond, gate, None, from_box), FORBIDDEN);
+        // Seen again where it fell: continued, whatever its mask.
+        let fell = seen("baseball", mask(60, 80), [0.54, 0.02, 0.045]);
+        assert!(pair_cost(&taken, &fell, gate, None, Some(0.0)) < MISS + MISS_LOOSE);
+        // The same overlap continues a track confirmed at rest.
+        let mut rests = taken.clone();
+        rests.pose_mask = Some(rests.mask.clone());
+        assert!(pair_cost(&rests, &beyond, gate, None, from_box) < FORBIDDEN);
     }
 
     #[test]
