@@ -232,6 +232,25 @@ impl Scene {
         }
     }
 
+    /// The same scene with every perceived object's box `slack` metres
+    /// smaller on each side (never below 5 mm): what a plan may brush
+    /// against when the estimated poses are known to be off by up to that
+    /// much. The table and the containers, fixtures of the workcell, keep
+    /// their size.
+    pub fn with_object_slack(&self, slack: f64) -> Self {
+        let mut out = self.clone();
+        if slack <= 0.0 {
+            return out;
+        }
+        for ob in out.obstacles.iter_mut().filter(|o| o.object) {
+            let h = ob.shape.half_extents;
+            let shrink = |v: f32| (v - slack as f32).max(0.005_f32.min(v));
+            ob.shape = Cuboid::new(Vector::new(shrink(h.x), shrink(h.y), shrink(h.z)));
+            ob.aabb = ob.shape.compute_aabb(&ob.pose);
+        }
+        out
+    }
+
     /// The same scene for lifting a held object straight out of `container`.
     pub fn lifting_out_of(&self, container: Option<&str>) -> Self {
         Self {

@@ -482,12 +482,18 @@ pub struct MotionRaw {
     /// Fraction of the arm's published joint velocity and acceleration
     /// limits the trajectories use, (0, 1].
     pub speed_scale: f64,
+    /// How far off a perceived object's pose may be, metres, [0, 0.02]:
+    /// after a fresh look repeated a refusal for a collision with a
+    /// perceived object, the next try may come this far into its box.
+    pub pose_tolerance_m: f64,
 }
 
 impl Default for MotionRaw {
     fn default() -> Self {
+        let d = crate::motion::MotionParams::default();
         Self {
-            speed_scale: crate::motion::MotionParams::default().speed_scale,
+            speed_scale: d.speed_scale,
+            pose_tolerance_m: d.pose_tolerance,
         }
     }
 }
@@ -497,6 +503,7 @@ impl MotionRaw {
     pub fn params(&self) -> crate::motion::MotionParams {
         crate::motion::MotionParams {
             speed_scale: self.speed_scale,
+            pose_tolerance: self.pose_tolerance_m,
             ..Default::default()
         }
     }
@@ -650,6 +657,12 @@ impl EdgeConfig {
 
         c.positive("motion.speed_scale", motion.speed_scale)?;
         c.range("motion.speed_scale", motion.speed_scale, 0.0, 1.0)?;
+        c.range(
+            "motion.pose_tolerance_m",
+            motion.pose_tolerance_m,
+            0.0,
+            0.02,
+        )?;
 
         c.range("sim.tick_hz", sim.tick_hz, 1.0, 1000.0)?;
         c.range("sim.depth_noise_m", sim.depth_noise_m, 0.0, 0.05)?;

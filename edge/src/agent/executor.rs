@@ -398,17 +398,33 @@ impl Agent {
         let action = self.plan[index].clone();
         let step = self.done.len() as u32 + 1;
         let q = self.joints;
+        // Refused twice in a row for a collision with a perceived object,
+        // the second time after a fresh look: the poses' error may explain
+        // the overlap (a neighbour's box a few millimetres into where the
+        // fingers go). The next tries may come that far into the perceived
+        // boxes, never into the table or a container.
+        let tolerant = self.refused_by_object
+            && self.cfg.motion.pose_tolerance > 0.0
+            && matches!(&self.repeated, Some((a, n)) if *a == action && *n >= 2);
+        let planner = if tolerant {
+            tracing::info!(
+                "{action:?}: refused twice for a collision with a perceived object; \
+                 planning with {:.0} mm of pose tolerance",
+                self.cfg.motion.pose_tolerance * 1e3
+            );
+            self.planner.tolerant()
+        } else {
+            self.planner
+        };
         let motion = match &action {
-            Action::Pick { object } => self.planner.pick(&q, state, *object),
+            Action::Pick { object } => planner.pick(&q, state, *object),
             Action::Place { object, target } => {
                 let label = state
                     .object(*object)
                     .map(|o| o.label.clone())
                     .unwrap_or_default();
                 match state.container(target.as_str()) {
-                    Some(c) => self
-                        .planner
-                        .place(&q, state, &label, motion::hang_of(&label), c),
+                    Some(c) => planner.place(&q, state, &label, motion::hang_of(&label), c),
                     None => Err(motion::MotionError::UnknownContainer(target.to_string())),
                 }
             }
@@ -429,6 +445,7 @@ impl Agent {
         );
         match motion {
             Ok(m) => {
+                self.refused_by_object = false;
                 tracing::debug!(
                     "step {step}: segments {:?} s",
                     m.segments
@@ -449,7 +466,10 @@ impl Agent {
                     self.advance(io, index, motion, 0, false, 0.0, 0.0);
                 }
             }
-            Err(e) => self.action_failed(io, index, e.to_string(), state),
+            Err(e) => {
+                self.refused_by_object = e.hits_perceived_object();
+                self.action_failed(io, index, e.to_string(), state)
+            }
         }
     }
 

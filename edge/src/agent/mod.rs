@@ -215,6 +215,9 @@ pub struct Agent {
     parked: bool,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
+    /// The last refusal of a motion was for a collision with a perceived
+    /// object (one whose pose may be off by the estimate's error).
+    refused_by_object: bool,
     /// Replies refusing the newest request outright (no valid plan, a goal
     /// the backend cannot plan, a request it cannot read).
     refusals: u32,
@@ -288,6 +291,7 @@ impl Agent {
             end_looked: false,
             parked: false,
             repeated: None,
+            refused_by_object: false,
             refusals: 0,
             guard: LimitGuard::default(),
             latest: None,

@@ -44,6 +44,12 @@ pub struct MotionParams {
     /// Clearance kept above everything in transit, and above the rim when
     /// releasing, metres.
     pub clearance: f64,
+    /// How far off a perceived object's pose may be, metres: once a fresh
+    /// look has repeated a refusal for a collision with a perceived object,
+    /// the next try may come this far into that object's box
+    /// ([`Scene::with_object_slack`](crate::collision::Scene::with_object_slack)).
+    /// 0 turns the tolerant try off.
+    pub pose_tolerance: f64,
 }
 
 impl Default for MotionParams {
@@ -53,6 +59,7 @@ impl Default for MotionParams {
             waypoint_step: 0.02,
             min_transit: 0.30,
             clearance: 0.05,
+            pose_tolerance: 0.004,
         }
     }
 }
@@ -78,6 +85,14 @@ pub enum MotionError {
 }
 
 impl MotionError {
+    /// A collision with a perceived object (not the table or a container,
+    /// fixtures of the workcell): the obstacle names
+    /// [`Scene::from_state`](crate::collision::Scene::from_state) gives
+    /// objects.
+    pub fn hits_perceived_object(&self) -> bool {
+        matches!(self, MotionError::Collision { hit, .. } if hit.contains(" would hit object "))
+    }
+
     /// The failure code a plan request carries.
     pub fn code(&self) -> &'static str {
         match self {
@@ -202,6 +217,59 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_neighbour_perceived_millimetres_in_the_fingers_way_is_passed_only_with_pose_tolerance() {
+        // A cube boxed in by four baseballs whose perceived boxes reach to
+        // within 3.9 cm of its centre: every grasp's fingers (4.2 cm out
+        // even pre-shaped) would go 2.5 mm into one. Off by the poses'
+        // error, the tolerant planner passes them; 6.5 mm in, it refuses.
+        let boxed_in = |d: f64| {
+            let (_, mut state) = s1();
+            state.objects.clear();
+            let at = |id: u32, label: &str, p: [f64; 3]| proact_protocol::Object {
+                id,
+                label: label.into(),
+                pose: proact_protocol::Pose {
+                    p,
+                    q: [0.0, 0.0, 0.0, 1.0],
+                },
+                location: proact_protocol::Location::Table,
+                confidence: 1.0,
+            };
+            state.objects.push(at(1, "cube", [0.5, -0.2, 0.025]));
+            for (k, (dx, dy)) in [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)]
+                .iter()
+                .enumerate()
+            {
+                let id = k as u32 + 2;
+                state
+                    .objects
+                    .push(at(id, "baseball", [0.5 + dx, -0.2 + dy, 0.0365]));
+            }
+            state
+        };
+        let q = panda::READY;
+        let plain = Planner::default();
+        let tolerant = plain.tolerant();
+        assert_eq!(tolerant.params.pose_tolerance, 0.004);
+        let close = boxed_in(0.0365 + 0.039);
+        let refused = plain.pick(&q, &close, 1);
+        assert!(
+            matches!(&refused, Err(e) if e.hits_perceived_object()),
+            "{refused:?}"
+        );
+        tolerant.pick(&q, &close, 1).expect("within the pose error");
+        let closer = boxed_in(0.0365 + 0.035);
+        let refused = tolerant.pick(&q, &closer, 1);
+        assert!(
+            matches!(&refused, Err(e) if e.hits_perceived_object()),
+            "6.5 mm in is more than the pose error: {refused:?}"
+        );
+        // Clear of them, both plan.
+        let apart = boxed_in(0.0365 + 0.045);
+        plain.pick(&q, &apart, 1).expect("room for the fingers");
     }
 
     #[test]

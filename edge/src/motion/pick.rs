@@ -176,7 +176,7 @@ impl Planner {
         let transit = self.transit(state, hang);
         let yaw0 = Self::tcp_yaw(q0);
         let name = format!("object {object}");
-        let scene = Scene::from_state(state, &[object]);
+        let scene = self.scene(state, &[object]);
         let half = crate::collision::half_extents(&o.label);
         let obj_pose = crate::collision::box_pose(&o.label, &o.pose);
         let (lift_scene, cleared) = scene

@@ -66,11 +66,38 @@ pub(super) fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Planner {
     pub params: MotionParams,
+    /// How far into a perceived object's box a plan may go, metres
+    /// ([`Planner::tolerant`]); 0 for every first try.
+    object_slack: f64,
 }
 
 impl Planner {
     pub fn new(params: MotionParams) -> Self {
-        Self { params }
+        Self {
+            params,
+            object_slack: 0.0,
+        }
+    }
+
+    /// The same planner allowed [`MotionParams::pose_tolerance`] into the
+    /// boxes of perceived objects: for a try after a fresh look repeated a
+    /// refusal for a collision with one, which the estimated poses' error
+    /// may explain.
+    pub fn tolerant(&self) -> Self {
+        Self {
+            object_slack: self.params.pose_tolerance,
+            ..*self
+        }
+    }
+
+    /// The scene of `state` without `ignore`, with this planner's slack.
+    pub(super) fn scene(&self, state: &EnvState, ignore: &[proact_protocol::ObjectId]) -> Scene {
+        let scene = Scene::from_state(state, ignore);
+        if self.object_slack > 0.0 {
+            scene.with_object_slack(self.object_slack)
+        } else {
+            scene
+        }
     }
 
     /// TCP height that clears every object and container top, with
@@ -407,7 +434,7 @@ impl Planner {
         let transit = self.transit(state, hang);
         let spot = release_spot(state, target, label, transit);
         let centre = spot.at;
-        let scene = Scene::from_state(
+        let scene = self.scene(
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
         );

@@ -447,6 +447,9 @@ impl<S: Segmenter> Estimator<S> {
                     grasp,
                     self.params.icp,
                     &rests,
+                    // Between the fingers nothing stands between it and
+                    // the camera but the hand.
+                    !in_hand,
                 ) else {
                     continue;
                 };
@@ -525,8 +528,8 @@ impl<S: Segmenter> Estimator<S> {
                 }
             }
             (false, Some(i)) => {
-                let settled = self.settle(&self.tracks[i]);
                 let put_down = std::mem::take(&mut self.letting_go);
+                let settled = self.settle(&self.tracks[i], put_down);
                 let tr = &mut self.tracks[i];
                 tr.held = None;
                 tr.pose = settled;
@@ -538,13 +541,16 @@ impl<S: Segmenter> Estimator<S> {
     }
 
     /// Where a released object comes to rest: straight down onto a
-    /// container's floor or the table — or onto the top of a tracked
-    /// object below, never into it — orientation kept. A prediction until
-    /// the camera sees it again (generated G1-0093: a mustard bottle taken
-    /// from the hand right over another was believed on the table inside
-    /// the other, whose detection then confirmed it: two tracks for one
-    /// bottle).
-    fn settle(&self, tr: &Track) -> Isometry3<f64> {
+    /// container's floor or the table — or, taken from the hand or lost
+    /// (not `put_down` where the planner found room), onto the top of a
+    /// tracked object below, never into it — orientation kept. A
+    /// prediction until the camera sees it again (generated G1-0093: a
+    /// mustard bottle taken from the hand right over another was believed
+    /// on the table inside the other, whose detection then confirmed it:
+    /// two tracks for one bottle; put down beside a neighbour whose box
+    /// reached under its centre, one was believed on top of it and
+    /// removed as soon as that spot showed empty, G7-0247).
+    fn settle(&self, tr: &Track, put_down: bool) -> Isometry3<f64> {
         let p = tr.pose.translation.vector;
         let half = self.models.get(tr.label()).map_or(0.03, |m| m.half_height);
         let floor = self
@@ -555,7 +561,7 @@ impl<S: Segmenter> Estimator<S> {
         let floor = self
             .tracks
             .iter()
-            .filter(|t| t.id != tr.id && t.held.is_none())
+            .filter(|t| !put_down && t.id != tr.id && t.held.is_none())
             .filter_map(|t| {
                 let m = self.models.get(t.label())?;
                 let c = t.pose.translation.vector;
@@ -658,21 +664,10 @@ impl<S: Segmenter> Estimator<S> {
         };
         let refined = (pose_mask && shift < 0.02).then(|| pose::icp(model, &o.points, last, icp));
         let fit = match refined {
-            Some(f) if rests(&f.pose) => Some(f),
             // ICP from the last pose that slid off every support (along a
-            // partial view) is no refinement: estimate afresh — and where
-            // the last pose rested nowhere either, keep the refinement
-            // unless a fresh estimate finds a pose at rest (generated
-            // G1-0009: a cube behind a tall wall refined from an estimate
-            // the camera saw through, 4 cm from where it stood).
-            Some(f) => {
-                let fresh = pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests);
-                match fresh {
-                    Some(n) if rests(&n.pose) || rests(&last) => Some(n),
-                    _ => Some(f),
-                }
-            }
-            None => pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests),
+            // partial view) is no refinement: estimate afresh.
+            Some(f) if rests(&f.pose) || !rests(&last) => Some(f),
+            _ => pose::estimate_where(model, &o.points, eye, Some(last), icp, &rests, true),
         };
         let tr = &mut self.tracks[ti];
         if let Some(fit) = fit {

@@ -535,7 +535,7 @@ pub fn estimate(
     prior: Option<Isometry3<f64>>,
     params: IcpParams,
 ) -> Option<Fit> {
-    estimate_where(model, observed, camera_eye, prior, params, &|_| true)
+    estimate_where(model, observed, camera_eye, prior, params, &|_| true, false)
 }
 
 /// [`estimate`] among the poses `plausible` accepts (e.g. resting on a
@@ -543,6 +543,11 @@ pub fn estimate(
 /// fitting one it refuses — a partial view (a sliver past an occluder) fits
 /// many poses — and the prior's fit wins unless another is better by
 /// [`PRIOR_SLACK`]. When it accepts none, the best fit overall.
+/// `past_occluders`: the view may be the far side of an object whose near
+/// side something hides (a basket wall between it and the camera), so
+/// centres towards the camera are tried too when nothing else is
+/// plausible; not for an object between the fingers, where a pose that
+/// merely touches the hand can fit far from the grasp (generated G7-0953).
 pub fn estimate_where(
     model: &Model,
     observed: &[Point3<f64>],
@@ -550,6 +555,7 @@ pub fn estimate_where(
     prior: Option<Isometry3<f64>>,
     params: IcpParams,
     plausible: &dyn Fn(&Isometry3<f64>) -> bool,
+    past_occluders: bool,
 ) -> Option<Fit> {
     if observed.len() < 10 {
         return None;
@@ -621,7 +627,7 @@ pub fn estimate_where(
     // 2 cm strip of its top; every fit away from the camera was seen
     // through, the best of them stood 4 cm off, and the grasp closed on
     // nothing four times).
-    if !fits.iter().any(|f| plausible(&f.pose)) {
+    if past_occluders && !fits.iter().any(|f| plausible(&f.pose)) {
         let near_top = Vector3::new(
             c.x - level.x * model.min_half_extent,
             c.y - level.y * model.min_half_extent,
@@ -816,17 +822,31 @@ mod tests {
         let on_table =
             |p: &Isometry3<f64>| (p.translation.z - model.reach_below(&p.rotation)).abs() < 0.02;
         let free = estimate(&model, &part, &eye(), None, IcpParams::default()).expect("fits");
-        let fit = estimate_where(&model, &part, &eye(), None, IcpParams::default(), &on_table)
-            .expect("fits");
+        let fit = estimate_where(
+            &model,
+            &part,
+            &eye(),
+            None,
+            IcpParams::default(),
+            &on_table,
+            false,
+        )
+        .expect("fits");
         // Unconstrained, the few points fit the box on its side in mid-air.
         assert!(!on_table(&free.pose), "{free:?}");
         assert!(on_table(&fit.pose), "{fit:?}");
         let (dp, _) = pose_error(&model, &fit.pose, &truth);
         assert!(dp < 0.025, "{dp}");
         // Nothing at rest fits: the best fit overall.
-        let nowhere = estimate_where(&model, &part, &eye(), None, IcpParams::default(), &|_| {
-            false
-        });
+        let nowhere = estimate_where(
+            &model,
+            &part,
+            &eye(),
+            None,
+            IcpParams::default(),
+            &|_| false,
+            true,
+        );
         assert_eq!(nowhere.map(|f| f.pose), Some(free.pose));
     }
 
