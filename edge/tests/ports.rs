@@ -279,6 +279,10 @@ struct Run {
 }
 
 fn setup(faults: Faults) -> Run {
+    setup_with(faults, MotionParams::default())
+}
+
+fn setup_with(faults: Faults, motion: MotionParams) -> Run {
     let workcell = Workcell::parse(CELL, std::path::Path::new("bench-cell.toml")).expect("valid");
     let robot = RobotId::new("r1").expect("id");
     let cfg = AgentConfig {
@@ -287,7 +291,7 @@ fn setup(faults: Faults) -> Run {
         relevance_filter: false,
         strategy: Strategy::Proact,
         perception: EstimatorParams::default(),
-        motion: MotionParams::default(),
+        motion,
         camera: Camera::default_tabletop(),
         tick_hz: 1.0 / DT,
         image: Encoding::Jpeg { quality: 80 },
@@ -393,6 +397,65 @@ fn a_pick_the_driver_refuses_fails_the_action_and_asks_again_with_the_failure() 
         r.log.lock().expect("log").followed.is_empty(),
         "nothing moved"
     );
+}
+
+/// A cube boxed in by four baseballs as perception reports them, each box
+/// 2.5 mm into where the fingers go: the count of pick refusals before a
+/// pick runs (or the episode ends), and whether it ran.
+fn boxed_in_pick(motion: MotionParams) -> (usize, bool) {
+    let mut r = setup_with(Faults::default(), motion);
+    let goal: Goal = proact_protocol::decode(
+        br#"{"v":1,"text":"The cube into the red basket.","assign":{"cube":"red_basket"}}"#,
+    )
+    .expect("goal");
+    r.cell.agent.set_goal(goal);
+    {
+        let mut scene = r.scene.lock().expect("scene");
+        let d = 0.0365 + 0.039;
+        for (k, (dx, dy)) in [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)]
+            .iter()
+            .enumerate()
+        {
+            let id = k as u32 + 2;
+            scene
+                .objects
+                .push(object(id, "baseball", [0.45 + dx, *dy, 0.0365]));
+        }
+    }
+    r.run(
+        |_, _, _| {},
+        |l| {
+            l.events
+                .iter()
+                .any(|e| matches!(e.body, EventBody::ActionFinished { .. }))
+        },
+    );
+    let refusals = r
+        .link
+        .events
+        .iter()
+        .filter(|e| {
+            matches!(&e.body, EventBody::ActionFailed { reason, .. }
+                if reason.contains("would hit object"))
+        })
+        .count();
+    let picked = r.log.lock().expect("log").grips.contains(&Grip::Close);
+    (refusals, picked)
+}
+
+#[test]
+fn a_refusal_a_fresh_look_repeats_is_retried_within_the_pose_tolerance() {
+    // Issue 16: a false collision from pose error must not end the
+    // episode after four identical refusals. Twice refused (the second
+    // after a fresh look), the third try may come 4 mm into the perceived
+    // boxes, and the pick runs.
+    assert_eq!(boxed_in_pick(MotionParams::default()), (2, true));
+    // Without the tolerance, four refusals and the episode ends.
+    let strict = MotionParams {
+        pose_tolerance: 0.0,
+        ..MotionParams::default()
+    };
+    assert_eq!(boxed_in_pick(strict), (4, false));
 }
 
 #[test]
