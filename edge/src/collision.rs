@@ -6,24 +6,47 @@
 //! bounding boxes at their perceived poses).
 //!
 //! The scene is built from the perceived `EnvState`, so what the robot
-//! avoids is what it believes is there. Links are checked against the
-//! table and containers, the fingers and a held object against everything
-//! (objects are bounding boxes: links passing near a box are not refused). Motion planning checks every IK
-//! waypoint (at most 2 cm apart, well under the link radius).
+//! avoids is what it believes is there. The fingers and a held object are
+//! checked against everything by boxes; the links against the table and
+//! containers, and against each perceived object's convex hull (of its CAD
+//! mesh, at its perceived pose) with [`LINK_MARGIN`] to spare — tighter
+//! than its box, so a wrist passing beside a tall neighbour's corner is
+//! not refused, a forearm sweeping through a mug is.
+//!
+//! Resolution: motion planning checks every IK waypoint (at most 2 cm of
+//! TCP travel apart) and, where a joint frame would move further between
+//! two, configurations between them: no joint frame moves more than
+//! [`RESOLUTION`] (3 cm) between two checks. A point of a link lies on the
+//! segment between two frames, so it moves no more than they do: under
+//! twice the thinnest capsule's radius (4.5 cm), no obstacle of any
+//! thickness can pass between two checks of a link unseen.
 
 use nalgebra::{Isometry3, Point3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
 use parry3d::math::{Pose, Rot3, Vector};
 use parry3d::query;
-use parry3d::shape::{Capsule, Cuboid, Shape};
+use parry3d::shape::{Capsule, ConvexPolyhedron, Cuboid, Shape};
 use proact_model::panda::{self, Joints};
 use proact_protocol::{EnvState, Location, ObjectId};
+use std::collections::HashMap;
+use std::sync::{Arc, OnceLock};
 
 /// Radii of the capsules standing for links 3–7 and the wrist (link 7 to
 /// the flange), metres.
 pub const LINK_RADII: [f64; 5] = [0.06, 0.06, 0.055, 0.05, 0.045];
 /// The capsules' names, in [`LINK_RADII`]'s order.
 const LINK_NAMES: [&str; 5] = ["link 3", "link 4", "link 5", "link 6", "link 7"];
+/// The most any joint frame moves between two checked configurations of a
+/// motion, metres ([`Scene::collision_between`]): under twice the thinnest
+/// link capsule's radius (4.5 cm), so no obstacle of any thickness passes
+/// between two checks of a link unseen; and under the smallest extent of
+/// any library object (3 cm), for the fingers.
+pub const RESOLUTION: f64 = 0.03;
+
+/// How far the links keep from a perceived object's convex hull, metres
+/// (on top of the capsules' radii): room for the pose's error.
+pub const LINK_MARGIN: f64 = 0.01;
+
 /// Thickness assumed for container walls and floors, metres.
 pub const WALL: f64 = 0.008;
 
@@ -54,6 +77,32 @@ struct Obstacle {
     wall: bool,
     /// Its world-aligned bounding box, for a cheap first test.
     aabb: Aabb,
+    /// An object's convex hull (object frame) and its pose: what the
+    /// links are checked against.
+    hull: Option<(Pose, Arc<ConvexPolyhedron>, Aabb)>,
+}
+
+/// The convex hull of a library object's CAD mesh, in its own frame, by
+/// label; built once.
+fn hull(label: &str) -> Option<Arc<ConvexPolyhedron>> {
+    static HULLS: OnceLock<HashMap<&'static str, Arc<ConvexPolyhedron>>> = OnceLock::new();
+    HULLS
+        .get_or_init(|| {
+            proact_model::objects::OBJECTS
+                .iter()
+                .filter_map(|k| {
+                    let points: Vec<Vector> = k
+                        .mesh()
+                        .vertices
+                        .iter()
+                        .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
+                        .collect();
+                    ConvexPolyhedron::from_convex_hull(&points).map(|h| (k.label, Arc::new(h)))
+                })
+                .collect()
+        })
+        .get(label)
+        .cloned()
 }
 
 impl Obstacle {
@@ -79,6 +128,7 @@ impl Obstacle {
             container,
             wall: false,
             aabb,
+            hull: None,
         }
     }
 }
@@ -151,6 +201,8 @@ pub struct Scene {
     /// A held object rising straight up off the table it stands on (a
     /// pick stopped just after the grasp): not checked against the table.
     off_table: bool,
+    /// How far the links keep from objects' hulls, metres.
+    link_margin: f64,
 }
 
 /// Half extents of a library object (a 5 cm cube for unknown labels).
@@ -217,18 +269,25 @@ impl Scene {
             if ignore.contains(&o.id) || o.location == Location::Gripper {
                 continue;
             }
-            obstacles.push(Obstacle::new(
+            let mut ob = Obstacle::new(
                 format!("object {} ({})", o.id, o.label),
                 pose(&box_pose(&o.label, &o.pose)),
                 cuboid(half_extents(&o.label)),
                 true,
                 None,
-            ));
+            );
+            ob.hull = hull(&o.label).map(|h| {
+                let at = pose(&crate::isometry(&o.pose));
+                let aabb = h.compute_aabb(&at);
+                (at, h, aabb)
+            });
+            obstacles.push(ob);
         }
         Self {
             obstacles,
             lifting_from: None,
             off_table: false,
+            link_margin: LINK_MARGIN,
         }
     }
 
@@ -248,15 +307,25 @@ impl Scene {
             ob.shape = Cuboid::new(Vector::new(shrink(h.x), shrink(h.y), shrink(h.z)));
             ob.aabb = ob.shape.compute_aabb(&ob.pose);
         }
+        // The links may come as much closer to the objects' hulls.
+        out.link_margin = (out.link_margin - slack).max(0.0);
         out
+    }
+
+    /// The same scene with the links kept `margin` metres from objects'
+    /// hulls ([`LINK_MARGIN`] by default).
+    pub fn with_link_margin(&self, margin: f64) -> Self {
+        Self {
+            link_margin: margin.max(0.0),
+            ..self.clone()
+        }
     }
 
     /// The same scene for lifting a held object straight out of `container`.
     pub fn lifting_out_of(&self, container: Option<&str>) -> Self {
         Self {
-            obstacles: self.obstacles.clone(),
             lifting_from: container.map(str::to_owned),
-            off_table: self.off_table,
+            ..self.clone()
         }
     }
 
@@ -291,9 +360,32 @@ impl Scene {
                 obstacles,
                 lifting_from: self.lifting_from.clone(),
                 off_table: self.off_table,
+                link_margin: self.link_margin,
             },
             cleared,
         )
+    }
+
+    /// What the arm touches on its way from `a` (checked before) to `b`,
+    /// if anything: `b`, and configurations between them (linear in joint
+    /// space, as the trajectory passes) wherever a joint frame would
+    /// otherwise move more than [`RESOLUTION`] between two checks.
+    pub fn collision_between(&self, a: &Joints, b: &Joints, hand: Hand) -> Option<String> {
+        let (fa, fb) = (panda::link_frames(a), panda::link_frames(b));
+        let moved = fa
+            .iter()
+            .zip(&fb)
+            .map(|(x, y)| (x.translation.vector - y.translation.vector).norm())
+            .fold(0.0, f64::max);
+        let n = (moved / RESOLUTION).ceil().max(1.0) as usize;
+        for k in 1..n {
+            let f = k as f64 / n as f64;
+            let q: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f);
+            if let Some(hit) = self.collision(&q, hand) {
+                return Some(hit);
+            }
+        }
+        self.collision(b, hand)
     }
 
     /// What the arm at `q`, its hand as `hand`, touches, if anything.
@@ -382,20 +474,33 @@ impl Scene {
                 Box::new(cuboid(h.half)),
             ));
         }
+        let margin = self.link_margin as f32;
         for (name, p, shape) in &parts {
             let is_link = name.starts_with("link");
             let is_held = *name == "the held object";
             let part_box = shape.compute_aabb(p);
             for (k, ob) in self.obstacles.iter().enumerate() {
-                // Boxes apart: shapes apart (most pairs end here).
-                if !part_box.intersects(&ob.aabb) {
+                // The links against an object: its hull, the margin kept
+                // (a wrist passing a few millimetres from a tall
+                // neighbour's box corner is common in a crowded basket and
+                // harmless to its real shape; a link through it is not).
+                if is_link && ob.object {
+                    let Some((at, h, aabb)) = &ob.hull else {
+                        continue;
+                    };
+                    if !part_box.loosened(margin).intersects(aabb) {
+                        continue;
+                    }
+                    let near = query::distance(p, shape.as_ref(), at, h.as_ref())
+                        .map(|d| d.distance <= margin)
+                        .unwrap_or(false);
+                    if near {
+                        return Some((name, k));
+                    }
                     continue;
                 }
-                // The links against objects are left out: objects are
-                // known as bounding boxes, and a wrist passing a few
-                // millimetres from a tall neighbour's box is common in a
-                // crowded basket and harmless to the object's real shape.
-                if is_link && ob.object {
+                // Boxes apart: shapes apart (most pairs end here).
+                if !part_box.intersects(&ob.aabb) {
                     continue;
                 }
                 if is_held && ob.container.is_some() && ob.container == self.lifting_from {
@@ -429,6 +534,68 @@ mod tests {
         let w = proact_sim::world::World::new(&s, 30.0);
         let st = w.truth(&RobotId::new("r1").expect("id"), 0);
         (w, st)
+    }
+
+    /// A state with one `label` at `p` (upright) and nothing else.
+    fn one(label: &str, p: [f64; 3]) -> EnvState {
+        let (_, mut st) = s1();
+        st.containers.clear();
+        st.objects.truncate(1);
+        st.objects[0].label = label.into();
+        st.objects[0].pose = proact_protocol::Pose {
+            p,
+            q: [0.0, 0.0, 0.0, 1.0],
+        };
+        st.objects[0].location = Location::Table;
+        st
+    }
+
+    #[test]
+    fn a_forearm_through_a_mug_is_a_collision_and_a_ball_beyond_the_margin_is_not() {
+        // Issue 16: links were checked against the table and containers
+        // only; a forearm sweeping through a mug passed.
+        let q = panda::READY;
+        let frames = panda::link_frames(&q);
+        // Halfway along link 4 (between the frames of joints 4 and 5).
+        let mid = (frames[3].translation.vector + frames[4].translation.vector) / 2.0;
+        let st = one("mug", [mid.x, mid.y, mid.z]);
+        let hit = Scene::from_state(&st, &[])
+            .collision(&q, Hand::OPEN)
+            .expect("the forearm is inside the mug");
+        assert!(hit.starts_with("link") && hit.contains("(mug)"), "{hit}");
+        // Beside the link, beyond its radius and the margin from the
+        // ball's hull: clear; within the margin: not.
+        let axis = (frames[4].translation.vector - frames[3].translation.vector).normalize();
+        let n = axis.cross(&nalgebra::Vector3::z()).normalize();
+        let beside = |gap: f64| {
+            let c = mid + n * (LINK_RADII[1] + 0.0365 + gap);
+            Scene::from_state(&one("baseball", [c.x, c.y, c.z]), &[]).collision(&q, Hand::OPEN)
+        };
+        assert_eq!(beside(LINK_MARGIN + 0.003), None);
+        assert!(beside(LINK_MARGIN - 0.004).is_some(), "within the margin");
+    }
+
+    #[test]
+    fn no_obstacle_passes_unseen_between_two_checked_configurations() {
+        // A joint-space step that carries link 7 across a cube between
+        // two clear configurations: both ends clear, the way between not.
+        let a = panda::READY;
+        let mut b = a;
+        b[0] += 0.9;
+        let fa = panda::link_frames(&a);
+        let fb = panda::link_frames(&b);
+        let halfway: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * 0.5);
+        let m = panda::link_frames(&halfway)[6].translation.vector;
+        let st = one("cube", [m.x, m.y, m.z]);
+        let scene = Scene::from_state(&st, &[]);
+        assert_eq!(scene.collision(&a, Hand::OPEN), None);
+        assert_eq!(scene.collision(&b, Hand::OPEN), None);
+        let moved = (fa[6].translation.vector - fb[6].translation.vector).norm();
+        assert!(moved > 0.2, "a long step: {moved}");
+        let hit = scene
+            .collision_between(&a, &b, Hand::OPEN)
+            .expect("the cube lies on the way");
+        assert!(hit.contains("(cube)"), "{hit}");
     }
 
     #[test]

@@ -220,6 +220,66 @@ mod tests {
     }
 
     #[test]
+    fn no_link_passes_through_a_tall_bottle_beside_the_object_picked() {
+        // Issue 16: a tall object between the arm and its target is gone
+        // around or the pick refused, never passed through (generated
+        // G1-0070: link 4 through a mustard bottle on the way down). Every
+        // millisecond of every planned pick (the timed trajectory, not only
+        // the checked waypoints), no link touches the bottle's hull: the
+        // planning margin covers the way between them.
+        let (_, base) = s1();
+        let at = |id: u32, label: &str, p: [f64; 3]| proact_protocol::Object {
+            id,
+            label: label.into(),
+            pose: proact_protocol::Pose {
+                p,
+                q: [0.0, 0.0, 0.0, 1.0],
+            },
+            location: proact_protocol::Location::Table,
+            confidence: 1.0,
+        };
+        let mut planned = 0;
+        for (cx, cy) in [(0.35, -0.3), (0.55, 0.0), (0.3, 0.25), (0.65, -0.35)] {
+            for k in 0..8 {
+                let a = f64::from(k) * std::f64::consts::FRAC_PI_4;
+                let bottle = [cx + 0.1 * a.cos(), cy + 0.1 * a.sin(), 0.095];
+                let mut state = base.clone();
+                state.containers.clear();
+                state.objects = vec![
+                    at(1, "cube", [cx, cy, 0.025]),
+                    at(2, "mustard_bottle", bottle),
+                ];
+                let Ok(m) = Planner::default().pick(&panda::READY, &state, 1) else {
+                    continue;
+                };
+                planned += 1;
+                let only_bottle = EnvState {
+                    objects: vec![state.objects[1].clone()],
+                    ..state.clone()
+                };
+                let scene = Scene::from_state(&only_bottle, &[]).with_link_margin(0.0);
+                for (si, seg) in m.segments.iter().enumerate() {
+                    let Segment::Move(path) = seg else { continue };
+                    let n = (path.duration() * 1e3).ceil() as usize;
+                    for i in 0..=n {
+                        let q = path.state(i as f64 * 1e-3).q;
+                        if let Some(hit) = scene.collision(&q, crate::collision::Hand::Open(0.0)) {
+                            assert!(
+                                !hit.starts_with("link"),
+                                "cube at ({cx}, {cy}), bottle at {bottle:?}: seg {si} t {i} of {n} ms: {hit}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            planned >= 24,
+            "most picks beside a bottle plan: {planned} of 32"
+        );
+    }
+
+    #[test]
     fn a_neighbour_perceived_millimetres_in_the_fingers_way_is_passed_only_with_pose_tolerance() {
         // A cube boxed in by four baseballs whose perceived boxes reach to
         // within 3.9 cm of its centre: every grasp's fingers (4.2 cm out

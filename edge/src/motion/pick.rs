@@ -285,10 +285,14 @@ impl Planner {
                                 MotionError::Discontinuous { .. } | MotionError::Unreachable { .. }
                             );
                             // A collision on the way over (not on the way
-                            // down) may be avoided backwards.
+                            // down), or of a link on the way down (the
+                            // elbow or the wrist against a tall neighbour),
+                            // may be avoided backwards: from another of the
+                            // arm's configurations at the grasp.
                             let on_the_way = matches!(
                                 &e,
-                                MotionError::Collision { what, .. } if !what.starts_with("down")
+                                MotionError::Collision { what, hit }
+                                    if !what.starts_with("down") || hit.starts_with("link")
                             );
                             first_error.get_or_insert(e);
                             if !ik_failed && !on_the_way {
@@ -396,6 +400,16 @@ impl Planner {
             from.z.max(way.over.z),
         );
         for at_grasp in ik::solutions(&down(way.grasp, way.yaw), q) {
+            // The line up checks each configuration after its first: the
+            // grasp itself is checked here (a link of one of the arm's
+            // configurations there can stand in a tall neighbour).
+            if let Some(hit) = descending.0.collision(&at_grasp, descending.1) {
+                first_error.get_or_insert(MotionError::Collision {
+                    what: down_name.to_owned(),
+                    hit,
+                });
+                continue;
+            }
             let mut top = at_grasp;
             let mut up = match self.line_points(
                 &mut top, way.grasp, way.over, way.yaw, way.yaw, down_name, descending,

@@ -179,7 +179,7 @@ impl Planner {
                 })?;
             }
             for next in steps {
-                if let Some(hit) = check.0.collision(&next, check.1) {
+                if let Some(hit) = check.0.collision_between(q, &next, check.1) {
                     return Err(MotionError::Collision {
                         what: what.to_owned(),
                         hit,
@@ -371,7 +371,9 @@ impl Planner {
             let tilt = if z >= high { HIGH_TILT } else { MAX_TILT };
             if z < floor
                 || pointing.dot(&-Vector3::z()) < tilt.cos()
-                || check.0.collision(&q, check.1).is_some()
+                || points
+                    .last()
+                    .is_some_and(|last| check.0.collision_between(last, &q, check.1).is_some())
             {
                 return None;
             }
