@@ -486,6 +486,9 @@ pub struct MotionRaw {
     /// after a fresh look repeated a refusal for a collision with a
     /// perceived object, the next try may come this far into its box.
     pub pose_tolerance_m: f64,
+    /// How far the links keep from a perceived object's convex hull,
+    /// metres, [0, 0.05].
+    pub link_margin_m: f64,
 }
 
 impl Default for MotionRaw {
@@ -494,6 +497,7 @@ impl Default for MotionRaw {
         Self {
             speed_scale: d.speed_scale,
             pose_tolerance_m: d.pose_tolerance,
+            link_margin_m: d.link_margin,
         }
     }
 }
@@ -504,6 +508,7 @@ impl MotionRaw {
         crate::motion::MotionParams {
             speed_scale: self.speed_scale,
             pose_tolerance: self.pose_tolerance_m,
+            link_margin: self.link_margin_m,
             ..Default::default()
         }
     }
@@ -663,6 +668,7 @@ impl EdgeConfig {
             0.0,
             0.02,
         )?;
+        c.range("motion.link_margin_m", motion.link_margin_m, 0.0, 0.05)?;
 
         c.range("sim.tick_hz", sim.tick_hz, 1.0, 1000.0)?;
         c.range("sim.depth_noise_m", sim.depth_noise_m, 0.0, 0.05)?;
@@ -771,9 +777,23 @@ mod tests {
 
     #[test]
     fn the_speed_scale_reaches_the_motion_planner() {
-        let c = load(&["motion.speed_scale=0.2"]).expect("valid");
+        let c = load(&[
+            "motion.speed_scale=0.2",
+            "motion.link_margin_m=0.02",
+            "motion.pose_tolerance_m=0",
+        ])
+        .expect("valid");
         let a = crate::agent::AgentConfig::from_edge(&c);
         assert_eq!(a.motion.speed_scale, 0.2);
+        assert_eq!(a.motion.link_margin, 0.02);
+        assert_eq!(a.motion.pose_tolerance, 0.0);
+        for bad in ["motion.link_margin_m=-0.01", "motion.pose_tolerance_m=0.5"] {
+            let e = load(&[bad]).expect_err("out of range").to_string();
+            assert!(
+                e.contains(bad.split('=').next().unwrap_or("")),
+                "{bad}: {e}"
+            );
+        }
         let d = crate::agent::AgentConfig::from_edge(&load(&[]).expect("defaults"));
         assert_eq!(d.motion, crate::motion::MotionParams::default());
     }

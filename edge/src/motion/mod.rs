@@ -50,6 +50,9 @@ pub struct MotionParams {
     /// ([`Scene::with_object_slack`](crate::collision::Scene::with_object_slack)).
     /// 0 turns the tolerant try off.
     pub pose_tolerance: f64,
+    /// How far the links keep from a perceived object's convex hull,
+    /// metres ([`LINK_MARGIN`](crate::collision::LINK_MARGIN) by default).
+    pub link_margin: f64,
 }
 
 impl Default for MotionParams {
@@ -60,6 +63,7 @@ impl Default for MotionParams {
             min_transit: 0.30,
             clearance: 0.05,
             pose_tolerance: 0.004,
+            link_margin: crate::collision::LINK_MARGIN,
         }
     }
 }

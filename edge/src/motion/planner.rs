@@ -92,7 +92,7 @@ impl Planner {
 
     /// The scene of `state` without `ignore`, with this planner's slack.
     pub(super) fn scene(&self, state: &EnvState, ignore: &[proact_protocol::ObjectId]) -> Scene {
-        let scene = Scene::from_state(state, ignore);
+        let scene = Scene::from_state(state, ignore).with_link_margin(self.params.link_margin);
         if self.object_slack > 0.0 {
             scene.with_object_slack(self.object_slack)
         } else {
