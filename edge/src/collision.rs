@@ -45,7 +45,7 @@ pub const RESOLUTION: f64 = 0.03;
 
 /// How far the links keep from a perceived object's convex hull, metres
 /// (on top of the capsules' radii): room for the pose's error.
-pub const LINK_MARGIN: f64 = 0.01;
+pub const LINK_MARGIN: f64 = 0.005;
 
 /// Thickness assumed for container walls and floors, metres.
 pub const WALL: f64 = 0.008;
