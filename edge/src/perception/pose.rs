@@ -585,24 +585,22 @@ pub fn estimate_where(
         c.y + level.y * model.min_half_extent,
         top - model.half_height,
     );
-    let hypotheses_at = |centres: &[Vector3<f64>]| {
-        let mut out = Vec::with_capacity(centres.len() * 8 + 1);
-        for centre in centres {
-            if model.rotation_free {
-                out.push(Isometry3::translation(centre.x, centre.y, centre.z));
-                continue;
-            }
-            for k in 0..8 {
-                out.push(Isometry3::from_parts(
-                    Translation3::from(*centre),
-                    UnitQuaternion::from_axis_angle(
-                        &Vector3::z_axis(),
-                        theta + f64::from(k) * std::f64::consts::FRAC_PI_4,
-                    ),
-                ));
-            }
-        }
-        out
+    // At each centre, 8 yaws about the principal axis (one for a model
+    // any turn fits).
+    let yaw = |k: u32| {
+        let turn = if model.rotation_free {
+            0.0
+        } else {
+            theta + f64::from(k) * std::f64::consts::FRAC_PI_4
+        };
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
+    };
+    let yaws = if model.rotation_free { 1 } else { 8 };
+    let hypotheses_at = |centres: &[Vector3<f64>]| -> Vec<Isometry3<f64>> {
+        centres
+            .iter()
+            .flat_map(|c| (0..yaws).map(move |k| Isometry3::from_parts((*c).into(), yaw(k))))
+            .collect()
     };
     let mut hypotheses = hypotheses_at(&[pushed, below_top]);
     // The prior's hypothesis, by index: its fit is weighed apart below.
