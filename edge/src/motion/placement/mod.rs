@@ -73,9 +73,14 @@ impl Rect {
         da.hypot(db)
     }
 
-    /// Whether the two overlap (separating axis test).
+    /// Whether the two overlap (separating axis test, after a test of
+    /// bounding squares: most pairs a release spot weighs are far apart).
     fn overlaps(&self, other: &Rect) -> bool {
         let d = other.c - self.c;
+        let bound = self.half[0] + self.half[1] + other.half[0] + other.half[1];
+        if d.x.abs() >= bound || d.y.abs() >= bound {
+            return false;
+        }
         self.axes()
             .iter()
             .chain(other.axes().iter())
@@ -179,18 +184,17 @@ impl Item {
                 .all(|w| w.distance_to(&self.foot.c) >= self.wrist + self.gap)
     }
 
-    /// The yaws of its grasps whose fingers clear every rectangle of
-    /// `others` that stands as high as the fingers go, none when the wrist
-    /// would touch `walls`.
-    fn clear_yaws(&self, walls: &[Rect], others: &[(Rect, f64)]) -> Vec<(f64, f64)> {
+    /// The finger boxes of its grasps whose fingers clear every rectangle
+    /// of `others` that stands as high as the fingers go, none when the
+    /// wrist would touch `walls`.
+    fn clear_grasps(&self, walls: &[Rect], others: &[(Rect, f64)]) -> Vec<Rect> {
         if !self.wrist_clears(walls) {
             return Vec::new();
         }
         self.yaws
             .iter()
-            .copied()
-            .filter(|&(yaw, w)| {
-                let f = self.fingers(yaw, w);
+            .map(|&(yaw, w)| self.fingers(yaw, w))
+            .filter(|f| {
                 others
                     .iter()
                     .all(|(r, top)| !self.reaches_down_to(*top) || !f.overlaps(r))
@@ -217,11 +221,11 @@ struct Floor {
     finger_gap: f64,
 }
 
-/// A spot for an object and the grasps of it there that clear the walls
-/// and the objects inside.
+/// A spot for an object and the finger boxes of its grasps there that
+/// clear the walls and the objects inside.
 struct Spot {
     item: Item,
-    clear: Vec<(f64, f64)>,
+    clear: Vec<Rect>,
 }
 
 impl Floor {
@@ -344,7 +348,7 @@ impl Floor {
                 self.inside.iter().all(|o| !grown.overlaps(&o.foot))
             })
             .map(|item| Spot {
-                clear: item.clear_yaws(&self.walls, &self.fixed),
+                clear: item.clear_grasps(&self.walls, &self.fixed),
                 item,
             })
             .collect()
@@ -361,9 +365,9 @@ impl Floor {
         (r * 2e3).round() / 2e3
     }
 
-    /// The grasps of each object inside that clear the walls and the
-    /// others.
-    fn inside_clear(&self) -> Vec<Vec<(f64, f64)>> {
+    /// The finger boxes of the grasps of each object inside that clear the
+    /// walls and the others.
+    fn inside_clear(&self) -> Vec<Vec<Rect>> {
         (0..self.inside.len())
             .map(|i| {
                 let others: Vec<(Rect, f64)> = self
@@ -373,18 +377,16 @@ impl Floor {
                     .filter(|&(k, _)| k != self.walls.len() + i)
                     .map(|(_, r)| *r)
                     .collect();
-                self.inside[i].clear_yaws(&self.walls, &others)
+                self.inside[i].clear_grasps(&self.walls, &others)
             })
             .collect()
     }
 }
 
-/// Whether `by` standing where it is leaves none of the grasps `clear` of
-/// `of`.
-fn blocks(by: &Item, of: &Item, clear: &[(f64, f64)]) -> bool {
-    !clear
-        .iter()
-        .any(|&(yaw, w)| !of.reaches_down_to(by.top) || !of.fingers(yaw, w).overlaps(&by.foot))
+/// Whether `by` standing where it is leaves none of the grasps of `of`
+/// whose finger boxes are `clear`.
+fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
+    clear.is_empty() || (of.reaches_down_to(by.top) && clear.iter().all(|f| f.overlaps(&by.foot)))
 }
 
 /// Where in `target` to release an object of `label` (the one in the
@@ -423,9 +425,10 @@ pub(crate) fn release_spot(
     // leaves more objects pickable.
     let mut best: Option<(Choice, f64)> = None;
     let turns = release_turns(state, label);
+    let reach = Reach::new(target, carry);
     'scales: for scale in [1.0, 0.0] {
         for &turn in &turns {
-            let Some(c) = choose(state, target, label, carry, scale, turn) else {
+            let Some(c) = choose(state, target, label, &reach, scale, turn) else {
                 continue;
             };
             let all = c.pickable == c.total;
@@ -501,6 +504,63 @@ fn release_turns(state: &EnvState, label: &str) -> Vec<f64> {
     turns
 }
 
+/// Nearer the base axis than this, metres, a top-down hand may not turn to
+/// every finger yaw ([`proact_model::reach`]: about 0.245 m at grasp
+/// heights): a container reaching in closer is asked spot by spot.
+const SURE_INNER: f64 = 0.30;
+
+/// Whether the hand reaches release spots in one container at the carry
+/// height ([`proact_model::reach::reachable`], the rule the scenario
+/// validator asks), each spot asked once for all of [`release_spot`]'s
+/// turns and margins. The reach at a height is the ring between two
+/// circles about the base axis (rotationally symmetric), so a container
+/// whose four corners are reached and which lies wholly beyond
+/// [`SURE_INNER`] is reached everywhere inside (a rectangle's farthest
+/// point from the axis is a corner): 16 IK solves instead of 4 for each of
+/// a few hundred spots (the place bench: 9.3 ms before). A container at
+/// the edge of the reach (generated G7-0282) is asked spot by spot.
+struct Reach {
+    carry: f64,
+    /// The container's rectangle, where every spot is known reached.
+    whole: Option<(Vector2<f64>, Vector2<f64>)>,
+    asked: std::cell::RefCell<std::collections::HashMap<[u64; 2], bool>>,
+}
+
+impl Reach {
+    fn new(target: &Container, carry: f64) -> Self {
+        let (lo, hi) = (
+            Vector2::new(target.min[0], target.min[1]),
+            Vector2::new(target.max[0], target.max[1]),
+        );
+        let nearest = Vector2::new(0.0f64.clamp(lo.x, hi.x), 0.0f64.clamp(lo.y, hi.y)).norm();
+        let corners = [(lo.x, lo.y), (lo.x, hi.y), (hi.x, lo.y), (hi.x, hi.y)];
+        let whole = (nearest >= SURE_INNER
+            && corners
+                .iter()
+                .all(|&(x, y)| proact_model::reach::reachable(x, y, carry)))
+        .then_some((lo, hi));
+        Self {
+            carry,
+            whole,
+            asked: Default::default(),
+        }
+    }
+
+    fn at(&self, c: &Vector2<f64>) -> bool {
+        if let Some((lo, hi)) = &self.whole
+            && (lo.x..=hi.x).contains(&c.x)
+            && (lo.y..=hi.y).contains(&c.y)
+        {
+            return true;
+        }
+        *self
+            .asked
+            .borrow_mut()
+            .entry([c.x.to_bits(), c.y.to_bits()])
+            .or_insert_with(|| proact_model::reach::reachable(c.x, c.y, self.carry))
+    }
+}
+
 /// Where to let go of a held object: the spot its centre lands on, and
 /// the turn of the hand about the vertical from its yaw now (one of
 /// [`release_turns`]), radians.
@@ -525,7 +585,7 @@ fn choose(
     state: &EnvState,
     target: &Container,
     label: &str,
-    carry: f64,
+    reach: &Reach,
     scale: f64,
     turn: f64,
 ) -> Option<Choice> {
@@ -538,7 +598,7 @@ fn choose(
     let new = floor.item(label, &rot);
     let mid = floor.mid();
     let total = floor.inside.len() + 1;
-    let reachable = |c: &Vector2<f64>| proact_model::reach::reachable(c.x, c.y, carry);
+    let reachable = |c: &Vector2<f64>| reach.at(c);
     let spots = floor.spots(&new);
     if spots.is_empty() {
         // Full: as far from the others as it gets (it will rest on them).

@@ -297,3 +297,54 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
         }
     }
 }
+
+/// The shortcut of [`Reach`] (a container whose corners the hand reaches,
+/// beyond [`SURE_INNER`], is reached everywhere inside) agrees with the
+/// reach rule itself at every point of a grid inside containers of three
+/// sizes placed all over the table at three carry heights; and a
+/// container at the edge of the reach is asked spot by spot.
+#[test]
+fn a_container_reached_at_its_corners_is_reached_everywhere_inside() {
+    let mut whole = 0;
+    let mut checked = 0;
+    for size in [[0.20, 0.20], [0.28, 0.25], [0.36, 0.30]] {
+        for cx in [0.35, 0.45, 0.55, 0.65] {
+            for cy in [-0.45, -0.3, -0.15, 0.0, 0.15, 0.3, 0.45] {
+                let (_, state) = empty_basket([cx, cy], [size[0], size[1], 0.1]);
+                let target = &state.containers[0];
+                for carry in [0.30, 0.40, 0.48] {
+                    let reach = Reach::new(target, carry);
+                    let Some((lo, hi)) = reach.whole else {
+                        continue;
+                    };
+                    whole += 1;
+                    for i in 0..=4 {
+                        for j in 0..=4 {
+                            let x = lo.x + (hi.x - lo.x) * f64::from(i) / 4.0;
+                            let y = lo.y + (hi.y - lo.y) * f64::from(j) / 4.0;
+                            checked += 1;
+                            assert!(
+                                proact_model::reach::reachable(x, y, carry),
+                                "({x:.3}, {y:.3}) at {carry} m in a {size:?} container at \
+                                 ({cx}, {cy}) is taken as reached but is not"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Containers well inside the reach are reached whole (67 of the 252);
+    // those towards the table's far corners (1.0 m away) are not: the
+    // test covers both.
+    assert!(whole > 40 && whole < 200, "{whole} of 252 reached whole");
+    assert!(checked == whole * 25);
+    let (_, state) = empty_basket([0.65, 0.45], [0.36, 0.30, 0.1]);
+    let edge = Reach::new(&state.containers[0], 0.48);
+    assert!(
+        edge.whole.is_none(),
+        "a container past the reach is asked spot by spot"
+    );
+    assert!(edge.at(&Vector2::new(0.50, 0.32)));
+    assert!(!edge.at(&Vector2::new(0.80, 0.55)));
+}
