@@ -59,7 +59,9 @@ pub const READY: Joints = [
 /// Gripper finger travel: each finger opens 0–0.04 m.
 pub const FINGER_MAX: f64 = 0.04;
 
-/// The frame of one DH row for angle `theta`.
+/// The frame of one DH row for angle `theta`, as the definition writes it
+/// (the reference [`link_frames`] is tested against).
+#[cfg(test)]
 fn dh(a: f64, d: f64, alpha: f64, theta: f64) -> Isometry3<f64> {
     let rx = Isometry3::from_parts(
         Translation3::identity(),
@@ -74,12 +76,35 @@ fn dh(a: f64, d: f64, alpha: f64, theta: f64) -> Isometry3<f64> {
     rx * tx * rz * tz
 }
 
+/// What of each DH row does not depend on its angle: the translation
+/// `RotX(α)·(a, 0, d)` (`RotZ(θ)` leaves `d` along z where it is) and
+/// `cos(α/2)`, `sin(α/2)`, from which the row's rotation
+/// `RotX(α)·RotZ(θ)` is the quaternion
+/// `(cos(α/2)·c, sin(α/2)·c, −sin(α/2)·s, cos(α/2)·s)` with
+/// `(c, s) = (cos(θ/2), sin(θ/2))`: one `sin_cos` a joint, one product
+/// of isometries (the IK evaluates this thousands of times a plan).
+static ROWS: std::sync::LazyLock<[(Translation3<f64>, f64, f64); DOF]> =
+    std::sync::LazyLock::new(|| {
+        DH.map(|(a, d, alpha)| {
+            let (sa, ca) = alpha.sin_cos();
+            let (sh, ch) = (alpha / 2.0).sin_cos();
+            (Translation3::new(a, -sa * d, ca * d), ch, sh)
+        })
+    });
+
 /// Frames of links 1–7 and the flange, in the base frame.
 pub fn link_frames(q: &Joints) -> [Isometry3<f64>; DOF + 1] {
     let mut out = [Isometry3::identity(); DOF + 1];
     let mut t = Isometry3::identity();
-    for (i, (&(a, d, alpha), &qi)) in DH.iter().zip(q).enumerate() {
-        t *= dh(a, d, alpha, qi);
+    for (i, (&(p, ch, sh), &qi)) in ROWS.iter().zip(q).enumerate() {
+        let (s, c) = (qi / 2.0).sin_cos();
+        let r = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            ch * c,
+            sh * c,
+            -sh * s,
+            ch * s,
+        ));
+        t *= Isometry3::from_parts(p, r);
         out[i] = t;
     }
     out[DOF] = t * Isometry3::translation(0.0, 0.0, FLANGE_D);
@@ -93,10 +118,13 @@ pub fn flange(q: &Joints) -> Isometry3<f64> {
 
 /// The flange-to-TCP transform of the Franka Hand.
 pub fn tcp_from_flange() -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(0.0, 0.0, TCP_OFFSET),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -FRAC_PI_4),
-    )
+    static T: std::sync::LazyLock<Isometry3<f64>> = std::sync::LazyLock::new(|| {
+        Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, TCP_OFFSET),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -FRAC_PI_4),
+        )
+    });
+    *T
 }
 
 /// The tool centre point pose.
@@ -125,6 +153,30 @@ pub fn wrap(a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn link_frames_are_the_products_of_the_dh_rows() {
+        // Configurations over the whole joint range (a fixed LCG).
+        let mut x: u64 = 12345;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..500 {
+            let q: Joints = std::array::from_fn(|i| Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * next());
+            let mut t = Isometry3::identity();
+            for (i, (&(a, d, alpha), f)) in DH.iter().zip(link_frames(&q)).enumerate() {
+                t *= dh(a, d, alpha, q[i]);
+                assert!(
+                    (t.translation.vector - f.translation.vector).norm() < 1e-12,
+                    "{i} {q:?}"
+                );
+                assert!(t.rotation.angle_to(&f.rotation) < 1e-7, "{i} {q:?}");
+            }
+        }
+    }
 
     #[test]
     fn ready_pose_flange_and_tcp_match_the_published_values() {
