@@ -59,9 +59,24 @@ impl ObjectKind {
             Shape::Sphere { radius } => [2.0 * radius; 3],
             Shape::Cylinder { radius, height } => [2.0 * radius, 2.0 * radius, height],
             Shape::Mug { radius, height } => [2.0 * radius + 0.022, 2.0 * radius, height],
-            Shape::Banana { .. } => {
+            Shape::Banana {
+                length,
+                thickness,
+                bend,
+            } => {
+                // Its mesh's bounds, built once per shape (planners ask
+                // for sizes thousands of times a plan).
+                type Sizes = Vec<([u64; 3], [f64; 3])>;
+                static SIZES: std::sync::Mutex<Sizes> = std::sync::Mutex::new(Vec::new());
+                let key = [length.to_bits(), thickness.to_bits(), bend.to_bits()];
+                let mut sizes = SIZES.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some((_, s)) = sizes.iter().find(|(k, _)| *k == key) {
+                    return *s;
+                }
                 let (lo, hi) = self.mesh().bounds();
-                [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z]
+                let s = [hi.x - lo.x, hi.y - lo.y, hi.z - lo.z];
+                sizes.push((key, s));
+                s
             }
         }
     }

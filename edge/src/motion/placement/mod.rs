@@ -36,6 +36,8 @@ struct Rect {
     c: Vector2<f64>,
     u: Vector2<f64>,
     half: [f64; 2],
+    /// Half its diagonal: the circle about `c` that covers it.
+    r: f64,
 }
 
 impl Rect {
@@ -44,12 +46,15 @@ impl Rect {
             c,
             u: Vector2::new(yaw.cos(), yaw.sin()),
             half,
+            r: (half[0] * half[0] + half[1] * half[1]).sqrt(),
         }
     }
 
     fn grown(self, by: f64) -> Self {
         Self {
             half: [self.half[0] + by, self.half[1] + by],
+            // Still covering it (the diagonal grows by at most √2 `by`).
+            r: self.r + std::f64::consts::SQRT_2 * by,
             ..self
         }
     }
@@ -74,11 +79,10 @@ impl Rect {
     }
 
     /// Whether the two overlap (separating axis test, after a test of
-    /// bounding squares: most pairs a release spot weighs are far apart).
+    /// bounding circles: many pairs a release spot weighs are apart).
     fn overlaps(&self, other: &Rect) -> bool {
         let d = other.c - self.c;
-        let bound = self.half[0] + self.half[1] + other.half[0] + other.half[1];
-        if d.x.abs() >= bound || d.y.abs() >= bound {
+        if d.norm_squared() >= (self.r + other.r).powi(2) {
             return false;
         }
         self.axes()
