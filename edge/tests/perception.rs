@@ -674,3 +674,113 @@ yaw_deg = 89
         );
     }
 }
+
+/// The sim segmenter, the cube's detections labelled `wrong` for the
+/// first `first` frames (a look-alike confusion at first sight), then as
+/// the cube they are, scored higher.
+#[derive(Debug)]
+struct FirstLabelWrong {
+    inner: SimSegmenter,
+    frame: u64,
+    first: u64,
+    wrong: &'static str,
+}
+
+impl Segmenter for FirstLabelWrong {
+    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
+        let early = self.frame < self.first;
+        self.frame += 1;
+        let mut out = self.inner.segment(frame)?;
+        for d in out.iter_mut().filter(|d| d.label == "cube") {
+            if early {
+                d.label = self.wrong.into();
+                d.score = 0.6;
+            } else {
+                d.score = 0.95;
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[test]
+fn an_object_first_taken_for_a_look_alike_is_estimated_again_as_what_it_is() {
+    // Generated noisy S2 (seed 16): a cube first detected as a sugar box
+    // got the sugar box's pose — its top at the cube's, 3.8 cm into the
+    // table (nothing plausible fits a 17.5 cm box to a cube's points);
+    // when the votes turned to cube the mask had not moved, the pose was
+    // not estimated again, and every pick of the "cube" 3.8 cm under the
+    // table was refused: "the fingers would hit the table", four times.
+    let text = r#"
+name = "a cube"
+goal = { text = "Put the cube into the red_basket.", assign = { "cube" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.6, -0.367]
+size = [0.22, 0.239, 0.091]
+
+[[object]]
+kind = "cube"
+at = [0.33, 0.14]
+yaw_deg = 20
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("cube.toml")).expect("valid");
+    let world = World::new(&s, 30.0);
+    let truth = world.objects[0].pose;
+    let camera = Camera::default_tabletop();
+    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
+    let segmenter = FirstLabelWrong {
+        inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
+        frame: 0,
+        first: 3,
+        wrong: "sugar_box",
+    };
+    let mut est = Estimator::new(EstimatorParams::default(), segmenter, camera, containers);
+    let mut renderer = Renderer::new(camera, 0.0, 1);
+    let mut frame = Frame::new(camera.width, camera.height);
+    renderer.render(&world, &mut frame);
+    let labels: HashMap<u32, &'static str> = world
+        .objects
+        .iter()
+        .map(|o| (o.uid, o.kind.label))
+        .collect();
+    let robot = Proprioception {
+        tcp: panda::tcp(&world.q),
+        grasped: false,
+    };
+    let mut first_pose = None;
+    for k in 0..30 {
+        let view = FrameView {
+            width: frame.width,
+            height: frame.height,
+            rgb: &frame.rgb,
+            depth: &frame.depth,
+            sim: Some(SimTruth {
+                instance: &frame.instance,
+                labels: &labels,
+                region: None,
+                object_base: proact_sim::render::OBJECT_BASE,
+            }),
+        };
+        est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+        if k == 2 {
+            assert_eq!(est.tracks().len(), 1);
+            assert_eq!(est.tracks()[0].label(), "sugar_box");
+            first_pose = Some(est.tracks()[0].pose);
+        }
+    }
+    assert_eq!(est.tracks().len(), 1);
+    let t = &est.tracks()[0];
+    assert_eq!(t.label(), "cube");
+    let model = Model::of(world.objects[0].kind);
+    let (dp, _) = pose::pose_error(&model, &t.pose, &truth);
+    assert!(
+        dp < 0.01,
+        "the cube is believed {dp:.3} m from where it stands: at {:?} (as a sugar box: {:?})",
+        t.pose.translation.vector,
+        first_pose.map(|p| p.translation.vector)
+    );
+}

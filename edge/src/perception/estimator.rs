@@ -468,6 +468,7 @@ impl<S: Segmenter> Estimator<S> {
                     pose_at_centroid: fit.pose,
                     pose: fit.pose,
                     pose_mask: Some(o.det.mask.clone()),
+                    pose_label: o.det.label.clone(),
                     held: None,
                     absent_s: 0.0,
                     seen: Seen::Detected,
@@ -620,12 +621,16 @@ impl<S: Segmenter> Estimator<S> {
     /// A track continues with detection `o`; returns the ICP runs made.
     fn continue_track(&mut self, ti: usize, o: &Observed, depth: &[f32]) -> u32 {
         let icp = self.params.icp;
-        let model = self
-            .models
-            .get(self.tracks[ti].label())
-            .or_else(|| self.models.get(&o.det.label));
+        self.tracks[ti].vote(&o.det.label, o.det.score);
+        // The model of the label the votes say now (this detection's
+        // included), else of what this detection says.
+        let model_label = if self.models.contains_key(self.tracks[ti].label()) {
+            self.tracks[ti].label().to_owned()
+        } else {
+            o.det.label.clone()
+        };
+        let model = self.models.get(&model_label);
         let tr = &mut self.tracks[ti];
-        tr.vote(&o.det.label, o.det.score);
         tr.absent_s = 0.0;
         tr.mask = o.det.mask.clone();
         if let Some(c) = o.centroid {
@@ -638,15 +643,21 @@ impl<S: Segmenter> Estimator<S> {
         }
         tr.seen = Seen::Detected;
         // Re-estimate only when the mask has moved or grown beyond the one
-        // the pose came from (a mask that only shrank is an occlusion).
-        let moved = match &tr.pose_mask {
-            None => true,
-            Some(pm) => {
-                let inside =
-                    o.det.mask.intersection_area(pm) as f64 / o.det.mask.area().max(1) as f64;
-                inside < 0.9
-            }
-        };
+        // the pose came from (a mask that only shrank is an occlusion), or
+        // the votes have turned to a label other than the one whose model
+        // the pose was fitted with (noisy S2, seed 16: a cube first taken
+        // for a sugar box kept the box's pose, 3.8 cm into the table, and
+        // every pick of it was refused).
+        let relabelled = tr.pose_label != model_label;
+        let moved = relabelled
+            || match &tr.pose_mask {
+                None => true,
+                Some(pm) => {
+                    let inside =
+                        o.det.mask.intersection_area(pm) as f64 / o.det.mask.area().max(1) as f64;
+                    inside < 0.9
+                }
+            };
         let Some(model) = model else {
             return 0;
         };
@@ -662,7 +673,9 @@ impl<S: Segmenter> Estimator<S> {
         let rests = |p: &Isometry3<f64>| {
             supports.holds(model, p) && !seen_through(model, p, camera, eye, depth)
         };
-        let refined = (pose_mask && shift < 0.02).then(|| pose::icp(model, &o.points, last, icp));
+        // A pose fitted with another label's model is no start to refine.
+        let refined = (pose_mask && shift < 0.02 && !relabelled)
+            .then(|| pose::icp(model, &o.points, last, icp));
         let fit = match refined {
             // ICP from the last pose that slid off every support (along a
             // partial view) is no refinement: estimate afresh.
@@ -674,6 +687,7 @@ impl<S: Segmenter> Estimator<S> {
             tr.pose = fit.pose;
             tr.pose_at_centroid = fit.pose;
             tr.pose_mask = Some(o.det.mask.clone());
+            tr.pose_label = model_label;
             return 1;
         }
         0

@@ -39,6 +39,9 @@ pub struct Track {
     pub pose: Isometry3<f64>,
     /// The mask the pose was estimated from; `None` forces a new estimate.
     pub(super) pose_mask: Option<Mask>,
+    /// The label whose model the pose was fitted with: when the votes turn
+    /// to another, the pose is estimated again with that one's model.
+    pub(super) pose_label: String,
     /// Object pose in the TCP frame while held.
     pub(super) held: Option<Isometry3<f64>>,
     pub(super) absent_s: f64,
@@ -210,6 +213,7 @@ mod tests {
             detections: 0,
             score_sum: 0.0,
             pose_mask: Some(m.clone()),
+            pose_label: label.to_owned(),
             mask: m,
             centroid: Point3::new(at[0], at[1], at[2]),
             pose_at_centroid: pose,

@@ -2,7 +2,6 @@
 //! in process (the Zenoh path is tested in `link.rs`): every scenario
 //! reaches its goal, and the monitor modes differ where the paper says.
 
-
 mod support;
 
 use std::collections::VecDeque;

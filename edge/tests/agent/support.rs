@@ -110,4 +110,3 @@ pub fn config(mode: MonitorMode) -> AgentConfig {
         max_time_s: 300.0,
     }
 }
-
