@@ -323,6 +323,50 @@ fn the_augmented_image_numbers_every_object() {
     }
 }
 
+/// The scene of scenario `s` rendered once, standing still, and an
+/// estimator with `segmenter` stepped on it `frames` times at 15 fps;
+/// `each` sees the frame index, the estimator and its report after every
+/// step.
+fn watch_still<S: Segmenter>(
+    world: &World,
+    segmenter: S,
+    frames: u32,
+    mut each: impl FnMut(u32, &Estimator<S>, &proact_edge::perception::estimator::StepReport),
+) -> Estimator<S> {
+    let camera = Camera::default_tabletop();
+    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
+    let mut est = Estimator::new(EstimatorParams::default(), segmenter, camera, containers);
+    let mut renderer = Renderer::new(camera, 0.0, 1);
+    let mut frame = Frame::new(camera.width, camera.height);
+    renderer.render(world, &mut frame);
+    let labels: HashMap<u32, &'static str> = world
+        .objects
+        .iter()
+        .map(|o| (o.uid, o.kind.label))
+        .collect();
+    let robot = Proprioception {
+        tcp: panda::tcp(&world.q),
+        grasped: false,
+    };
+    for k in 0..frames {
+        let view = FrameView {
+            width: frame.width,
+            height: frame.height,
+            rgb: &frame.rgb,
+            depth: &frame.depth,
+            sim: Some(SimTruth {
+                instance: &frame.instance,
+                labels: &labels,
+                region: None,
+                object_base: proact_sim::render::OBJECT_BASE,
+            }),
+        };
+        let report = est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+        each(k, &est, &report);
+    }
+    est
+}
+
 /// The sim segmenter, the mug seen only in one edge band of its mask — the
 /// left 15 %, then the right 15 %, switching every `every` frames —
 /// as when the arm hides the rest of it.
@@ -399,46 +443,18 @@ yaw_deg = 93
         .find(|o| o.kind.label == "mug")
         .map(|o| o.uid);
     assert!(mug.is_some());
-    let camera = Camera::default_tabletop();
-    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
     let pieces = Pieces {
         inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
         frame: 0,
         every: 10,
     };
-    let mut est = Estimator::new(EstimatorParams::default(), pieces, camera, containers);
-    let mut renderer = Renderer::new(camera, 0.0, 1);
-    let mut frame = Frame::new(camera.width, camera.height);
-    renderer.render(&world, &mut frame);
-    let labels: HashMap<u32, &'static str> = world
-        .objects
-        .iter()
-        .map(|o| (o.uid, o.kind.label))
-        .collect();
-    let robot = Proprioception {
-        tcp: panda::tcp(&world.q),
-        grasped: false,
-    };
-    for k in 0..60 {
-        let view = FrameView {
-            width: frame.width,
-            height: frame.height,
-            rgb: &frame.rgb,
-            depth: &frame.depth,
-            sim: Some(SimTruth {
-                instance: &frame.instance,
-                labels: &labels,
-                region: None,
-                object_base: proact_sim::render::OBJECT_BASE,
-            }),
-        };
-        let report = est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+    let est = watch_still(&world, pieces, 60, |k, _, report| {
         assert!(
             k == 0 || report.added.is_empty(),
             "frame {k}: {:?} added",
             report.added
         );
-    }
+    });
     let mugs = est.tracks().iter().filter(|t| t.label() == "mug").count();
     assert_eq!(mugs, 1);
     assert_eq!(est.tracks().len(), world.objects.len());
@@ -730,48 +746,20 @@ yaw_deg = 20
     let s = Scenario::parse(text, std::path::Path::new("cube.toml")).expect("valid");
     let world = World::new(&s, 30.0);
     let truth = world.objects[0].pose;
-    let camera = Camera::default_tabletop();
-    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
     let segmenter = FirstLabelWrong {
         inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
         frame: 0,
         first: 3,
         wrong: "sugar_box",
     };
-    let mut est = Estimator::new(EstimatorParams::default(), segmenter, camera, containers);
-    let mut renderer = Renderer::new(camera, 0.0, 1);
-    let mut frame = Frame::new(camera.width, camera.height);
-    renderer.render(&world, &mut frame);
-    let labels: HashMap<u32, &'static str> = world
-        .objects
-        .iter()
-        .map(|o| (o.uid, o.kind.label))
-        .collect();
-    let robot = Proprioception {
-        tcp: panda::tcp(&world.q),
-        grasped: false,
-    };
     let mut first_pose = None;
-    for k in 0..30 {
-        let view = FrameView {
-            width: frame.width,
-            height: frame.height,
-            rgb: &frame.rgb,
-            depth: &frame.depth,
-            sim: Some(SimTruth {
-                instance: &frame.instance,
-                labels: &labels,
-                region: None,
-                object_base: proact_sim::render::OBJECT_BASE,
-            }),
-        };
-        est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+    let est = watch_still(&world, segmenter, 30, |k, est, _| {
         if k == 2 {
             assert_eq!(est.tracks().len(), 1);
             assert_eq!(est.tracks()[0].label(), "sugar_box");
             first_pose = Some(est.tracks()[0].pose);
         }
-    }
+    });
     assert_eq!(est.tracks().len(), 1);
     let t = &est.tracks()[0];
     assert_eq!(t.label(), "cube");
