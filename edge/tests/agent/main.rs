@@ -29,10 +29,7 @@ fn continuous_monitoring_sorts_every_scenario_without_waste() {
         if name == "S5" {
             // The banana starts in the gripper, hidden by the hand; the
             // agent shows it to the camera and the first plan places it.
-            let first = link.events.iter().find_map(|e| match &e.body {
-                proact_protocol::EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
-                _ => None,
-            });
+            let first = link.first_plan();
             assert!(
                 matches!(
                     first.as_deref(),
@@ -363,14 +360,7 @@ fn an_object_held_at_the_start_is_shown_to_the_camera_before_the_first_plan() {
         asked_ms >= 300,
         "the arm moved to show the object before planning (asked at {asked_ms} ms)"
     );
-    let first = link
-        .events
-        .iter()
-        .find_map(|e| match &e.body {
-            proact_protocol::EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
-            _ => None,
-        })
-        .expect("a plan");
+    let first = link.first_plan().expect("a plan");
     // Held and seen: the first plan places it without picking it.
     assert!(
         matches!(first.first(), Some(proact_protocol::Action::Place { .. })),

@@ -23,18 +23,11 @@ pub fn scenario(name: &str) -> Scenario {
 /// The object of S1's first plan's action `index`, a pick, and its label,
 /// as a clean run plans and tracks them.
 pub fn s1_pick(index: usize) -> (u32, String) {
-    use proact_protocol::{Action, EventBody};
+    use proact_protocol::Action;
     let mut first = rig(config(MonitorMode::Continuous), &scenario("S1"));
     let mut link = Instant::default();
     assert!(first.run(&mut link).success);
-    let plan = link
-        .events
-        .iter()
-        .find_map(|e| match &e.body {
-            EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
-            _ => None,
-        })
-        .expect("a plan");
+    let plan = link.first_plan().expect("a plan");
     let Some(Action::Pick { object }) = plan.get(index) else {
         panic!("action {} is a pick: {plan:?}", index + 1);
     };
@@ -64,6 +57,16 @@ pub fn s1_with(disturbance: &str, name: &str) -> Scenario {
 pub struct Instant {
     pub replies: VecDeque<PlanReply>,
     pub events: Vec<Event>,
+}
+
+impl Instant {
+    /// The actions of the first plan the agent adopted, if any.
+    pub fn first_plan(&self) -> Option<Vec<proact_protocol::Action>> {
+        self.events.iter().find_map(|e| match &e.body {
+            proact_protocol::EventBody::PlanAdopted { actions, .. } => Some(actions.clone()),
+            _ => None,
+        })
+    }
 }
 
 impl PlanLink for Instant {
