@@ -65,6 +65,20 @@ pub fn router_config(keys: &KeySpace, robots: &[String], site: &Site) -> anyhow:
             vec![format!("{p}/planner/**")],
         ),
         rule(
+            "planner-sees-robots".into(),
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            "ingress",
+            "allow",
+            vec![keys.all_robots(RobotTopic::Alive)],
+        ),
+        rule(
+            "planner-sees-robot-tokens".into(),
+            &["liveliness_token", "reply"],
+            "egress",
+            "allow",
+            vec![keys.all_robots(RobotTopic::Alive)],
+        ),
+        rule(
             "operator-sets-goals".into(),
             &["put"],
             "ingress",
@@ -117,12 +131,17 @@ pub fn router_config(keys: &KeySpace, robots: &[String], site: &Site) -> anyhow:
         json!({ "id": "operator", "cert_common_names": ["operator"] }),
     ];
     let mut policies = vec![
-        json!({ "rules": ["planner-serves", "planner-is-asked"], "subjects": ["planner"] }),
+        json!({ "rules": ["planner-serves", "planner-is-asked", "planner-sees-robots",
+                          "planner-sees-robot-tokens"], "subjects": ["planner"] }),
         json!({ "rules": ["operator-sets-goals", "operator-watches", "operator-sees"],
                 "subjects": ["operator"] }),
     ];
     for r in &ids {
-        let own = vec![keys.goal(r), keys.planner_plan(r)];
+        let own = vec![
+            keys.goal(r),
+            keys.planner_plan(r),
+            keys.planner_plan_at_any(r),
+        ];
         rules.push(rule(
             format!("{r}-publishes"),
             &["put", "delete", "liveliness_token"],
@@ -144,10 +163,25 @@ pub fn router_config(keys: &KeySpace, robots: &[String], site: &Site) -> anyhow:
             "allow",
             own,
         ));
+        rules.push(rule(
+            format!("{r}-sees-its-planner"),
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            "ingress",
+            "allow",
+            vec![keys.planner_owner_any(r)],
+        ));
+        rules.push(rule(
+            format!("{r}-sees-its-planner-token"),
+            &["liveliness_token", "reply"],
+            "egress",
+            "allow",
+            vec![keys.planner_owner_any(r)],
+        ));
         subjects.push(json!({ "id": r.as_str(), "cert_common_names": [r.as_str()] }));
         policies.push(json!({
             "rules": [format!("{r}-publishes"), format!("{r}-takes-goals-and-plans"),
-                      format!("{r}-receives")],
+                      format!("{r}-receives"), format!("{r}-sees-its-planner"),
+                      format!("{r}-sees-its-planner-token")],
             "subjects": [r.as_str()],
         }));
     }
@@ -257,7 +291,7 @@ mod tests {
         let robots: Vec<String> = (1..=100).map(|i| format!("arm{i}")).collect();
         let c = router_config(&keys, &robots, &site()).expect("config");
         let rules = c["access_control"]["rules"].as_array().expect("rules");
-        assert_eq!(rules.len(), 8 + 3 * 100);
+        assert_eq!(rules.len(), 10 + 5 * 100);
         let subjects = c["access_control"]["subjects"]
             .as_array()
             .expect("subjects");
@@ -267,6 +301,8 @@ mod tests {
                 .iter()
                 .any(|r| r["id"] == "arm7-publishes" && r["key_exprs"][0] == "site7/robots/arm7/**")
         );
+        assert!(rules.iter().any(|r| r["id"] == "arm7-sees-its-planner"
+            && r["key_exprs"][0] == "site7/planner/owner/arm7/*"));
         assert_eq!(
             c["transport"]["link"]["tls"]["root_ca_certificate"],
             "/etc/proact-tls/ca.crt"

@@ -316,6 +316,39 @@ async fn check_access(pki: &Pki, port: u16, config: zenoh::Config) {
         "the operator sees r2's presence"
     );
 
+    // The pool: the planner sees r1 come up and declares that it serves
+    // it; r1 sees that owner token (and may ask that instance), r2 does not.
+    let _r1_token = r1
+        .liveliness()
+        .declare_token("proact/robots/r1/alive")
+        .await
+        .expect("token");
+    let t0 = std::time::Instant::now();
+    while alive(&r1, "proact/planner/owner/r1/*").await == 0
+        && t0.elapsed() < Duration::from_secs(5)
+    {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(
+        alive(&r1, "proact/planner/owner/r1/*").await,
+        1,
+        "r1 sees the pool instance that serves it"
+    );
+    assert_eq!(
+        alive(&r2, "proact/planner/owner/r1/*").await,
+        0,
+        "r2 must not see who serves r1"
+    );
+    assert!(
+        replies(&r1, "proact/planner/r1/plan/secure").await >= 1,
+        "r1 reaches its pool instance"
+    );
+    assert_eq!(
+        replies(&r2, "proact/planner/r1/plan/secure").await,
+        0,
+        "r2 must not ask r1's pool instance for r1's plan"
+    );
+
     // The planner: r1 may ask for its own plan, r2 may not ask for r1's.
     assert!(
         replies(&r1, "proact/planner/r1/plan").await >= 1,

@@ -59,6 +59,8 @@ fn cfg(keys: &KeySpace, limits: Limits, dedup: Duration) -> ServiceConfig {
         limits,
         dedup_ttl: dedup,
         recorder: None,
+        pool: false,
+        workers: 2,
     }
 }
 

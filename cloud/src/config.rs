@@ -82,6 +82,8 @@ pub struct PlannerRaw {
     pub max_attempts: u32,
     pub record: String,
     pub metrics_listen: String,
+    pub pool: bool,
+    pub workers: usize,
     pub scheduler: SchedulerRaw,
     pub http: HttpRaw,
     pub openai: ProviderRaw,
@@ -99,6 +101,8 @@ impl Default for PlannerRaw {
             max_attempts: 3,
             record: String::new(),
             metrics_listen: String::new(),
+            pool: true,
+            workers: 0,
             scheduler: SchedulerRaw::default(),
             http: HttpRaw::default(),
             openai: ProviderRaw::openai(),
@@ -189,6 +193,7 @@ impl PlannerConfig {
             other => other,
         };
         c.range("planner.max_attempts", raw.max_attempts, 1, 20)?;
+        c.range("planner.workers", raw.workers, 0, 256)?;
         let record =
             (!raw.record.is_empty()).then(|| doc.base_dir("planner.record").join(&raw.record));
         let metrics_listen = if raw.metrics_listen.is_empty() {
@@ -287,6 +292,19 @@ impl PlannerConfig {
             },
             dedup_ttl: std::time::Duration::from_millis(s.dedup_ttl_ms),
             recorder: None,
+            pool: self.raw.pool,
+            workers: self.workers(),
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// Threads (and query tasks) for the request path: `planner.workers`,
+    /// or every core when it is 0.
+    pub fn workers(&self) -> usize {
+        match self.raw.workers {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
         }
     }
 }

@@ -32,6 +32,7 @@ pub mod metrics;
 pub mod metrics_http;
 pub mod parse;
 pub mod planner;
+pub mod pool;
 pub mod prompt;
 pub mod record;
 pub mod reply;

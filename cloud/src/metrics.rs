@@ -306,6 +306,7 @@ impl Metrics {
             in_flight: u32::try_from(self.in_flight.get()).unwrap_or(u32::MAX),
             robots: u32::try_from(robots).unwrap_or(u32::MAX),
             latency_ms: self.latency(),
+            pool: None,
         }
     }
 }

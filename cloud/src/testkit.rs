@@ -273,6 +273,8 @@ pub async fn builtin_service(
         },
         dedup_ttl: Duration::from_secs(5),
         recorder: None,
+        pool: true,
+        workers: 2,
     };
     let planner = crate::planner::Planner::new(
         Arc::new(crate::backend::builtin::BuiltinBackend),

@@ -64,6 +64,8 @@ impl Rig {
             limits,
             dedup_ttl,
             recorder,
+            pool: true,
+            workers: 2,
         };
         let handle = within(serve(
             &planner,
@@ -508,6 +510,8 @@ async fn with_two_instances_each_request_is_planned_once() {
             limits: limits(),
             dedup_ttl: Duration::ZERO,
             recorder: None,
+            pool: true,
+            workers: 2,
         };
         let planner = Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact);
         handles.push(within(serve(s, cfg, planner)).await.expect("serves"));

@@ -4,8 +4,11 @@
 //! blocks: plan requests and publications go out through one bounded
 //! queue (a full queue drops the message and counts it), replies come back
 //! through another. An async task on a tokio runtime does the Zenoh work:
-//! `put`s on the robot's keys (contract §2), a `get` on
-//! `{prefix}/planner/{robot}/plan` per request, the robot's liveliness
+//! `put`s on the robot's keys (contract §2), a `get` per request on
+//! `{prefix}/planner/{robot}/plan` — or, in a planner pool, on
+//! `{prefix}/planner/{robot}/plan/{instance}` of the instance whose owner
+//! token `{prefix}/planner/owner/{robot}/{instance}` is up, falling back to
+//! the general key when that query gets no reply — the robot's liveliness
 //! token, the goal key, and the planners' liveliness tokens. Which reply to adopt is the loop's decision (newest `seq` only).
 
 use std::sync::Arc;
@@ -50,6 +53,7 @@ pub struct ZenohLink {
     task: tokio::task::JoinHandle<()>,
     goal: Arc<std::sync::Mutex<Option<proact_protocol::Goal>>>,
     planners: Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
+    owners: Arc<std::sync::Mutex<std::collections::BTreeSet<proact_protocol::InstanceId>>>,
     /// Set by `stop`: planners going away then are the shutdown, not news.
     closing: Arc<std::sync::atomic::AtomicBool>,
 }
@@ -78,6 +82,11 @@ impl ZenohLink {
         let closing = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let quiet = closing.clone();
         let planner_alive = keys.planner_alive_any();
+        let owners = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+        let owner_seen = owners.clone();
+        let owners_task = owners.clone();
+        let owner_key = keys.planner_owner_any(&robot);
+        let (keys_task, robot_task) = (keys.clone(), robot.clone());
         let task = rt.spawn(async move {
             let _token = match session.liveliness().declare_token(alive).await {
                 Ok(t) => Some(t),
@@ -131,6 +140,34 @@ impl ZenohLink {
                 .await
                 .map_err(|e| tracing::error!("cannot watch {planner_alive}: {e}"))
                 .ok();
+            // The pool instance serving this robot, by its owner token.
+            let k = keys_task.clone();
+            let _owners = session
+                .liveliness()
+                .declare_subscriber(&owner_key)
+                .history(true)
+                .callback(move |sample| {
+                    let Some(proact_protocol::Key::PlannerOwner { instance, .. }) =
+                        k.parse(sample.key_expr().as_str())
+                    else {
+                        return;
+                    };
+                    let Ok(mut set) = owner_seen.lock() else {
+                        return;
+                    };
+                    match sample.kind() {
+                        zenoh::sample::SampleKind::Put => {
+                            tracing::debug!("served by planner {instance}");
+                            set.insert(instance);
+                        }
+                        zenoh::sample::SampleKind::Delete => {
+                            set.remove(&instance);
+                        }
+                    }
+                })
+                .await
+                .map_err(|e| tracing::error!("cannot watch {owner_key}: {e}"))
+                .ok();
             while let Some(msg) = out_rx.recv().await {
                 match msg {
                     Out::Put {
@@ -144,40 +181,24 @@ impl ZenohLink {
                     }
                     Out::Request(bytes) => {
                         let session = session.clone();
-                        let key = plan_key.clone();
                         let tx = reply_tx.clone();
                         let st = st.clone();
+                        // In a planner pool, the instance whose owner token
+                        // names this robot; else the general key.
+                        let owner = owners_task.lock().ok().and_then(|o| o.first().cloned());
+                        let general = plan_key.clone();
+                        let addressed = owner.map(|i| keys_task.planner_plan_at(&robot_task, &i));
                         tokio::spawn(async move {
-                            let replies = match session
-                                .get(&key)
-                                .payload(bytes)
-                                .encoding("application/json")
-                                .timeout(QUERY_TIMEOUT)
-                                .await
-                            {
-                                Ok(r) => r,
-                                Err(e) => {
-                                    tracing::warn!("get {key}: {e}");
+                            if let Some(key) = addressed {
+                                if ask(&session, &key, bytes.clone(), &tx, &st).await > 0 {
                                     return;
                                 }
-                            };
-                            while let Ok(reply) = replies.recv_async().await {
-                                let Ok(sample) = reply.result() else {
-                                    st.bad_replies.fetch_add(1, Ordering::Relaxed);
-                                    continue;
-                                };
-                                match decode::<PlanReply>(&sample.payload().to_bytes()) {
-                                    Ok(r) => {
-                                        if tx.try_send(r).is_err() {
-                                            st.dropped_replies.fetch_add(1, Ordering::Relaxed);
-                                        }
-                                    }
-                                    Err(e) => {
-                                        st.bad_replies.fetch_add(1, Ordering::Relaxed);
-                                        tracing::warn!("planner reply rejected: {e}");
-                                    }
-                                }
+                                // Nobody answered there (the instance went
+                                // away, or does not know the addressed key
+                                // yet): the general key reaches any live one.
+                                tracing::debug!("no reply on {key}; asking {general}");
                             }
+                            ask(&session, &general, bytes, &tx, &st).await;
                         });
                     }
                 }
@@ -192,6 +213,7 @@ impl ZenohLink {
             task,
             goal,
             planners,
+            owners,
             closing,
         }
     }
@@ -207,11 +229,61 @@ impl ZenohLink {
         self.planners.lock().map_or(0, |s| s.len())
     }
 
+    /// The pool instance this robot's queries go to now (its owner token's),
+    /// if a pool serves it.
+    pub fn planner_owner(&self) -> Option<proact_protocol::InstanceId> {
+        self.owners.lock().ok().and_then(|o| o.first().cloned())
+    }
+
     /// Stops the link's task (queued messages are dropped).
     pub fn stop(self) {
         self.closing.store(true, Ordering::Relaxed);
         self.task.abort();
     }
+}
+
+/// One plan `get` on `key`; its replies go to the loop. Returns how many
+/// replies came (a query nobody answered comes back with none).
+async fn ask(
+    session: &zenoh::Session,
+    key: &str,
+    bytes: Vec<u8>,
+    tx: &std_mpsc::SyncSender<PlanReply>,
+    st: &LinkStats,
+) -> usize {
+    let replies = match session
+        .get(key)
+        .payload(bytes)
+        .encoding("application/json")
+        .timeout(QUERY_TIMEOUT)
+        .await
+    {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!("get {key}: {e}");
+            return 0;
+        }
+    };
+    let mut n = 0;
+    while let Ok(reply) = replies.recv_async().await {
+        n += 1;
+        let Ok(sample) = reply.result() else {
+            st.bad_replies.fetch_add(1, Ordering::Relaxed);
+            continue;
+        };
+        match decode::<PlanReply>(&sample.payload().to_bytes()) {
+            Ok(r) => {
+                if tx.try_send(r).is_err() {
+                    st.dropped_replies.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            Err(e) => {
+                st.bad_replies.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!("planner reply rejected: {e}");
+            }
+        }
+    }
+    n
 }
 
 impl PlanLink for ZenohLink {

@@ -65,9 +65,26 @@ impl RobotTopic {
 /// A key of the ProAct key space, parsed.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum Key {
-    Robot { robot: RobotId, topic: RobotTopic },
-    PlannerPlan { robot: RobotId },
-    PlannerAlive { instance: InstanceId },
+    Robot {
+        robot: RobotId,
+        topic: RobotTopic,
+    },
+    PlannerPlan {
+        robot: RobotId,
+    },
+    /// A plan query addressed to one instance of a planner pool.
+    PlannerPlanAt {
+        robot: RobotId,
+        instance: InstanceId,
+    },
+    PlannerAlive {
+        instance: InstanceId,
+    },
+    /// A pool instance's liveliness token saying it serves this robot.
+    PlannerOwner {
+        robot: RobotId,
+        instance: InstanceId,
+    },
     PlannerStats,
 }
 
@@ -172,6 +189,35 @@ impl KeySpace {
         format!("{}/planner/*/plan", self.prefix)
     }
 
+    /// `{prefix}/planner/{robot}/plan/{instance}`: a plan query addressed to
+    /// one instance of a planner pool (the one whose owner token names it).
+    pub fn planner_plan_at(&self, robot: &RobotId, instance: &InstanceId) -> String {
+        format!("{}/planner/{robot}/plan/{instance}", self.prefix)
+    }
+
+    /// `{prefix}/planner/*/plan/{instance}`: what an instance declares its
+    /// addressed queryable on.
+    pub fn planner_plan_at_queryable(&self, instance: &InstanceId) -> String {
+        format!("{}/planner/*/plan/{instance}", self.prefix)
+    }
+
+    /// `{prefix}/planner/{robot}/plan/*`: the robot's queries addressed to
+    /// any instance (ACLs).
+    pub fn planner_plan_at_any(&self, robot: &RobotId) -> String {
+        format!("{}/planner/{robot}/plan/*", self.prefix)
+    }
+
+    /// `{prefix}/planner/owner/{robot}/{instance}`: the liveliness token by
+    /// which a pool instance says it serves `robot`.
+    pub fn planner_owner(&self, robot: &RobotId, instance: &InstanceId) -> String {
+        format!("{}/planner/owner/{robot}/{instance}", self.prefix)
+    }
+
+    /// `{prefix}/planner/owner/{robot}/*`: the instances serving `robot`.
+    pub fn planner_owner_any(&self, robot: &RobotId) -> String {
+        format!("{}/planner/owner/{robot}/*", self.prefix)
+    }
+
     /// `{prefix}/planner/alive/{instance}`: a planner's liveliness token.
     pub fn planner_alive(&self, instance: &InstanceId) -> String {
         format!("{}/planner/alive/{instance}", self.prefix)
@@ -204,14 +250,28 @@ impl KeySpace {
             ["planner", robot, "plan"] => Some(Key::PlannerPlan {
                 robot: RobotId::new(*robot).ok()?,
             }),
+            ["planner", "owner", robot, instance] => Some(Key::PlannerOwner {
+                robot: RobotId::new(*robot).ok()?,
+                instance: InstanceId::new(*instance).ok()?,
+            }),
+            ["planner", robot, "plan", instance] => Some(Key::PlannerPlanAt {
+                robot: RobotId::new(*robot).ok()?,
+                instance: InstanceId::new(*instance).ok()?,
+            }),
             _ => None,
         }
     }
 
-    /// The robot a plan query is for, from the query's key.
+    /// The robot a plan query is for, from the query's key (general or
+    /// addressed to an instance).
     pub fn parse_planner_plan(&self, key: &str) -> Option<RobotId> {
         match self.parse(key)? {
-            Key::PlannerPlan { robot } => Some(robot),
+            Key::PlannerPlan { robot } | Key::PlannerPlanAt { robot, .. } => Some(robot),
+            // `{prefix}/planner/owner/plan/{i}` also parses as the owner
+            // token of robot "plan"; as a query key it is robot "owner".
+            Key::PlannerOwner { robot, .. } if robot.as_str() == "plan" => {
+                RobotId::new("owner").ok()
+            }
             // `{prefix}/planner/alive/plan` also parses as the liveliness key
             // of an instance called "plan"; as a query key it is robot "alive".
             Key::PlannerAlive { .. } if key.ends_with("/alive/plan") => RobotId::new("alive").ok(),
@@ -244,6 +304,10 @@ mod tests {
         assert_eq!(k.planner_alive(&i), "proact/planner/alive/p0");
         assert_eq!(k.planner_alive_any(), "proact/planner/alive/*");
         assert_eq!(k.planner_stats(), "proact/planner/stats");
+        assert_eq!(k.planner_plan_at(&r1, &i), "proact/planner/r1/plan/p0");
+        assert_eq!(k.planner_plan_at_queryable(&i), "proact/planner/*/plan/p0");
+        assert_eq!(k.planner_owner(&r1, &i), "proact/planner/owner/r1/p0");
+        assert_eq!(k.planner_owner_any(&r1), "proact/planner/owner/r1/*");
         assert_eq!(k.all_robots(RobotTopic::Alive), "proact/robots/*/alive");
     }
 
@@ -265,10 +329,36 @@ mod tests {
             Some(Key::PlannerPlan { robot: r1.clone() })
         );
         assert_eq!(k.parse(&k.planner_stats()), Some(Key::PlannerStats));
-        assert_eq!(k.parse_planner_plan(&k.planner_plan(&r1)), Some(r1));
+        assert_eq!(k.parse_planner_plan(&k.planner_plan(&r1)), Some(r1.clone()));
         assert_eq!(
             k.parse_planner_plan("site/a/planner/alive/plan"),
             Some(r("alive"))
+        );
+        let i = InstanceId::new("cloud-2").expect("valid");
+        assert_eq!(
+            k.parse(&k.planner_plan_at(&r1, &i)),
+            Some(Key::PlannerPlanAt {
+                robot: r1.clone(),
+                instance: i.clone()
+            })
+        );
+        assert_eq!(
+            k.parse_planner_plan(&k.planner_plan_at(&r1, &i)),
+            Some(r1.clone())
+        );
+        assert_eq!(
+            k.parse(&k.planner_owner(&r1, &i)),
+            Some(Key::PlannerOwner {
+                robot: r1.clone(),
+                instance: i.clone()
+            })
+        );
+        // An owner token is not a plan query, except the one spelling that
+        // is both (robot "owner" asking instance `i`).
+        assert_eq!(k.parse_planner_plan(&k.planner_owner(&r1, &i)), None);
+        assert_eq!(
+            k.parse_planner_plan(&k.planner_plan_at(&r("owner"), &i)),
+            Some(r("owner"))
         );
     }
 

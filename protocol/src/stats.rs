@@ -52,6 +52,19 @@ pub struct Stats {
     pub robots: u32,
     /// Request-to-reply latency of `ok` replies; null before the first.
     pub latency_ms: Option<Latency>,
+    /// This instance's view of its planner pool (absent from planners that
+    /// predate pools).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool: Option<PoolStats>,
+}
+
+/// A pool instance's view: how many instances it sees live (itself
+/// included) and how many robots it declares it serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PoolStats {
+    pub instances: u32,
+    pub owned_robots: u32,
 }
 
 impl Validate for Stats {

@@ -36,6 +36,7 @@ use zenoh::query::Query;
 
 use crate::metrics::Metrics;
 use crate::planner::{Outcome, Planner};
+use crate::pool::PoolView;
 use crate::record::PlannerRecorder;
 use crate::reply;
 use crate::scheduler::{Decision, JobId, Limits, Scheduler, Ticket};
@@ -62,6 +63,12 @@ pub struct ServiceConfig {
     pub dedup_ttl: Duration,
     /// Where requests, replies and exchanges are recorded, if anywhere.
     pub recorder: Option<Arc<PlannerRecorder>>,
+    /// Take part in a planner pool: watch membership and declare owner
+    /// tokens for the robots this instance serves ([`crate::pool`]).
+    pub pool: bool,
+    /// Tasks taking queries off each queryable (at least 1); with a
+    /// multi-threaded runtime they decode, plan and reply in parallel.
+    pub workers: usize,
 }
 
 /// A running service. Dropping it does not stop it; call [`shutdown`](Self::shutdown).
@@ -70,11 +77,17 @@ pub struct ServiceHandle {
     tasks: Vec<JoinHandle<()>>,
     token: zenoh::liveliness::LivelinessToken,
     metrics: Arc<Metrics>,
+    pool: Arc<PoolView>,
 }
 
 impl ServiceHandle {
     pub fn metrics(&self) -> &Arc<Metrics> {
         &self.metrics
+    }
+
+    /// What this instance knows of its pool.
+    pub fn pool(&self) -> &Arc<PoolView> {
+        &self.pool
     }
 
     /// Stops serving: queryables undeclared, token withdrawn, jobs aborted.
@@ -99,6 +112,7 @@ struct Shared {
     planner: Planner,
     metrics: Arc<Metrics>,
     recorder: Option<Arc<PlannerRecorder>>,
+    pool: Arc<PoolView>,
 }
 
 /// How often the recording's current chunk is flushed at most.
@@ -117,17 +131,24 @@ pub async fn serve(
     planner: Planner,
 ) -> Result<ServiceHandle, zenoh::Error> {
     let metrics = Arc::new(Metrics::default());
+    let pool = Arc::new(PoolView::default());
     let shared = Arc::new(Shared {
         keys: cfg.keys.clone(),
         instance: cfg.instance.clone(),
         planner,
         metrics: metrics.clone(),
         recorder: cfg.recorder.clone(),
+        pool: pool.clone(),
     });
     // Complete: this instance answers every robot, so a `get` with the
     // default target (BestMatching) goes to one planner, not to all of them.
     let plans = session
         .declare_queryable(cfg.keys.planner_plan_queryable())
+        .complete(true)
+        .await?;
+    // The queries addressed to this instance by robots it serves in a pool.
+    let plans_here = session
+        .declare_queryable(cfg.keys.planner_plan_at_queryable(&cfg.instance))
         .complete(true)
         .await?;
     let stats = session.declare_queryable(cfg.keys.planner_stats()).await?;
@@ -147,23 +168,46 @@ pub async fn serve(
     let driver = Driver::new(shared.clone(), limits, cfg.dedup_ttl);
     let mut tasks = vec![tokio::spawn(driver.run(submit_rx))];
 
-    let s = shared.clone();
     let instant = shared.planner.backend().is_instant();
-    tasks.push(tokio::spawn(async move {
-        while let Ok(query) = plans.recv_async().await {
-            if instant {
-                // Microseconds of CPU, no waiting: answer in this loop.
-                handle_query(query, s.clone(), submit_tx.clone()).await;
-            } else {
-                tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
-            }
+    for queryable in [plans, plans_here] {
+        let queryable = Arc::new(queryable);
+        for _ in 0..cfg.workers.max(1) {
+            let (s, submit_tx, q) = (shared.clone(), submit_tx.clone(), queryable.clone());
+            tasks.push(tokio::spawn(async move {
+                while let Ok(query) = q.recv_async().await {
+                    if instant {
+                        // Microseconds of CPU, no waiting: answer in this
+                        // worker (the others take the next queries).
+                        handle_query(query, s.clone(), submit_tx.clone()).await;
+                    } else {
+                        tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
+                    }
+                }
+            }));
         }
-    }));
+    }
+    if cfg.pool {
+        let (session, keys, me, view) = (
+            session.clone(),
+            cfg.keys.clone(),
+            cfg.instance.clone(),
+            pool.clone(),
+        );
+        tasks.push(tokio::spawn(async move {
+            if let Err(e) = crate::pool::run(session, keys, me, view).await {
+                tracing::error!("the planner pool's membership watch failed: {e}");
+            }
+        }));
+    }
     let s = shared.clone();
     tasks.push(tokio::spawn(async move {
         while let Ok(query) = stats.recv_async().await {
             let p = s.planner.backend();
-            let snapshot = s.metrics.snapshot(&s.instance, p.name(), p.model());
+            let mut snapshot = s.metrics.snapshot(&s.instance, p.name(), p.model());
+            snapshot.pool = Some(proact_protocol::PoolStats {
+                instances: s.pool.instances(),
+                owned_robots: s.pool.owned(),
+            });
             match encode(&snapshot) {
                 Ok(bytes) => {
                     let sent = query
@@ -188,6 +232,7 @@ pub async fn serve(
         tasks,
         token,
         metrics,
+        pool,
     })
 }
 
@@ -285,7 +330,21 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
     if let Some(e) = &reply.error {
         s.metrics.error(e.code);
     }
-    let key = s.keys.planner_plan(&reply.robot);
+    // Answer on the key asked: the general one, or the one addressed to
+    // this instance.
+    let key = match s.keys.parse(query.key_expr().as_str()) {
+        Some(proact_protocol::Key::PlannerPlanAt { robot, instance }) if robot == reply.robot => {
+            s.keys.planner_plan_at(&robot, &instance)
+        }
+        // Robot "owner" asking instance `instance` (the key also spells
+        // robot "plan"'s owner token).
+        Some(proact_protocol::Key::PlannerOwner { instance, .. })
+            if reply.robot.as_str() == "owner" =>
+        {
+            s.keys.planner_plan_at(&reply.robot, &instance)
+        }
+        _ => s.keys.planner_plan(&reply.robot),
+    };
     match encode(&reply) {
         Ok(bytes) => {
             if let Err(e) = query
