@@ -107,6 +107,50 @@ async fn wait_for_planner(client: &zenoh::Session, keys: &KeySpace) {
     }
 }
 
+/// `robots` tasks each asking again as soon as answered, for `duration`:
+/// (ok replies, seconds, their latencies in ms).
+async fn closed_loop(
+    client: &Arc<zenoh::Session>,
+    keys: &KeySpace,
+    robots: usize,
+    duration: Duration,
+) -> (usize, f64, Vec<f64>) {
+    let deadline = Instant::now() + duration;
+    let started = Instant::now();
+    let mut tasks = Vec::new();
+    for r in 0..robots {
+        let client = client.clone();
+        let keys = keys.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut lat = Vec::new();
+            let mut seq = 1;
+            while Instant::now() < deadline {
+                let req = robot_request(r, seq);
+                let t = Instant::now();
+                let reply: PlanReply = decode(
+                    &get(
+                        &client,
+                        &keys.planner_plan(&req.robot),
+                        encode(&req).expect("e"),
+                    )
+                    .await,
+                )
+                .expect("reply");
+                if reply.status == ReplyStatus::Ok {
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                seq += 1;
+            }
+            lat
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.expect("joined"));
+    }
+    (all.len(), started.elapsed().as_secs_f64(), all)
+}
+
 #[tokio::main(flavor = "multi_thread")]
 async fn main() {
     // Criterion-style flags (e.g. --bench) are accepted and ignored.
@@ -169,54 +213,35 @@ async fn main() {
     println!("| replan through the planner (builtin) | {re50:.0} | {re99:.0} |");
     println!("\nreplan / bare at p50: {:.2}×\n", re50 / bare50);
 
+    handle.shutdown().await;
     println!("## Builtin backend, robots in closed loops\n");
-    println!("| robots | requests | req/s | p50 ms | p99 ms |\n|---|---|---|---|---|");
+    println!(
+        "| workers | robots | requests | req/s | p50 ms | p99 ms |\n|---|---|---|---|---|---|"
+    );
     let duration = Duration::from_secs(if quick { 1 } else { 3 });
     let client = Arc::new(client);
-    for robots in [1usize, 100, 1000] {
-        let deadline = Instant::now() + duration;
-        let started = Instant::now();
-        let mut tasks = Vec::new();
-        for r in 0..robots {
-            let client = client.clone();
-            let keys = keys.clone();
-            tasks.push(tokio::spawn(async move {
-                let mut lat = Vec::new();
-                let mut seq = 1;
-                while Instant::now() < deadline {
-                    let req = robot_request(r, seq);
-                    let t = Instant::now();
-                    let reply: PlanReply = decode(
-                        &get(
-                            &client,
-                            &keys.planner_plan(&req.robot),
-                            encode(&req).expect("e"),
-                        )
-                        .await,
-                    )
-                    .expect("reply");
-                    if reply.status == ReplyStatus::Ok {
-                        lat.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                    seq += 1;
-                }
-                lat
-            }));
+    for workers in [1usize, 2] {
+        let mut c = cfg(&keys, limits(64), Duration::ZERO);
+        c.workers = workers;
+        let handle = serve(
+            &server,
+            c,
+            Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact),
+        )
+        .await
+        .expect("serves");
+        wait_for_planner(&client, &keys).await;
+        for robots in [1usize, 100, 1000] {
+            let (count, secs, mut all) = closed_loop(&client, &keys, robots, duration).await;
+            println!(
+                "| {workers} | {robots} | {count} | {:.0} | {:.2} | {:.2} |",
+                count as f64 / secs,
+                percentile(&mut all, 0.5),
+                percentile(&mut all, 0.99)
+            );
         }
-        let mut all = Vec::new();
-        for t in tasks {
-            all.extend(t.await.expect("joined"));
-        }
-        let secs = started.elapsed().as_secs_f64();
-        let count = all.len();
-        println!(
-            "| {robots} | {count} | {:.0} | {:.2} | {:.2} |",
-            count as f64 / secs,
-            percentile(&mut all, 0.5),
-            percentile(&mut all, 0.99)
-        );
+        handle.shutdown().await;
     }
-    handle.shutdown().await;
 
     // A 1 s "VLM" with a cap of C calls in flight.
     let cap = 8;

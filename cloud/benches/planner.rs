@@ -76,6 +76,7 @@ fn benches(c: &mut Criterion) {
                         robot: r.clone(),
                         seq: 1,
                         deadline: None,
+                        holding: true,
                     },
                     now,
                 );

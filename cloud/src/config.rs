@@ -228,6 +228,24 @@ impl PlannerConfig {
             u64::MAX,
         )?;
         c.at_least_one("planner.http.max_concurrency", h.max_concurrency)?;
+        let l = &h.limits;
+        c.range("planner.http.limits.rpm", l.rpm, 0, 10_000_000)?;
+        c.range("planner.http.limits.retry_budget", l.retry_budget, 0.0, 1.0)?;
+        c.range("planner.http.limits.spend_usd", l.spend_usd, 0.0, f64::MAX)?;
+        c.range(
+            "planner.http.limits.price_prompt_per_mtok",
+            l.price_prompt_per_mtok,
+            0.0,
+            f64::MAX,
+        )?;
+        c.range(
+            "planner.http.limits.price_answer_per_mtok",
+            l.price_answer_per_mtok,
+            0.0,
+            f64::MAX,
+        )?;
+        c.at_least_one("planner.http.limits.max_wait_ms", l.max_wait_ms)?;
+        c.at_least_one("planner.http.limits.window_ms", l.window_ms)?;
 
         for (name, p) in [
             ("openai", &raw.openai),

@@ -28,6 +28,7 @@ pub mod backend;
 pub mod builtin;
 pub mod config;
 pub mod fingerprint;
+pub mod limits;
 pub mod metrics;
 pub mod metrics_http;
 pub mod parse;

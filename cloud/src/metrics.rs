@@ -112,6 +112,8 @@ pub struct Metrics {
     errors: Mutex<BTreeMap<&'static str, u64>>,
     latencies: Mutex<VecDeque<f64>>,
     robots: Mutex<HashSet<RobotId>>,
+    /// The backend's provider limits, where it has any.
+    pub limiter: std::sync::OnceLock<std::sync::Arc<crate::limits::Limiter>>,
 }
 
 impl Default for Metrics {
@@ -132,6 +134,7 @@ impl Default for Metrics {
             batched_jobs: Counter::default(),
             queued: Counter::default(),
             in_flight: Counter::default(),
+            limiter: std::sync::OnceLock::new(),
             batch_size: Histogram::new(BATCH_BOUNDS),
             reply_latency: Histogram::new(LATENCY_BOUNDS),
             errors: Mutex::new(BTreeMap::new()),
@@ -258,6 +261,46 @@ impl Metrics {
         );
         self.reply_latency
             .render(&mut out, "proact_planner_reply_latency_seconds", &labels);
+        if let Some(l) = self.limiter.get() {
+            let c = &l.counters;
+            for (name, kind, help, v) in [
+                (
+                    "proact_planner_limit_waits_total",
+                    "counter",
+                    "Backend calls that waited for a provider limit.",
+                    c.waits.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "proact_planner_limit_refused_total",
+                    "counter",
+                    "Backend calls refused by a provider limit or the spend budget.",
+                    c.refused.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "proact_planner_retries_denied_total",
+                    "counter",
+                    "Retries the retry budget did not allow.",
+                    c.retries_denied.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "proact_planner_limit_waiting",
+                    "gauge",
+                    "Backend calls waiting for a provider limit now.",
+                    c.waiting.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "proact_planner_spend_usd",
+                    "gauge",
+                    "Dollars spent at the configured prices.",
+                    l.spent_usd(),
+                ),
+            ] {
+                let _ = writeln!(
+                    out,
+                    "# HELP {name} {help}\n# TYPE {name} {kind}\n{name}{{{labels}}} {v}"
+                );
+            }
+        }
         out
     }
 
@@ -307,6 +350,16 @@ impl Metrics {
             robots: u32::try_from(robots).unwrap_or(u32::MAX),
             latency_ms: self.latency(),
             pool: None,
+            limits: self.limiter.get().map(|l| {
+                let c = &l.counters;
+                proact_protocol::LimitStats {
+                    waits: c.waits.load(Ordering::Relaxed),
+                    refused: c.refused.load(Ordering::Relaxed),
+                    retries_denied: c.retries_denied.load(Ordering::Relaxed),
+                    waiting: u32::try_from(c.waiting.load(Ordering::Relaxed)).unwrap_or(u32::MAX),
+                    spent_usd: l.spent_usd(),
+                }
+            }),
         }
     }
 }

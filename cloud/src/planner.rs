@@ -29,6 +29,8 @@ pub struct Outcome {
     pub prompt: Prompt,
     pub exchanges: Vec<Exchange>,
     pub result: Result<Vec<Action>, (ErrorCode, String)>,
+    /// With an `overloaded` result from a provider limit: when to ask again.
+    pub retry_after: Option<std::time::Duration>,
 }
 
 impl Outcome {
@@ -97,7 +99,29 @@ impl Planner {
         let mut turns: Vec<Turn> = Vec::new();
         let mut exchanges = Vec::new();
         let mut last_error = String::new();
+        let deadline = req
+            .deadline_ms
+            .map(|ms| tokio::time::Instant::now() + std::time::Duration::from_millis(ms));
         for _ in 0..self.max_attempts {
+            // Provider limits: every attempt is a call; wait for its turn.
+            let admitted = match self.backend.limiter() {
+                Some(l) => {
+                    let tokens = l.estimate(&prompt, &turns);
+                    match l.admit(tokens, !req.background, deadline).await {
+                        Ok(a) => Some((l, a)),
+                        Err(refused) => {
+                            return Outcome {
+                                strategy,
+                                prompt,
+                                exchanges,
+                                result: Err((ErrorCode::Overloaded, refused.message)),
+                                retry_after: refused.retry_after,
+                            };
+                        }
+                    }
+                }
+                None => None,
+            };
             let started = Instant::now();
             let answer = self
                 .backend
@@ -110,6 +134,9 @@ impl Planner {
                 .await;
             let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
             let usage = answer.as_ref().ok().and_then(|c| c.usage);
+            if let Some((l, a)) = admitted {
+                l.settle(a, usage.map(|u| (u.prompt, u.answer)));
+            }
             let (text, checked) = match answer.map(|c: Completion| c.answer) {
                 Err(e) => {
                     exchanges.push(Exchange {
@@ -127,6 +154,7 @@ impl Planner {
                         prompt,
                         exchanges,
                         result: Err((code, e.to_string())),
+                        retry_after: None,
                     };
                 }
                 Ok(Answer::Actions(actions)) => {
@@ -156,6 +184,7 @@ impl Planner {
                         prompt,
                         exchanges,
                         result: Ok(actions),
+                        retry_after: None,
                     };
                 }
                 Err(e) => {
@@ -182,6 +211,7 @@ impl Planner {
                 ErrorCode::InvalidPlan,
                 format!("no valid plan after {n} attempt(s); last: {last_error}"),
             )),
+            retry_after: None,
         }
     }
 }

@@ -111,6 +111,14 @@ pub struct PoolView {
 }
 
 impl PoolView {
+    /// A view of a pool of `n` instances (tests, tools).
+    pub fn with_instances(n: u32) -> Self {
+        Self {
+            instances: AtomicU32::new(n),
+            owned: AtomicU32::new(0),
+        }
+    }
+
     /// Live instances in the pool, this one included (1 before the first
     /// membership is known).
     pub fn instances(&self) -> u32 {

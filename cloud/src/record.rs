@@ -154,6 +154,7 @@ impl PlannerRecorder {
                 Some(ReplyError {
                     code: *code,
                     message: message.clone(),
+                    retry_after_ms: None,
                 }),
             ),
         };

@@ -68,7 +68,11 @@ pub fn planned(
         Ok(plan) => reply.plan = plan,
         Err((code, message)) => {
             reply.status = ReplyStatus::Error;
-            reply.error = Some(ReplyError { code, message });
+            reply.error = Some(ReplyError {
+                code,
+                message,
+                retry_after_ms: None,
+            });
         }
     }
     reply
@@ -87,7 +91,11 @@ pub fn refused(
 ) -> PlanReply {
     PlanReply {
         status: ReplyStatus::Error,
-        error: Some(ReplyError { code, message }),
+        error: Some(ReplyError {
+            code,
+            message,
+            retry_after_ms: None,
+        }),
         ..to(robot, request_id, seq, by, latency_ms)
     }
 }

@@ -15,8 +15,11 @@
 //!   replaces its older one before any backend call is spent on it.
 //! - **Caps.** At most `max_concurrency` jobs run at once (the smaller of the
 //!   global and the backend's cap); the rest wait.
-//! - **Fairness.** Robots are served in the order their jobs arrived; a robot
-//!   whose queued job is replaced keeps its place, so nobody is starved.
+//! - **Fairness.** Robots are served in the order their jobs arrived, except
+//!   that a robot holding still for its plan goes before robots that do not
+//!   (`PlanRequest.background`) which arrived less than
+//!   [`crate::limits::HOLD_LEAD`] earlier; a robot whose queued job is
+//!   replaced keeps its place, so nobody is starved.
 //! - **Deadlines.** A queued job whose `deadline_ms` passes is answered
 //!   `deadline_exceeded`.
 //! - **Backpressure.** Beyond `max_queue` queued jobs a new one is answered
@@ -37,6 +40,10 @@ pub struct Ticket {
     pub robot: RobotId,
     pub seq: u64,
     pub deadline: Option<Instant>,
+    /// The robot's arm holds still until this is answered: it goes before
+    /// jobs of robots that do not hold which arrived less than
+    /// [`crate::limits::HOLD_LEAD`] earlier.
+    pub holding: bool,
 }
 
 /// What the driver must do.
@@ -67,8 +74,9 @@ pub struct Limits {
 pub struct Scheduler {
     limits: Limits,
     queued: HashMap<RobotId, Ticket>,
-    /// Robots with a queued job, in service order.
-    order: VecDeque<RobotId>,
+    /// Robots with a queued job, in service order: by arrival, a holding
+    /// robot's moved [`crate::limits::HOLD_LEAD`] earlier.
+    order: VecDeque<(Instant, RobotId)>,
     running: HashMap<RobotId, Ticket>,
     /// When the oldest queued job of the current batch arrived.
     window_start: Option<Instant>,
@@ -119,7 +127,13 @@ impl Scheduler {
             out.push(Decision::Overloaded(t.id));
             return out;
         } else {
-            self.order.push_back(t.robot.clone());
+            let key = if t.holding {
+                now.checked_sub(crate::limits::HOLD_LEAD).unwrap_or(now)
+            } else {
+                now
+            };
+            let at = self.order.partition_point(|(k, _)| *k <= key);
+            self.order.insert(at, (key, t.robot.clone()));
             self.queued.insert(t.robot.clone(), t);
             self.window_start.get_or_insert(now);
         }
@@ -146,7 +160,7 @@ impl Scheduler {
             .collect();
         for robot in expired {
             if let Some(t) = self.queued.remove(&robot) {
-                self.order.retain(|r| *r != robot);
+                self.order.retain(|(_, r)| *r != robot);
                 out.push(Decision::DeadlineExceeded(t.id));
             }
         }
@@ -184,7 +198,7 @@ impl Scheduler {
         }
         let mut batch = Vec::new();
         while batch.len() < room.min(self.limits.max_batch) {
-            let Some(robot) = self.order.pop_front() else {
+            let Some((_, robot)) = self.order.pop_front() else {
                 break;
             };
             if let Some(t) = self.queued.remove(&robot) {
@@ -220,6 +234,7 @@ mod tests {
             robot: RobotId::new(robot).expect("valid"),
             seq,
             deadline: None,
+            holding: false,
         }
     }
 
@@ -398,6 +413,53 @@ mod tests {
         assert_eq!(
             s.finished(&r("c"), 2, now),
             vec![Decision::Dispatch(vec![10])]
+        );
+    }
+
+    #[test]
+    fn a_holding_robot_goes_before_robots_planning_ahead_but_not_forever() {
+        let mut s = Scheduler::new(Limits {
+            max_concurrency: 1,
+            max_batch: 10,
+            ..limits()
+        });
+        let t0 = Instant::now();
+        let bg = |id, robot: &str| Ticket {
+            holding: false,
+            ..t(id, robot, 1)
+        };
+        let hold = |id, robot: &str| Ticket {
+            holding: true,
+            ..t(id, robot, 1)
+        };
+        assert_eq!(
+            s.submit(bg(0, "busy"), t0),
+            vec![Decision::Dispatch(vec![0])]
+        );
+        // Two robots planning ahead queue; then one holding still comes.
+        let _ = (s.submit(bg(1, "a"), t0), s.submit(bg(2, "b"), t0));
+        let t1 = t0 + Duration::from_secs(1);
+        assert_eq!(s.submit(hold(3, "h"), t1), vec![]);
+        assert_eq!(
+            s.finished(&r("busy"), 0, t1),
+            vec![Decision::Dispatch(vec![3])],
+            "the holding robot first"
+        );
+        // One holding still long after a robot planning ahead queued
+        // (beyond HOLD_LEAD) waits its turn: nobody starves.
+        let late = t0 + crate::limits::HOLD_LEAD + Duration::from_secs(5);
+        assert_eq!(s.submit(hold(4, "h2"), late), vec![]);
+        assert_eq!(
+            s.finished(&r("h"), 3, late),
+            vec![Decision::Dispatch(vec![1])]
+        );
+        assert_eq!(
+            s.finished(&r("a"), 1, late),
+            vec![Decision::Dispatch(vec![2])]
+        );
+        assert_eq!(
+            s.finished(&r("b"), 2, late),
+            vec![Decision::Dispatch(vec![4])]
         );
     }
 }

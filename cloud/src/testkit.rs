@@ -113,6 +113,8 @@ pub struct Received {
     pub path: String,
     pub headers: Vec<(String, String)>,
     pub body: Value,
+    /// When it arrived.
+    pub at: std::time::Instant,
 }
 
 impl Received {
@@ -210,6 +212,7 @@ async fn handle(
                     .map(|(n, v)| (n.to_string(), v.to_str().unwrap_or_default().to_owned()))
                     .collect(),
                 body: body.clone(),
+                at: std::time::Instant::now(),
             });
             match i.script.pop_front() {
                 Some(s) => s,
@@ -381,6 +384,7 @@ pub mod fixtures {
             strategy: Some(strategy),
             deadline_ms: None,
             failure: None,
+            background: false,
         }
     }
 

@@ -30,6 +30,7 @@ fn http() -> HttpRaw {
         backoff_initial_ms: 10,
         backoff_max_ms: 1000,
         max_concurrency: 4,
+        limits: Default::default(),
     }
 }
 
@@ -295,4 +296,69 @@ async fn anthropic_request_shape() {
         r.body["messages"][0]["content"][0]["source"]["media_type"],
         "image/jpeg"
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
+    use proact_cloud::limits::LimitSettings;
+    let fake = FakeVlm::start().await.expect("fake");
+    // The first two calls are refused (429), every other one answered.
+    fake.push(Scripted::status(429, "slow down").with_header("retry-after", "0.1"));
+    fake.push(Scripted::status(429, "slow down").with_header("retry-after", "0.1"));
+    fake.fallback(|_| Scripted::chat(GOOD));
+    let mut h = http();
+    h.request_timeout_ms = 5000;
+    h.limits = LimitSettings {
+        rpm: 3,
+        window_ms: 1000,
+        max_wait_ms: 20_000,
+        ..LimitSettings::default()
+    };
+    let p = ProviderRaw {
+        base_url: fake.base_url(),
+        model: "fake-vl".into(),
+        ..ProviderRaw::openai()
+    };
+    let backend: Arc<dyn VlmBackend> = Arc::new(OpenAiBackend::new(&p, &h, None).expect("client"));
+    let planner = Planner::new(backend.clone(), 3, Strategy::Proact);
+    let done = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let ask = |name: String, background: bool| {
+        let (planner, done) = (planner.clone(), done.clone());
+        tokio::spawn(async move {
+            let mut req = s2_replan(Strategy::Proact);
+            req.background = background;
+            let o = planner.plan(&req).await;
+            assert!(o.result.is_ok(), "{name}: {:?}", o.result);
+            done.lock().expect("lock").push(name);
+        })
+    };
+    // Six robots planning ahead (three get the window's room at once),
+    // then three whose arms hold still.
+    let mut tasks: Vec<_> = (0..6).map(|i| ask(format!("bg{i}"), true)).collect();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    tasks.extend((0..3).map(|i| ask(format!("hold{i}"), false)));
+    for t in tasks {
+        tokio::time::timeout(Duration::from_secs(30), t)
+            .await
+            .expect("in time")
+            .expect("joined");
+    }
+    // Never more than 3 calls in any second, the retries after 429 included.
+    let times: Vec<Instant> = fake.received().iter().map(|r| r.at).collect();
+    assert_eq!(times.len(), 9 + 2, "nine plans, two retries");
+    for (i, a) in times.iter().enumerate() {
+        let n = times
+            .iter()
+            .filter(|b| **b >= *a && b.duration_since(*a) < Duration::from_millis(990))
+            .count();
+        assert!(n <= 3, "{n} calls within a second of call {i}");
+    }
+    // The holding robots went before the planning-ahead ones still waiting.
+    let done = done.lock().expect("lock").clone();
+    let pos = |n: &str| done.iter().position(|d| d == n).expect("done");
+    let last_hold = (0..3).map(|i| pos(&format!("hold{i}"))).max().unwrap_or(0);
+    let waiting_bg = (3..6).map(|i| pos(&format!("bg{i}"))).min().unwrap_or(0);
+    assert!(last_hold < waiting_bg, "order: {done:?}");
+    let l = backend.limiter().expect("the HTTP backend has a limiter");
+    assert!(l.counters.waits.load(std::sync::atomic::Ordering::Relaxed) >= 3);
 }

@@ -412,6 +412,41 @@ async fn a_full_queue_answers_overloaded_and_deadlines_are_honoured() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_binding_rate_limit_answers_overloaded_with_when_to_ask_again() {
+    use proact_cloud::limits::{LimitSettings, Limiter};
+    let limiter = Arc::new(Limiter::new(
+        LimitSettings {
+            rpm: 1,
+            window_ms: 10_000,
+            max_wait_ms: 1000,
+            ..LimitSettings::default()
+        },
+        0,
+    ));
+    let backend = Arc::new(ScriptedBackend::optimal(Duration::ZERO, 4).limited(limiter));
+    let rig = Rig::start(backend, limits(), Duration::ZERO).await;
+    let mut first = s2_replan(Strategy::Proact);
+    first.robot = RobotId::new("first").expect("valid");
+    first.state.robot = first.robot.clone();
+    let ok = rig.ask(&first).await;
+    assert_eq!(ok.status, ReplyStatus::Ok, "{:?}", ok.error);
+    let mut second = s2_replan(Strategy::Proact);
+    second.robot = RobotId::new("second").expect("valid");
+    second.state.robot = second.robot.clone();
+    let refused = rig.ask(&second).await;
+    let e = refused.error.expect("refused");
+    assert_eq!(e.code, ErrorCode::Overloaded);
+    assert!(e.message.contains("rate limit"), "{}", e.message);
+    let after = e.retry_after_ms.expect("a retry-after hint");
+    assert!((9000..=10_000).contains(&after), "{after} ms");
+    let stats = rig.stats().await;
+    let l = stats.limits.expect("limit stats");
+    assert_eq!((l.refused, l.waiting), (1, 0), "{l:?}");
+    assert_eq!(stats.pool.map(|p| p.instances), Some(1));
+    rig.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn traffic_is_recorded_and_replays() {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("planner.mcap");

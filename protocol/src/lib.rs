@@ -52,6 +52,6 @@ pub use planner::{
     PlanReply, PlanRequest, Reason, ReplyError, ReplyStatus, Strategy, TokenUsage,
 };
 pub use state::{Container, EnvState, Gripper, Location, Object};
-pub use stats::{Latency, PoolStats, Stats};
+pub use stats::{Latency, LimitStats, PoolStats, Stats};
 pub use validate::{Invalid, Validate};
 pub use version::{PROTOCOL_VERSION, V1};

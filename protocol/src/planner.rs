@@ -269,6 +269,11 @@ pub struct PlanRequest {
     /// The action whose failure caused this request, if one did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<ActionFailure>,
+    /// The robot does not wait for this answer (a plan asked ahead while it
+    /// keeps working): served after requests of robots that hold still.
+    /// Absent means false — an edge holds while it waits.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub background: bool,
 }
 
 impl Validate for PlanRequest {
@@ -394,6 +399,10 @@ pub struct ReplyError {
     pub code: ErrorCode,
     #[schemars(length(max = 4096))]
     pub message: String,
+    /// With `overloaded`: when to ask again, in milliseconds (a rate limit
+    /// binds that long); the edge waits at least this before re-sending.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retry_after_ms: Option<u64>,
 }
 
 /// The planner's answer to one `PlanRequest`.

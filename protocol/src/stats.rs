@@ -56,6 +56,22 @@ pub struct Stats {
     /// predate pools).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pool: Option<PoolStats>,
+    /// The backend's provider limits (absent where it has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<LimitStats>,
+}
+
+/// What the provider limits did: calls that waited, calls refused (a wait
+/// past `max_wait_ms`, a spent budget), retries the budget denied, calls
+/// waiting now, and dollars spent at the configured prices.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LimitStats {
+    pub waits: u64,
+    pub refused: u64,
+    pub retries_denied: u64,
+    pub waiting: u32,
+    pub spent_usd: f64,
 }
 
 /// A pool instance's view: how many instances it sees live (itself
@@ -76,6 +92,9 @@ impl Validate for Stats {
             finite(at.field("p50"), l.p50)?;
             finite(at.field("p99"), l.p99)?;
             finite(at.field("max"), l.max)?;
+        }
+        if let Some(l) = &self.limits {
+            finite(at.field("limits").field("spent_usd"), l.spent_usd)?;
         }
         Ok(())
     }

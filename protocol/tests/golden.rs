@@ -199,7 +199,8 @@ fn plan_replies() {
         err.error,
         Some(ReplyError {
             code: ErrorCode::InvalidPlan,
-            message: "attempt 3: object 9 is not in the state".into()
+            message: "attempt 3: object 9 is not in the state".into(),
+            retry_after_ms: None,
         })
     );
     assert_eq!(err.model.as_deref(), Some("gpt-4o"));

@@ -356,6 +356,7 @@ mod tests {
             message: "no valid plan after 3 attempt(s); last: step 2: pick(3): the gripper \
                       still holds object 2; place it first"
                 .into(),
+            retry_after_ms: None,
         });
         assert_eq!(failure_kind(&bad, &req, false), Some("inconsistent"));
         if let Some(e) = &mut bad.error {

@@ -31,7 +31,7 @@ pub struct AnthropicBackend {
 impl AnthropicBackend {
     pub fn new(p: &ProviderSettings, http: &HttpSettings, key: Secret) -> Result<Self, String> {
         Ok(Self {
-            http: HttpClient::new(http)?,
+            http: HttpClient::new(http)?.limited(p.max_tokens),
             url: format!("{}/messages", p.base_url.trim_end_matches('/')),
             model: p.model.clone(),
             key,
@@ -104,6 +104,10 @@ impl VlmBackend for AnthropicBackend {
 
     fn max_concurrency(&self) -> usize {
         self.max_concurrency
+    }
+
+    fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        self.http.limiter()
     }
 
     fn complete<'a>(

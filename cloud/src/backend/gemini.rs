@@ -29,7 +29,7 @@ pub struct GeminiBackend {
 impl GeminiBackend {
     pub fn new(p: &ProviderSettings, http: &HttpSettings, key: Secret) -> Result<Self, String> {
         Ok(Self {
-            http: HttpClient::new(http)?,
+            http: HttpClient::new(http)?.limited(p.max_tokens),
             url: format!(
                 "{}/models/{}:generateContent",
                 p.base_url.trim_end_matches('/'),
@@ -118,6 +118,10 @@ impl VlmBackend for GeminiBackend {
 
     fn max_concurrency(&self) -> usize {
         self.max_concurrency
+    }
+
+    fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        self.http.limiter()
     }
 
     fn complete<'a>(

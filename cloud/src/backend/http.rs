@@ -57,6 +57,9 @@ enum Attempt {
 pub struct HttpClient {
     client: reqwest::Client,
     policy: RetryPolicy,
+    limits: crate::limits::LimitSettings,
+    /// Provider limits and the retry budget, once [`limited`](Self::limited).
+    limiter: Option<std::sync::Arc<crate::limits::Limiter>>,
 }
 
 /// Installs rustls' crypto provider for this process; reqwest is built
@@ -85,7 +88,23 @@ impl HttpClient {
                 backoff_initial: Duration::from_millis(cfg.backoff_initial_ms),
                 backoff_max: Duration::from_millis(cfg.backoff_max_ms),
             },
+            limits: cfg.limits,
+            limiter: None,
         })
+    }
+
+    /// With `[planner.http.limits]` enforced (rates, spend, retry budget);
+    /// `answer_tokens` is the provider's `max_tokens`, counted in estimates.
+    pub fn limited(mut self, answer_tokens: u32) -> Self {
+        self.limiter = Some(std::sync::Arc::new(crate::limits::Limiter::new(
+            self.limits,
+            answer_tokens,
+        )));
+        self
+    }
+
+    pub fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        self.limiter.as_ref()
     }
 
     /// POSTs `body` as JSON and returns the JSON response, retrying as the
@@ -122,9 +141,33 @@ impl HttpClient {
                             message: format!("{reason} (gave up after {} retries)", retries),
                         });
                     }
+                    if let Some(l) = &self.limiter
+                        && !l.retry()
+                    {
+                        return Err(HttpError {
+                            status,
+                            message: format!(
+                                "{reason} (not retried: the retry budget of {:.0} % of the \
+                                 calls in the last minute is spent)",
+                                l.settings().retry_budget * 100.0
+                            ),
+                        });
+                    }
                     let wait = self.policy.delay(retries, retry_after);
                     tracing::debug!("POST {url}: {reason}; retrying in {wait:?}");
                     tokio::time::sleep(wait).await;
+                    // A retry is one more request against the rate limit.
+                    if let Some(l) = &self.limiter {
+                        match l.admit(0, true, None).await {
+                            Ok(a) => l.settle(a, Some((0, 0))),
+                            Err(refused) => {
+                                return Err(HttpError {
+                                    status,
+                                    message: format!("{reason} (not retried: {})", refused.message),
+                                });
+                            }
+                        }
+                    }
                     retries += 1;
                 }
             }
@@ -289,6 +332,9 @@ pub struct HttpSettings {
     pub backoff_initial_ms: u64,
     pub backoff_max_ms: u64,
     pub max_concurrency: usize,
+    /// `[planner.http.limits]`: the provider's rate limits, retry and
+    /// spend budgets (crate::limits).
+    pub limits: crate::limits::LimitSettings,
 }
 
 impl Default for HttpSettings {
@@ -300,6 +346,7 @@ impl Default for HttpSettings {
             backoff_initial_ms: 500,
             backoff_max_ms: 8_000,
             max_concurrency: 8,
+            limits: crate::limits::LimitSettings::default(),
         }
     }
 }

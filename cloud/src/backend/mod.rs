@@ -125,6 +125,12 @@ pub trait VlmBackend: Send + Sync {
     }
 
     /// Answers one turn of the conversation.
+    /// The provider limits this backend's calls go through, if any
+    /// (`[planner.limits]`; the HTTP backends and test backends).
+    fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        None
+    }
+
     fn complete<'a>(
         &'a self,
         conversation: Conversation<'a>,

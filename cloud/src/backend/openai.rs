@@ -37,7 +37,7 @@ impl OpenAiBackend {
         key: Option<Secret>,
     ) -> Result<Self, String> {
         Ok(Self {
-            http: HttpClient::new(http)?,
+            http: HttpClient::new(http)?.limited(p.max_tokens),
             url: format!("{}/chat/completions", p.base_url.trim_end_matches('/')),
             model: p.model.clone(),
             key,
@@ -147,6 +147,10 @@ impl VlmBackend for OpenAiBackend {
 
     fn max_concurrency(&self) -> usize {
         self.max_concurrency
+    }
+
+    fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        self.http.limiter()
     }
 
     fn complete<'a>(

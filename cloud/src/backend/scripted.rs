@@ -18,6 +18,7 @@ pub struct ScriptedBackend {
     calls: AtomicU64,
     model: String,
     seen: Mutex<Vec<String>>,
+    limiter: Option<std::sync::Arc<crate::limits::Limiter>>,
 }
 
 impl std::fmt::Debug for ScriptedBackend {
@@ -42,7 +43,14 @@ impl ScriptedBackend {
             calls: AtomicU64::new(0),
             model: "scripted".into(),
             seen: Mutex::new(Vec::new()),
+            limiter: None,
         }
+    }
+
+    /// Its calls go through `limiter` (provider limits in tests).
+    pub fn limited(mut self, limiter: std::sync::Arc<crate::limits::Limiter>) -> Self {
+        self.limiter = Some(limiter);
+        self
     }
 
     /// Answers every call with the same text.
@@ -83,6 +91,10 @@ impl VlmBackend for ScriptedBackend {
 
     fn max_concurrency(&self) -> usize {
         self.max_concurrency
+    }
+
+    fn limiter(&self) -> Option<&std::sync::Arc<crate::limits::Limiter>> {
+        self.limiter.as_ref()
     }
 
     fn complete<'a>(

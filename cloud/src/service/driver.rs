@@ -87,6 +87,7 @@ impl Driver {
             robot: m.req.robot.clone(),
             seq: m.req.seq,
             deadline,
+            holding: !m.req.background,
         };
         // The fingerprint serves dedup and the recording; skip it otherwise.
         let hash = if self.dedup_ttl.is_zero() && self.s.recorder.is_none() {
@@ -158,7 +159,7 @@ impl Driver {
             if let Some((plan, _)) = self.cache.get(&hash) {
                 let plan = plan.clone();
                 self.s.metrics.deduplicated.inc();
-                return self.finish_job(id, Ok(plan), (0, None));
+                return self.finish_job(id, Ok(plan), (0, None), None);
             }
             if let Some(f) = self.flights.get_mut(&hash) {
                 self.s.metrics.deduplicated.inc();
@@ -229,7 +230,12 @@ impl Driver {
         }
         let mut out = Vec::new();
         for id in flight.waiters {
-            out.extend(self.finish_job(id, d.outcome.result.clone(), (attempts, usage)));
+            out.extend(self.finish_job(
+                id,
+                d.outcome.result.clone(),
+                (attempts, usage),
+                d.outcome.retry_after,
+            ));
         }
         out
     }
@@ -240,11 +246,15 @@ impl Driver {
         id: JobId,
         result: Result<Vec<Action>, (ErrorCode, String)>,
         spent: (u32, Option<TokenUsage>),
+        retry_after: Option<Duration>,
     ) -> Vec<Decision> {
         let Some(job) = self.jobs.remove(&id) else {
             return vec![];
         };
-        let reply = planned_reply(&self.s, &job.req, job.received, result, spent);
+        let mut reply = planned_reply(&self.s, &job.req, job.received, result, spent);
+        if let Some(e) = &mut reply.error {
+            e.retry_after_ms = retry_after.map(|d| d.as_millis() as u64);
+        }
         let _ = job.reply.send(reply);
         self.sched.finished(&job.req.robot, id, Instant::now())
     }
@@ -311,6 +321,7 @@ fn deadline_outcome(planner: &Planner, req: &PlanRequest) -> Outcome {
                 req.deadline_ms.unwrap_or_default()
             ),
         )),
+        retry_after: None,
     }
 }
 

@@ -49,6 +49,9 @@ use driver::Driver;
 /// are refused `overloaded`.
 const SUBMIT_CAPACITY: usize = 4096;
 
+/// The retry-after hint of an `overloaded` reply from a full queue.
+const FULL_RETRY_AFTER_MS: u64 = 1000;
+
 /// The robot name used in replies to queries that name no valid robot.
 const UNKNOWN_ROBOT: &str = "unknown";
 
@@ -157,6 +160,11 @@ pub async fn serve(
         .declare_token(cfg.keys.planner_alive(&cfg.instance))
         .await?;
 
+    if let Some(l) = shared.planner.backend().limiter() {
+        // Provider limits are the pool's; this instance enforces its share.
+        l.join_pool(pool.clone());
+        let _ = metrics.limiter.set(l.clone());
+    }
     let (submit_tx, submit_rx) = mpsc::channel(SUBMIT_CAPACITY);
     let limits = Limits {
         max_concurrency: cfg
@@ -443,7 +451,7 @@ fn error_reply(
     code: ErrorCode,
     message: String,
 ) -> PlanReply {
-    reply::refused(
+    let mut reply = reply::refused(
         robot,
         request_id,
         seq,
@@ -451,5 +459,13 @@ fn error_reply(
         ms_since(received),
         code,
         message,
-    )
+    );
+    if code == ErrorCode::Overloaded
+        && let Some(e) = &mut reply.error
+    {
+        // A full queue or intake: the edge waits this long before asking
+        // again rather than adding to the crowd.
+        e.retry_after_ms = Some(FULL_RETRY_AFTER_MS);
+    }
+    reply
 }

@@ -235,6 +235,8 @@ pub struct Agent {
     /// Planner instances up at the last tick (where the link can tell):
     /// when one comes back while a request waits, it is re-sent at once.
     planners_seen: Option<usize>,
+    /// An `overloaded` reply's retry-after: no re-send before this time.
+    retry_not_before: Option<f64>,
     /// The clock: now, and when the episode started.
     now: f64,
     started: f64,
@@ -283,6 +285,7 @@ impl Agent {
             seq: 0,
             pending: None,
             planners_seen: None,
+            retry_not_before: None,
             tick: 0,
             outcome: Outcome::default(),
             carry: Vec::new(),

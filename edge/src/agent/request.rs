@@ -114,6 +114,7 @@ impl Agent {
             strategy: Some(self.cfg.strategy),
             deadline_ms: None,
             failure: self.failure.take(),
+            background: false,
         };
         self.event(
             link,
@@ -180,6 +181,11 @@ impl Agent {
             return;
         }
         let t = self.now;
+        if let Some(not_before) = self.retry_not_before.take() {
+            // The planner said when to ask again (a provider limit binds).
+            next_retry = next_retry.max(not_before);
+            backoff = backoff.max(not_before - t);
+        }
         // A planner came (back) up: its queryable did not see what was sent
         // while it was away; ask now instead of at the next backoff step.
         let alive = link.planners_alive();
@@ -236,6 +242,7 @@ impl Agent {
                 },
             );
         };
+        self.retry_not_before = None;
         match reply.status {
             ReplyStatus::Ok => {
                 self.event(
@@ -283,10 +290,14 @@ impl Agent {
             }
             ReplyStatus::Superseded => {}
             ReplyStatus::Error => {
-                let (code, message) = reply
+                let (code, message, retry_after_ms) = reply
                     .error
-                    .map(|e| (e.code, e.message))
-                    .unwrap_or((ErrorCode::Internal, "no detail".into()));
+                    .map(|e| (e.code, e.message, e.retry_after_ms))
+                    .unwrap_or((ErrorCode::Internal, "no detail".into(), None));
+                if let Some(ms) = retry_after_ms {
+                    // Asking sooner would only be refused again.
+                    self.retry_not_before = Some(self.now + ms as f64 / 1e3);
+                }
                 self.event(
                     link,
                     EventBody::PlanFailed {
