@@ -19,6 +19,10 @@ use serde::Serialize;
 
 use crate::config::ProactConfig;
 
+/// How long a robot waits at the start for a planner pool to assign it an
+/// instance (planners that predate pools never do).
+const POOL_SETTLE: Duration = Duration::from_secs(1);
+
 /// One robot's outcome.
 #[derive(Debug, Clone, Serialize)]
 pub struct RobotResult {
@@ -47,7 +51,18 @@ pub struct RobotResult {
 #[derive(Debug, Clone, Serialize)]
 pub struct FleetReport {
     pub robots: Vec<RobotResult>,
+    /// The first planner instance that answered the stats query.
     pub planner: Option<Stats>,
+    /// Every instance that answered it, by name (a pool's shares); with
+    /// `--soak`, asked when the soak's duration ends, while every robot is
+    /// still up.
+    pub planners: Vec<Stats>,
+    /// From a request's first send to its first answer (`ok` or `error`,
+    /// not `superseded`), every robot's, in ms.
+    pub reply_wait_ms: Option<proact_protocol::Latency>,
+    /// The slowest of those answers: (seconds since the fleet started,
+    /// robot, ms waited), slowest first, at most 10.
+    pub slowest_replies: Vec<(f64, String, f64)>,
     pub wall_s: f64,
     /// With `--soak`: the process's resident memory over the run.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -98,6 +113,10 @@ struct Counted<L> {
     episode: u32,
     open: std::collections::BTreeSet<(u32, u64)>,
     newest: Option<(u32, u64)>,
+    /// When each open request was first sent.
+    sent: std::collections::BTreeMap<(u32, u64), Instant>,
+    /// (answered at, ms waited) of each answered request.
+    waits: Vec<(Instant, f64)>,
     requests: u64,
     resent: u64,
     replies: u64,
@@ -112,6 +131,7 @@ impl<L: PlanLink> PlanLink for Counted<L> {
         if self.newest.is_none_or(|n| key > n) {
             self.newest = Some(key);
             self.open.insert(key);
+            self.sent.insert(key, Instant::now());
             self.requests += 1;
         } else {
             self.resent += 1;
@@ -122,7 +142,14 @@ impl<L: PlanLink> PlanLink for Counted<L> {
     fn poll(&mut self) -> Option<proact_protocol::PlanReply> {
         let r = self.inner.poll()?;
         self.replies += 1;
-        self.open.remove(&(self.episode, r.seq));
+        let key = (self.episode, r.seq);
+        self.open.remove(&key);
+        if r.status != proact_protocol::ReplyStatus::Superseded
+            && let Some(t) = self.sent.remove(&key)
+        {
+            self.waits
+                .push((Instant::now(), t.elapsed().as_secs_f64() * 1e3));
+        }
         Some(r)
     }
 
@@ -149,6 +176,45 @@ impl<L: PlanLink> PlanLink for Counted<L> {
     fn wants_images(&self) -> bool {
         self.inner.wants_images()
     }
+}
+
+/// Every planner instance's `Stats` (target All: the stats queryable of
+/// every instance answers), by instance name.
+async fn all_stats(session: &zenoh::Session, key: &str) -> Vec<Stats> {
+    let mut all = Vec::new();
+    let Ok(replies) = session
+        .get(key)
+        .target(zenoh::query::QueryTarget::All)
+        // Every reply is on the same key: keep them all.
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(Duration::from_secs(5))
+        .await
+    else {
+        return all;
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.into_result()
+            && let Ok(s) = proact_protocol::decode::<Stats>(&sample.payload().to_bytes())
+        {
+            all.push(s);
+        }
+    }
+    all.sort_by(|a, b| a.instance.cmp(&b.instance));
+    all
+}
+
+/// p50, p99 and max of `v` (`None` when empty).
+fn latency(mut v: Vec<f64>) -> Option<proact_protocol::Latency> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    Some(proact_protocol::Latency {
+        p50: at(0.5),
+        p99: at(0.99),
+        max: v[v.len() - 1],
+    })
 }
 
 /// Least-squares slope of `y` over `x` (0 with fewer than two points).
@@ -247,6 +313,8 @@ pub fn run(
                 episode: 0,
                 open: std::collections::BTreeSet::new(),
                 newest: None,
+                sent: std::collections::BTreeMap::new(),
+                waits: Vec::new(),
                 requests: 0,
                 resent: 0,
                 replies: 0,
@@ -275,6 +343,13 @@ pub fn run(
             } else {
                 Pacing::Simulated
             };
+            // A planner pool assigns each robot an instance a moment after
+            // its presence token appears; starting before that would send
+            // the whole fleet's first requests to one instance.
+            let t0 = Instant::now();
+            while link.inner.planner_owner().is_none() && t0.elapsed() < POOL_SETTLE {
+                std::thread::sleep(Duration::from_millis(10));
+            }
             // One rig per robot; each episode keeps the configured
             // segmenter (ONNX session, detector noise).
             let mut rig = SimRig::new(cfg, rig_cfg, &scenarios[0], segmenter);
@@ -309,7 +384,8 @@ pub fn run(
             total.unanswered = link.open.len() as u64;
             total.planner_unreachable = link.unreachable;
             link.inner.stop();
-            (total, s)
+            let waits = std::mem::take(&mut link.waits);
+            (total, s, waits)
         }));
     }
     let all_started = started.elapsed().as_secs_f64();
@@ -325,11 +401,23 @@ pub fn run(
             rss.push((started.elapsed().as_secs_f64(), m));
         }
     }
+    // With a soak, the planners' view while every robot is still up (their
+    // presence tokens go as they finish).
+    let stats_key = config.planner.keys.planner_stats();
+    let planners_at_soak_end = opts
+        .soak
+        .map(|_| rt.block_on(all_stats(&planner_session, &stats_key)));
     let mut results = Vec::new();
     let mut sessions = Vec::new();
+    let mut waits: Vec<(f64, String, f64)> = Vec::new();
     for h in handles {
         match h.join() {
-            Ok((r, s)) => {
+            Ok((r, s, w)) => {
+                waits.extend(
+                    w.into_iter().map(|(t, ms)| {
+                        (t.duration_since(started).as_secs_f64(), r.robot.clone(), ms)
+                    }),
+                );
                 results.push(r);
                 sessions.push(s);
             }
@@ -337,16 +425,15 @@ pub fn run(
         }
     }
     let wall = started.elapsed();
-    let stats_key = config.planner.keys.planner_stats();
-    let planner = rt.block_on(async {
-        let replies = planner_session.get(&stats_key).await.ok()?;
-        let reply = tokio::time::timeout(Duration::from_secs(5), replies.recv_async())
-            .await
-            .ok()?
-            .ok()?;
-        let sample = reply.into_result().ok()?;
-        proact_protocol::decode::<Stats>(&sample.payload().to_bytes()).ok()
-    });
+    let mut planners = match planners_at_soak_end {
+        Some(p) => p,
+        None => rt.block_on(all_stats(&planner_session, &stats_key)),
+    };
+    planners.sort_by(|a, b| a.instance.cmp(&b.instance));
+    let planner = planners.first().cloned();
+    let reply_wait_ms = latency(waits.iter().map(|w| w.2).collect());
+    waits.sort_by(|a, b| b.2.total_cmp(&a.2));
+    waits.truncate(10);
     rt.block_on(async {
         if let Some(service) = service {
             service.shutdown().await;
@@ -376,6 +463,9 @@ pub fn run(
     Ok(FleetReport {
         robots: results,
         planner,
+        planners,
+        reply_wait_ms,
+        slowest_replies: waits,
         wall_s: wall.as_secs_f64(),
         soak,
     })
@@ -430,11 +520,36 @@ pub fn summary(r: &FleetReport) -> String {
             soak.duration_s, soak.all_started_s, soak.rss_growth_mib, soak.rss_slope_mib_per_min
         );
     }
-    if let Some(p) = &r.planner {
+    let total: u64 = r.planners.iter().map(|p| p.requests).sum();
+    for p in &r.planners {
+        let share = if total > 0 {
+            format!(
+                " ({:.0} % of the pool's)",
+                100.0 * p.requests as f64 / total as f64
+            )
+        } else {
+            String::new()
+        };
+        let owned = p
+            .pool
+            .map(|v| {
+                format!(
+                    ", serves {} robots of a pool of {}",
+                    v.owned_robots, v.instances
+                )
+            })
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "planner {}: {} requests, {} ok, {} errors, {} superseded",
-            p.backend, p.requests, p.replies_ok, p.replies_error, p.superseded
+            "planner {} ({}): {} requests{share}, {} ok, {} errors, {} superseded{owned}",
+            p.instance, p.backend, p.requests, p.replies_ok, p.replies_error, p.superseded
+        );
+    }
+    if let Some(w) = &r.reply_wait_ms {
+        let _ = writeln!(
+            s,
+            "request to answer: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+            w.p50, w.p99, w.max
         );
     }
     s

@@ -198,3 +198,133 @@ fn a_fleet_runs_against_a_deployed_planner() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--planner-at \"nowhere\""));
 }
+
+/// `proact_planner_in_flight` from a planner's /metrics on `port` (0 when
+/// it does not answer yet).
+fn in_flight(port: u16) -> u64 {
+    use std::io::{Read as _, Write as _};
+    let Ok(mut c) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return 0;
+    };
+    let _ = c.write_all(b"GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n");
+    let mut body = String::new();
+    let _ = c.read_to_string(&mut body);
+    body.lines()
+        .find(|l| l.starts_with("proact_planner_in_flight{"))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+/// A free loopback port.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+#[test]
+fn a_fleet_spreads_over_a_pool_of_planner_processes_and_survives_one_s_death() {
+    // A site: `proact router`, three `proact-cloud` processes connected to
+    // it (a 2 s think time), nine robots. One instance is SIGKILLed while
+    // the robots' first requests are in flight: every robot still reaches
+    // its goal, every request is answered, the dead instance's within one
+    // more think time, and the survivors split the fleet.
+    let port = free_port();
+    let router_at = format!("tcp/127.0.0.1:{port}");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut router = Command::new(env!("CARGO_BIN_EXE_proact"))
+        .args(["router", "--listen", &router_at])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("router starts");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let cloud = std::path::Path::new(env!("CARGO_BIN_EXE_proact")).with_file_name("proact-cloud");
+    let metrics_port = free_port();
+    let instance = |name: &str, metrics: Option<u16>| {
+        let listen = metrics.map_or("\"\"".to_owned(), |p| format!("127.0.0.1:{p}"));
+        Command::new(&cloud)
+            .args(["--config", &format!("{root}/config/cloud.toml")])
+            .args(["--set", "zenoh.mode=client"])
+            .args(["--set", &format!("zenoh.connect=[\"{router_at}\"]")])
+            .args(["--set", &format!("planner.instance={name}")])
+            .args(["--set", &format!("planner.metrics_listen={listen}")])
+            .args(["--set", "planner.builtin.latency_ms=2000"])
+            .env("RUST_LOG", "warn")
+            .spawn()
+            .expect("planner starts")
+    };
+    let mut pool: Vec<std::process::Child> = vec![
+        instance("pool-a", None),
+        instance("pool-b", None),
+        instance("pool-c", Some(metrics_port)),
+    ];
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let out = tempfile::NamedTempFile::new().expect("temp");
+    let mut fleet = Command::new(env!("CARGO_BIN_EXE_proact"))
+        .args(["fleet", "--robots", "9", "--scenarios", "S2", "S4", "S6"])
+        .args([
+            "--observer",
+            "truth",
+            "--soak",
+            "6",
+            "--planner-at",
+            &router_at,
+        ])
+        .args(["--out", out.path().to_str().expect("utf-8")])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("fleet runs");
+    // Kill pool-c once it has requests in flight (its /metrics says so).
+    let t0 = std::time::Instant::now();
+    while in_flight(metrics_port) == 0 {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(20),
+            "pool-c got no work"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = pool[2].kill();
+    let _ = pool[2].wait();
+    let status = fleet.wait().expect("fleet ends");
+    for p in pool.iter_mut().chain(std::iter::once(&mut router)) {
+        let _ = p.kill();
+        let _ = p.wait();
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path()).expect("report")).expect("json");
+    assert!(status.success(), "{v}");
+    for r in v["robots"].as_array().expect("robots") {
+        assert_eq!(r["success"], true, "{r}");
+        assert_eq!(r["unanswered"], 0, "{r}");
+    }
+    // The two survivors answered the stats query and share the nine.
+    let planners = v["planners"].as_array().expect("planners");
+    let names: Vec<&str> = planners
+        .iter()
+        .filter_map(|p| p["instance"].as_str())
+        .collect();
+    assert_eq!(names, ["pool-a", "pool-b"], "{v}");
+    let owned: Vec<u64> = planners
+        .iter()
+        .map(|p| p["pool"]["owned_robots"].as_u64().unwrap_or(0))
+        .collect();
+    assert_eq!(owned.iter().sum::<u64>(), 9, "{owned:?}");
+    assert!(owned.iter().all(|n| (4..=5).contains(n)), "{owned:?}");
+    for p in planners {
+        assert_eq!(p["pool"]["instances"], 2, "{p}");
+        assert!(p["requests"].as_u64().is_some_and(|n| n > 0), "{p}");
+    }
+    // The dead instance's robots asked again at once: their answers came
+    // one think time (2 s) after the kill, not after a timeout (the link's
+    // query timeout is 30 s).
+    let w = &v["reply_wait_ms"];
+    assert!(
+        w["max"]
+            .as_f64()
+            .is_some_and(|ms| ms > 2000.0 && ms < 4500.0),
+        "{v}"
+    );
+}

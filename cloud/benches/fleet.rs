@@ -213,35 +213,20 @@ async fn main() {
     println!("| replan through the planner (builtin) | {re50:.0} | {re99:.0} |");
     println!("\nreplan / bare at p50: {:.2}×\n", re50 / bare50);
 
-    handle.shutdown().await;
     println!("## Builtin backend, robots in closed loops\n");
-    println!(
-        "| workers | robots | requests | req/s | p50 ms | p99 ms |\n|---|---|---|---|---|---|"
-    );
+    println!("| robots | requests | req/s | p50 ms | p99 ms |\n|---|---|---|---|---|");
     let duration = Duration::from_secs(if quick { 1 } else { 3 });
     let client = Arc::new(client);
-    for workers in [1usize, 2] {
-        let mut c = cfg(&keys, limits(64), Duration::ZERO);
-        c.workers = workers;
-        let handle = serve(
-            &server,
-            c,
-            Planner::new(Arc::new(BuiltinBackend), 3, Strategy::Proact),
-        )
-        .await
-        .expect("serves");
-        wait_for_planner(&client, &keys).await;
-        for robots in [1usize, 100, 1000] {
-            let (count, secs, mut all) = closed_loop(&client, &keys, robots, duration).await;
-            println!(
-                "| {workers} | {robots} | {count} | {:.0} | {:.2} | {:.2} |",
-                count as f64 / secs,
-                percentile(&mut all, 0.5),
-                percentile(&mut all, 0.99)
-            );
-        }
-        handle.shutdown().await;
+    for robots in [1usize, 100, 1000] {
+        let (count, secs, mut all) = closed_loop(&client, &keys, robots, duration).await;
+        println!(
+            "| {robots} | {count} | {:.0} | {:.2} | {:.2} |",
+            count as f64 / secs,
+            percentile(&mut all, 0.5),
+            percentile(&mut all, 0.99)
+        );
     }
+    handle.shutdown().await;
 
     // A 1 s "VLM" with a cap of C calls in flight.
     let cap = 8;
@@ -334,4 +319,109 @@ async fn main() {
         stats.deduplicated
     );
     handle.shutdown().await;
+
+    // A pool: the same 1 s backend, cap 8 per instance, 1 and 3 instances.
+    println!("## Pool: scripted 1 s backend, cap 8 per instance, 96 robots\n");
+    println!("| instances | requests | seconds | req/s | shares |\n|---|---|---|---|---|");
+    let mut rates = Vec::new();
+    for n in [1usize, 3] {
+        let (rate, line) = pool_round(port, &keys, n, 96).await;
+        println!("{line}");
+        rates.push(rate);
+    }
+    println!("\n3 instances / 1: {:.2}×", rates[1] / rates[0]);
+}
+
+/// `robots` robots, each with its presence token, ask once each through a
+/// pool of `n` instances (each its own session, scripted 1 s backend, cap
+/// 8), addressed by their owner tokens as the edge's link does.
+async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64, String) {
+    let mut instances = Vec::new();
+    for i in 0..n {
+        let s = session(None, Some(port)).await;
+        let mut c = cfg(keys, limits(8), Duration::ZERO);
+        c.instance = InstanceId::new(format!("pool-{n}-{i}")).expect("valid");
+        c.pool = true;
+        let backend = Arc::new(ScriptedBackend::optimal(Duration::from_secs(1), 8));
+        let h = serve(&s, c, Planner::new(backend, 3, Strategy::Proact))
+            .await
+            .expect("serves");
+        instances.push((s, h));
+    }
+    let client = session(None, Some(port)).await;
+    let ids: Vec<RobotId> = (0..robots)
+        .map(|r| RobotId::new(format!("pool-robot-{n}-{r}")).expect("valid"))
+        .collect();
+    let mut tokens = Vec::new();
+    for id in &ids {
+        tokens.push(
+            client
+                .liveliness()
+                .declare_token(keys.alive(id))
+                .await
+                .expect("token"),
+        );
+    }
+    // Wait until every robot has exactly one owner.
+    let owners = loop {
+        let mut owners = std::collections::HashMap::new();
+        let replies = client
+            .liveliness()
+            .get(format!("{}/planner/owner/**", keys.prefix()))
+            .await
+            .expect("liveliness get");
+        while let Ok(r) = replies.recv_async().await {
+            if let Ok(sample) = r.result()
+                && let Some(proact_protocol::Key::PlannerOwner { robot, instance }) =
+                    keys.parse(sample.key_expr().as_str())
+            {
+                owners.insert(robot, instance);
+            }
+        }
+        let own_pool = owners
+            .values()
+            .filter(|i| i.as_str().starts_with(&format!("pool-{n}-")))
+            .count();
+        if own_pool == robots {
+            break owners;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let started = Instant::now();
+    let mut tasks = Vec::new();
+    for (r, id) in ids.iter().enumerate() {
+        let client = client.clone();
+        let key = keys.planner_plan_at(id, &owners[id]);
+        let mut req = robot_request(10_000 + r, 1);
+        req.robot = id.clone();
+        req.state.robot = id.clone();
+        tasks.push(tokio::spawn(async move {
+            let reply: PlanReply =
+                decode(&get(&client, &key, encode(&req).expect("e")).await).expect("reply");
+            reply.status == ReplyStatus::Ok
+        }));
+    }
+    let mut ok = 0;
+    for t in tasks {
+        ok += usize::from(t.await.expect("joined"));
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let shares: Vec<String> = instances
+        .iter()
+        .map(|(_, h)| h.metrics().requests.get().to_string())
+        .collect();
+    drop(tokens);
+    for (s, h) in instances {
+        h.shutdown().await;
+        let _ = s.close().await;
+    }
+    let _ = client.close().await;
+    let rate = ok as f64 / secs;
+    (
+        rate,
+        format!(
+            "| {n} | {ok} | {secs:.2} | {rate:.2} | {} |",
+            shares.join(" / ")
+        ),
+    )
 }

@@ -86,6 +86,7 @@ pub struct PlannerRaw {
     pub workers: usize,
     pub scheduler: SchedulerRaw,
     pub http: HttpRaw,
+    pub builtin: BuiltinRaw,
     pub openai: ProviderRaw,
     pub gemini: ProviderRaw,
     pub anthropic: ProviderRaw,
@@ -105,10 +106,31 @@ impl Default for PlannerRaw {
             workers: 0,
             scheduler: SchedulerRaw::default(),
             http: HttpRaw::default(),
+            builtin: BuiltinRaw::default(),
             openai: ProviderRaw::openai(),
             gemini: ProviderRaw::gemini(),
             anthropic: ProviderRaw::anthropic(),
             flawed: FlawedRaw::default(),
+        }
+    }
+}
+
+/// `[planner.builtin]`: a think time for load tests (a stand-in for a slow
+/// VLM that is always right).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BuiltinRaw {
+    /// Answer after this long; 0: at once (the builtin planner as it is).
+    pub latency_ms: u64,
+    /// With a latency: calls in flight at once.
+    pub max_concurrency: usize,
+}
+
+impl Default for BuiltinRaw {
+    fn default() -> Self {
+        Self {
+            latency_ms: 0,
+            max_concurrency: 8,
         }
     }
 }
@@ -228,6 +250,16 @@ impl PlannerConfig {
             u64::MAX,
         )?;
         c.at_least_one("planner.http.max_concurrency", h.max_concurrency)?;
+        c.range(
+            "planner.builtin.latency_ms",
+            raw.builtin.latency_ms,
+            0,
+            600_000,
+        )?;
+        c.at_least_one(
+            "planner.builtin.max_concurrency",
+            raw.builtin.max_concurrency,
+        )?;
         let l = &h.limits;
         c.range("planner.http.limits.rpm", l.rpm, 0, 10_000_000)?;
         c.range("planner.http.limits.retry_budget", l.retry_budget, 0.0, 1.0)?;
@@ -348,6 +380,12 @@ impl PlannerConfig {
             .map_err(|e| e.to_string())
         };
         Ok(match &config.backend {
+            BackendKind::Builtin if raw.builtin.latency_ms > 0 => {
+                Arc::new(crate::backend::scripted::ScriptedBackend::optimal(
+                    std::time::Duration::from_millis(raw.builtin.latency_ms),
+                    raw.builtin.max_concurrency,
+                ))
+            }
             BackendKind::Builtin => Arc::new(builtin::BuiltinBackend),
             BackendKind::OpenAi => {
                 let p = &raw.openai;

@@ -321,7 +321,7 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
     };
     let backend: Arc<dyn VlmBackend> = Arc::new(OpenAiBackend::new(&p, &h, None).expect("client"));
     let planner = Planner::new(backend.clone(), 3, Strategy::Proact);
-    let done = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let done = Arc::new(std::sync::Mutex::new(Vec::<(String, Instant)>::new()));
     let ask = |name: String, background: bool| {
         let (planner, done) = (planner.clone(), done.clone());
         tokio::spawn(async move {
@@ -329,7 +329,7 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
             req.background = background;
             let o = planner.plan(&req).await;
             assert!(o.result.is_ok(), "{name}: {:?}", o.result);
-            done.lock().expect("lock").push(name);
+            done.lock().expect("lock").push((name, Instant::now()));
         })
     };
     // Six robots planning ahead (three get the window's room at once),
@@ -353,12 +353,22 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
             .count();
         assert!(n <= 3, "{n} calls within a second of call {i}");
     }
-    // The holding robots went before the planning-ahead ones still waiting.
+    // The holding robots went before the planning-ahead ones still waiting:
+    // none in a later second of the window than any of those (calls let
+    // through in the same second finish in any order; two retries share
+    // the holding robots' priority).
     let done = done.lock().expect("lock").clone();
-    let pos = |n: &str| done.iter().position(|d| d == n).expect("done");
-    let last_hold = (0..3).map(|i| pos(&format!("hold{i}"))).max().unwrap_or(0);
-    let waiting_bg = (3..6).map(|i| pos(&format!("bg{i}"))).min().unwrap_or(0);
-    assert!(last_hold < waiting_bg, "order: {done:?}");
+    let at = |n: &str| done.iter().find(|d| d.0 == n).map(|d| d.1).expect("done");
+    let last_hold = (0..3)
+        .map(|i| at(&format!("hold{i}")))
+        .max()
+        .expect("three");
+    let first_bg = (3..6).map(|i| at(&format!("bg{i}"))).min().expect("three");
+    assert!(
+        last_hold <= first_bg + Duration::from_millis(500),
+        "the last holding robot was answered {:?} after the first waiting bg: {done:?}",
+        last_hold.duration_since(first_bg)
+    );
     let l = backend.limiter().expect("the HTTP backend has a limiter");
     assert!(l.counters.waits.load(std::sync::atomic::Ordering::Relaxed) >= 3);
 }

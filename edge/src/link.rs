@@ -183,12 +183,18 @@ impl ZenohLink {
                         let session = session.clone();
                         let tx = reply_tx.clone();
                         let st = st.clone();
-                        // In a planner pool, the instance whose owner token
-                        // names this robot; else the general key.
-                        let owner = owners_task.lock().ok().and_then(|o| o.first().cloned());
                         let general = plan_key.clone();
-                        let addressed = owner.map(|i| keys_task.planner_plan_at(&robot_task, &i));
+                        let (owners, keys, robot) =
+                            (owners_task.clone(), keys_task.clone(), robot_task.clone());
                         tokio::spawn(async move {
+                            // In a planner pool, the instance whose owner
+                            // token names this robot; else (no pool, or not
+                            // assigned yet) the general key.
+                            let addressed = owners
+                                .lock()
+                                .ok()
+                                .and_then(|o| o.first().cloned())
+                                .map(|i| keys.planner_plan_at(&robot, &i));
                             if let Some(key) = addressed {
                                 if ask(&session, &key, bytes.clone(), &tx, &st).await > 0 {
                                     return;

@@ -11,8 +11,9 @@
 //! A malformed query is answered `bad_request` by its own task and never
 //! reaches the driver; nothing a client sends can stop the service. An
 //! instant backend (the builtin planner: no I/O, ready on the first poll) is
-//! planned in the query's own task too: there is nothing to batch, supersede
-//! or cap when every request completes at once.
+//! planned and answered in Zenoh's queryable callback: there is nothing to
+//! batch, supersede or cap when every request completes at once, and the
+//! callbacks of different links run in parallel on Zenoh's threads.
 //!
 //! Identical requests (same state, goal, strategy, history and image; any
 //! robot) share one backend call while it runs, and its `ok` answer for
@@ -31,6 +32,7 @@ use proact_protocol::{
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::{AbortHandle, JoinHandle};
+use zenoh::Wait as _;
 use zenoh::bytes::Encoding;
 use zenoh::query::Query;
 
@@ -69,8 +71,10 @@ pub struct ServiceConfig {
     /// Take part in a planner pool: watch membership and declare owner
     /// tokens for the robots this instance serves ([`crate::pool`]).
     pub pool: bool,
-    /// Tasks taking queries off each queryable (at least 1); with a
-    /// multi-threaded runtime they decode, plan and reply in parallel.
+    /// Tasks taking queries off each queryable (at least 1) for backends
+    /// that are not instant; with a multi-threaded runtime they decode and
+    /// hand requests to the driver in parallel. (An instant backend answers
+    /// in Zenoh's callbacks.)
     pub workers: usize,
 }
 
@@ -81,6 +85,8 @@ pub struct ServiceHandle {
     token: zenoh::liveliness::LivelinessToken,
     metrics: Arc<Metrics>,
     pool: Arc<PoolView>,
+    /// Callback queryables (an instant backend's), undeclared on shutdown.
+    queryables: Vec<zenoh::query::Queryable<()>>,
 }
 
 impl ServiceHandle {
@@ -104,6 +110,9 @@ impl ServiceHandle {
         for t in self.tasks {
             // Cancelled (or already ended): either way it no longer runs.
             let _ = t.await;
+        }
+        for q in self.queryables {
+            let _ = q.undeclare().await;
         }
         let _ = self.token.undeclare().await;
     }
@@ -143,22 +152,7 @@ pub async fn serve(
         recorder: cfg.recorder.clone(),
         pool: pool.clone(),
     });
-    // Complete: this instance answers every robot, so a `get` with the
-    // default target (BestMatching) goes to one planner, not to all of them.
-    let plans = session
-        .declare_queryable(cfg.keys.planner_plan_queryable())
-        .complete(true)
-        .await?;
-    // The queries addressed to this instance by robots it serves in a pool.
-    let plans_here = session
-        .declare_queryable(cfg.keys.planner_plan_at_queryable(&cfg.instance))
-        .complete(true)
-        .await?;
     let stats = session.declare_queryable(cfg.keys.planner_stats()).await?;
-    let token = session
-        .liveliness()
-        .declare_token(cfg.keys.planner_alive(&cfg.instance))
-        .await?;
 
     if let Some(l) = shared.planner.backend().limiter() {
         // Provider limits are the pool's; this instance enforces its share.
@@ -176,24 +170,45 @@ pub async fn serve(
     let driver = Driver::new(shared.clone(), limits, cfg.dedup_ttl);
     let mut tasks = vec![tokio::spawn(driver.run(submit_rx))];
 
-    let instant = shared.planner.backend().is_instant();
-    for queryable in [plans, plans_here] {
-        let queryable = Arc::new(queryable);
-        for _ in 0..cfg.workers.max(1) {
-            let (s, submit_tx, q) = (shared.clone(), submit_tx.clone(), queryable.clone());
-            tasks.push(tokio::spawn(async move {
-                while let Ok(query) = q.recv_async().await {
-                    if instant {
-                        // Microseconds of CPU, no waiting: answer in this
-                        // worker (the others take the next queries).
-                        handle_query(query, s.clone(), submit_tx.clone()).await;
-                    } else {
+    // Complete: this instance answers every robot, so a `get` with the
+    // default target (BestMatching) goes to one planner, not to all of them.
+    // Besides the general key, the queries addressed to this instance by
+    // the robots it serves in a pool.
+    let keys = [
+        cfg.keys.planner_plan_queryable(),
+        cfg.keys.planner_plan_at_queryable(&cfg.instance),
+    ];
+    let mut queryables = Vec::new();
+    if shared.planner.backend().is_instant() {
+        // Microseconds of CPU, no waiting: answered in Zenoh's callback.
+        for key in keys {
+            let s = shared.clone();
+            queryables.push(
+                session
+                    .declare_queryable(key)
+                    .complete(true)
+                    .callback(move |q| answer_in_callback(&q, &s))
+                    .await?,
+            );
+        }
+    } else {
+        for key in keys {
+            let queryable = Arc::new(session.declare_queryable(key).complete(true).await?);
+            for _ in 0..cfg.workers.max(1) {
+                let (s, submit_tx, q) = (shared.clone(), submit_tx.clone(), queryable.clone());
+                tasks.push(tokio::spawn(async move {
+                    while let Ok(query) = q.recv_async().await {
                         tokio::spawn(handle_query(query, s.clone(), submit_tx.clone()));
                     }
-                }
-            }));
+                }));
+            }
         }
     }
+    // Up only once it can answer: a client that sees the token may ask.
+    let token = session
+        .liveliness()
+        .declare_token(cfg.keys.planner_alive(&cfg.instance))
+        .await?;
     if cfg.pool {
         let (session, keys, me, view) = (
             session.clone(),
@@ -241,15 +256,23 @@ pub async fn serve(
         token,
         metrics,
         pool,
+        queryables,
     })
 }
 
-/// Decodes and checks one query, hands it to the driver, and sends the reply.
-async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>) {
-    let received = Instant::now();
+/// What the intake made of a query: an answer now, or a request for the
+/// driver.
+enum Intake {
+    Answered(PlanReply),
+    Schedule(PlanRequest),
+}
+
+/// Decodes and checks one query; a refusal, or an instant backend's plan,
+/// is answered at once (no I/O, no waiting: safe in a Zenoh callback).
+fn intake(query: &Query, s: &Shared, received: Instant) -> Intake {
     s.metrics.requests.inc();
     let key_robot = s.keys.parse_planner_plan(query.key_expr().as_str());
-    let reply = match check(&query, key_robot.as_ref()) {
+    match check(query, key_robot.as_ref()) {
         Err((robot, message)) => {
             s.metrics.bad_requests.inc();
             tracing::debug!("bad request on {}: {message}", query.key_expr());
@@ -260,16 +283,24 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
                     .unwrap_or_default();
                 rec.rejected(query.key_expr().as_str(), &message, &payload);
             }
-            error_reply(&s, robot, "", 0, received, ErrorCode::BadRequest, message)
+            Intake::Answered(error_reply(
+                s,
+                robot,
+                "",
+                0,
+                received,
+                ErrorCode::BadRequest,
+                message,
+            ))
         }
         Ok(req) if s.planner.backend().is_instant() => {
             // An instant backend (the builtin planner) has nothing to
-            // schedule: plan in this task, with no hop through the driver.
+            // schedule: plan here, with no hop through the driver.
             s.metrics.saw_robot(&req.robot);
             if let Some(rec) = &s.recorder {
                 rec.request(&req);
             }
-            match plan_now(&s.planner, &req) {
+            Intake::Answered(match plan_now(&s.planner, &req) {
                 Some(outcome) => {
                     let attempts = outcome.attempts();
                     let usage = outcome.usage();
@@ -279,10 +310,10 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
                         let fp = crate::fingerprint::fingerprint(&req);
                         rec.exchange(&req, fp, b.name(), b.model(), &outcome);
                     }
-                    planned_reply(&s, &req, received, outcome.result, (attempts, usage))
+                    planned_reply(s, &req, received, outcome.result, (attempts, usage))
                 }
                 None => error_reply(
-                    &s,
+                    s,
                     req.robot.clone(),
                     &req.request_id,
                     req.seq,
@@ -290,13 +321,75 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
                     ErrorCode::Internal,
                     "an instant backend did not answer at once".into(),
                 ),
-            }
+            })
         }
         Ok(req) => {
             s.metrics.saw_robot(&req.robot);
             if let Some(rec) = &s.recorder {
                 rec.request(&req);
             }
+            Intake::Schedule(req)
+        }
+    }
+}
+
+/// Counts and records `reply`, and the key and bytes it goes out as: the
+/// key asked (the general one, or the one addressed to this instance).
+fn outgoing(query: &Query, s: &Shared, reply: &PlanReply) -> Option<(String, Vec<u8>)> {
+    if let Some(rec) = &s.recorder {
+        rec.reply(reply);
+    }
+    s.metrics.reply_latency.observe(reply.latency_ms / 1e3);
+    if let Some(e) = &reply.error {
+        s.metrics.error(e.code);
+    }
+    let key = match s.keys.parse(query.key_expr().as_str()) {
+        Some(proact_protocol::Key::PlannerPlanAt { robot, instance }) if robot == reply.robot => {
+            s.keys.planner_plan_at(&robot, &instance)
+        }
+        // Robot "owner" asking instance `instance` (the key also spells
+        // robot "plan"'s owner token).
+        Some(proact_protocol::Key::PlannerOwner { instance, .. })
+            if reply.robot.as_str() == "owner" =>
+        {
+            s.keys.planner_plan_at(&reply.robot, &instance)
+        }
+        _ => s.keys.planner_plan(&reply.robot),
+    };
+    match encode(reply) {
+        Ok(bytes) => Some((key, bytes)),
+        Err(e) => {
+            tracing::error!("a reply does not encode: {e}");
+            None
+        }
+    }
+}
+
+/// An instant backend's query, answered in Zenoh's callback: no channel, no
+/// task to wake, and Zenoh runs the callbacks of different links in
+/// parallel, so the request path uses every core Zenoh's runtime has.
+fn answer_in_callback(query: &Query, s: &Shared) {
+    let received = Instant::now();
+    let Intake::Answered(reply) = intake(query, s, received) else {
+        tracing::error!("an instant backend's request reached the scheduler path");
+        return;
+    };
+    if let Some((key, bytes)) = outgoing(query, s, &reply)
+        && let Err(e) = query
+            .reply(key, bytes)
+            .encoding(Encoding::APPLICATION_JSON)
+            .wait()
+    {
+        tracing::warn!("reply to {} failed: {e}", reply.robot);
+    }
+}
+
+/// Decodes and checks one query, hands it to the driver, and sends the reply.
+async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>) {
+    let received = Instant::now();
+    let reply = match intake(&query, &s, received) {
+        Intake::Answered(reply) => reply,
+        Intake::Schedule(req) => {
             let (tx, rx) = oneshot::channel();
             let (robot, id, seq) = (req.robot.clone(), req.request_id.clone(), req.seq);
             match submit.try_send(Submit {
@@ -331,39 +424,13 @@ async fn handle_query(query: Query, s: Arc<Shared>, submit: mpsc::Sender<Submit>
             }
         }
     };
-    if let Some(rec) = &s.recorder {
-        rec.reply(&reply);
-    }
-    s.metrics.reply_latency.observe(reply.latency_ms / 1e3);
-    if let Some(e) = &reply.error {
-        s.metrics.error(e.code);
-    }
-    // Answer on the key asked: the general one, or the one addressed to
-    // this instance.
-    let key = match s.keys.parse(query.key_expr().as_str()) {
-        Some(proact_protocol::Key::PlannerPlanAt { robot, instance }) if robot == reply.robot => {
-            s.keys.planner_plan_at(&robot, &instance)
-        }
-        // Robot "owner" asking instance `instance` (the key also spells
-        // robot "plan"'s owner token).
-        Some(proact_protocol::Key::PlannerOwner { instance, .. })
-            if reply.robot.as_str() == "owner" =>
-        {
-            s.keys.planner_plan_at(&reply.robot, &instance)
-        }
-        _ => s.keys.planner_plan(&reply.robot),
-    };
-    match encode(&reply) {
-        Ok(bytes) => {
-            if let Err(e) = query
-                .reply(key, bytes)
-                .encoding(Encoding::APPLICATION_JSON)
-                .await
-            {
-                tracing::warn!("reply to {} failed: {e}", reply.robot);
-            }
-        }
-        Err(e) => tracing::error!("a reply does not encode: {e}"),
+    if let Some((key, bytes)) = outgoing(&query, &s, &reply)
+        && let Err(e) = query
+            .reply(key, bytes)
+            .encoding(Encoding::APPLICATION_JSON)
+            .await
+    {
+        tracing::warn!("reply to {} failed: {e}", reply.robot);
     }
 }
 
