@@ -21,10 +21,14 @@ at="tcp/127.0.0.1:$port"
 for b in proact proact-cloud; do
   [[ -x $bin/$b ]] || { echo "pool-soak: $bin/$b is not built (cargo build --release)" >&2; exit 2; }
 done
+# Hundreds of Zenoh sessions: more file descriptors than the usual 1024.
+ulimit -n 65536 2>/dev/null || echo "pool-soak: cannot raise the open-file limit (ulimit -n $(ulimit -n))" >&2
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup EXIT
-RUST_LOG=warn "$bin/proact" router --listen "$at" & pids+=($!)
+# The shipped router config (fleet settings).
+RUST_LOG=warn "$bin/proact" router --set "zenoh.config_file=$root/config/zenoh/router.json5" \
+  --listen "$at" & pids+=($!)
 sleep 0.5
 for name in pool-a pool-b pool-c; do
   RUST_LOG=warn "$bin/proact-cloud" --config "$root/config/cloud.toml" \

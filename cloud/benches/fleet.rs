@@ -325,7 +325,7 @@ async fn main() {
     println!("| instances | requests | seconds | req/s | shares |\n|---|---|---|---|---|");
     let mut rates = Vec::new();
     for n in [1usize, 3] {
-        let (rate, line) = pool_round(port, &keys, n, 96).await;
+        let (rate, line) = pool_round(&keys, n, 96).await;
         println!("{line}");
         rates.push(rate);
     }
@@ -335,10 +335,30 @@ async fn main() {
 /// `robots` robots, each with its presence token, ask once each through a
 /// pool of `n` instances (each its own session, scripted 1 s backend, cap
 /// 8), addressed by their owner tokens as the edge's link does.
-async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64, String) {
+async fn pool_round(keys: &KeySpace, n: usize, robots: usize) -> (f64, String) {
+    // A site: a router, the instances and the robots' host its clients.
+    let port = free_port();
+    let mode = |mode: &str, key: &str| {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("mode", &format!("\"{mode}\""))
+            .expect("mode");
+        c.insert_json5(key, &format!("[\"tcp/127.0.0.1:{port}\"]"))
+            .expect("endpoint");
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .expect("scouting");
+        c
+    };
+    let router = zenoh::open(mode("router", "listen/endpoints"))
+        .await
+        .expect("router");
+    let client_session = || async {
+        zenoh::open(mode("client", "connect/endpoints"))
+            .await
+            .expect("client")
+    };
     let mut instances = Vec::new();
     for i in 0..n {
-        let s = session(None, Some(port)).await;
+        let s = client_session().await;
         let mut c = cfg(keys, limits(8), Duration::ZERO);
         c.instance = InstanceId::new(format!("pool-{n}-{i}")).expect("valid");
         c.pool = true;
@@ -348,7 +368,7 @@ async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64
             .expect("serves");
         instances.push((s, h));
     }
-    let client = session(None, Some(port)).await;
+    let client = client_session().await;
     let ids: Vec<RobotId> = (0..robots)
         .map(|r| RobotId::new(format!("pool-robot-{n}-{r}")).expect("valid"))
         .collect();
@@ -362,7 +382,8 @@ async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64
                 .expect("token"),
         );
     }
-    // Wait until every robot has exactly one owner.
+    // Wait until every robot has an owner.
+    let started_wait = Instant::now();
     let owners = loop {
         let mut owners = std::collections::HashMap::new();
         let replies = client
@@ -385,6 +406,10 @@ async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64
         if own_pool == robots {
             break owners;
         }
+        assert!(
+            started_wait.elapsed() < Duration::from_secs(30),
+            "the pool of {n} owns {own_pool} of {robots} robots"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     let started = Instant::now();
@@ -416,6 +441,7 @@ async fn pool_round(port: u16, keys: &KeySpace, n: usize, robots: usize) -> (f64
         let _ = s.close().await;
     }
     let _ = client.close().await;
+    let _ = router.close().await;
     let rate = ok as f64 / secs;
     (
         rate,
