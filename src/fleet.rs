@@ -63,10 +63,23 @@ pub struct FleetReport {
     /// The slowest of those answers: (seconds since the fleet started,
     /// robot, ms waited), slowest first, at most 10.
     pub slowest_replies: Vec<(f64, String, f64)>,
+    /// Those waits by the second the answer came in (seconds since the
+    /// fleet started): e.g. how fast a pool recovered from a killed
+    /// instance.
+    pub reply_wait_by_second: Vec<SecondWaits>,
     pub wall_s: f64,
     /// With `--soak`: the process's resident memory over the run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub soak: Option<SoakReport>,
+}
+
+/// Answers that came within one second of the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SecondWaits {
+    pub second: u32,
+    pub answers: usize,
+    pub p99_ms: f64,
+    pub max_ms: f64,
 }
 
 /// What `--soak` measures besides the robots' outcomes.
@@ -432,6 +445,22 @@ pub fn run(
     planners.sort_by(|a, b| a.instance.cmp(&b.instance));
     let planner = planners.first().cloned();
     let reply_wait_ms = latency(waits.iter().map(|w| w.2).collect());
+    let mut by_second: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
+    for (t, _, ms) in &waits {
+        by_second.entry(*t as u32).or_default().push(*ms);
+    }
+    let reply_wait_by_second = by_second
+        .into_iter()
+        .filter_map(|(second, v)| {
+            let answers = v.len();
+            latency(v).map(|l| SecondWaits {
+                second,
+                answers,
+                p99_ms: l.p99,
+                max_ms: l.max,
+            })
+        })
+        .collect();
     waits.sort_by(|a, b| b.2.total_cmp(&a.2));
     waits.truncate(10);
     rt.block_on(async {
@@ -466,6 +495,7 @@ pub fn run(
         planners,
         reply_wait_ms,
         slowest_replies: waits,
+        reply_wait_by_second,
         wall_s: wall.as_secs_f64(),
         soak,
     })
