@@ -177,10 +177,16 @@ impl Window {
         self.tokens += tokens;
     }
 
-    /// A call admitted with `estimated` tokens cost `actual`: the window and
-    /// the spend learn the real figure.
-    pub fn settle(&mut self, estimated: u64, actual: u64, usd: f64) {
-        if let Some(entry) = self.calls.iter_mut().rev().find(|(_, t)| *t == estimated) {
+    /// A call admitted at `at` with `estimated` tokens cost `actual`: the
+    /// window (if the call is still in it) and the spend learn the real
+    /// figure.
+    pub fn settle(&mut self, at: Instant, estimated: u64, actual: u64, usd: f64) {
+        if let Some(entry) = self
+            .calls
+            .iter_mut()
+            .rev()
+            .find(|(t, tok)| *t == at && *tok == estimated)
+        {
             entry.1 = actual;
             self.tokens = self.tokens.saturating_sub(estimated) + actual;
         }
@@ -247,7 +253,8 @@ pub struct Limiter {
 }
 
 enum Verdict {
-    Go,
+    /// Admitted (and counted) at this instant.
+    Go(Instant),
     Refuse(Refused),
     /// Admissible, but a call of higher priority waits.
     Turn,
@@ -259,6 +266,7 @@ enum Verdict {
 #[derive(Debug, Clone, Copy)]
 pub struct Admitted {
     estimated: u64,
+    at: Instant,
 }
 
 impl Limiter {
@@ -344,7 +352,12 @@ impl Limiter {
             let now = Instant::now();
             let verdict = self.verdict(place, tokens, now, give_up);
             match verdict {
-                Verdict::Go => break Ok(Admitted { estimated: tokens }),
+                Verdict::Go(at) => {
+                    break Ok(Admitted {
+                        estimated: tokens,
+                        at,
+                    });
+                }
                 Verdict::Refuse(r) => break Err(r),
                 Verdict::Turn => notified.await,
                 Verdict::Limit(until) => {
@@ -396,7 +409,7 @@ impl Limiter {
             }),
             Ok(()) if s.1.keys().next() == Some(&place) => {
                 s.0.record(now, tokens);
-                Verdict::Go
+                Verdict::Go(now)
             }
             // Someone ahead goes first; wake when things change.
             Ok(()) => Verdict::Turn,
@@ -435,7 +448,7 @@ impl Limiter {
             + answer as f64 * self.settings.price_answer_per_mtok)
             / 1e6;
         if let Ok(mut s) = self.state.lock() {
-            s.0.settle(admitted.estimated, prompt + answer, usd);
+            s.0.settle(admitted.at, admitted.estimated, prompt + answer, usd);
         }
         self.changed.notify_waiters();
     }
@@ -542,7 +555,7 @@ mod tests {
         w.record(t0, 600);
         assert!(w.check(t0, W, (0, 1000), 600, 0.0).is_err());
         // The call cost 200, not the 600 estimated: room for 600 more.
-        w.settle(600, 200, 0.0);
+        w.settle(t0, 600, 200, 0.0);
         assert_eq!(w.check(t0, W, (0, 1000), 600, 0.0), Ok(()));
         w.record(t0, 600);
         let later = t0 + Duration::from_secs(1);
@@ -578,10 +591,10 @@ mod tests {
         let t0 = Instant::now();
         let mut w = Window::default();
         w.record(t0, 1000);
-        w.settle(1000, 1000, 0.75);
+        w.settle(t0, 1000, 1000, 0.75);
         assert_eq!(w.check(t0, W, (0, 0), 1, 1.0), Ok(()));
         w.record(t0, 1000);
-        w.settle(1000, 1000, 0.30);
+        w.settle(t0, 1000, 1000, 0.30);
         assert!(matches!(
             w.check(t0, W, (0, 0), 1, 1.0),
             Err(Refusal::Spent { usd }) if (usd - 1.05).abs() < 1e-9
