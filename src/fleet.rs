@@ -216,20 +216,6 @@ async fn all_stats(session: &zenoh::Session, key: &str) -> Vec<Stats> {
     all
 }
 
-/// p50, p99 and max of `v` (`None` when empty).
-fn latency(mut v: Vec<f64>) -> Option<proact_protocol::Latency> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    Some(proact_protocol::Latency {
-        p50: at(0.5),
-        p99: at(0.99),
-        max: v[v.len() - 1],
-    })
-}
-
 /// Least-squares slope of `y` over `x` (0 with fewer than two points).
 fn slope(points: &[(f64, f64)]) -> f64 {
     let n = points.len() as f64;
@@ -444,7 +430,7 @@ pub fn run(
     };
     planners.sort_by(|a, b| a.instance.cmp(&b.instance));
     let planner = planners.first().cloned();
-    let reply_wait_ms = latency(waits.iter().map(|w| w.2).collect());
+    let reply_wait_ms = proact_protocol::Latency::of_samples(waits.iter().map(|w| w.2).collect());
     let mut by_second: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
     for (t, _, ms) in &waits {
         by_second.entry(*t as u32).or_default().push(*ms);
@@ -453,7 +439,7 @@ pub fn run(
         .into_iter()
         .filter_map(|(second, v)| {
             let answers = v.len();
-            latency(v).map(|l| SecondWaits {
+            proact_protocol::Latency::of_samples(v).map(|l| SecondWaits {
                 second,
                 answers,
                 p99_ms: l.p99,

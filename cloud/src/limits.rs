@@ -323,6 +323,18 @@ impl Limiter {
         self.state.lock().map_or(0.0, |s| s.0.spent_usd())
     }
 
+    /// What the limits did so far, for Stats and /metrics.
+    pub fn stats(&self) -> proact_protocol::LimitStats {
+        let c = &self.counters;
+        proact_protocol::LimitStats {
+            waits: c.waits.load(Ordering::Relaxed),
+            refused: c.refused.load(Ordering::Relaxed),
+            retries_denied: c.retries_denied.load(Ordering::Relaxed),
+            waiting: u32::try_from(c.waiting.load(Ordering::Relaxed)).unwrap_or(u32::MAX),
+            spent_usd: self.spent_usd(),
+        }
+    }
+
     /// Waits until a call of `tokens` may go; `holding`: the robot's arm
     /// holds still for this plan. Refused at once when the spend budget is
     /// spent or the wait would pass `max_wait_ms` (or `deadline`).

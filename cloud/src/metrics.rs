@@ -261,38 +261,37 @@ impl Metrics {
         );
         self.reply_latency
             .render(&mut out, "proact_planner_reply_latency_seconds", &labels);
-        if let Some(l) = self.limiter.get() {
-            let c = &l.counters;
+        if let Some(l) = self.limiter.get().map(|l| l.stats()) {
             for (name, kind, help, v) in [
                 (
                     "proact_planner_limit_waits_total",
                     "counter",
                     "Backend calls that waited for a provider limit.",
-                    c.waits.load(Ordering::Relaxed) as f64,
+                    l.waits as f64,
                 ),
                 (
                     "proact_planner_limit_refused_total",
                     "counter",
                     "Backend calls refused by a provider limit or the spend budget.",
-                    c.refused.load(Ordering::Relaxed) as f64,
+                    l.refused as f64,
                 ),
                 (
                     "proact_planner_retries_denied_total",
                     "counter",
                     "Retries the retry budget did not allow.",
-                    c.retries_denied.load(Ordering::Relaxed) as f64,
+                    l.retries_denied as f64,
                 ),
                 (
                     "proact_planner_limit_waiting",
                     "gauge",
                     "Backend calls waiting for a provider limit now.",
-                    c.waiting.load(Ordering::Relaxed) as f64,
+                    f64::from(l.waiting),
                 ),
                 (
                     "proact_planner_spend_usd",
                     "gauge",
                     "Dollars spent at the configured prices.",
-                    l.spent_usd(),
+                    l.spent_usd,
                 ),
             ] {
                 let _ = writeln!(
@@ -315,17 +314,7 @@ impl Metrics {
     }
 
     pub fn latency(&self) -> Option<Latency> {
-        let mut v: Vec<f64> = self.latencies.lock().ok()?.iter().copied().collect();
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        Some(Latency {
-            p50: at(0.5),
-            p99: at(0.99),
-            max: v[v.len() - 1],
-        })
+        Latency::of_samples(self.latencies.lock().ok()?.iter().copied().collect())
     }
 
     pub fn snapshot(&self, instance: &InstanceId, backend: &str, model: Option<&str>) -> Stats {
@@ -350,16 +339,7 @@ impl Metrics {
             robots: u32::try_from(robots).unwrap_or(u32::MAX),
             latency_ms: self.latency(),
             pool: None,
-            limits: self.limiter.get().map(|l| {
-                let c = &l.counters;
-                proact_protocol::LimitStats {
-                    waits: c.waits.load(Ordering::Relaxed),
-                    refused: c.refused.load(Ordering::Relaxed),
-                    retries_denied: c.retries_denied.load(Ordering::Relaxed),
-                    waiting: u32::try_from(c.waiting.load(Ordering::Relaxed)).unwrap_or(u32::MAX),
-                    spent_usd: l.spent_usd(),
-                }
-            }),
+            limits: self.limiter.get().map(|l| l.stats()),
         }
     }
 }

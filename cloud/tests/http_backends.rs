@@ -332,9 +332,14 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
             done.lock().expect("lock").push((name, Instant::now()));
         })
     };
-    // Six robots planning ahead (three get the window's room at once),
-    // then three whose arms hold still.
-    let mut tasks: Vec<_> = (0..6).map(|i| ask(format!("bg{i}"), true)).collect();
+    // Six robots planning ahead, one after the other (so bg0-bg2 get the
+    // window's room and the two 429s, bg3-bg5 wait), then three whose arms
+    // hold still.
+    let mut tasks = Vec::new();
+    for i in 0..6 {
+        tasks.push(ask(format!("bg{i}"), true));
+        tokio::time::sleep(Duration::from_millis(15)).await;
+    }
     tokio::time::sleep(Duration::from_millis(100)).await;
     tasks.extend((0..3).map(|i| ask(format!("hold{i}"), false)));
     for t in tasks {

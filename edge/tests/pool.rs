@@ -21,27 +21,10 @@ use proact_protocol::{InstanceId, KeySpace, ReplyStatus, RobotId, Strategy};
 
 #[allow(dead_code)]
 mod common;
-use common::free_port;
+use common::{config, free_port};
 
 const ROBOTS: usize = 60;
 const T: Duration = Duration::from_secs(20);
-
-fn config(mode: &str, endpoint: &str) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", &format!("\"{mode}\""))
-        .expect("mode");
-    let (key, other) = if mode == "router" {
-        ("listen/endpoints", "connect/endpoints")
-    } else {
-        ("connect/endpoints", "listen/endpoints")
-    };
-    c.insert_json5(key, &format!("[\"{endpoint}\"]"))
-        .expect("endpoint");
-    c.insert_json5(other, "[]").expect("none");
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    c
-}
 
 struct Instance {
     name: InstanceId,
@@ -50,7 +33,7 @@ struct Instance {
 }
 
 async fn instance(endpoint: &str, name: &str) -> Instance {
-    let session = tokio::time::timeout(T, zenoh::open(config("client", endpoint)))
+    let session = tokio::time::timeout(T, zenoh::open(config("client", endpoint, false)))
         .await
         .expect("in time")
         .expect("instance session");
@@ -185,7 +168,7 @@ fn a_pool_spreads_robots_evenly_and_loses_no_request_when_an_instance_dies() {
         .expect("runtime");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let router = rt.block_on(async {
-        tokio::time::timeout(T, zenoh::open(config("router", &endpoint)))
+        tokio::time::timeout(T, zenoh::open(config("router", &endpoint, true)))
             .await
             .expect("in time")
             .expect("router")
@@ -201,7 +184,7 @@ fn a_pool_spreads_robots_evenly_and_loses_no_request_when_an_instance_dies() {
     let hosts: Vec<zenoh::Session> = (0..6)
         .map(|_| {
             rt.block_on(async {
-                tokio::time::timeout(T, zenoh::open(config("client", &endpoint)))
+                tokio::time::timeout(T, zenoh::open(config("client", &endpoint, false)))
                     .await
                     .expect("in time")
                     .expect("robot session")

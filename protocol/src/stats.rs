@@ -17,6 +17,22 @@ pub struct Latency {
     pub max: f64,
 }
 
+impl Latency {
+    /// p50, p99 and max of `samples` (nearest rank); `None` when empty.
+    pub fn of_samples(mut samples: Vec<f64>) -> Option<Self> {
+        if samples.is_empty() {
+            return None;
+        }
+        samples.sort_by(f64::total_cmp);
+        let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+        Some(Self {
+            p50: at(0.5),
+            p99: at(0.99),
+            max: samples[samples.len() - 1],
+        })
+    }
+}
+
 /// Counters since the planner instance started.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -97,5 +113,17 @@ impl Validate for Stats {
             finite(at.field("limits").field("spent_usd"), l.spent_usd)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Latency;
+
+    #[test]
+    fn latency_of_samples_is_by_nearest_rank() {
+        assert_eq!(Latency::of_samples(vec![]), None);
+        let l = Latency::of_samples((1..=100).rev().map(f64::from).collect()).expect("some");
+        assert_eq!((l.p50, l.p99, l.max), (51.0, 99.0, 100.0));
     }
 }

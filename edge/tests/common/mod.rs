@@ -1,5 +1,5 @@
 //! Helpers the edge's integration tests share: a free loopback port and a
-//! peer-mode Zenoh config on one endpoint.
+//! Zenoh config on one endpoint.
 
 /// A TCP port nothing listens on now.
 pub fn free_port() -> u16 {
@@ -12,8 +12,15 @@ pub fn free_port() -> u16 {
 /// A peer session that listens on (`listen`) or connects to `endpoint`
 /// only, without multicast scouting.
 pub fn peer_config(endpoint: &str, listen: bool) -> zenoh::Config {
+    config("peer", endpoint, listen)
+}
+
+/// A `mode` ("peer", "client", "router") session that listens on
+/// (`listen`) or connects to `endpoint` only, without multicast scouting.
+pub fn config(mode: &str, endpoint: &str, listen: bool) -> zenoh::Config {
     let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").expect("mode");
+    c.insert_json5("mode", &format!("\"{mode}\""))
+        .expect("mode");
     let (key, other) = if listen {
         ("listen/endpoints", "connect/endpoints")
     } else {
