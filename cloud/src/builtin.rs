@@ -12,7 +12,7 @@
 //! objects still have to be moved (the gripper must be empty to pick); any
 //! plan needs that step too.
 
-use proact_protocol::{Action, ContainerId, EnvState, Goal, Location, Object};
+use proact_protocol::{Action, ActionFailure, ContainerId, EnvState, Goal, Location, Object};
 
 /// Why the builtin planner cannot plan.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -70,6 +70,80 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
         if let Some(t) = target(o) {
             actions.push(Action::Pick { object: o.id });
             actions.push(place(o.id, t));
+        }
+    }
+    Ok(actions)
+}
+
+/// [`plan`] for a request that reports `failure` after the actions `done`:
+/// where a pick failed because a perceived object stood in the way
+/// ([`ActionFailure::obstacle`]; a link of the arm or the hand against a
+/// tall neighbour, which the order of [`plan`] cannot foresee), that
+/// object is moved first —
+///
+/// - to its own target, where the goal moves it anyway (the plan is as
+///   long; generated G7-0547: after a goal change swapped two baskets'
+///   contents, a baseball beside a mustard bottle that was to leave too);
+/// - else out of the way into the container it stands in (two steps more;
+///   the edge releases it where the failed pick stays possible, G7-0099:
+///   a tennis ball let go beside a mustard bottle that stays, the wrist
+///   hit the bottle on every way down), at most twice an episode per
+///   object (`done` places it there no more than once), so that two
+///   obstacles cannot take turns for ever.
+///
+/// A failed pick that the plan does not make (the edge was moving an
+/// object out of the way, and something blocks that too) puts the
+/// obstacle before every pick. An obstacle on the table that stays
+/// (nowhere to put it back) and any other failure leave [`plan`]'s answer.
+pub fn replan(
+    state: &EnvState,
+    goal: &Goal,
+    failure: Option<&ActionFailure>,
+    done: &[Action],
+) -> Result<Vec<Action>, BuiltinError> {
+    let mut actions = plan(state, goal)?;
+    let Some((x, y)) = failure.and_then(|f| match f.action {
+        Action::Pick { object } => f.obstacle().map(|y| (object, y)),
+        Action::Place { .. } => None,
+    }) else {
+        return Ok(actions);
+    };
+    // A pick the plan does not make (the edge moving an object out of the
+    // way, itself blocked): the obstacle goes before every pick.
+    let px = actions
+        .iter()
+        .position(|a| *a == Action::Pick { object: x })
+        .or_else(|| {
+            actions
+                .iter()
+                .position(|a| matches!(a, Action::Pick { .. }))
+        });
+    let (Some(px), Some(obstacle)) = (px, state.object(y)) else {
+        return Ok(actions);
+    };
+    if x == y || obstacle.location == Location::Gripper {
+        return Ok(actions);
+    }
+    match actions
+        .iter()
+        .position(|a| *a == Action::Pick { object: y })
+    {
+        Some(py) if py > px && py + 1 < actions.len() => {
+            let moved: Vec<Action> = actions.drain(py..py + 2).collect();
+            actions.splice(px..px, moved);
+        }
+        Some(_) => {}
+        None => {
+            let Location::Container(c) = &obstacle.location else {
+                return Ok(actions);
+            };
+            let placed = done
+                .iter()
+                .filter(|a| matches!(a, Action::Place { object, target } if *object == y && target == c))
+                .count();
+            if placed <= 1 {
+                actions.splice(px..px, [Action::Pick { object: y }, place(y, c.clone())]);
+            }
         }
     }
     Ok(actions)
@@ -243,6 +317,128 @@ mod tests {
 
     use super::*;
     use crate::testkit::fixtures::{cid as c, sort_goal, state};
+
+    fn blocked(pick: u32, by: u32) -> ActionFailure {
+        ActionFailure {
+            action: Action::Pick { object: pick },
+            reason: format!(
+                "collision on down to object {pick}: link 7 would hit object {by} (mustard_bottle)"
+            ),
+        }
+    }
+
+    /// `s` with its objects 30 cm apart: none in another's way.
+    fn apart(mut s: EnvState) -> EnvState {
+        for (i, o) in s.objects.iter_mut().enumerate() {
+            o.pose.p = [0.3 + 0.3 * i as f64, 0.3, 0.03];
+        }
+        s
+    }
+
+    fn shown(p: &[Action]) -> Vec<String> {
+        p.iter().map(ToString::to_string).collect()
+    }
+
+    #[test]
+    fn a_pick_blocked_by_an_object_the_goal_moves_too_moves_that_one_first() {
+        // Both on the table, far apart; the plain order takes the ball first.
+        let s = apart(state(&[
+            (1, "tennis_ball", "table"),
+            (2, "mustard_bottle", "table"),
+        ]));
+        let goal = sort_goal();
+        assert_eq!(
+            shown(&plan(&s, &goal).expect("plans")),
+            [
+                "pick(1)",
+                "place(1, red_basket)",
+                "pick(2)",
+                "place(2, white_basket)"
+            ]
+        );
+        let p = replan(&s, &goal, Some(&blocked(1, 2)), &[]).expect("plans");
+        assert_eq!(
+            shown(&p),
+            [
+                "pick(2)",
+                "place(2, white_basket)",
+                "pick(1)",
+                "place(1, red_basket)"
+            ],
+            "as long, the bottle first"
+        );
+        // Another failure, or none, leaves the plain plan.
+        let other = ActionFailure {
+            action: Action::Pick { object: 1 },
+            reason: "collision on down to object 1: the fingers would hit the wall of red_basket"
+                .into(),
+        };
+        assert_eq!(replan(&s, &goal, Some(&other), &[]), plan(&s, &goal));
+        assert_eq!(replan(&s, &goal, None, &[]), plan(&s, &goal));
+    }
+
+    #[test]
+    fn an_obstacle_the_goal_keeps_is_moved_aside_in_its_container_at_most_twice() {
+        let s = apart(state(&[
+            (1, "tennis_ball", "white_basket"),
+            (2, "mustard_bottle", "white_basket"),
+        ]));
+        let goal = sort_goal();
+        let p = replan(&s, &goal, Some(&blocked(1, 2)), &[]).expect("plans");
+        assert_eq!(
+            shown(&p),
+            [
+                "pick(2)",
+                "place(2, white_basket)",
+                "pick(1)",
+                "place(1, red_basket)"
+            ]
+        );
+        // Put there once (how it got there): once more is allowed …
+        let once = [place(2, c("white_basket"))];
+        let p = replan(&s, &goal, Some(&blocked(1, 2)), &once).expect("plans");
+        assert_eq!(p.len(), 4, "{p:?}");
+        // … after that the plain plan: the edge gives up in the end.
+        let twice = [
+            place(2, c("white_basket")),
+            Action::Pick { object: 2 },
+            place(2, c("white_basket")),
+        ];
+        let p = replan(&s, &goal, Some(&blocked(1, 2)), &twice).expect("plans");
+        assert_eq!(p, plan(&s, &goal).expect("plans"));
+        // On the table, with nowhere it belongs, it stays.
+        let s = apart(state(&[
+            (1, "tennis_ball", "white_basket"),
+            (2, "mustard_bottle", "table"),
+        ]));
+        let goal = Goal {
+            assign: Some(BTreeMap::from([("shape".into(), c("red_basket"))])),
+            ..sort_goal()
+        };
+        let p = replan(&s, &goal, Some(&blocked(1, 2)), &[]).expect("plans");
+        assert_eq!(shown(&p), ["pick(1)", "place(1, red_basket)"]);
+    }
+
+    #[test]
+    fn a_blocked_move_aside_puts_its_obstacle_before_every_pick() {
+        // The edge moving 3 out of 1's way, 3's own pick met 2, which the
+        // goal moves: 2 goes first (3, where it belongs, is not in the plan).
+        let s = apart(state(&[
+            (1, "tennis_ball", "table"),
+            (2, "mustard_bottle", "table"),
+            (3, "apple", "white_basket"),
+        ]));
+        let p = replan(&s, &sort_goal(), Some(&blocked(3, 2)), &[]).expect("plans");
+        assert_eq!(
+            shown(&p),
+            [
+                "pick(2)",
+                "place(2, white_basket)",
+                "pick(1)",
+                "place(1, red_basket)"
+            ]
+        );
+    }
 
     #[test]
     fn s1_start_sorts_everything_in_two_steps_each() {

@@ -233,12 +233,23 @@ struct Planner {
     replies: VecDeque<PlanReply>,
     requests: Vec<PlanRequest>,
     events: Vec<Event>,
+    /// After a failed pick, that object's pick and place go last: a
+    /// planner that tries something else first.
+    failed_last: bool,
 }
 
 impl PlanLink for Planner {
     fn request(&mut self, req: &PlanRequest) {
         self.requests.push(req.clone());
-        let plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable");
+        let mut plan = proact_cloud::builtin::plan(&req.state, &req.goal).expect("plannable");
+        let failed = req.failure.as_ref().map(|f| &f.action);
+        if let Some(i) = plan
+            .iter()
+            .position(|a| self.failed_last && Some(a) == failed)
+        {
+            let pair: Vec<Action> = plan.drain(i..(i + 2).min(plan.len())).collect();
+            plan.extend(pair);
+        }
         self.replies.push_back(proact_cloud::reply::planned(
             req,
             proact_cloud::reply::Answerer::BUILTIN,
@@ -399,9 +410,22 @@ fn a_pick_the_driver_refuses_fails_the_action_and_asks_again_with_the_failure() 
     );
 }
 
-/// A cube boxed in by four baseballs as perception reports them, each box
-/// 2.5 mm into where the fingers go: the count of pick refusals before a
-/// pick runs (or the episode ends), and whether it ran.
+/// Four baseballs around (x, y) as perception reports them, each box
+/// 2.5 mm into where the fingers go around a cube there; IDs from `id`.
+fn box_in(scene: &mut EnvState, x: f64, y: f64, id: u32) {
+    let d = 0.0365 + 0.039;
+    for (k, (dx, dy)) in [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)]
+        .iter()
+        .enumerate()
+    {
+        scene
+            .objects
+            .push(object(id + k as u32, "baseball", [x + dx, y + dy, 0.0365]));
+    }
+}
+
+/// A cube boxed in by four baseballs ([`box_in`]): the count of pick
+/// refusals before a pick runs (or the episode ends), and whether it ran.
 fn boxed_in_pick(motion: MotionParams) -> (usize, bool) {
     let mut r = setup_with(Faults::default(), motion);
     let goal: Goal = proact_protocol::decode(
@@ -409,19 +433,7 @@ fn boxed_in_pick(motion: MotionParams) -> (usize, bool) {
     )
     .expect("goal");
     r.cell.agent.set_goal(goal);
-    {
-        let mut scene = r.scene.lock().expect("scene");
-        let d = 0.0365 + 0.039;
-        for (k, (dx, dy)) in [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)]
-            .iter()
-            .enumerate()
-        {
-            let id = k as u32 + 2;
-            scene
-                .objects
-                .push(object(id, "baseball", [0.45 + dx, *dy, 0.0365]));
-        }
-    }
+    box_in(&mut r.scene.lock().expect("scene"), 0.45, 0.0, 2);
     r.run(
         |_, _, _| {},
         |l| {
@@ -652,5 +664,68 @@ fn a_workcell_driven_agent_runs_its_plan_to_the_end_on_fake_ports() {
     assert!(
         log.followed.len() >= 4,
         "pick and place trajectories went to the driver"
+    );
+}
+
+#[test]
+fn two_picks_refused_by_turns_end_the_episode_instead_of_taking_turns_for_ever() {
+    // Generated G7-0547: pick(4) refused for object 7 in the way, the
+    // replan moved 7 first, 7's pick was refused for object 1, the next
+    // replan went back to pick(4) … never the same action twice in a row,
+    // so the four-in-a-row rule never fired (4,103 actions in 600 s).
+    // Counted since an action last finished, the fourth refusal of one
+    // of them ends the episode.
+    let strict = MotionParams {
+        pose_tolerance: 0.0,
+        ..MotionParams::default()
+    };
+    let mut r = setup_with(Faults::default(), strict);
+    r.link.failed_last = true;
+    let goal: Goal = proact_protocol::decode(
+        br#"{"v":1,"text":"Cubes into the red basket.","assign":{"cube":"red_basket"}}"#,
+    )
+    .expect("goal");
+    r.cell.agent.set_goal(goal);
+    {
+        let mut scene = r.scene.lock().expect("scene");
+        scene.objects.push(object(6, "cube", [0.45, -0.25, 0.025]));
+        box_in(&mut scene, 0.45, 0.0, 2);
+        box_in(&mut scene, 0.45, -0.25, 7);
+    }
+    r.run(
+        |_, _, _| {},
+        |l| {
+            l.events
+                .iter()
+                .any(|e| matches!(e.body, EventBody::EpisodeFinished { .. }))
+        },
+    );
+    let refused: Vec<Action> = r
+        .link
+        .events
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::ActionFailed { action, .. } => Some(action.clone()),
+            _ => None,
+        })
+        .collect();
+    let (a, b) = (Action::Pick { object: 1 }, Action::Pick { object: 6 });
+    assert!(refused.contains(&a) && refused.contains(&b), "{refused:?}");
+    assert!(
+        refused.windows(2).all(|w| w[0] != w[1]),
+        "by turns: {refused:?}"
+    );
+    assert_eq!(
+        refused.len(),
+        7,
+        "the fourth of pick(1) ends it: {refused:?}"
+    );
+    assert!(
+        r.link
+            .events
+            .iter()
+            .any(|e| matches!(e.body, EventBody::EpisodeFinished { success: false, .. })),
+        "{:?}",
+        r.kinds()
     );
 }

@@ -240,6 +240,22 @@ pub struct ActionFailure {
     pub reason: String,
 }
 
+impl ActionFailure {
+    /// The phrase with which a failure reason names a perceived object in
+    /// the way, followed by its ID (`"… link 7 would hit object 2
+    /// (mustard_bottle)"`): the edge's motion planner words collisions so
+    /// (docs/protocol.md, "Failure reasons").
+    pub const OBSTACLE: &'static str = " would hit object ";
+
+    /// The perceived object the reason names as in the way
+    /// ([`ActionFailure::OBSTACLE`]), if it names one.
+    pub fn obstacle(&self) -> Option<ObjectId> {
+        let (_, after) = self.reason.split_once(Self::OBSTACLE)?;
+        let digits: String = after.chars().take_while(char::is_ascii_digit).collect();
+        digits.parse().ok()
+    }
+}
+
 /// A request for a plan: the paper's P (`initial`) or P′ (`replan`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -505,5 +521,24 @@ impl Validate for PlanReply {
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_names_the_object_in_the_way() {
+        let f = |reason: &str| ActionFailure {
+            action: Action::Pick { object: 5 },
+            reason: reason.into(),
+        };
+        let hit = f("collision on down to object 5: link 7 would hit object 12 (mustard_bottle)");
+        assert_eq!(hit.obstacle(), Some(12));
+        let wall = f("collision on down to object 5: the fingers would hit the wall of red_basket");
+        assert_eq!(wall.obstacle(), None);
+        assert_eq!(f("no IK solution for the pre-grasp pose").obstacle(), None);
+        assert_eq!(f("the fingers would hit object ").obstacle(), None);
     }
 }

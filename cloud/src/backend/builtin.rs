@@ -37,9 +37,12 @@ impl VlmBackend for BuiltinBackend {
     }
 }
 
-/// The optimal plan for the conversation's request, as a backend answer.
+/// The optimal plan for the conversation's request, as a backend answer
+/// ([`builtin::replan`]: after a pick failed on an object in the way,
+/// that object first).
 pub fn answer(c: Conversation<'_>) -> Result<Answer, BackendError> {
-    builtin::plan(&c.request.state, &c.request.goal)
+    let r = c.request;
+    builtin::replan(&r.state, &r.goal, r.failure.as_ref(), &r.done)
         .map(Answer::Actions)
         .map_err(|e| BackendError::Unsupported(e.to_string()))
 }

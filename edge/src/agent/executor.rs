@@ -660,6 +660,7 @@ impl Agent {
         self.done.push(action);
         self.outcome.steps += 1;
         self.repeated = None;
+        self.stalled.clear();
         self.exec = Exec::Between { index: index + 1 };
     }
 

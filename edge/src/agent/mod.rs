@@ -215,6 +215,11 @@ pub struct Agent {
     parked: bool,
     /// The same action failing again and again: (action, times).
     repeated: Option<(Action, u32)>,
+    /// How often each action has failed since an action last finished:
+    /// two actions failing by turns (a pick blocked by an object whose own
+    /// pick is blocked, generated G7-0547) are never in a row, and without
+    /// progress they would take turns until the episode's time ran out.
+    stalled: Vec<(Action, u32)>,
     /// The last refusal of a motion was for a collision with a perceived
     /// object (one whose pose may be off by the estimate's error).
     refused_by_object: bool,
@@ -294,6 +299,7 @@ impl Agent {
             end_looked: false,
             parked: false,
             repeated: None,
+            stalled: Vec::new(),
             refused_by_object: false,
             refusals: 0,
             guard: LimitGuard::default(),
@@ -758,14 +764,33 @@ impl Agent {
             Some((a, n)) if *a == action => n + 1,
             _ => 1,
         };
+        let mut stalled = 0;
         if self.holding.is_none() {
             self.repeated = Some((action.clone(), times));
+            match self.stalled.iter_mut().find(|(a, _)| *a == action) {
+                Some((_, n)) => {
+                    *n += 1;
+                    stalled = *n;
+                }
+                None => {
+                    self.stalled.push((action.clone(), 1));
+                    stalled = 1;
+                }
+            }
         }
         // Look again properly before trying anything else: the failure may
         // come from a stale or poor estimate.
         self.estimator.request_update();
         if times > MAX_REPEATED_FAILURES {
             tracing::error!("{action:?} failed {times} times in a row ({reason}); giving up");
+            self.finish(io.link, false);
+            return;
+        }
+        if stalled > MAX_REPEATED_FAILURES {
+            tracing::error!(
+                "{action:?} failed {stalled} times with no action finished between ({reason}); \
+                 giving up"
+            );
             self.finish(io.link, false);
             return;
         }

@@ -21,6 +21,7 @@
 //! object in a container, how far a held object hangs below the hand).
 
 pub mod pick;
+pub mod place;
 pub mod placement;
 pub mod planner;
 pub mod trajectory;
@@ -94,7 +95,10 @@ impl MotionError {
     /// [`Scene::from_state`](crate::collision::Scene::from_state) gives
     /// objects.
     pub fn hits_perceived_object(&self) -> bool {
-        matches!(self, MotionError::Collision { hit, .. } if hit.contains(" would hit object "))
+        let MotionError::Collision { hit, .. } = self else {
+            return false;
+        };
+        hit.contains(proact_protocol::ActionFailure::OBSTACLE)
     }
 
     /// The failure code a plan request carries.

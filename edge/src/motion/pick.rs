@@ -62,6 +62,17 @@ pub const MAX_OFF_CENTRE: f64 = 0.02;
 /// pad stays, metres: 1.5 cm of the 2 cm pad on the face.
 const PAD_INSIDE: f64 = 0.005;
 
+/// Keeps the error a failed pick reports: the first, unless a later one
+/// names a perceived object in the way where it does not (a way blocked
+/// by a neighbour that a replan can move first, where the first way met a
+/// basket wall that stays: generated G7-0547).
+fn keep_telling(kept: &mut Option<MotionError>, e: MotionError) {
+    match kept {
+        Some(k) if k.hits_perceived_object() || !e.hits_perceived_object() => {}
+        _ => *kept = Some(e),
+    }
+}
+
 impl Planner {
     /// Finger yaws to try for an object of orientation `q` and `label`,
     /// the ones that turn the wrist least from `current` first: across its
@@ -149,7 +160,7 @@ impl Planner {
                             "pick {object}, fingertips {depth} m below its top{}: {e}",
                             if off_centre { ", off centre" } else { "" }
                         );
-                        first_error.get_or_insert(e);
+                        keep_telling(&mut first_error, e);
                     }
                 }
             }
@@ -294,7 +305,7 @@ impl Planner {
                                 MotionError::Collision { what, hit }
                                     if !what.starts_with("down") || hit.starts_with("link")
                             );
-                            first_error.get_or_insert(e);
+                            keep_telling(&mut first_error, e);
                             if !ik_failed && !on_the_way {
                                 break 'overs;
                             }

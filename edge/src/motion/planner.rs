@@ -6,10 +6,9 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_model::ik;
 use proact_model::panda::{self, DOF, Joints};
-use proact_protocol::{Container, EnvState};
+use proact_protocol::EnvState;
 
-use super::placement::release_spot;
-use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
+use super::trajectory::{JointPath, MAX_JOINT_STEP, Motion, Segment};
 use super::{MotionError, MotionParams};
 use crate::collision::{Hand, Held, Scene};
 
@@ -26,7 +25,7 @@ pub const PRESHAPE_MARGIN: f64 = 0.012;
 /// How far beside the TCP a held object's centre is trusted to hang (a
 /// grasp off its centre, see `pick::MAX_OFF_CENTRE`), metres: farther is
 /// taken for a perception error and the hand goes over the spot itself.
-const MAX_HANG_ASIDE: f64 = 0.03;
+pub(super) const MAX_HANG_ASIDE: f64 = 0.03;
 
 /// How much lower each try of a rise goes where the arm cannot follow the
 /// line up to transit height, metres.
@@ -407,143 +406,5 @@ impl Planner {
             segments: vec![seg],
             end: q,
         })
-    }
-
-    /// Place the held object (the state's `gripper.holding`, of `label`,
-    /// reaching `hang` metres below the TCP) into `target`: released just
-    /// above the rim or anything already inside that sticks out.
-    pub fn place(
-        &self,
-        q0: &Joints,
-        state: &EnvState,
-        label: &str,
-        hang: f64,
-        target: &Container,
-    ) -> Result<Motion, MotionError> {
-        let held_obj = state.gripper.holding.and_then(|id| state.object(id));
-        let held = held_obj.map(|o| Held {
-            half: crate::collision::half_extents(label),
-            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
-        });
-        // A shallower grasp (see `pick::GRASP_DEPTHS`) leaves the object hanging
-        // lower than `hang` says: its box's bottom in the TCP frame (z
-        // down), trusted up to 2 cm lower.
-        let hang = held.as_ref().map_or(hang, |h| {
-            let below = h.in_tcp.translation.vector.z
-                + crate::collision::extent_along(&h.in_tcp.rotation, h.half, &Vector3::z()) / 2.0;
-            hang.max(below.min(hang + 0.02))
-        });
-        let transit = self.transit(state, hang);
-        let spot = release_spot(state, target, label, transit);
-        let centre = spot.at;
-        let scene = self.scene(
-            state,
-            &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
-        );
-        let inside_top = state
-            .objects
-            .iter()
-            .filter(|o| o.location.container() == Some(&target.id))
-            .map(|o| o.pose.p[2] + half_height(&o.label))
-            .fold(target.max[2], f64::max);
-        let release = inside_top + hang + self.params.clearance * 0.5;
-        let start = panda::tcp(q0).translation.vector;
-        let yaw = Self::tcp_yaw(q0);
-        let up = Vector3::new(start.x, start.y, transit.max(start.z));
-        // Where the object hangs beside the TCP (a grasp off its centre),
-        // horizontally, in the world at the wrist's yaw now: the hand goes
-        // that much the other way for the object to land on the spot,
-        // trusted up to the simulator's and a real grasp's 3 cm.
-        let beside = held_obj.map_or(Vector3::zeros(), |o| {
-            let d = Vector3::new(o.pose.p[0] - start.x, o.pose.p[1] - start.y, 0.0);
-            if d.norm() <= MAX_HANG_ASIDE {
-                d
-            } else {
-                Vector3::zeros()
-            }
-        });
-        let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
-        let (rise_scene, _) = scene.leaving(q0, hand);
-        let name = target.id.as_str();
-        // The gripper is symmetric: the hand turns on the way by the turn
-        // the release spot was chosen for (a quarter, where the object
-        // lies better across), or half a turn from it (the same
-        // footprint) where the wrist cannot keep that angle all the way
-        // (joint 7 at its limit, an elbow flip); then by the others.
-        let mut first_error = None;
-        use std::f64::consts::{FRAC_PI_2, PI};
-        let turns = if spot.turn == 0.0 {
-            [0.0, PI, FRAC_PI_2, -FRAC_PI_2]
-        } else {
-            [spot.turn, spot.turn - PI, 0.0, PI]
-        };
-        for turn in turns {
-            let to_yaw = yaw + turn;
-            let aside = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn) * beside;
-            let over = Vector3::new(centre.x - aside.x, centre.y - aside.y, transit);
-            let low = Vector3::new(over.x, over.y, release.min(transit));
-            let mut q = *q0;
-            let attempt = (|| {
-                let mut segments = Vec::new();
-                let (from, carrying) = self.rise(
-                    &mut q,
-                    &mut segments,
-                    start,
-                    up,
-                    yaw,
-                    hand,
-                    (&scene, &rise_scene),
-                )?;
-                segments.push(self.travel(
-                    &mut q,
-                    from,
-                    over,
-                    yaw,
-                    to_yaw,
-                    &format!("over {name}"),
-                    carrying,
-                )?);
-                segments.push(self.line(
-                    &mut q,
-                    over,
-                    low,
-                    to_yaw,
-                    to_yaw,
-                    &format!("down into {name}"),
-                    (&scene, hand),
-                )?);
-                segments.push(Segment::Grip(Grip::Open));
-                segments.push(self.line(
-                    &mut q,
-                    low,
-                    over,
-                    to_yaw,
-                    to_yaw,
-                    &format!("retreat from {name}"),
-                    (&scene, Hand::OPEN),
-                )?);
-                Ok::<_, MotionError>(segments)
-            })();
-            match attempt {
-                Ok(segments) => return Ok(Motion { segments, end: q }),
-                Err(e) => {
-                    tracing::trace!(
-                        "place into {name}: held at {:?} from the TCP, hand turned {:.0}°, \
-                         over ({:.3}, {:.3}) at {:.3} m, down to {:.3} m: {e}",
-                        held.as_ref().map(|h| {
-                            let t = h.in_tcp.translation.vector;
-                            [t.x, t.y, t.z].map(|v| (v * 1e3).round() / 1e3)
-                        }),
-                        turn.to_degrees(),
-                        over.x,
-                        over.y,
-                        over.z,
-                        low.z
-                    );
-                    first_error.get_or_insert(e);
-                }
-            }
-        }
-        Err(first_error.unwrap_or(MotionError::UnknownContainer(name.to_owned())))
     }
 }

@@ -323,6 +323,38 @@ fn a_place_from_a_pick_stopped_right_after_the_grasp_lifts_the_object_off_the_ta
 }
 
 #[test]
+fn a_place_from_a_pick_stopped_during_its_lift_rises_out_of_the_basket_it_came_from() {
+    // Generated G7-0580, as the executor had it: the goal changed while
+    // the apple was being lifted out of white_basket, and changed back;
+    // the place into white_basket from there, the apple still below the
+    // rim, was refused four times ("the held object would hit the wall
+    // of white_basket" on the rise).
+    let state: EnvState = serde_json::from_str(
+        r#"{"v":1,"robot":"r1","seq":396,"stamp_ms":26133,"objects":[{"id":1,"label":"cube","pose":{"p":[0.29157029153724157,0.392196155988504,0.03303664260942771],"q":[-0.0007288148865177286,0.000160942686645581,0.7507682358096024,0.6605652874816004]},"location":"red_basket","confidence":0.9210056},{"id":2,"label":"apple","pose":{"p":[0.5795515552570406,0.09101451103557809,0.04543554313977591],"q":[0.033036246114685724,-0.1389262694660308,-0.03743145823610176,0.9890434692313678]},"location":"gripper","confidence":0.9181055},{"id":3,"label":"tennis_ball","pose":{"p":[0.4969512132000302,0.22002437966439897,0.032620186420249525],"q":[-0.049712671820845454,-0.15457081421313681,-0.16679165498315196,0.9725312629843327]},"location":"table","confidence":0.92119265},{"id":4,"label":"sugar_box","pose":{"p":[0.33486783980750606,0.030976834219418742,0.08746511590015454],"q":[0.0005710885471303828,0.0013781431258048523,0.9981817260450611,0.06025791540618134]},"location":"table","confidence":0.9195472}],"containers":[{"id":"red_basket","label":"basket","min":[0.23400000000000004,0.3155,0.0],"max":[0.448,0.5405,0.091]},{"id":"white_basket","label":"basket","min":[0.4865,-0.0655,0.0],"max":[0.7575000000000001,0.1415,0.117]},{"id":"green_basket","label":"basket","min":[0.269,-0.4115,0.0],"max":[0.541,-0.1745,0.092]}],"gripper":{"holding":2}}"#,
+    )
+    .expect("state");
+    let q: Joints = [
+        -0.8142035446280139,
+        0.9690876952123207,
+        1.0105155237193297,
+        -1.9801944568601724,
+        -1.1120582491686095,
+        2.248758986682638,
+        0.9102532658458569,
+    ];
+    let target = state.container("white_basket").expect("basket").clone();
+    let label = state.object(2).expect("held").label.clone();
+    let m = Planner::default()
+        .place(&q, &state, &label, hang_of(&label), &target)
+        .expect("lifted out of the basket and put back");
+    let Some(Segment::Move(first)) = m.segments.first() else {
+        panic!("a move first");
+    };
+    let (a, b) = (panda::tcp(&first.points[0]), panda::tcp(&first.points[1]));
+    assert!(b.translation.z > a.translation.z, "up, out of the basket");
+}
+
+#[test]
 fn an_object_perceived_a_millimetre_into_the_table_is_lifted_off_it() {
     // Generated G7-0563, as the executor had it: a banana whose box was
     // perceived 0.6 mm into the table; its lift was refused ("the held

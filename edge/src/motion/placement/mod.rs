@@ -413,12 +413,18 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 /// farthest from them. The object is tried as it hangs, then turned
 /// ([`release_turns`], [`Release::turn`]): a turn is taken only where it
 /// leaves more objects pickable.
-pub(crate) fn release_spot(
+///
+/// Never empty: the choice first, then the next spots of its ranking (the
+/// same turn, at most [`ALTERNATIVES`]), for where the first turns out to
+/// spoil a pick the 2-D model does not see (a link of the arm against a
+/// tall neighbour, checked by the planner: [`Planner::spoiled_picks`]) or
+/// its motion fails.
+pub(crate) fn release_spots(
     state: &EnvState,
     target: &Container,
     label: &str,
     carry: f64,
-) -> Release {
+) -> Vec<Release> {
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
     // With the margins, then (a crowded container) without them: the
@@ -449,10 +455,11 @@ pub(crate) fn release_spot(
             "release {label} in {}: no reachable spot; at its centre",
             target.id
         );
-        return Release {
+        return vec![Release {
             at: centre,
             turn: 0.0,
-        };
+            clear: false,
+        }];
     };
     tracing::debug!(
         "release {label} in {}: {}{}",
@@ -464,13 +471,18 @@ pub(crate) fn release_spot(
             format!(", the hand turned {:.0}°", turn.to_degrees())
         }
     );
-    Release {
-        at: Vector3::new(best.at.x, best.at.y, 0.0),
-        turn,
-    }
+    let clear = best.clear;
+    std::iter::once(best.at)
+        .chain(best.next.iter().copied())
+        .map(|at| Release {
+            at: Vector3::new(at.x, at.y, 0.0),
+            turn,
+            clear,
+        })
+        .collect()
 }
 
-/// The turns of the hand [`release_spot`] tries for the held object of
+/// The turns of the hand [`release_spots`] tries for the held object of
 /// `label`, radians from how it hangs now: none; a quarter; an eighth
 /// either way (a banana longer than a square basket is wide, across its
 /// diagonal); and the two that lay its footprint square with the
@@ -515,7 +527,7 @@ const SURE_INNER: f64 = 0.30;
 
 /// Whether the hand reaches release spots in one container at the carry
 /// height ([`proact_model::reach::reachable`], the rule the scenario
-/// validator asks), each spot asked once for all of [`release_spot`]'s
+/// validator asks), each spot asked once for all of [`release_spots`]'s
 /// turns and margins. The reach at a height is the ring between two
 /// circles about the base axis (rotationally symmetric), so a container
 /// whose four corners are reached and which lies wholly beyond
@@ -572,6 +584,9 @@ impl Reach {
 pub(crate) struct Release {
     pub at: Vector3<f64>,
     pub turn: f64,
+    /// Whether the spot is clear of the objects inside (the object rests
+    /// on the floor there), not one where it will rest on them.
+    pub clear: bool,
 }
 
 /// A release spot and what it leaves: how many of the objects inside, the
@@ -581,9 +596,36 @@ struct Choice {
     pickable: usize,
     total: usize,
     why: String,
+    /// The next reachable spots in the same order, best first (at most
+    /// [`ALTERNATIVES`]).
+    next: Vec<Vector2<f64>>,
+    /// Whether the spots are clear of the objects inside.
+    clear: bool,
 }
 
-/// [`release_spot`]'s choice with the margins times `scale`; `None` when
+/// Spots [`release_spots`] offers after the best one.
+const ALTERNATIVES: usize = 6;
+
+/// How far apart the spots [`release_spots`] offers are, metres: the
+/// floor's grid repeats a spot for each way of picking there.
+const ALTERNATIVES_APART: f64 = 0.01;
+
+/// Up to [`ALTERNATIVES`] of `ranked`, in order, each at least
+/// [`ALTERNATIVES_APART`] from `first` and from those taken before it.
+fn apart(first: Vector2<f64>, ranked: impl Iterator<Item = Vector2<f64>>) -> Vec<Vector2<f64>> {
+    let mut taken = vec![first];
+    for at in ranked {
+        if taken.len() > ALTERNATIVES {
+            break;
+        }
+        if taken.iter().all(|t| (t - at).norm() >= ALTERNATIVES_APART) {
+            taken.push(at);
+        }
+    }
+    taken.split_off(1)
+}
+
+/// [`release_spots`]'s choice with the margins times `scale`; `None` when
 /// no spot is reachable.
 fn choose(
     state: &EnvState,
@@ -612,11 +654,15 @@ fn choose(
             .map(|s| (floor.room(&s.foot.c), (s.foot.c - mid).norm(), s.foot.c))
             .collect();
         far.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
-        let at = far.iter().find(|s| reachable(&s.2))?.2;
+        let mut ranked = far.iter().filter(|s| reachable(&s.2)).map(|s| s.2);
+        let at = ranked.next()?;
+        let next = apart(at, ranked);
         return Some(Choice {
             at,
             pickable: 0,
             total,
+            next,
+            clear: false,
             why: format!(
                 "no spot clear of the {} objects inside (margins × {scale}); at ({:.3}, {:.3})",
                 floor.inside.len(),
@@ -697,7 +743,9 @@ fn choose(
             .then(b.room.total_cmp(&a.room))
             .then(a.off.total_cmp(&b.off))
     });
-    let best = scored.iter().find(|s| reachable(&s.at))?;
+    let mut ranked = scored.iter().filter(|s| reachable(&s.at));
+    let best = ranked.next()?;
+    let next = apart(best.at, ranked.map(|s| s.at));
     let why = format!(
         "at ({:.3}, {:.3}): footprint {:.3} x {:.3} m turned {:.0}°, {} of {total} objects \
          left pickable, room for {} more (best {most_room}), {:.3} m from the nearest \
@@ -716,6 +764,8 @@ fn choose(
         pickable: best.pickable,
         total,
         why,
+        next,
+        clear: true,
     })
 }
 

@@ -24,7 +24,7 @@ fn pose(p: [f64; 3], yaw_deg: f64) -> Pose {
 }
 
 /// Puts objects of `labels` (each turned by its yaw in the hand) one by
-/// one where [`release_spot`] says, resting on the floor, and after
+/// one where [`release_spots`] says, resting on the floor, and after
 /// each checks with the motion planner that every object inside can
 /// still be picked.
 fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
@@ -41,7 +41,7 @@ fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
             confidence: 1.0,
         });
         state.gripper.holding = Some(id);
-        let spot = release_spot(&state, &target, label, 0.3);
+        let spot = release_spots(&state, &target, label, 0.3)[0];
         let (at, turn) = (spot.at, spot.turn.to_degrees());
         let rest = WALL + half_height(label);
         let o = state.objects.last_mut().expect("just pushed");
@@ -141,7 +141,7 @@ fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
     let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.14, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 90.0);
-    let spot = release_spot(&state, &target, "banana", 0.3);
+    let spot = release_spots(&state, &target, "banana", 0.3)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
         "turned by {}",
@@ -173,7 +173,7 @@ fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
     let (q, mut state) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 0.0);
-    let spot = release_spot(&state, &target, "banana", 0.3);
+    let spot = release_spots(&state, &target, "banana", 0.3)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
         "turned by {:.1}°",
@@ -215,7 +215,7 @@ fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
         });
     }
     hold(&mut state, &q, 3, "banana", -70.0);
-    let spot = release_spot(&state, &target, "banana", 0.3);
+    let spot = release_spots(&state, &target, "banana", 0.3)[0];
     let lies = proact_model::panda::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
     assert!(
         lies.abs() < 1e-6,
@@ -250,7 +250,7 @@ fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         confidence: 1.0,
     });
     state.gripper.holding = Some(1);
-    let at = release_spot(&state, &target, "tennis_ball", 0.3).at;
+    let at = release_spots(&state, &target, "tennis_ball", 0.3)[0].at;
     assert!(
         (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
         "{at:?}"
@@ -265,7 +265,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
     // dropped onto the banana, which could not be picked again.
     let mut state: EnvState = serde_json::from_str(r#"{"v":1,"robot":"r1","seq":302,"stamp_ms":20000,"objects":[{"id":1,"label":"apple","pose":{"p":[0.525018042179101,0.38604829956563985,0.045432705128551513],"q":[0.040674641530654185,-0.12788143619512787,-0.0966996114563458,0.9862256825682525]},"location":"white_basket","confidence":0.9206066},{"id":2,"label":"tennis_ball","pose":{"p":[0.5543626564674953,-0.14635175078273027,0.040616974332170076],"q":[-0.026099132391761204,-0.14093936809440602,-0.27683383331954237,0.9501673318627382]},"location":"red_basket","confidence":0.923164},{"id":3,"label":"banana","pose":{"p":[0.6248586762658053,0.1651575251291605,0.2991146271731645],"q":[-0.0036745048032902168,0.0013074976320267846,-0.4619906294373693,0.8868762296828436]},"location":"gripper","confidence":0.91740423}],"containers":[{"id":"red_basket","label":"basket","min":[0.45899999999999996,-0.192,0.0],"max":[0.749,0.0020000000000000018,0.101]},{"id":"white_basket","label":"basket","min":[0.4745,0.28450000000000003,0.0],"max":[0.7195,0.5215000000000001,0.081]},{"id":"green_basket","label":"basket","min":[0.3445,-0.5415,0.0],"max":[0.5954999999999999,-0.3005,0.116]}],"gripper":{"holding":3}}"#).expect("state");
     let target = state.container("white_basket").expect("basket").clone();
-    let banana = release_spot(&state, &target, "banana", 0.3);
+    let banana = release_spots(&state, &target, "banana", 0.3)[0];
     let_go(
         &mut state,
         &target,
@@ -280,7 +280,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
         .expect("ball");
     ball.location = Location::Gripper;
     state.gripper.holding = Some(ball.id);
-    let spot = release_spot(&state, &target, "tennis_ball", 0.3);
+    let spot = release_spots(&state, &target, "tennis_ball", 0.3)[0];
     assert!(
         proact_model::reach::reachable(spot.at.x, spot.at.y, 0.3),
         "the ball goes to ({:.3}, {:.3}), beyond the hand",
@@ -347,4 +347,68 @@ fn a_container_reached_at_its_corners_is_reached_everywhere_inside() {
     );
     assert!(edge.at(&Vector2::new(0.50, 0.32)));
     assert!(!edge.at(&Vector2::new(0.80, 0.55)));
+}
+
+#[test]
+fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_next() {
+    // Generated G7-0099: a tennis ball let go beside a mustard bottle,
+    // where the 2-D model saw the fingers' room around it but not the
+    // wrist (link 7) above them: every way down to it hit the bottle.
+    // Here a cube after a ball, beside a bottle 4 cm off a basket's
+    // centre: the 2-D model's first spot is such a one; the place goes
+    // to one where it stays pickable.
+    let (q, mut state) = empty_basket([0.566, -0.281], [0.281, 0.231, 0.114]);
+    let target = state.containers[0].clone();
+    let planner = Planner::default();
+    state.objects.push(Object {
+        id: 1,
+        label: "mustard_bottle".into(),
+        pose: pose([0.526, -0.281, WALL + half_height("mustard_bottle")], 22.0),
+        location: Location::Container(target.id.clone()),
+        confidence: 1.0,
+    });
+    hold(&mut state, &q, 2, "tennis_ball", 0.0);
+    let first = release_spots(&state, &target, "tennis_ball", 0.3)[0];
+    let_go(&mut state, &target, &first, 0.0);
+    hold(&mut state, &q, 3, "cube", 0.0);
+    let spots = release_spots(&state, &target, "cube", 0.3);
+    assert!(spots.len() > 1, "alternatives offered: {spots:?}");
+    // The first spot spoils the cube's own pick.
+    let mut there = state.clone();
+    let_go(&mut there, &target, &spots[0], spots[0].turn.to_degrees());
+    let refused = planner.pick(&q, &there, 3);
+    assert!(
+        matches!(&refused, Err(e) if e.hits_perceived_object()),
+        "the 2-D model's first spot at {:?}: {refused:?}",
+        spots[0].at
+    );
+    assert_eq!(
+        planner.spoiled_picks(&q, &state, &target, &spots[0]),
+        vec![3]
+    );
+    // The place goes elsewhere, and everything inside stays pickable.
+    let m = planner
+        .place(&q, &state, "cube", hang_of("cube"), &target)
+        .expect("place plans");
+    let at_open = proact_model::panda::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
+    let landed = Release {
+        at: Vector3::new(at_open.translation.x, at_open.translation.y, 0.0),
+        turn: turn_at_release(&q, &m),
+        clear: true,
+    };
+    assert!(
+        (landed.at - spots[0].at).xy().norm() > 0.01,
+        "not the first spot {:?}: {:?}",
+        spots[0].at,
+        landed.at
+    );
+    let_go(&mut state, &target, &landed, landed.turn.to_degrees());
+    for o in &state.objects {
+        if let Err(e) = planner.pick(&m.end, &state, o.id) {
+            panic!(
+                "{} ({}) cannot be picked after the place: {e}",
+                o.id, o.label
+            );
+        }
+    }
 }
