@@ -37,7 +37,33 @@ struct Pick<'a> {
     lift_scene: &'a Scene,
     half: [f64; 3],
     obj_pose: Isometry3<f64>,
+    /// What earlier ways planned that later ones share.
+    memo: std::cell::RefCell<Memo>,
 }
+
+/// The parts of a pick that do not depend on the whole way, planned once
+/// per [`Planner::pick_from`]: the rise from where the arm is (the same
+/// for every way), and each forward travel to a point over the object at
+/// a finger yaw (the same for the fully open and the pre-shaped fingers
+/// that follow it). Failures are kept too: they fail again.
+#[derive(Default)]
+struct Memo {
+    /// The rise ([`Risen`]).
+    rise: Option<Result<Risen, MotionError>>,
+    /// Yaw, point over the object, and the travel there: the joints at its
+    /// end and its segments.
+    travels: Vec<(f64, Vector3<f64>, TravelResult)>,
+}
+
+type TravelResult = Result<(Joints, Vec<Segment>), MotionError>;
+
+/// The joints at the top of a rise, its segments, where the travel starts
+/// and whether that is checked against the rise scene.
+type Risen = (Joints, Vec<Segment>, Vector3<f64>, bool);
+
+/// A way (yaw, pre-shaped opening, grasp point, point over it) whose
+/// fingers hit something on the way down.
+type FingerHit = (f64, Option<f64>, Vector3<f64>, Vector3<f64>);
 
 /// One way to pick: the finger yaw, the pre-shaped opening (none: fully
 /// open), where the fingertips close (the object's centre line, or off it
@@ -225,6 +251,7 @@ impl Planner {
             lift_scene: &lift_scene,
             half,
             obj_pose,
+            memo: std::cell::RefCell::default(),
         };
         // The lowest start of the descent: 2.5 cm over the object's top
         // with the hand fully open.
@@ -250,6 +277,7 @@ impl Planner {
             .chain(narrow)
             .flat_map(|(y, w)| shifts(y).into_iter().map(move |s| (y, w, s)))
             .collect();
+        let mut finger_hits: Vec<FingerHit> = Vec::new();
         for (yaw, preshape, shift) in ways {
             let at = Vector3::new(c.x + shift * yaw.cos(), c.y + shift * yaw.sin(), grasp.z);
             let mut z = transit;
@@ -267,6 +295,21 @@ impl Planner {
             let mut overs = vec![over];
             if over.z > lowest + 0.01 {
                 overs.push(Vector3::new(at.x, at.y, lowest));
+            }
+            // The fingers are the same turned half a turn: where they hit
+            // something on the way down at one yaw, they do at the other.
+            let twin_hit = finger_hits.iter().any(|(y, w, a, o)| {
+                (panda::wrap(yaw - y).abs() - std::f64::consts::PI).abs() < 1e-9
+                    && match (w, preshape) {
+                        (None, None) => true,
+                        (Some(a), Some(b)) => (a - b).abs() < 1e-9,
+                        _ => false,
+                    }
+                    && (a - at).norm() < 1e-9
+                    && (o - over).norm() < 1e-9
+            });
+            if twin_hit {
+                continue;
             }
             'overs: for over in overs {
                 for backwards in [false, true] {
@@ -305,8 +348,16 @@ impl Planner {
                                 MotionError::Collision { what, hit }
                                     if !what.starts_with("down") || hit.starts_with("link")
                             );
+                            let fingers_down = matches!(
+                                &e,
+                                MotionError::Collision { what, hit }
+                                    if what.starts_with("down") && hit.starts_with("the fingers")
+                            );
                             keep_telling(&mut first_error, e);
                             if !ik_failed && !on_the_way {
+                                if fingers_down && !backwards {
+                                    finger_hits.push((yaw, preshape, at, over));
+                                }
                                 break 'overs;
                             }
                         }
@@ -319,19 +370,37 @@ impl Planner {
 
     /// The pick of `p` done `way`.
     fn pick_by(&self, p: &Pick, way: Way) -> Result<Motion, MotionError> {
-        let mut q = p.q0;
-        let mut segments = Vec::new();
-        let up = Vector3::new(p.start.x, p.start.y, p.transit.max(p.start.z));
-        let (from, free) = self.rise(
-            &mut q,
-            &mut segments,
-            p.start,
-            up,
-            p.yaw0,
+        let risen = p.memo.borrow().rise.clone();
+        let risen = match risen {
+            Some(r) => r,
+            None => {
+                let mut q = p.q0;
+                let mut segments = Vec::new();
+                let up = Vector3::new(p.start.x, p.start.y, p.transit.max(p.start.z));
+                let r = self
+                    .rise(
+                        &mut q,
+                        &mut segments,
+                        p.start,
+                        up,
+                        p.yaw0,
+                        Hand::OPEN,
+                        (p.scene, p.rise_scene),
+                    )
+                    .map(|(from, free)| (q, segments, from, std::ptr::eq(free.0, p.rise_scene)));
+                p.memo.borrow_mut().rise = Some(r.clone());
+                r
+            }
+        };
+        let (mut q, mut segments, from, from_rise_scene) = risen?;
+        let free = (
+            if from_rise_scene {
+                p.rise_scene
+            } else {
+                p.scene
+            },
             Hand::OPEN,
-            (p.scene, p.rise_scene),
-        )?;
-        let over_name = format!("over {}", p.name);
+        );
         let down_name = format!("down to {}", p.name);
         let descending = (p.scene, way.preshape.map_or(Hand::OPEN, Hand::Open));
         let (travel, descent) = if way.backwards {
@@ -339,27 +408,29 @@ impl Planner {
                 self.approach_backwards(&mut q, from, way, p, &down_name, free, descending)?;
             (vec![travel], descent)
         } else {
-            // A descent starting low (see `pick`) is come down to from over
-            // the object at transit height where the hand points down
-            // there: not across the table at that height.
-            let high = Vector3::new(way.over.x, way.over.y, p.transit);
-            let travel = if way.over.z < p.transit - 0.01
-                && ik::solve(&down(high, way.yaw), &q).is_ok()
-            {
-                let across = self.travel(&mut q, from, high, p.yaw0, way.yaw, &over_name, free)?;
-                let lower = self.travel(
-                    &mut q,
-                    high,
-                    way.over,
-                    way.yaw,
-                    way.yaw,
-                    &format!("lower over {}", p.name),
-                    free,
-                )?;
-                vec![across, lower]
-            } else {
-                vec![self.travel(&mut q, from, way.over, p.yaw0, way.yaw, &over_name, free)?]
+            let known = p
+                .memo
+                .borrow()
+                .travels
+                .iter()
+                .find(|t| t.0 == way.yaw && t.1 == way.over)
+                .map(|t| t.2.clone());
+            let planned = match known {
+                Some(t) => t,
+                None => {
+                    let mut there = q;
+                    let t = self
+                        .travel_over(&mut there, from, p, way, free)
+                        .map(|segs| (there, segs));
+                    p.memo
+                        .borrow_mut()
+                        .travels
+                        .push((way.yaw, way.over, t.clone()));
+                    t
+                }
             };
+            let (there, travel) = planned?;
+            q = there;
             let descent = self.line(
                 &mut q, way.over, way.grasp, way.yaw, way.yaw, &down_name, descending,
             )?;
@@ -387,6 +458,39 @@ impl Planner {
             (p.lift_scene, Hand::Holding(&held)),
         )?);
         Ok(Motion { segments, end: q })
+    }
+
+    /// The forward travel from `from` (the arm at `q`) to over the object
+    /// for `way`. A descent starting low (see [`Planner::pick`]) is come
+    /// down to from over the object at transit height where the hand
+    /// points down there: not across the table at that height.
+    fn travel_over(
+        &self,
+        q: &mut Joints,
+        from: Vector3<f64>,
+        p: &Pick,
+        way: Way,
+        free: (&Scene, Hand),
+    ) -> Result<Vec<Segment>, MotionError> {
+        let over_name = format!("over {}", p.name);
+        let high = Vector3::new(way.over.x, way.over.y, p.transit);
+        if way.over.z < p.transit - 0.01 && ik::solve(&down(high, way.yaw), q).is_ok() {
+            let across = self.travel(q, from, high, p.yaw0, way.yaw, &over_name, free)?;
+            let lower = self.travel(
+                q,
+                high,
+                way.over,
+                way.yaw,
+                way.yaw,
+                &format!("lower over {}", p.name),
+                free,
+            )?;
+            Ok(vec![across, lower])
+        } else {
+            Ok(vec![self.travel(
+                q, from, way.over, p.yaw0, way.yaw, &over_name, free,
+            )?])
+        }
     }
 
     /// The travel over the object and the descent to the grasp, planned
