@@ -25,13 +25,12 @@ impl Planner {
     /// reaching `hang` metres below the TCP) into `target`: released just
     /// above the rim or anything already inside that sticks out.
     ///
-    /// The spot is [`super::placement::release_spot`]'s, unless releasing
-    /// there would leave the object, or one within
-    /// [`RELEASE_CHECK_RADIUS`] of it, that the arm can pick now, beyond
-    /// the pick planner's reach ([`Planner::spoiled_picks`]; generated
-    /// G7-0099: a tennis ball let go beside a mustard bottle, where the
-    /// wrist then hit the bottle on every way down to it): then the next
-    /// spots of its ranking, and of those that spoil some, the one that
+    /// The spot is the first of `placement::release_spots`'s ranking where the
+    /// release leaves pickable every object the arm can pick now: the
+    /// released one and those within [`RELEASE_CHECK_RADIUS`] of the spot
+    /// (`Planner::spoiled_picks`; generated G7-0099: a tennis ball let
+    /// go beside a mustard bottle, where the wrist then hit the bottle on
+    /// every way down to it). Where every spot spoils some, the one that
     /// spoils the fewest. A spot whose motion fails (not the rise, which
     /// no spot changes) gives way to the next too.
     pub fn place(
