@@ -12,13 +12,29 @@ use super::MotionError;
 use super::placement::{Release, release_spots};
 use super::planner::{MAX_HANG_ASIDE, Planner, half_height};
 use super::trajectory::{Grip, Motion, Segment};
-use crate::collision::{Hand, Held, WALL};
+use crate::collision::{Hand, Held, Scene, WALL};
 
 /// How far from a release spot an object's pick is checked again with the
 /// object released there, metres: the links of an arm reaching down to
 /// an object pass within this of it (an elbow over a basket beside a cube
 /// just past its wall, generated G7-0549).
 pub const RELEASE_CHECK_RADIUS: f64 = 0.3;
+
+/// What every spot's place motion shares: the held object as it hangs in
+/// the hand, the scenes checked (the rise's less what the hand already
+/// touches), the release and transit heights, where the TCP starts and its yaw, the top
+/// of the rise, and where the object hangs beside the TCP.
+struct Placing {
+    held: Option<Held>,
+    scene: Scene,
+    rise_scene: Scene,
+    release: f64,
+    transit: f64,
+    start: Vector3<f64>,
+    yaw: f64,
+    up: Vector3<f64>,
+    beside: Vector3<f64>,
+}
 
 impl Planner {
     /// Place the held object (the state's `gripper.holding`, of `label`,
@@ -55,71 +71,6 @@ impl Planner {
             hang.max(below.min(hang + 0.02))
         });
         let transit = self.transit(state, hang);
-        let spots = release_spots(state, target, label, transit);
-        let checked = spots.len() > 1 && held_obj.is_some();
-        let mut first_error = None;
-        let mut fallback: Option<(usize, Motion)> = None;
-        for spot in &spots {
-            match self.place_at(q0, state, label, hang, transit, target, spot) {
-                Ok(m) => {
-                    let spoiled = if checked && spot.clear {
-                        self.spoiled_picks(&m.end, state, target, spot)
-                    } else {
-                        Vec::new()
-                    };
-                    if spoiled.is_empty() {
-                        return Ok(m);
-                    }
-                    tracing::debug!(
-                        "release in {} at ({:.3}, {:.3}): would leave objects {spoiled:?} \
-                         unpickable; the next spot",
-                        target.id,
-                        spot.at.x,
-                        spot.at.y
-                    );
-                    if fallback.as_ref().is_none_or(|(n, _)| spoiled.len() < *n) {
-                        fallback = Some((spoiled.len(), m));
-                    }
-                }
-                Err(e) => {
-                    let rise = matches!(
-                        &e,
-                        MotionError::Collision { what, .. }
-                            | MotionError::Discontinuous { what, .. }
-                            | MotionError::Unreachable { what, .. }
-                            if what.starts_with("rise")
-                    );
-                    first_error.get_or_insert(e);
-                    if rise {
-                        break;
-                    }
-                }
-            }
-        }
-        if let Some((_, m)) = fallback {
-            return Ok(m);
-        }
-        Err(first_error.unwrap_or_else(|| MotionError::UnknownContainer(target.id.to_string())))
-    }
-
-    /// The place motion into `target` releasing over `spot`.
-    #[allow(clippy::too_many_arguments)]
-    fn place_at(
-        &self,
-        q0: &Joints,
-        state: &EnvState,
-        label: &str,
-        hang: f64,
-        transit: f64,
-        target: &Container,
-        spot: &Release,
-    ) -> Result<Motion, MotionError> {
-        let held_obj = state.gripper.holding.and_then(|id| state.object(id));
-        let held = held_obj.map(|o| Held {
-            half: crate::collision::half_extents(label),
-            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
-        });
-        let centre = spot.at;
         let scene = self.scene(
             state,
             &held_obj.map(|o| o.id).into_iter().collect::<Vec<_>>(),
@@ -161,6 +112,87 @@ impl Planner {
         let (rise_scene, _) = scene
             .lifting_out_of(inside.map(|c| c.id.as_str()))
             .leaving(q0, hand);
+        let placing = Placing {
+            held,
+            scene,
+            rise_scene,
+            release,
+            transit,
+            start,
+            yaw,
+            up,
+            beside,
+        };
+        let spots = release_spots(state, target, label, transit);
+        let checked = spots.len() > 1 && held_obj.is_some();
+        let mut first_error = None;
+        let mut fallback: Option<(usize, Motion)> = None;
+        for spot in &spots {
+            match self.place_at(q0, target, &placing, spot) {
+                Ok(m) => {
+                    let spoiled = if checked && spot.clear {
+                        self.spoiled_picks(&m.end, state, target, spot)
+                    } else {
+                        Vec::new()
+                    };
+                    if spoiled.is_empty() {
+                        return Ok(m);
+                    }
+                    tracing::debug!(
+                        "release in {} at ({:.3}, {:.3}): would leave objects {spoiled:?} \
+                         unpickable; the next spot",
+                        target.id,
+                        spot.at.x,
+                        spot.at.y
+                    );
+                    if fallback.as_ref().is_none_or(|(n, _)| spoiled.len() < *n) {
+                        fallback = Some((spoiled.len(), m));
+                    }
+                }
+                Err(e) => {
+                    let rise = matches!(
+                        &e,
+                        MotionError::Collision { what, .. }
+                            | MotionError::Discontinuous { what, .. }
+                            | MotionError::Unreachable { what, .. }
+                            if what.starts_with("rise")
+                    );
+                    first_error.get_or_insert(e);
+                    if rise {
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some((_, m)) = fallback {
+            return Ok(m);
+        }
+        Err(first_error.unwrap_or_else(|| MotionError::UnknownContainer(target.id.to_string())))
+    }
+
+    /// The place motion `p` into `target` releasing over `spot`.
+    fn place_at(
+        &self,
+        q0: &Joints,
+        target: &Container,
+        p: &Placing,
+        spot: &Release,
+    ) -> Result<Motion, MotionError> {
+        let centre = spot.at;
+        let Placing {
+            scene,
+            rise_scene,
+            held,
+            release,
+            transit,
+            start,
+            yaw,
+            up,
+            beside,
+        } = p;
+        let (release, transit, start, yaw, up, beside) =
+            (*release, *transit, *start, *yaw, *up, *beside);
+        let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
         let name = target.id.as_str();
         // The gripper is symmetric: the hand turns on the way by the turn
         // the release spot was chosen for (a quarter, where the object
@@ -189,7 +221,7 @@ impl Planner {
                     up,
                     yaw,
                     hand,
-                    (&scene, &rise_scene),
+                    (scene, rise_scene),
                 )?;
                 segments.push(self.travel(
                     &mut q,
@@ -207,7 +239,7 @@ impl Planner {
                     to_yaw,
                     to_yaw,
                     &format!("down into {name}"),
-                    (&scene, hand),
+                    (scene, hand),
                 )?);
                 segments.push(Segment::Grip(Grip::Open));
                 segments.push(self.line(
@@ -217,7 +249,7 @@ impl Planner {
                     to_yaw,
                     to_yaw,
                     &format!("retreat from {name}"),
-                    (&scene, Hand::OPEN),
+                    (scene, Hand::OPEN),
                 )?);
                 Ok::<_, MotionError>(segments)
             })();
