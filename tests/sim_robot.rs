@@ -256,22 +256,24 @@ fn count(events: &[Event], kind: &str) -> usize {
 
 #[test]
 fn s2_over_ros2_reaches_the_goal_and_a_disturbance_stops_a_trajectory_mid_motion() {
-    // S2 with its cube added at 15 % of the first pick's motion instead of
-    // Table I's 50 %, and the arm at a quarter of the Franka's limits
-    // instead of half. At the defaults the pick is transit 1.1 s, descent
-    // 1.9 s, grip 0.3 s, lift 2.0 s: 50 % leaves 0.36 s of descent before
-    // the grip stroke (which is never stopped half-closed), and a detection
-    // late under the suite's load lands in the grip, where no trajectory is
-    // preempted. Loaded locally the cube is seen 0.6 s after it appears and
-    // the stop sent 0.3 s later; on a loaded CI runner (stop 28) not within
-    // the 2.2 s of motion that 15 % leaves at the default speed. At a
-    // quarter the pick is 7.0 s and 15 % leaves about 3 s; and the test now
-    // has the machine to itself (.config/nextest.toml).
+    // S2 with its cube added at 23 % of the first pick's motion instead of
+    // Table I's 50 %, and the arm at a quarter of the Franka's limits. At a
+    // quarter the first pick is transit 1.13 s, descent 1.83 s, grip 0.3 s,
+    // lift 1.83 s (5.09 s; the edge logs the segments at debug). A stop
+    // preempts a trajectory only while one runs: a detection that lands in
+    // the grip lets the stroke end, and one that lands the instant the
+    // transit has ended and before the descent is sent finds the arm at
+    // rest and aborts at once (stop 38: the cube added at 15 %, 0.76 s, was
+    // seen 0.38 s later, at 1.14 s, between the two). At 23 % the cube
+    // appears at 1.17 s, as the descent begins, so any detection latency
+    // from 0 to 1.79 s lands mid-descent (0.4–0.6 s measured here, under the
+    // suite's load up to about 1 s); the test has the machine to itself
+    // (.config/nextest.toml).
     let dir = tempfile::tempdir().expect("temp dir");
     let text = std::fs::read_to_string(scenario("S2")).expect("S2");
     let early = text.replace(
         "when = { action = 1, progress = 0.5 }",
-        "when = { action = 1, progress = 0.15 }",
+        "when = { action = 1, progress = 0.23 }",
     );
     assert_ne!(early, text, "S2's disturbance moved: update this test");
     let s2 = dir.path().join("S2.toml");
@@ -293,7 +295,19 @@ fn s2_over_ros2_reaches_the_goal_and_a_disturbance_stops_a_trajectory_mid_motion
         .and_then(|s| s.rsplit(' ').next())
         .and_then(|n| n.parse::<u32>().ok())
         .unwrap_or(0);
-    assert!(preempted >= 1, "a goal preempted mid-motion: {sim}");
+    // An abort "the scene changed" alone came without a stop: the arm was
+    // at rest between two segments when the detection landed.
+    let aborts: Vec<_> = events
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::ActionAborted { reason, .. } => Some(reason.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        preempted >= 1,
+        "a goal preempted mid-motion (aborts: {aborts:?}): {sim}"
+    );
     // Every action the edge began, the robot ran through ROS 2.
     assert!(count(&events, "action_finished") >= 6, "{events:#?}");
     assert!(
