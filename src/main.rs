@@ -3,6 +3,7 @@
 
 mod acl;
 mod config;
+mod dataset;
 mod demo;
 mod eval;
 mod fleet;
@@ -69,6 +70,10 @@ enum Command {
     /// the table, 2–10 objects of every kind, 0–4 disturbances of every
     /// kind (`--generate N --seed S --out DIR`).
     Scenarios(scenarios::Args),
+    /// Render labelled tabletop frames for training a segmenter: a YOLO-seg
+    /// dataset (images, polygon labels, data.yaml) with exact instance
+    /// masks and depth (`--out DIR --frames N --seed S`).
+    Dataset(dataset::Args),
     /// Validate the configuration and print the merged config document.
     Config,
 }
@@ -160,6 +165,7 @@ fn main() -> ExitCode {
         Command::Perceive(args) => perceive::command(&config, args),
         Command::SimRobot(args) => sim_robot::command(&config, &args),
         Command::Scenarios(args) => scenarios::command(&config, args),
+        Command::Dataset(args) => dataset::command(&config, args),
         Command::Config => config::command(&config, &doc),
     }
 }

@@ -415,3 +415,101 @@ fn router_relays_between_clients_and_stops_on_sigterm() {
     }
     assert!(out.contains("listening on"), "{out}");
 }
+
+#[test]
+fn dataset_writes_a_yolo_seg_folder_whose_labels_match_its_masks() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = proact()
+        .args([
+            "dataset",
+            "--frames",
+            "4",
+            "--seed",
+            "3",
+            "--val-every",
+            "2",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("4 frames") && stdout.contains("2 train, 2 val"),
+        "{stdout}"
+    );
+    let yaml = std::fs::read_to_string(dir.path().join("data.yaml")).expect("data.yaml");
+    assert!(
+        yaml.contains("train: images/train") && yaml.contains("  7: mug"),
+        "{yaml}"
+    );
+    let manifest = std::fs::read_to_string(dir.path().join("frames.jsonl")).expect("manifest");
+    let lines: Vec<serde_json::Value> = manifest
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(lines.len(), 4);
+    for m in &lines {
+        let split = m["split"].as_str().expect("split");
+        let name = m["file"].as_str().expect("file").trim_end_matches(".png");
+        let labels = std::fs::read_to_string(dir.path().join(format!("labels/{split}/{name}.txt")))
+            .expect("labels");
+        let objects = m["objects"].as_array().expect("objects");
+        assert_eq!(labels.lines().count(), objects.len(), "{name}");
+        assert!(!objects.is_empty());
+        let mask = image::open(dir.path().join(format!("masks/{split}/{name}.png")))
+            .expect("mask")
+            .into_luma8();
+        for (i, (line, o)) in labels.lines().zip(objects).enumerate() {
+            let t: Vec<&str> = line.split(' ').collect();
+            assert_eq!(t[0], o["class"].as_u64().expect("class").to_string());
+            assert!(
+                t.len() >= 7 && t.len() % 2 == 1,
+                "class + x y pairs: {line}"
+            );
+            let xy: Vec<f64> = t[1..]
+                .iter()
+                .map(|v| v.parse().expect("a number"))
+                .collect();
+            assert!(xy.iter().all(|v| (0.0..=1.0).contains(v)), "{line}");
+            // The mask holds the line's object, as many pixels as the
+            // manifest says.
+            let id = u8::try_from(i + 1).expect("few objects");
+            let px = mask.pixels().filter(|p| p.0[0] == id).count() as u64;
+            assert_eq!(
+                px,
+                o["pixels"].as_u64().expect("pixels"),
+                "{name} object {i}"
+            );
+            // The outline's first point lies on the object's box.
+            let bbox: Vec<u64> = o["bbox"]
+                .as_array()
+                .expect("bbox")
+                .iter()
+                .map(|v| v.as_u64().expect("u"))
+                .collect();
+            let u = (xy[0] * 640.0 - 0.5).round() as u64;
+            assert!((bbox[0]..=bbox[2]).contains(&u), "{line} vs {bbox:?}");
+        }
+        let depth = image::open(dir.path().join(format!("depth/{split}/{name}.png")))
+            .expect("depth")
+            .into_luma16();
+        let centre = depth.get_pixel(320, 240).0[0];
+        assert!(
+            (500..2000).contains(&centre),
+            "the table is 0.5–2 m away: {centre} mm"
+        );
+    }
+    assert!(dir.path().join("grid.png").is_file());
+    let again = proact()
+        .args(["dataset", "--frames", "0", "--out"])
+        .arg(dir.path())
+        .output()
+        .expect("runs");
+    assert_eq!(again.status.code(), Some(2));
+}

@@ -15,6 +15,7 @@
 //! - [`render`]: the z-buffered software rasterizer (RGB8, depth, instance
 //!   buffer) of the pinhole camera.
 
+pub mod dataset;
 pub mod generate;
 pub mod render;
 pub mod scenario;
