@@ -78,7 +78,45 @@ def main(out):
     onnx.save(model, out)
 
 
+def bad(out_dir):
+    """Models the loader must refuse, each for one reason:
+    bad-dynamic.onnx  the input's height and width are symbolic;
+    bad-detect.onnx   one output (a detection export, not -seg);
+    bad-nonames.onnx  no `names` metadata;
+    bad-classes.onnx  `names` has 3 classes, the outputs 4 + 2 + 4 channels."""
+    import os
+
+    def write(name, dims, outputs, names):
+        images = helper.make_tensor_value_info("images", TensorProto.FLOAT, dims)
+        nodes = [helper.make_node("ReduceMean", ["images"], ["mean"], keepdims=0),
+                 helper.make_node("Mul", ["mean", "zero"], ["nothing"])]
+        inits = [numpy_helper.from_array(np.array(0.0, dtype=np.float32), "zero")]
+        vis = []
+        for i, shape in enumerate(outputs):
+            c = np.zeros(shape, dtype=np.float32)
+            inits.append(numpy_helper.from_array(c, f"c{i}"))
+            nodes.append(helper.make_node("Add", [f"c{i}", "nothing"], [f"output{i}"]))
+            vis.append(helper.make_tensor_value_info(f"output{i}", TensorProto.FLOAT, list(shape)))
+        graph = helper.make_graph(nodes, name, [images], vis, inits)
+        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+        model.ir_version = 8
+        if names is not None:
+            model.metadata_props.add(key="names", value=names)
+        onnx.checker.check_model(model)
+        onnx.save(model, os.path.join(out_dir, name))
+
+    two = "{0: 'cube', 1: 'banana'}"
+    seg = [(1, 4 + NC + NM, N), (1, NM, P, P)]
+    write("bad-dynamic.onnx", [1, 3, "height", "width"], seg, two)
+    write("bad-detect.onnx", [1, 3, S, S], seg[:1], two)
+    write("bad-nonames.onnx", [1, 3, S, S], seg, None)
+    write("bad-classes.onnx", [1, 3, S, S], seg, "{0: 'cube', 1: 'banana', 2: 'mug'}")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: make_tiny_yoloseg.py OUT.onnx")
-    main(sys.argv[1])
+    if len(sys.argv) == 3 and sys.argv[1] == "--bad":
+        bad(sys.argv[2])
+    elif len(sys.argv) == 2:
+        main(sys.argv[1])
+    else:
+        sys.exit("usage: make_tiny_yoloseg.py OUT.onnx | --bad DIR")

@@ -36,5 +36,7 @@ fi
 mkdir -p target/onnx
 MODEL=target/onnx/tiny-yoloseg.onnx
 "$VENV/bin/python" scripts/make_tiny_yoloseg.py "$MODEL"
+# Beside it, models the loader must refuse (edge/tests/onnx.rs).
+"$VENV/bin/python" scripts/make_tiny_yoloseg.py --bad target/onnx
 echo "export ORT_DYLIB_PATH='$LIB'"
 echo "export PROACT_TEST_ONNX_MODEL='$PWD/$MODEL'"

@@ -63,6 +63,40 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(seg.segment(&view).expect("segments")));
     });
 
+    // The built-in learned segmenter on the same frame's pixels, one
+    // ONNX Runtime thread (issue 18: ≤ 40 ms; the whole frame ≤ 50 ms).
+    // Skipped where ONNX Runtime is not found.
+    match proact_edge::perception::onnx::OnnxSegmenter::builtin(&[], 0.25, 0.5) {
+        Ok(mut seg) => {
+            let pixels = FrameView { sim: None, ..view };
+            let found = seg.segment(&pixels).expect("segments").len();
+            c.bench_function(
+                &format!("onnx segmentation, built-in model ({found} of 6 found)"),
+                |b| b.iter(|| black_box(seg.segment(&pixels).expect("segments"))),
+            );
+            c.bench_function("tracking frame on the built-in model (6 objects)", |b| {
+                let params = EstimatorParams {
+                    update_every: u32::MAX,
+                    ..EstimatorParams::default()
+                };
+                let mut est = Estimator::new(
+                    params,
+                    proact_edge::perception::onnx::OnnxSegmenter::builtin(&[], 0.25, 0.5)
+                        .expect("loads"),
+                    camera,
+                    containers.clone(),
+                );
+                est.step(&pixels, &robot, 0.0).expect("first frame");
+                let mut t = 0.0;
+                b.iter(|| {
+                    t += 1.0 / 30.0;
+                    black_box(est.step(&pixels, &robot, t).expect("steps"))
+                });
+            });
+        }
+        Err(e) => eprintln!("onnx benches skipped: {e}"),
+    }
+
     // Tracking frames: everything already tracked, no update in the frame.
     c.bench_function(
         "tracking frame (segmentation + association, 6 objects)",

@@ -370,6 +370,13 @@ impl PerceptionRaw {
                 };
                 Ok(Box::new(SimSegmenter::new(errors, 60, seed)))
             }
+            SegmenterKind::Onnx if self.onnx.model.is_empty() => {
+                Ok(Box::new(crate::perception::onnx::OnnxSegmenter::builtin(
+                    &self.onnx.classes,
+                    self.onnx.score_threshold,
+                    self.onnx.iou_threshold,
+                )?))
+            }
             SegmenterKind::Onnx => Ok(Box::new(crate::perception::onnx::OnnxSegmenter::load(
                 std::path::Path::new(&self.onnx.model),
                 &self.onnx.classes,
@@ -653,12 +660,6 @@ impl EdgeConfig {
             0.0,
             1.0,
         )?;
-        if perception.segmenter == SegmenterKind::Onnx && onnx.model.is_empty() {
-            return Err(c.fail(
-                "perception.onnx.model",
-                "a path to a YOLO-seg .onnx model (perception.segmenter is \"onnx\")",
-            ));
-        }
 
         c.positive("motion.speed_scale", motion.speed_scale)?;
         c.range("motion.speed_scale", motion.speed_scale, 0.0, 1.0)?;
@@ -757,10 +758,8 @@ mod tests {
             e.contains("key `perception.cmr_threshold`: expected a value from 0 to 1"),
             "{e}"
         );
-        let e = load(&["perception.segmenter=onnx"])
-            .expect_err("no model")
-            .to_string();
-        assert!(e.contains("perception.onnx.model"), "{e}");
+        // No model named: the built-in one.
+        load(&["perception.segmenter=onnx"]).expect("the built-in model");
         let e = load(&["planner.backend=openai"])
             .expect_err("not an edge key")
             .to_string();

@@ -92,3 +92,97 @@ fn a_file_that_is_not_a_model_is_refused_clearly() {
         "{text}"
     );
 }
+
+/// Models scripts/make_tiny_yoloseg.py --bad writes beside the tiny one,
+/// each refused at load with an error naming the file and what was
+/// expected.
+#[test]
+fn models_of_the_wrong_signature_are_refused_naming_what_was_expected() {
+    let Some(tiny) = model() else { return };
+    let dir = tiny.parent().expect("the model's folder");
+    for (file, classes, expected) in [
+        ("bad-dynamic.onnx", vec![], "expected a fixed [1, 3, H, W]"),
+        ("bad-detect.onnx", vec![], "is this a -seg export?"),
+        (
+            "bad-nonames.onnx",
+            vec![],
+            "no `names` metadata; set perception.onnx.classes",
+        ),
+        (
+            "bad-classes.onnx",
+            vec![],
+            "4 + 3 classes + 4 mask coefficients = 11",
+        ),
+        // Names from config that do not fit the outputs either.
+        (
+            "tiny-yoloseg.onnx",
+            vec!["a".to_owned()],
+            "4 + 1 classes + 4 mask coefficients",
+        ),
+    ] {
+        let path = dir.join(file);
+        let err = OnnxSegmenter::load(&path, &classes, 0.25, 0.5).expect_err(file);
+        let text = err.to_string();
+        assert!(
+            text.contains(file) && text.contains(expected),
+            "{file}: {text}"
+        );
+    }
+    // Without names, the same model loads with names from config.
+    let named = OnnxSegmenter::load(
+        &dir.join("bad-nonames.onnx"),
+        &["x".into(), "y".into()],
+        0.25,
+        0.5,
+    )
+    .expect("names from config");
+    assert_eq!(named.classes, vec!["x", "y"]);
+}
+
+/// A genuine Ultralytics YOLO11-seg export (random weights, made by
+/// scripts/make_ultralytics_fixture.py from Ultralytics' own model config):
+/// its input, its two outputs and its `names` metadata are what the loader
+/// and the decoder expect. Runs where PROACT_TEST_ULTRALYTICS_MODEL names
+/// the file (making it needs `ultralytics` and torch, which CI does not
+/// install; see the script).
+#[test]
+fn a_genuine_ultralytics_export_loads_and_decodes() {
+    let Some(path) = std::env::var_os("PROACT_TEST_ULTRALYTICS_MODEL") else {
+        eprintln!(
+            "skipped: PROACT_TEST_ULTRALYTICS_MODEL is not set (scripts/make_ultralytics_fixture.py)"
+        );
+        return;
+    };
+    // Score threshold 0: Ultralytics starts its class biases near
+    // log(1e-4), so random weights score every anchor about that; at 0
+    // every anchor goes through NMS and mask decoding.
+    let mut seg = OnnxSegmenter::load(&PathBuf::from(path), &[], 0.0, 0.5).expect("loads");
+    assert_eq!(
+        seg.classes,
+        vec!["cube", "banana", "mug"],
+        "names from metadata"
+    );
+    let rgb: Vec<u8> = (0..640 * 480 * 3).map(|i| (i * 7 % 251) as u8).collect();
+    let depth = vec![1.0f32; 640 * 480];
+    let view = FrameView {
+        width: 640,
+        height: 480,
+        rgb: &rgb,
+        depth: &depth,
+        sim: None,
+    };
+    // Random weights: whatever it finds, each detection decodes to a
+    // named class, a score and a mask in the frame.
+    let dets = seg.segment(&view).expect("decodes its outputs");
+    assert!(
+        !dets.is_empty(),
+        "some of the 420 anchors have a non-empty mask"
+    );
+    for d in &dets {
+        assert!(seg.classes.contains(&d.label));
+        assert!((0.0..=1.0).contains(&d.score), "{}", d.score);
+        let (_, _, u1, v1) = d.mask.bbox().expect("non-empty");
+        assert!(u1 < 640 && v1 < 480);
+    }
+    eprintln!("{} detections from the random-weight export", dets.len());
+}

@@ -203,6 +203,10 @@ fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     if union <= 0.0 { 0.0 } else { inter / union }
 }
 
+/// The share of a mask that masks of higher score may already claim before
+/// it is taken for a duplicate of theirs and dropped ([`decode`]).
+pub const MASK_OVERLAP: f64 = 0.5;
+
 /// Per-class non-maximum suppression; highest score first.
 fn nms(mut c: Vec<Candidate>, iou: f64) -> Vec<Candidate> {
     c.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -291,6 +295,7 @@ pub fn decode(
     let stride_x = f64::from(lb.in_w) / pw as f64;
     let stride_y = f64::from(lb.in_h) / ph as f64;
     let mut out = Vec::new();
+    let mut claimed = vec![false; width as usize * height as usize];
     for cand in nms(cands, iou_threshold) {
         // The box in frame pixels.
         let to_frame = |x: f64, pad: f64| (x - pad) / lb.scale;
@@ -298,21 +303,43 @@ pub fn decode(
         let v0 = to_frame(cand.bx[1], lb.pad_y).floor().max(0.0) as u32;
         let u1 = (to_frame(cand.bx[2], lb.pad_x).ceil().max(0.0) as u32).min(width);
         let v1 = (to_frame(cand.bx[3], lb.pad_y).ceil().max(0.0) as u32).min(height);
+        // The mask's logits on the prototype grid first (bilinear
+        // interpolation is linear: interpolating Σ c·P is Σ c·(interpolated
+        // P)), over the cells the box touches and one beyond.
+        let gx = |px: f64| (px / stride_x - 0.5).clamp(0.0, (pw - 1) as f64);
+        let gy = |py: f64| (py / stride_y - 0.5).clamp(0.0, (ph - 1) as f64);
+        let (cx0, cx1) = (
+            gx(cand.bx[0]).floor() as usize,
+            ((gx(cand.bx[2]).floor() as usize) + 1).min(pw - 1),
+        );
+        let (cy0, cy1) = (
+            gy(cand.bx[1]).floor() as usize,
+            ((gy(cand.bx[3]).floor() as usize) + 1).min(ph - 1),
+        );
+        let cw = cx1 - cx0 + 1;
+        let mut grid = vec![0f64; cw * (cy1 - cy0 + 1)];
+        for (k, &co) in cand.coeffs.iter().enumerate() {
+            let co = f64::from(co);
+            for y in cy0..=cy1 {
+                let row = &dp[k * ph * pw + y * pw..k * ph * pw + y * pw + pw];
+                let out = &mut grid[(y - cy0) * cw..(y - cy0 + 1) * cw];
+                for (o, &p) in out.iter_mut().zip(&row[cx0..=cx1]) {
+                    *o += co * f64::from(p);
+                }
+            }
+        }
         let logit = |px: f64, py: f64| -> f64 {
             // Bilinear on the prototype grid (cell centres at (i + 0.5) × stride).
-            let gx = (px / stride_x - 0.5).clamp(0.0, (pw - 1) as f64);
-            let gy = (py / stride_y - 0.5).clamp(0.0, (ph - 1) as f64);
-            let (x0, y0) = (gx.floor() as usize, gy.floor() as usize);
+            let (x, y) = (gx(px), gy(py));
+            let (x0, y0) = (x.floor() as usize, y.floor() as usize);
             let (x1, y1) = ((x0 + 1).min(pw - 1), (y0 + 1).min(ph - 1));
-            let (fx, fy) = (gx - x0 as f64, gy - y0 as f64);
-            let mut v = 0.0;
-            for (k, &co) in cand.coeffs.iter().enumerate() {
-                let p = |x: usize, y: usize| f64::from(dp[k * ph * pw + y * pw + x]);
-                let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
-                let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
-                v += f64::from(co) * (top * (1.0 - fy) + bottom * fy);
-            }
-            v
+            let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+            let g = |x: usize, y: usize| {
+                grid[(y.clamp(cy0, cy1) - cy0) * cw + (x.clamp(cx0, cx1) - cx0)]
+            };
+            let top = g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx;
+            let bottom = g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx;
+            top * (1.0 - fy) + bottom * fy
         };
         let mut px = Vec::new();
         for v in v0..v1 {
@@ -328,8 +355,18 @@ pub fn decode(
                 }
             }
         }
-        if px.is_empty() {
+        // A pixel shows one object: a mask mostly inside masks already
+        // kept (higher scores) is a second answer for the same object —
+        // another class's peak, or another cell along an elongated one
+        // whose box the box NMS let through — and is dropped; one that
+        // only overlaps keeps the pixels no other mask claimed.
+        let taken = px.iter().filter(|&&i| claimed[i as usize]).count();
+        if px.is_empty() || taken as f64 >= MASK_OVERLAP * px.len() as f64 {
             continue;
+        }
+        px.retain(|&i| !claimed[i as usize]);
+        for &i in &px {
+            claimed[i as usize] = true;
         }
         out.push(Detection {
             mask: Mask::from_indices(width, height, px),
@@ -352,9 +389,63 @@ pub struct OnnxSegmenter {
     pub iou_threshold: f64,
 }
 
+/// The segmenter ProAct ships (`perception.onnx.model = ""`): trained on
+/// `proact dataset` frames by scripts/train_segmenter.py, its training
+/// command, data seed and validation scores in `edge/models/proact-seg.json`
+/// (docs/perception.md, "A learned segmenter"). Built into the binary, so
+/// it needs no file at run time.
+pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../models/proact-seg.onnx");
+
+/// What `perception.onnx.model` names when it is empty.
+pub const BUILTIN_NAME: &str = "<built-in proact-seg>";
+
 impl OnnxSegmenter {
     /// Loads `model`; class names from `classes`, else the model's metadata.
     pub fn load(
+        model: &Path,
+        classes: &[String],
+        score_threshold: f64,
+        iou_threshold: f64,
+    ) -> Result<Self, OnnxError> {
+        if !model.is_file() {
+            return Err(OnnxError::Model {
+                path: model.to_path_buf(),
+                message: "no such file (set perception.onnx.model, or leave it empty for the built-in model)".into(),
+            });
+        }
+        let env = environment()?;
+        let session = Session::builder(env)
+            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_file(model))
+            .map_err(|e| OnnxError::Model {
+                path: model.to_path_buf(),
+                message: format!("ONNX Runtime cannot load it: {e}"),
+            })?;
+        Self::from_session(session, model, classes, score_threshold, iou_threshold)
+    }
+
+    /// The built-in model ([`BUILTIN_MODEL`]).
+    pub fn builtin(
+        classes: &[String],
+        score_threshold: f64,
+        iou_threshold: f64,
+    ) -> Result<Self, OnnxError> {
+        let name = Path::new(BUILTIN_NAME);
+        let env = environment()?;
+        let session = Session::builder(env)
+            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_memory(BUILTIN_MODEL))
+            .map_err(|e| OnnxError::Model {
+                path: name.to_path_buf(),
+                message: format!("ONNX Runtime cannot load it: {e}"),
+            })?;
+        Self::from_session(session, name, classes, score_threshold, iou_threshold)
+    }
+
+    /// Checks that `session` has a YOLO-seg signature: one fixed
+    /// `[1, 3, H, W]` input, detections and prototypes out, class names.
+    fn from_session(
+        session: Session,
         model: &Path,
         classes: &[String],
         score_threshold: f64,
@@ -364,13 +455,6 @@ impl OnnxSegmenter {
             path: model.to_path_buf(),
             message,
         };
-        if !model.is_file() {
-            return Err(bad("no such file (set perception.onnx.model)".into()));
-        }
-        let env = environment()?;
-        let session = Session::builder(env)
-            .and_then(|mut b| b.commit_from_file(model))
-            .map_err(|e| bad(format!("ONNX Runtime cannot load it: {e}")))?;
         let input = session
             .inputs()
             .first()
@@ -404,6 +488,33 @@ impl OnnxSegmenter {
         } else {
             classes.to_vec()
         };
+        // Where the export states its output shapes, they must fit the
+        // classes: [1, 4 + nc + nm, anchors] (or transposed) and
+        // [1, nm, h, w]. (A dynamic dimension, -1, is checked on the
+        // first frame instead.)
+        let shape_of = |i: usize| -> Vec<i64> {
+            session.outputs()[i]
+                .dtype()
+                .tensor_shape()
+                .map(|s| s.iter().copied().collect())
+                .unwrap_or_default()
+        };
+        let (o0, o1) = (shape_of(0), shape_of(1));
+        if o1.len() == 4 && o1[1] > 0 && o0.len() == 3 {
+            let c = 4 + classes.len() as i64 + o1[1];
+            if o0[1] > 0 && o0[2] > 0 && o0[1] != c && o0[2] != c {
+                return Err(bad(format!(
+                    "output {:?} has shape {o0:?}: neither dimension is 4 + {} classes + {} mask coefficients = {c} (do the class names fit the model?)",
+                    session.outputs()[0].name(),
+                    classes.len(),
+                    o1[1]
+                )));
+            }
+        } else if !o0.is_empty() && !o1.is_empty() {
+            return Err(bad(format!(
+                "outputs of shapes {o0:?} and {o1:?}; expected [1, 4 + nc + nm, anchors] and [1, nm, h, w] prototypes (a YOLO-seg export)"
+            )));
+        }
         Ok(Self {
             input: input.name().to_owned(),
             in_w: dims[3] as u32,
@@ -490,6 +601,54 @@ mod tests {
         assert!(
             (input[20 * 64 + 10] - 1.0).abs() < 1e-6,
             "the image is white"
+        );
+    }
+
+    #[test]
+    fn a_mask_mostly_inside_a_better_one_is_a_duplicate() {
+        // Two classes, one prototype (1 everywhere: a mask fills its box).
+        let classes = vec!["cube".to_owned(), "mug".to_owned()];
+        let n = 4;
+        let c = 4 + 2 + 1;
+        let mut d0 = vec![0f32; c * n];
+        let set = |d: &mut Vec<f32>, i: usize, v: [f32; 7]| {
+            for (ch, x) in v.iter().enumerate() {
+                d[ch * n + i] = *x;
+            }
+        };
+        // A cube, and a mug answer at the same place (box NMS is per class).
+        set(&mut d0, 0, [16.0, 16.0, 8.0, 8.0, 0.9, 0.0, 1.0]);
+        set(&mut d0, 1, [16.0, 16.0, 8.0, 8.0, 0.0, 0.6, 1.0]);
+        // A long box and, inside it, a short one of the same class whose box
+        // IoU (0.25) the box NMS lets through.
+        set(&mut d0, 2, [40.0, 48.0, 32.0, 8.0, 0.8, 0.0, 1.0]);
+        set(&mut d0, 3, [36.0, 48.0, 8.0, 8.0, 0.7, 0.0, 1.0]);
+        let protos = vec![1f32; 16 * 16];
+        let lb = Letterbox::new(64, 64, 64, 64);
+        let run = |d0: &[f32]| {
+            decode(
+                (&[1, c as i64, n as i64], d0),
+                (&[1, 1, 16, 16], &protos),
+                &classes,
+                &lb,
+                64,
+                64,
+                0.25,
+                0.5,
+            )
+            .expect("decodes")
+        };
+        let dets = run(&d0);
+        let got: Vec<(&str, f32)> = dets.iter().map(|d| (d.label.as_str(), d.score)).collect();
+        assert_eq!(got, vec![("cube", 0.9), ("cube", 0.8)], "{dets:?}");
+        // Half inside a better mask or less: kept, without the shared pixels.
+        set(&mut d0, 3, [58.0, 48.0, 8.0, 8.0, 0.7, 0.0, 1.0]);
+        let dets = run(&d0);
+        assert_eq!(dets.len(), 3, "{dets:?}");
+        assert_eq!(
+            dets[2].mask.area(),
+            8 * 6,
+            "columns 54..56 are the long box's"
         );
     }
 

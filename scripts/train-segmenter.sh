@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Trains the built-in segmenter on a `proact dataset` folder and writes
+# edge/models/proact-seg.onnx and its report edge/models/proact-seg.json
+# (docs/perception.md, "A learned segmenter"). Extra arguments go to
+# scripts/train_segmenter.py (e.g. --minutes 20, --out FILE).
+#   cargo run --release -- dataset --out data/seg --frames 3000 --seed 1
+#   scripts/train-segmenter.sh data/seg
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ $# -lt 1 ]; then
+    echo "usage: scripts/train-segmenter.sh DATASET_DIR [train_segmenter.py options]" >&2
+    exit 2
+fi
+DATA=$1
+shift
+VENV=.venv-train
+if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV"
+fi
+"$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements-train.txt
+exec "$VENV/bin/python" scripts/train_segmenter.py --data "$DATA" --out edge/models/proact-seg.onnx --minutes 30 --epochs 40 "$@"
