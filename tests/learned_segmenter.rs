@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 
 use proact_edge::perception::mask::Mask;
-use proact_edge::perception::onnx::OnnxSegmenter;
+use proact_edge::perception::onnx::{self, OnnxSegmenter};
 use proact_edge::perception::segment::{Detection, FrameView, Segmenter};
 use proact_sim::dataset;
 
@@ -125,7 +125,8 @@ fn the_built_in_model_segments_frames_it_never_saw() {
     if !runtime() {
         return;
     }
-    let mut seg = OnnxSegmenter::builtin(&[], 0.25, 0.5).expect("the built-in model loads");
+    let mut seg =
+        OnnxSegmenter::builtin(&[], onnx::SCORE_THRESHOLD, 0.5).expect("the built-in model loads");
     assert_eq!(
         seg.classes,
         dataset::classes(),
@@ -140,6 +141,9 @@ fn the_built_in_model_segments_frames_it_never_saw() {
         s.mean_iou(),
         s.spurious
     );
+    for w in &s.what {
+        eprintln!("  spurious: {w}");
+    }
     assert!(s.objects >= 100, "{} objects", s.objects);
     assert!(s.recall() >= RECALL, "recall {:.3}", s.recall());
     assert!(

@@ -292,6 +292,10 @@ pub struct PerceptionRaw {
     pub cmr_threshold: f64,
     pub min_area_px: u32,
     pub removal_timeout_s: f64,
+    /// Frames in a row a new object must be detected in; unset: 1 for the
+    /// sim segmenter (its errors are misses and wrong labels, never masks
+    /// of nothing), 2 for a learned one.
+    pub confirm_frames: Option<u32>,
     pub onnx: OnnxRaw,
     /// The sim segmenter's detection errors.
     pub sim: SimSegRaw,
@@ -318,6 +322,7 @@ impl Default for PerceptionRaw {
             cmr_threshold: 0.5,
             min_area_px: 150,
             removal_timeout_s: 0.25,
+            confirm_frames: None,
             onnx: OnnxRaw::default(),
             sim: SimSegRaw::default(),
         }
@@ -346,6 +351,10 @@ impl PerceptionRaw {
                 min_area: self.min_area_px as usize,
             },
             removal_timeout_s: self.removal_timeout_s,
+            confirm_frames: self.confirm_frames.unwrap_or(match self.segmenter {
+                SegmenterKind::Sim => 1,
+                SegmenterKind::Onnx => 2,
+            }),
             ..Default::default()
         }
     }
@@ -402,7 +411,7 @@ impl Default for OnnxRaw {
         Self {
             model: String::new(),
             classes: Vec::new(),
-            score_threshold: 0.25,
+            score_threshold: crate::perception::onnx::SCORE_THRESHOLD,
             iou_threshold: 0.5,
         }
     }
@@ -622,6 +631,9 @@ impl EdgeConfig {
         c.at_least_one("edge.channel_capacity", edge.channel_capacity)?;
 
         c.at_least_one("perception.update_every", perception.update_every)?;
+        if let Some(n) = perception.confirm_frames {
+            c.at_least_one("perception.confirm_frames", n)?;
+        }
         c.range(
             "perception.cmr_threshold",
             perception.cmr_threshold,

@@ -331,11 +331,22 @@ fn watch_still<S: Segmenter>(
     world: &World,
     segmenter: S,
     frames: u32,
+    each: impl FnMut(u32, &Estimator<S>, &proact_edge::perception::estimator::StepReport),
+) -> Estimator<S> {
+    watch_still_with(world, EstimatorParams::default(), segmenter, frames, each)
+}
+
+/// [`watch_still`] with the estimator's `params`.
+fn watch_still_with<S: Segmenter>(
+    world: &World,
+    params: EstimatorParams,
+    segmenter: S,
+    frames: u32,
     mut each: impl FnMut(u32, &Estimator<S>, &proact_edge::perception::estimator::StepReport),
 ) -> Estimator<S> {
     let camera = Camera::default_tabletop();
     let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
-    let mut est = Estimator::new(EstimatorParams::default(), segmenter, camera, containers);
+    let mut est = Estimator::new(params, segmenter, camera, containers);
     let mut renderer = Renderer::new(camera, 0.0, 1);
     let mut frame = Frame::new(camera.width, camera.height);
     renderer.render(world, &mut frame);
@@ -771,4 +782,77 @@ yaw_deg = 20
         t.pose.translation.vector,
         first_pose.map(|p| p.translation.vector)
     );
+}
+
+/// The sim segmenter's detections on the frames `show` lets through, none
+/// on the others: a detection that flickers, as a learned model's false
+/// ones do, or an object that appears at a given frame.
+#[derive(Debug)]
+struct Only {
+    inner: SimSegmenter,
+    frame: u64,
+    show: fn(u64) -> bool,
+}
+
+impl Segmenter for Only {
+    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
+        let k = self.frame;
+        self.frame += 1;
+        let out = self.inner.segment(frame)?;
+        Ok(if (self.show)(k) { out } else { Vec::new() })
+    }
+}
+
+#[test]
+fn a_new_object_must_be_seen_in_consecutive_frames_and_waits_one_frame_not_an_update() {
+    let text = r#"
+name = "a mug"
+goal = { text = "Put the mug into the red_basket.", assign = { "mug" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.6, -0.367]
+size = [0.22, 0.239, 0.091]
+
+[[object]]
+kind = "mug"
+at = [0.4, 0.1]
+yaw_deg = 30
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("mug.toml")).expect("valid");
+    let world = World::new(&s, 30.0);
+    // Updates run on frames 0, 5, 10, ... (update_every 5).
+    let first_added = |confirm_frames: u32, show: fn(u64) -> bool| {
+        let params = EstimatorParams {
+            confirm_frames,
+            ..EstimatorParams::default()
+        };
+        let seg = Only {
+            inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
+            frame: 0,
+            show,
+        };
+        let mut at = None;
+        watch_still_with(&world, params, seg, 16, |k, _, r| {
+            if at.is_none() && !r.added.is_empty() {
+                at = Some(k);
+            }
+        });
+        at
+    };
+    // The first frame has none before it: what it shows is taken.
+    assert_eq!(first_added(2, |_| true), Some(0));
+    // Seen on update frame 5 alone: no object when two frames are needed,
+    // an object on that frame when one is.
+    assert_eq!(first_added(2, |k| k == 5), None);
+    assert_eq!(first_added(1, |k| k == 5), Some(5));
+    // Seen from frame 5 on: confirmed on frame 6, which runs the update
+    // again, not on frame 10.
+    assert_eq!(first_added(2, |k| k >= 5), Some(6));
+    // Seen from frame 3 on: frame 4 confirms it on update frame 5, no delay.
+    assert_eq!(first_added(2, |k| k >= 3), Some(5));
+    assert_eq!(first_added(3, |k| k >= 3), Some(5));
+    assert_eq!(first_added(3, |k| k >= 4), Some(6));
 }

@@ -94,6 +94,7 @@ impl Agent {
             };
             return;
         }
+        let disturbances = net(disturbances, state);
         self.seq += 1;
         let image = if link.wants_images() {
             self.image()
@@ -346,11 +347,62 @@ fn already_done(action: &proact_protocol::Action, state: &EnvState) -> bool {
     }
 }
 
+/// What changed since the last plan, each change once. An object seen and
+/// gone again before any plan took it in (added, then removed while a
+/// request was out — a hand passing through, a false detection the tracker
+/// dropped) changed nothing the planner needs to hear of, and an addition
+/// the state does not hold is refused (contract §4): both go.
+fn net(disturbances: Vec<Disturbance>, state: &EnvState) -> Vec<Disturbance> {
+    use proact_protocol::DisturbanceKind::{ObjectAdded, ObjectRemoved};
+    let transient: Vec<_> = disturbances
+        .iter()
+        .filter(|d| d.kind == ObjectAdded)
+        .filter_map(|d| d.object)
+        .filter(|&id| state.object(id).is_none())
+        .collect();
+    let mut out: Vec<Disturbance> = Vec::with_capacity(disturbances.len());
+    for d in disturbances {
+        let passing = matches!(d.kind, ObjectAdded | ObjectRemoved)
+            && d.object.is_some_and(|id| transient.contains(&id));
+        if !passing && !out.contains(&d) {
+            out.push(d);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
-    use proact_protocol::{Action, ContainerId, EnvState};
+    use proact_protocol::{Action, ContainerId, Disturbance, DisturbanceKind, EnvState};
 
-    use super::already_done;
+    use super::{already_done, net};
+
+    #[test]
+    fn an_object_added_and_gone_before_a_plan_is_no_change() {
+        let (added, removed) = (DisturbanceKind::ObjectAdded, DisturbanceKind::ObjectRemoved);
+        let s = state(r#""table""#, "null");
+        let got = net(
+            vec![
+                Disturbance::object(added, 9),
+                Disturbance::goal_changed(),
+                Disturbance::object(removed, 9),
+                Disturbance::object(added, 1),
+                Disturbance::goal_changed(),
+                Disturbance::object(removed, 4),
+            ],
+            &s,
+        );
+        assert_eq!(
+            got,
+            vec![
+                Disturbance::goal_changed(),
+                Disturbance::object(added, 1),
+                Disturbance::object(removed, 4),
+            ]
+        );
+        // What the request then says passes the planner's validation.
+        assert!(net(vec![Disturbance::object(added, 9)], &s).is_empty());
+    }
 
     fn state(location: &str, holding: &str) -> EnvState {
         serde_json::from_str(&format!(

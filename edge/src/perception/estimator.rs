@@ -54,7 +54,20 @@ pub struct EstimatorParams {
     /// Depth pixels per mask used for poses.
     pub max_points: usize,
     pub icp: IcpParams,
+    /// Consecutive frames a new object must be detected in (the update
+    /// frame and the ones just before it, at mask IoU ≥ [`CONFIRM_IOU`])
+    /// before it becomes a track; 1: the update frame alone. The first
+    /// frame is exempt (none came before it; the initial plan is asked for
+    /// what it shows). A learned
+    /// segmenter's false detections are mostly single-frame, and one that
+    /// became a track would be sorted by the planner and avoided by the
+    /// motion planner; a real object is seen again a frame later.
+    pub confirm_frames: u32,
 }
+
+/// Mask IoU at which detections in consecutive frames are taken for the
+/// same new object ([`EstimatorParams::confirm_frames`]).
+pub const CONFIRM_IOU: f64 = 0.5;
 
 impl Default for EstimatorParams {
     fn default() -> Self {
@@ -65,6 +78,7 @@ impl Default for EstimatorParams {
             gate_m: 0.06,
             max_points: 2000,
             icp: IcpParams::default(),
+            confirm_frames: 1,
         }
     }
 }
@@ -130,6 +144,11 @@ pub struct Estimator<S> {
     last_t: Option<f64>,
     seq: u64,
     labels: LabelMap,
+    /// The unpaired detections' masks of the last `confirm_frames - 1`
+    /// frames, newest last.
+    recent: std::collections::VecDeque<Vec<Mask>>,
+    /// A new object awaits confirmation: the next frame runs the update.
+    confirm_next: bool,
 }
 
 impl<S: Segmenter> Estimator<S> {
@@ -158,6 +177,8 @@ impl<S: Segmenter> Estimator<S> {
             force_update: false,
             last_t: None,
             seq: 0,
+            recent: std::collections::VecDeque::new(),
+            confirm_next: false,
         }
     }
 
@@ -277,7 +298,12 @@ impl<S: Segmenter> Estimator<S> {
         }
         let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
         self.last_t = Some(t);
+        let confirming = std::mem::take(&mut self.confirm_next);
+        // The first frame has none before it: the scene the initial plan
+        // is asked for is taken from it as it is.
+        let first = self.frame == 0;
         let update = std::mem::take(&mut self.force_update)
+            || confirming
             || self
                 .frame
                 .is_multiple_of(u64::from(self.params.update_every.max(1)));
@@ -407,6 +433,26 @@ impl<S: Segmenter> Estimator<S> {
                     }
                     continue;
                 }
+                // Seen in the frames just before too, or it waits: the
+                // next frame runs the update again (one frame's delay, not
+                // an update period's).
+                let need = self.params.confirm_frames.saturating_sub(1) as usize;
+                let confirmed =
+                    first
+                        || self.recent.len() >= need
+                            && self.recent.iter().rev().take(need).all(|masks| {
+                                masks.iter().any(|m| m.iou(&o.det.mask) >= CONFIRM_IOU)
+                            });
+                if !confirmed {
+                    tracing::debug!(
+                        "a {} ({:.2}) not yet seen in {} frames in a row: waiting a frame",
+                        o.det.label,
+                        o.det.score,
+                        need + 1
+                    );
+                    self.confirm_next = true;
+                    continue;
+                }
                 let Some(model) = self.models.get(&o.det.label) else {
                     continue;
                 };
@@ -483,6 +529,19 @@ impl<S: Segmenter> Estimator<S> {
             // An object already between the fingers when first seen.
             if robot.grasped && self.tracks.iter().all(|t| t.held.is_none()) {
                 self.grasp(robot);
+            }
+        }
+        let keep = self.params.confirm_frames.saturating_sub(1) as usize;
+        if keep > 0 {
+            let unpaired = observed
+                .into_iter()
+                .zip(&used)
+                .filter(|(_, u)| !**u)
+                .map(|(o, _)| o.det.mask)
+                .collect();
+            self.recent.push_back(unpaired);
+            while self.recent.len() > keep {
+                self.recent.pop_front();
             }
         }
         Ok(report)
