@@ -2,7 +2,8 @@
 # Trains the built-in segmenter on a `proact dataset` folder and writes
 # edge/models/proact-seg.onnx and its report edge/models/proact-seg.json
 # (docs/perception.md, "A learned segmenter"). Extra arguments go to
-# scripts/train_segmenter.py (e.g. --minutes 20, --out FILE).
+# scripts/train_segmenter.py (e.g. --out FILE; --minutes M caps the time, which
+# makes the result depend on the machine). 40 epochs: ~46 min on 2 cores.
 #   cargo run --release -- dataset --out data/seg --frames 3000 --seed 1
 #   scripts/train-segmenter.sh data/seg
 set -euo pipefail
@@ -18,4 +19,4 @@ if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
 fi
 "$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements-train.txt
-exec "$VENV/bin/python" scripts/train_segmenter.py --data "$DATA" --out edge/models/proact-seg.onnx --minutes 30 --epochs 40 "$@"
+exec "$VENV/bin/python" scripts/train_segmenter.py --data "$DATA" --out edge/models/proact-seg.onnx --epochs 40 "$@"

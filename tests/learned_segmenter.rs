@@ -153,7 +153,7 @@ fn the_built_in_model_segments_frames_it_never_saw() {
     );
     assert!(s.mean_iou() >= IOU, "mean mask IoU {:.3}", s.mean_iou());
     assert!(
-        s.spurious <= FRAMES as usize,
+        s.spurious <= SPURIOUS,
         "{} spurious detections in {FRAMES} frames:\n{}",
         s.spurious,
         s.what.join("\n")
@@ -171,10 +171,14 @@ fn the_built_in_model_segments_frames_it_never_saw() {
 }
 
 /// Thresholds: below what the shipped model measures on these frames
-/// (docs/perception.md), above what a model that ignores the image gets.
-const RECALL: f64 = 0.85;
-const LABELS: f64 = 0.95;
-const IOU: f64 = 0.7;
+/// (recall 0.994, labels 0.994, mean IoU 0.910, 1 false detection in 24
+/// frames: docs/perception.md), above what a model that ignores the image
+/// gets.
+const RECALL: f64 = 0.95;
+const LABELS: f64 = 0.97;
+const IOU: f64 = 0.85;
+/// False detections allowed in the [`FRAMES`] frames.
+const SPURIOUS: usize = 6;
 
 /// S2, S5 and S7 closed loop at episode level with the built-in model in
 /// place of the sim segmenter: perception from the rendered pixels alone.

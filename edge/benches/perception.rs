@@ -66,7 +66,11 @@ fn bench(c: &mut Criterion) {
     // The built-in learned segmenter on the same frame's pixels, one
     // ONNX Runtime thread (issue 18: ≤ 40 ms; the whole frame ≤ 50 ms).
     // Skipped where ONNX Runtime is not found.
-    match proact_edge::perception::onnx::OnnxSegmenter::builtin(&[], 0.25, 0.5) {
+    match proact_edge::perception::onnx::OnnxSegmenter::builtin(
+        &[],
+        proact_edge::perception::onnx::SCORE_THRESHOLD,
+        0.5,
+    ) {
         Ok(mut seg) => {
             let pixels = FrameView { sim: None, ..view };
             let found = seg.segment(&pixels).expect("segments").len();
@@ -81,8 +85,12 @@ fn bench(c: &mut Criterion) {
                 };
                 let mut est = Estimator::new(
                     params,
-                    proact_edge::perception::onnx::OnnxSegmenter::builtin(&[], 0.25, 0.5)
-                        .expect("loads"),
+                    proact_edge::perception::onnx::OnnxSegmenter::builtin(
+                        &[],
+                        proact_edge::perception::onnx::SCORE_THRESHOLD,
+                        0.5,
+                    )
+                    .expect("loads"),
                     camera,
                     containers.clone(),
                 );

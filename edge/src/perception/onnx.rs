@@ -207,9 +207,9 @@ fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
 /// Higher than Ultralytics' 0.25 for a reason particular to a tracker: a
 /// missed object is seen again a frame later, but a false detection that
 /// passes the CMR test becomes a track the planner sorts and the motion
-/// planner avoids. On held-back frames the built-in model's 0.25 → 0.4 costs
-/// 0.7 points of recall and removes 9 of 12 false detections in 24 frames
-/// (docs/perception.md).
+/// planner avoids. On 24 held-back frames the first built-in model's
+/// 0.25 → 0.4 cost 0.7 points of recall and removed 9 of 12 false
+/// detections (docs/perception.md).
 pub const SCORE_THRESHOLD: f64 = 0.4;
 
 /// The share of a mask that masks of higher score may already claim before
