@@ -180,6 +180,58 @@ const IOU: f64 = 0.85;
 /// False detections allowed in the [`FRAMES`] frames.
 const SPURIOUS: usize = 6;
 
+/// Runs `proact eval` at episode level on the scenarios in `dir` with the
+/// built-in model; the eval JSON.
+fn eval_on_pixels(dir: &std::path::Path) -> serde_json::Value {
+    let json = dir.join("eval.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_proact"))
+        .env_remove("RUST_LOG")
+        .arg("eval")
+        .arg("--scenarios")
+        .arg(dir)
+        .args(["--level", "episode", "--trials", "1", "--quiet"])
+        .args(["--set", "perception.segmenter=\"onnx\""])
+        .arg("--out")
+        .arg(&json)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON")
+}
+
+/// Generated G3-0024 (`proact scenarios --generate 40 --seed 3`): the
+/// network takes a piece of the red basket's wall for an apple, again and
+/// again. Fitted, the apple's place shows nothing of it in depth; when it
+/// was made an object anyway, the removal test took it away 0.27 s later and
+/// the next detection brought it back: 647 additions, removals and replans,
+/// and the episode never finished. A detection that depth contradicts is no
+/// object.
+#[test]
+fn a_detection_depth_contradicts_does_not_come_and_go() {
+    if !runtime() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/data/G3-0024.toml"),
+        dir.path().join("G3-0024.toml"),
+    )
+    .expect("scenario copied");
+    let v = eval_on_pixels(dir.path());
+    let s = &v["scenarios"][0];
+    let replans = s["replans"].as_f64().expect("a number");
+    let false_reports = s["false_detections"].as_f64().expect("a number");
+    assert!(replans <= 20.0, "{replans} replans: {s}");
+    assert!(false_reports <= 20.0, "{false_reports} false reports: {s}");
+    assert_eq!(s["success_rate"].as_f64(), Some(100.0), "{s}");
+}
+
 /// S2, S5 and S7 closed loop at episode level with the built-in model in
 /// place of the sim segmenter: perception from the rendered pixels alone.
 #[test]
@@ -196,26 +248,7 @@ fn s2_s5_and_s7_reach_their_goals_on_the_learned_segmenter() {
         )
         .expect("scenario copied");
     }
-    let json = dir.path().join("eval.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_proact"))
-        .env_remove("RUST_LOG")
-        .arg("eval")
-        .arg("--scenarios")
-        .arg(dir.path())
-        .args(["--level", "episode", "--trials", "1", "--quiet"])
-        .args(["--set", "perception.segmenter=\"onnx\""])
-        .arg("--out")
-        .arg(&json)
-        .output()
-        .expect("runs");
-    let shown = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{shown}");
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    let v = eval_on_pixels(dir.path());
     let success = v["average"]["success_rate"].as_f64().expect("a number");
-    assert_eq!(success, 100.0, "{shown}");
+    assert_eq!(success, 100.0, "{v}");
 }

@@ -500,6 +500,22 @@ impl<S: Segmenter> Estimator<S> {
                     continue;
                 };
                 report.icp_runs += 1;
+                // Where depth calls the fitted object's place empty, the
+                // removal test would take it away again a quarter-second
+                // later and the same detection bring it back: a detection
+                // depth contradicts (a red basket's wall taken for an apple,
+                // generated G3-0024: 647 additions and removals) is no object.
+                if !in_hand
+                    && visibility(model, &fit.pose, &self.camera, &self.eye, frame.depth)
+                        == Seen::Absent
+                {
+                    tracing::debug!(
+                        "a {} ({:.2}) where depth shows nothing of it: no object",
+                        o.det.label,
+                        o.det.score
+                    );
+                    continue;
+                }
                 let id = self.next_id;
                 self.next_id += 1;
                 let mut tr = Track {
