@@ -38,5 +38,7 @@ MODEL=target/onnx/tiny-yoloseg.onnx
 "$VENV/bin/python" scripts/make_tiny_yoloseg.py "$MODEL"
 # Beside it, models the loader must refuse (edge/tests/onnx.rs).
 "$VENV/bin/python" scripts/make_tiny_yoloseg.py --bad target/onnx
+# And the detector + box-prompted mask decoder signatures (SAM, EfficientSAM).
+"$VENV/bin/python" scripts/make_tiny_prompted.py target/onnx
 echo "export ORT_DYLIB_PATH='$LIB'"
 echo "export PROACT_TEST_ONNX_MODEL='$PWD/$MODEL'"

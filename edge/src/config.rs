@@ -379,6 +379,19 @@ impl PerceptionRaw {
                 };
                 Ok(Box::new(SimSegmenter::new(errors, 60, seed)))
             }
+            SegmenterKind::Onnx if !self.onnx.mask_decoder.is_empty() => Ok(Box::new(
+                crate::perception::prompted::PromptedSegmenter::load(
+                    crate::perception::prompted::PromptedModels {
+                        detector: (!self.onnx.model.is_empty())
+                            .then(|| std::path::Path::new(&self.onnx.model)),
+                        encoder: std::path::Path::new(&self.onnx.mask_encoder),
+                        decoder: std::path::Path::new(&self.onnx.mask_decoder),
+                    },
+                    &self.onnx.classes,
+                    self.onnx.score_threshold,
+                    self.onnx.iou_threshold,
+                )?,
+            )),
             SegmenterKind::Onnx if self.onnx.model.is_empty() => {
                 Ok(Box::new(crate::perception::onnx::OnnxSegmenter::builtin(
                     &self.onnx.classes,
@@ -401,6 +414,12 @@ impl PerceptionRaw {
 #[serde(default, deny_unknown_fields)]
 pub struct OnnxRaw {
     pub model: String,
+    /// A box-prompted mask decoder's image encoder and decoder (SAM,
+    /// MobileSAM or EfficientSAM exports): both set, `model`'s boxes
+    /// prompt them (`perception::prompted`); both empty, `model` is a
+    /// YOLO-seg export whose own masks are used.
+    pub mask_encoder: String,
+    pub mask_decoder: String,
     pub classes: Vec<String>,
     pub score_threshold: f64,
     pub iou_threshold: f64,
@@ -410,6 +429,8 @@ impl Default for OnnxRaw {
     fn default() -> Self {
         Self {
             model: String::new(),
+            mask_encoder: String::new(),
+            mask_decoder: String::new(),
             classes: Vec::new(),
             score_threshold: crate::perception::onnx::SCORE_THRESHOLD,
             iou_threshold: 0.5,
@@ -660,6 +681,23 @@ impl EdgeConfig {
             10,
         )?;
         let onnx = &perception.onnx;
+        if onnx.mask_encoder.is_empty() != onnx.mask_decoder.is_empty() {
+            let (missing, set) = if onnx.mask_encoder.is_empty() {
+                (
+                    "perception.onnx.mask_encoder",
+                    "perception.onnx.mask_decoder",
+                )
+            } else {
+                (
+                    "perception.onnx.mask_decoder",
+                    "perception.onnx.mask_encoder",
+                )
+            };
+            return Err(c.fail(
+                missing,
+                format!("the other half of the box-prompted mask model ({set} is set; set both, or neither for a YOLO-seg model's own masks)"),
+            ));
+        }
         c.range(
             "perception.onnx.score_threshold",
             onnx.score_threshold,
@@ -772,6 +810,15 @@ mod tests {
         );
         // No model named: the built-in one.
         load(&["perception.segmenter=onnx"]).expect("the built-in model");
+        // A box-prompted mask model is two files: one alone is named.
+        let e = load(&["perception.onnx.mask_decoder=sam_decoder.onnx"])
+            .expect_err("no encoder")
+            .to_string();
+        assert!(
+            e.contains("perception.onnx.mask_encoder")
+                && e.contains("perception.onnx.mask_decoder is set"),
+            "{e}"
+        );
         let e = load(&["planner.backend=openai"])
             .expect_err("not an edge key")
             .to_string();

@@ -186,3 +186,159 @@ fn a_genuine_ultralytics_export_loads_and_decodes() {
     }
     eprintln!("{} detections from the random-weight export", dets.len());
 }
+
+/// The detector + box-prompted mask decoder path on the tiny models
+/// scripts/make_tiny_prompted.py writes beside the tiny YOLO-seg one (their
+/// known outputs are in its docstring): a YOLO detection export's boxes
+/// prompt SAM's decoder signature (low-res logits, several candidates),
+/// SAM's without low-res logits, SAM's encoder exported with its
+/// preprocessing, and EfficientSAM's (every box in one call). The decoders
+/// answer garbage unless the box is sent as SAM sends it (points labelled
+/// 2 and 3, no mask input, orig_im_size [480, 640]).
+#[test]
+fn detector_boxes_prompt_sam_and_efficientsam_decoders() {
+    use proact_edge::perception::prompted::{PromptedModels, PromptedSegmenter};
+    let Some(tiny) = model() else { return };
+    let dir = tiny.parent().expect("the model's folder");
+    let (rgb, depth) = frame();
+    let view = FrameView {
+        width: 640,
+        height: 480,
+        rgb: &rgb,
+        depth: &depth,
+        sim: None,
+    };
+    let detector = dir.join("tiny-detect.onnx");
+    for (encoder, decoder) in [
+        ("tiny-sam-encoder.onnx", "tiny-sam-decoder.onnx"),
+        ("tiny-sam-encoder.onnx", "tiny-sam-decoder-full.onnx"),
+        ("tiny-sam-encoder-hwc.onnx", "tiny-sam-decoder.onnx"),
+        ("tiny-esam-encoder.onnx", "tiny-esam-decoder.onnx"),
+    ] {
+        let models = PromptedModels {
+            detector: Some(&detector),
+            encoder: &dir.join(encoder),
+            decoder: &dir.join(decoder),
+        };
+        let mut seg = PromptedSegmenter::load(models, &[], 0.25, 0.5)
+            .unwrap_or_else(|e| panic!("{decoder}: {e}"));
+        assert_eq!(seg.classes, vec!["cube", "banana"], "names from metadata");
+        for round in 0..2 {
+            let dets = seg.segment(&view).expect("runs");
+            let found: Vec<(&str, f32)> =
+                dets.iter().map(|d| (d.label.as_str(), d.score)).collect();
+            assert_eq!(
+                found,
+                vec![("cube", 0.9), ("banana", 0.7)],
+                "{decoder} (frame {round}): NMS, the threshold, the repeated mask dropped"
+            );
+            for (d, want) in dets.iter().zip([[120, 80, 279, 239], [380, 140, 499, 339]]) {
+                let (u0, v0, u1, v1) = d.mask.bbox().expect("non-empty");
+                for (got, want) in [u0, v0, u1, v1].into_iter().zip(want) {
+                    assert!(
+                        got.abs_diff(want) <= 2,
+                        "{decoder}: {} mask box {:?}, want {want:?}",
+                        d.label,
+                        d.mask.bbox()
+                    );
+                }
+                let box_area = (want[2] - want[0] + 1) * (want[3] - want[1] + 1);
+                assert!(
+                    (d.mask.area() as u32).abs_diff(box_area) < box_area / 20,
+                    "{decoder}: {} area {} for a {box_area} box (the far blob cut off)",
+                    d.label,
+                    d.mask.area()
+                );
+            }
+        }
+    }
+    // No box above the threshold: nothing, and the encoder need not run.
+    let models = PromptedModels {
+        detector: Some(&detector),
+        encoder: &dir.join("tiny-sam-encoder.onnx"),
+        decoder: &dir.join("tiny-sam-decoder.onnx"),
+    };
+    let mut strict = PromptedSegmenter::load(models, &[], 0.95, 0.5).expect("loads");
+    assert!(strict.segment(&view).expect("runs").is_empty());
+    // A frame of the wrong size is refused.
+    let bad = FrameView { width: 10, ..view };
+    assert!(strict.segment(&bad).is_err());
+}
+
+/// Prompted models that cannot work together are refused at load, naming
+/// the file and what was expected.
+#[test]
+fn prompted_models_of_the_wrong_signature_are_refused() {
+    use proact_edge::perception::prompted::{PromptedModels, PromptedSegmenter};
+    let Some(tiny) = model() else { return };
+    let dir = tiny.parent().expect("the model's folder");
+    let detector = dir.join("tiny-detect.onnx");
+    for (det, enc, dec, file, expected) in [
+        (
+            "tiny-detect.onnx",
+            "tiny-sam-encoder.onnx",
+            "bad-decoder-signature.onnx",
+            "bad-decoder-signature.onnx",
+            "expected a box-prompted mask decoder: SAM's (image_embeddings, point_coords",
+        ),
+        (
+            "tiny-detect.onnx",
+            "bad-sam-encoder-pair.onnx",
+            "tiny-sam-decoder.onnx",
+            "bad-sam-encoder-pair.onnx",
+            "not a matching pair",
+        ),
+        (
+            "tiny-detect.onnx",
+            "tiny-esam-encoder.onnx",
+            "tiny-sam-decoder.onnx",
+            "tiny-esam-encoder.onnx",
+            "a SAM encoder takes a square [1, 3, S, S]",
+        ),
+        (
+            "bad-dynamic.onnx",
+            "tiny-sam-encoder.onnx",
+            "tiny-sam-decoder.onnx",
+            "bad-dynamic.onnx",
+            "expected a fixed [1, 3, H, W]",
+        ),
+        (
+            "bad-classes.onnx",
+            "tiny-sam-encoder.onnx",
+            "tiny-sam-decoder.onnx",
+            "bad-classes.onnx",
+            "4 + 3 classes + 4 mask coefficients = 11",
+        ),
+        (
+            "tiny-detect.onnx",
+            "tiny-sam-encoder.onnx",
+            "missing-decoder.onnx",
+            "missing-decoder.onnx",
+            "no such file",
+        ),
+    ] {
+        let d = dir.join(det);
+        let models = PromptedModels {
+            detector: Some(if det == "tiny-detect.onnx" {
+                &detector
+            } else {
+                &d
+            }),
+            encoder: &dir.join(enc),
+            decoder: &dir.join(dec),
+        };
+        let err = PromptedSegmenter::load(models, &[], 0.25, 0.5).expect_err(file);
+        let text = err.to_string();
+        assert!(
+            text.contains(file) && text.contains(expected),
+            "{file}: {text}"
+        );
+    }
+    // A YOLO-seg export is a detector too (its boxes, not its masks).
+    let models = PromptedModels {
+        detector: Some(&tiny),
+        encoder: &dir.join("tiny-sam-encoder.onnx"),
+        decoder: &dir.join("tiny-sam-decoder.onnx"),
+    };
+    PromptedSegmenter::load(models, &[], 0.25, 0.5).expect("a -seg export's boxes");
+}

@@ -18,6 +18,7 @@ pub mod kdtree;
 pub mod mask;
 pub mod onnx;
 pub mod pose;
+pub mod prompted;
 pub mod segment;
 pub mod support;
 pub mod track;

@@ -146,6 +146,29 @@ impl Letterbox {
         }
     }
 
+    /// A box in input pixels as frame pixels: the first column and row in
+    /// it and one past the last, clamped to the frame.
+    pub fn frame_box(&self, bx: &[f64; 4], width: u32, height: u32) -> [u32; 4] {
+        let [x0, y0, x1, y1] = self.frame_box_f(bx, width, height);
+        [
+            x0.floor() as u32,
+            y0.floor() as u32,
+            (x1.ceil() as u32).min(width),
+            (y1.ceil() as u32).min(height),
+        ]
+    }
+
+    /// A box in input pixels in (continuous) frame pixels, clamped to it.
+    pub fn frame_box_f(&self, bx: &[f64; 4], width: u32, height: u32) -> [f64; 4] {
+        let (w, h) = (f64::from(width), f64::from(height));
+        [
+            ((bx[0] - self.pad_x) / self.scale).clamp(0.0, w),
+            ((bx[1] - self.pad_y) / self.scale).clamp(0.0, h),
+            ((bx[2] - self.pad_x) / self.scale).clamp(0.0, w),
+            ((bx[3] - self.pad_y) / self.scale).clamp(0.0, h),
+        ]
+    }
+
     /// The model input (NCHW, 0..1) for an RGB8 frame, bilinear resize.
     pub fn input(&self, rgb: &[u8], width: u32, height: u32) -> Vec<f32> {
         let (iw, ih) = (self.in_w as usize, self.in_h as usize);
@@ -188,11 +211,12 @@ impl Letterbox {
 
 /// One candidate before NMS, in input pixels.
 #[derive(Debug, Clone, PartialEq)]
-struct Candidate {
-    class: usize,
-    score: f32,
-    bx: [f64; 4],
-    coeffs: Vec<f32>,
+pub(crate) struct Candidate {
+    pub class: usize,
+    pub score: f32,
+    /// x0, y0, x1, y1 in model-input pixels.
+    pub bx: [f64; 4],
+    pub coeffs: Vec<f32>,
 }
 
 fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
@@ -216,8 +240,53 @@ pub const SCORE_THRESHOLD: f64 = 0.4;
 /// it is taken for a duplicate of theirs and dropped ([`decode`]).
 pub const MASK_OVERLAP: f64 = 0.5;
 
+/// The pixels the masks kept so far in a frame claim, highest score first:
+/// a pixel shows one object, so a mask mostly inside masks already kept is
+/// a second answer for the same object — another class's peak, another
+/// cell along an elongated one whose box the NMS let through, a second box
+/// on one object — and is dropped ([`MASK_OVERLAP`]); one that only
+/// overlaps keeps the pixels no other mask claimed. Kept by the segmenter
+/// and reused frame to frame (only the claimed pixels are cleared).
+#[derive(Debug, Default, Clone)]
+pub struct Claims {
+    claimed: Vec<bool>,
+    touched: Vec<u32>,
+}
+
+impl Claims {
+    /// A new frame of `pixels` pixels.
+    pub fn reset(&mut self, pixels: usize) {
+        if self.claimed.len() != pixels {
+            self.claimed = vec![false; pixels];
+        } else {
+            for &i in &self.touched {
+                self.claimed[i as usize] = false;
+            }
+        }
+        self.touched.clear();
+    }
+
+    /// Keeps `px` (sorted or not) as the next mask unless it is a
+    /// duplicate: false, and nothing claimed, for an empty mask or one
+    /// whose [`MASK_OVERLAP`] share is claimed already; otherwise the
+    /// claimed pixels are removed from `px` and the rest claimed.
+    pub fn admit(&mut self, px: &mut Vec<u32>) -> bool {
+        px.retain(|&i| (i as usize) < self.claimed.len());
+        let taken = px.iter().filter(|&&i| self.claimed[i as usize]).count();
+        if px.is_empty() || taken as f64 >= MASK_OVERLAP * px.len() as f64 {
+            return false;
+        }
+        px.retain(|&i| !self.claimed[i as usize]);
+        for &i in px.iter() {
+            self.claimed[i as usize] = true;
+        }
+        self.touched.extend_from_slice(px);
+        true
+    }
+}
+
 /// Per-class non-maximum suppression; highest score first.
-fn nms(mut c: Vec<Candidate>, iou: f64) -> Vec<Candidate> {
+pub(crate) fn nms(mut c: Vec<Candidate>, iou: f64) -> Vec<Candidate> {
     c.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut keep: Vec<Candidate> = Vec::new();
     for cand in c {
@@ -231,29 +300,15 @@ fn nms(mut c: Vec<Candidate>, iou: f64) -> Vec<Candidate> {
     keep
 }
 
-/// Decodes raw YOLO-seg outputs into detections on the original frame.
-/// `out0` has shape `[1, c, n]` or `[1, n, c]` with c = 4 + nc + nm;
-/// `protos` `[1, nm, ph, pw]`.
-#[allow(clippy::too_many_arguments)]
-pub fn decode(
+/// The boxes of a YOLO detection output, `[1, 4 + nc + nm, n]` or
+/// transposed (nm = 0 for a detection export), above `score_threshold`.
+pub(crate) fn candidates(
     out0: (&[i64], &[f32]),
-    protos: (&[i64], &[f32]),
-    classes: &[String],
-    lb: &Letterbox,
-    width: u32,
-    height: u32,
+    nc: usize,
+    nm: usize,
     score_threshold: f32,
-    iou_threshold: f64,
-) -> Result<Vec<Detection>, String> {
+) -> Result<Vec<Candidate>, String> {
     let (s0, d0) = out0;
-    let (sp, dp) = protos;
-    if sp.len() != 4 || sp[0] != 1 {
-        return Err(format!(
-            "prototype output has shape {sp:?}, expected [1, nm, h, w]"
-        ));
-    }
-    let (nm, ph, pw) = (sp[1] as usize, sp[2] as usize, sp[3] as usize);
-    let nc = classes.len();
     let c = 4 + nc + nm;
     if s0.len() != 3 || s0[0] != 1 {
         return Err(format!(
@@ -269,7 +324,7 @@ pub fn decode(
             "detection output has shape {s0:?}: neither dimension is 4 + {nc} classes + {nm} mask coefficients = {c}"
         ));
     };
-    if d0.len() != c * n || dp.len() != nm * ph * pw {
+    if d0.len() != c * n {
         return Err("output data does not match its shape".into());
     }
     let at = |ch: usize, i: usize| {
@@ -301,17 +356,41 @@ pub fn decode(
             coeffs: (0..nm).map(|k| at(4 + nc + k, i)).collect(),
         });
     }
+    Ok(cands)
+}
+
+/// Decodes raw YOLO-seg outputs into detections on the original frame.
+/// `out0` has shape `[1, c, n]` or `[1, n, c]` with c = 4 + nc + nm;
+/// `protos` `[1, nm, ph, pw]`.
+#[allow(clippy::too_many_arguments)]
+pub fn decode(
+    out0: (&[i64], &[f32]),
+    protos: (&[i64], &[f32]),
+    classes: &[String],
+    lb: &Letterbox,
+    width: u32,
+    height: u32,
+    score_threshold: f32,
+    iou_threshold: f64,
+    claims: &mut Claims,
+) -> Result<Vec<Detection>, String> {
+    let (sp, dp) = protos;
+    if sp.len() != 4 || sp[0] != 1 {
+        return Err(format!(
+            "prototype output has shape {sp:?}, expected [1, nm, h, w]"
+        ));
+    }
+    let (nm, ph, pw) = (sp[1] as usize, sp[2] as usize, sp[3] as usize);
+    if dp.len() != nm * ph * pw {
+        return Err("output data does not match its shape".into());
+    }
+    let cands = candidates(out0, classes.len(), nm, score_threshold)?;
     let stride_x = f64::from(lb.in_w) / pw as f64;
     let stride_y = f64::from(lb.in_h) / ph as f64;
     let mut out = Vec::new();
-    let mut claimed = vec![false; width as usize * height as usize];
+    claims.reset(width as usize * height as usize);
     for cand in nms(cands, iou_threshold) {
-        // The box in frame pixels.
-        let to_frame = |x: f64, pad: f64| (x - pad) / lb.scale;
-        let u0 = to_frame(cand.bx[0], lb.pad_x).floor().max(0.0) as u32;
-        let v0 = to_frame(cand.bx[1], lb.pad_y).floor().max(0.0) as u32;
-        let u1 = (to_frame(cand.bx[2], lb.pad_x).ceil().max(0.0) as u32).min(width);
-        let v1 = (to_frame(cand.bx[3], lb.pad_y).ceil().max(0.0) as u32).min(height);
+        let [u0, v0, u1, v1] = lb.frame_box(&cand.bx, width, height);
         // The mask's logits on the prototype grid first (bilinear
         // interpolation is linear: interpolating Σ c·P is Σ c·(interpolated
         // P)), over the cells the box touches and one beyond.
@@ -364,18 +443,8 @@ pub fn decode(
                 }
             }
         }
-        // A pixel shows one object: a mask mostly inside masks already
-        // kept (higher scores) is a second answer for the same object —
-        // another class's peak, or another cell along an elongated one
-        // whose box the box NMS let through — and is dropped; one that
-        // only overlaps keeps the pixels no other mask claimed.
-        let taken = px.iter().filter(|&&i| claimed[i as usize]).count();
-        if px.is_empty() || taken as f64 >= MASK_OVERLAP * px.len() as f64 {
+        if !claims.admit(&mut px) {
             continue;
-        }
-        px.retain(|&i| !claimed[i as usize]);
-        for &i in &px {
-            claimed[i as usize] = true;
         }
         out.push(Detection {
             mask: Mask::from_indices(width, height, px),
@@ -396,6 +465,7 @@ pub struct OnnxSegmenter {
     pub classes: Vec<String>,
     pub score_threshold: f32,
     pub iou_threshold: f64,
+    claims: Claims,
 }
 
 /// The segmenter ProAct ships (`perception.onnx.model = ""`): trained on
@@ -408,6 +478,90 @@ pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../models/proact-seg.onnx");
 /// What `perception.onnx.model` names when it is empty.
 pub const BUILTIN_NAME: &str = "<built-in proact-seg>";
 
+/// Opens an ONNX Runtime session (one intra-op thread: the estimator
+/// shares the edge's cores) on the model file `path`, or on `bytes` named
+/// `path` in errors.
+pub(crate) fn open_session(path: &Path, bytes: Option<&[u8]>) -> Result<Session, OnnxError> {
+    if bytes.is_none() && !path.is_file() {
+        return Err(OnnxError::Model {
+            path: path.to_path_buf(),
+            message: "no such file".into(),
+        });
+    }
+    let env = environment()?;
+    let builder = Session::builder(env)
+        .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
+        .map_err(|e| OnnxError::Model {
+            path: path.to_path_buf(),
+            message: format!("ONNX Runtime cannot open a session: {e}"),
+        })?;
+    let mut builder = builder;
+    match bytes {
+        Some(b) => builder.commit_from_memory(b),
+        None => builder.commit_from_file(path),
+    }
+    .map_err(|e| OnnxError::Model {
+        path: path.to_path_buf(),
+        message: format!("ONNX Runtime cannot load it: {e}"),
+    })
+}
+
+/// A session's fixed `[1, 3, H, W]` image input: its name and (H, W).
+pub(crate) fn image_input(
+    session: &Session,
+    bad: &dyn Fn(String) -> OnnxError,
+) -> Result<(String, u32, u32), OnnxError> {
+    let input = session
+        .inputs()
+        .first()
+        .ok_or_else(|| bad("the model has no input".into()))?;
+    let shape = input
+        .dtype()
+        .tensor_shape()
+        .ok_or_else(|| bad("the input is not a tensor".into()))?;
+    let dims: Vec<i64> = shape.iter().copied().collect();
+    if dims.len() != 4 || dims[1] != 3 || dims[2] <= 0 || dims[3] <= 0 {
+        return Err(bad(format!(
+            "input {:?} has shape {dims:?}; expected a fixed [1, 3, H, W] (export with a fixed imgsz)",
+            input.name()
+        )));
+    }
+    Ok((input.name().to_owned(), dims[3] as u32, dims[2] as u32))
+}
+
+/// Class names: `classes` where configured, else the model's Ultralytics
+/// `names` metadata.
+pub(crate) fn class_names(
+    session: &Session,
+    classes: &[String],
+    bad: &dyn Fn(String) -> OnnxError,
+) -> Result<Vec<String>, OnnxError> {
+    if !classes.is_empty() {
+        return Ok(classes.to_vec());
+    }
+    let meta = session
+        .metadata()
+        .map_err(|e| bad(format!("no metadata: {e}")))?;
+    let names = meta
+        .custom("names")
+        .ok_or_else(|| bad("no `names` metadata; set perception.onnx.classes".into()))?;
+    parse_names(&names).ok_or_else(|| bad(format!("cannot read the `names` metadata {names:?}")))
+}
+
+/// A session output's shape as the model states it (-1 where dynamic;
+/// empty where unknown).
+pub(crate) fn output_shape(session: &Session, i: usize) -> Vec<i64> {
+    session
+        .outputs()
+        .get(i)
+        .and_then(|o| {
+            o.dtype()
+                .tensor_shape()
+                .map(|s| s.iter().copied().collect())
+        })
+        .unwrap_or_default()
+}
+
 impl OnnxSegmenter {
     /// Loads `model`; class names from `classes`, else the model's metadata.
     pub fn load(
@@ -416,20 +570,13 @@ impl OnnxSegmenter {
         score_threshold: f64,
         iou_threshold: f64,
     ) -> Result<Self, OnnxError> {
-        if !model.is_file() {
-            return Err(OnnxError::Model {
-                path: model.to_path_buf(),
+        let session = open_session(model, None).map_err(|e| match e {
+            OnnxError::Model { path, message } if message == "no such file" => OnnxError::Model {
+                path,
                 message: "no such file (set perception.onnx.model, or leave it empty for the built-in model)".into(),
-            });
-        }
-        let env = environment()?;
-        let session = Session::builder(env)
-            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
-            .and_then(|mut b| b.commit_from_file(model))
-            .map_err(|e| OnnxError::Model {
-                path: model.to_path_buf(),
-                message: format!("ONNX Runtime cannot load it: {e}"),
-            })?;
+            },
+            e => e,
+        })?;
         Self::from_session(session, model, classes, score_threshold, iou_threshold)
     }
 
@@ -440,14 +587,7 @@ impl OnnxSegmenter {
         iou_threshold: f64,
     ) -> Result<Self, OnnxError> {
         let name = Path::new(BUILTIN_NAME);
-        let env = environment()?;
-        let session = Session::builder(env)
-            .and_then(|b| b.with_intra_threads(1).map_err(Into::into))
-            .and_then(|mut b| b.commit_from_memory(BUILTIN_MODEL))
-            .map_err(|e| OnnxError::Model {
-                path: name.to_path_buf(),
-                message: format!("ONNX Runtime cannot load it: {e}"),
-            })?;
+        let session = open_session(name, Some(BUILTIN_MODEL))?;
         Self::from_session(session, name, classes, score_threshold, iou_threshold)
     }
 
@@ -464,51 +604,19 @@ impl OnnxSegmenter {
             path: model.to_path_buf(),
             message,
         };
-        let input = session
-            .inputs()
-            .first()
-            .ok_or_else(|| bad("the model has no input".into()))?;
-        let shape = input
-            .dtype()
-            .tensor_shape()
-            .ok_or_else(|| bad("the input is not a tensor".into()))?;
-        let dims: Vec<i64> = shape.iter().copied().collect();
-        if dims.len() != 4 || dims[1] != 3 || dims[2] <= 0 || dims[3] <= 0 {
-            return Err(bad(format!(
-                "input {:?} has shape {dims:?}; expected a fixed [1, 3, H, W] (export with a fixed imgsz)",
-                input.name()
-            )));
-        }
+        let (input, in_w, in_h) = image_input(&session, &bad)?;
         if session.outputs().len() < 2 {
             return Err(bad(
                 "expected two outputs (detections and mask prototypes): is this a -seg export?"
                     .into(),
             ));
         }
-        let classes = if classes.is_empty() {
-            let meta = session
-                .metadata()
-                .map_err(|e| bad(format!("no metadata: {e}")))?;
-            let names = meta
-                .custom("names")
-                .ok_or_else(|| bad("no `names` metadata; set perception.onnx.classes".into()))?;
-            parse_names(&names)
-                .ok_or_else(|| bad(format!("cannot read the `names` metadata {names:?}")))?
-        } else {
-            classes.to_vec()
-        };
+        let classes = class_names(&session, classes, &bad)?;
         // Where the export states its output shapes, they must fit the
         // classes: [1, 4 + nc + nm, anchors] (or transposed) and
         // [1, nm, h, w]. (A dynamic dimension, -1, is checked on the
         // first frame instead.)
-        let shape_of = |i: usize| -> Vec<i64> {
-            session.outputs()[i]
-                .dtype()
-                .tensor_shape()
-                .map(|s| s.iter().copied().collect())
-                .unwrap_or_default()
-        };
-        let (o0, o1) = (shape_of(0), shape_of(1));
+        let (o0, o1) = (output_shape(&session, 0), output_shape(&session, 1));
         if o1.len() == 4 && o1[1] > 0 && o0.len() == 3 {
             let c = 4 + classes.len() as i64 + o1[1];
             if o0[1] > 0 && o0[2] > 0 && o0[1] != c && o0[2] != c {
@@ -525,10 +633,11 @@ impl OnnxSegmenter {
             )));
         }
         Ok(Self {
-            input: input.name().to_owned(),
-            in_w: dims[3] as u32,
-            in_h: dims[2] as u32,
+            input,
+            in_w,
+            in_h,
             session,
+            claims: Claims::default(),
             classes,
             score_threshold: score_threshold as f32,
             iou_threshold,
@@ -576,6 +685,7 @@ impl Segmenter for OnnxSegmenter {
             h,
             self.score_threshold,
             self.iou_threshold,
+            &mut self.claims,
         )
         .map_err(SegmentError::Backend)
     }
@@ -634,7 +744,10 @@ mod tests {
         set(&mut d0, 3, [36.0, 48.0, 8.0, 8.0, 0.7, 0.0, 1.0]);
         let protos = vec![1f32; 16 * 16];
         let lb = Letterbox::new(64, 64, 64, 64);
-        let run = |d0: &[f32]| {
+        // One claim buffer for every frame, as the segmenter keeps it: a
+        // frame's claims must not leak into the next.
+        let mut claims = Claims::default();
+        let mut run = |d0: &[f32]| {
             decode(
                 (&[1, c as i64, n as i64], d0),
                 (&[1, 1, 16, 16], &protos),
@@ -644,6 +757,7 @@ mod tests {
                 64,
                 0.25,
                 0.5,
+                &mut claims,
             )
             .expect("decodes")
         };
@@ -687,6 +801,7 @@ mod tests {
             64,
             0.25,
             0.5,
+            &mut Claims::default(),
         )
         .expect("decodes");
         assert_eq!(dets.len(), 2, "the overlapping box is suppressed");
@@ -709,6 +824,7 @@ mod tests {
             64,
             0.25,
             0.5,
+            &mut Claims::default(),
         )
         .expect("decodes");
         assert_eq!(again, dets);
@@ -721,6 +837,7 @@ mod tests {
             64,
             0.25,
             0.5,
+            &mut Claims::default(),
         )
         .expect_err("wrong channel count");
         assert!(err.contains("4 + 1 classes + 1 mask coefficients"), "{err}");
