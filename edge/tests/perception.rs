@@ -702,32 +702,63 @@ yaw_deg = 89
     }
 }
 
-/// The sim segmenter, the cube's detections labelled `wrong` for the
-/// first `first` frames (a look-alike confusion at first sight), then as
-/// the cube they are, scored higher.
-#[derive(Debug)]
-struct FirstLabelWrong {
+/// The sim segmenter with each frame's detections edited by `edit(k,
+/// detections)` (k counts frames from 0): the learned models' faults —
+/// a look-alike label at first sight, a detection that flickers — on the
+/// sim's masks.
+struct Edited<F> {
     inner: SimSegmenter,
     frame: u64,
-    first: u64,
-    wrong: &'static str,
+    edit: F,
 }
 
-impl Segmenter for FirstLabelWrong {
+impl<F> Edited<F> {
+    fn new(inner: SimSegmenter, edit: F) -> Self {
+        Self {
+            inner,
+            frame: 0,
+            edit,
+        }
+    }
+}
+
+impl<F> std::fmt::Debug for Edited<F> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Edited")
+            .field("inner", &self.inner)
+            .field("frame", &self.frame)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<F: FnMut(u64, &mut Vec<Detection>) + Send> Segmenter for Edited<F> {
     fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
-        let early = self.frame < self.first;
+        let k = self.frame;
         self.frame += 1;
         let mut out = self.inner.segment(frame)?;
+        (self.edit)(k, &mut out);
+        Ok(out)
+    }
+}
+
+/// The cube's detections labelled `wrong` for the first `first` frames (a
+/// look-alike confusion at first sight), then as the cube they are,
+/// scored higher.
+fn first_label_wrong(
+    inner: SimSegmenter,
+    first: u64,
+    wrong: &'static str,
+) -> Edited<impl FnMut(u64, &mut Vec<Detection>) + Send> {
+    Edited::new(inner, move |k, out: &mut Vec<Detection>| {
         for d in out.iter_mut().filter(|d| d.label == "cube") {
-            if early {
-                d.label = self.wrong.into();
+            if k < first {
+                d.label = wrong.into();
                 d.score = 0.6;
             } else {
                 d.score = 0.95;
             }
         }
-        Ok(out)
-    }
+    })
 }
 
 #[test]
@@ -757,12 +788,11 @@ yaw_deg = 20
     let s = Scenario::parse(text, std::path::Path::new("cube.toml")).expect("valid");
     let world = World::new(&s, 30.0);
     let truth = world.objects[0].pose;
-    let segmenter = FirstLabelWrong {
-        inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
-        frame: 0,
-        first: 3,
-        wrong: "sugar_box",
-    };
+    let segmenter = first_label_wrong(
+        SimSegmenter::new(ErrorModel::default(), 60, 7),
+        3,
+        "sugar_box",
+    );
     let mut first_pose = None;
     let est = watch_still(&world, segmenter, 30, |k, est, _| {
         if k == 2 {
@@ -787,20 +817,15 @@ yaw_deg = 20
 /// The sim segmenter's detections on the frames `show` lets through, none
 /// on the others: a detection that flickers, as a learned model's false
 /// ones do, or an object that appears at a given frame.
-#[derive(Debug)]
-struct Only {
+fn only(
     inner: SimSegmenter,
-    frame: u64,
     show: fn(u64) -> bool,
-}
-
-impl Segmenter for Only {
-    fn segment(&mut self, frame: &FrameView<'_>) -> Result<Vec<Detection>, SegmentError> {
-        let k = self.frame;
-        self.frame += 1;
-        let out = self.inner.segment(frame)?;
-        Ok(if (self.show)(k) { out } else { Vec::new() })
-    }
+) -> Edited<impl FnMut(u64, &mut Vec<Detection>) + Send> {
+    Edited::new(inner, move |k, out: &mut Vec<Detection>| {
+        if !show(k) {
+            out.clear();
+        }
+    })
 }
 
 #[test]
@@ -829,11 +854,7 @@ yaw_deg = 30
             confirm_frames,
             ..EstimatorParams::default()
         };
-        let seg = Only {
-            inner: SimSegmenter::new(ErrorModel::default(), 60, 7),
-            frame: 0,
-            show,
-        };
+        let seg = only(SimSegmenter::new(ErrorModel::default(), 60, 7), show);
         let mut at = None;
         watch_still_with(&world, params, seg, 16, |k, _, r| {
             if at.is_none() && !r.added.is_empty() {

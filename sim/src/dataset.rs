@@ -9,6 +9,8 @@
 //! - the arm in the ready pose, or its hand anywhere above the table (IK to
 //!   a random top-down pose), so that the arm and the hand occlude objects
 //!   as they do during picks — a held object moves with the hand;
+//! - containers of any colour (their scenario's, light greys and whites,
+//!   anything), so that no object is learnt only against two basket colours;
 //! - lighting and colour jitter applied to the image (gain, per-channel
 //!   gain, offset, pixel noise), and seeded depth noise;
 //! - every object visible in at least [`MIN_LABEL_PX`] pixels labelled with
@@ -76,7 +78,13 @@ pub fn sample(seed: u64, index: u32) -> Result<Sample, ScenarioError> {
     // The scene: a generated scenario's initial table, from a stream of its
     // own (the sweeps' seeds draw other scenes).
     let scene_seed = seed.wrapping_add(0xDA7A_5E70);
-    let generated = generate::generate(scene_seed, index)?;
+    let mut generated = generate::generate(scene_seed, index)?;
+    // Containers of any colour, from a stream of their own (the rest of
+    // the frame is drawn as before).
+    let mut paint = fastrand::Rng::with_seed(mix ^ 0xC010_0125_0000_0000);
+    for c in &mut generated.scenario.containers {
+        c.color = container_colour(&mut paint, c.color);
+    }
     let mut world = World::new(&generated.scenario, 30.0);
     // The arm: ready, or the hand above the table, pointing down.
     if rng.f64() < 0.6 {
@@ -114,6 +122,26 @@ pub fn sample(seed: u64, index: u32) -> Result<Sample, ScenarioError> {
         scene: generated.name,
         objects,
     })
+}
+
+/// A container's colour in a training frame: its scenario's (red or white)
+/// 40 % of the time, a light neutral grey or white, slightly tinted, 30 %
+/// (where light objects — a baseball, a lemon-yellow banana — have the
+/// least contrast), any colour 30 %. A network trained on two basket
+/// colours only learns what a baseball looks like against those two: the
+/// first built-in model found a baseball in a red basket at 0.98 and never
+/// in a grey or white one (S4).
+fn container_colour(rng: &mut fastrand::Rng, own: [u8; 3]) -> [u8; 3] {
+    let r = rng.f64();
+    if r < 0.4 {
+        own
+    } else if r < 0.7 {
+        let level = lerp(rng, 150.0, 250.0);
+        let mut tint = || (level + lerp(rng, -10.0, 10.0)).round().clamp(0.0, 255.0) as u8;
+        [tint(), tint(), tint()]
+    } else {
+        [rng.u8(..), rng.u8(..), rng.u8(..)]
+    }
 }
 
 fn lerp(rng: &mut fastrand::Rng, a: f64, b: f64) -> f64 {
