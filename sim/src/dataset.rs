@@ -470,4 +470,59 @@ mod tests {
         assert!(labelled >= 24, "{labelled} objects in 12 frames");
         assert!(arm_posed >= 1, "the arm shows in some frames");
     }
+
+    #[test]
+    fn containers_come_in_every_colour_the_scenario_ones_included() {
+        let mut rng = fastrand::Rng::with_seed(5);
+        let own = [200, 40, 40];
+        let (mut kept, mut light, mut other) = (0, 0, 0);
+        for _ in 0..1000 {
+            let c = container_colour(&mut rng, own);
+            let (lo, hi) = (*c.iter().min().unwrap_or(&0), *c.iter().max().unwrap_or(&0));
+            if c == own {
+                kept += 1;
+            } else if lo >= 140 && hi - lo <= 20 {
+                light += 1;
+            } else {
+                other += 1;
+            }
+        }
+        for (what, n, share) in [
+            ("kept", kept, 0.4),
+            ("light", light, 0.3),
+            ("other", other, 0.3),
+        ] {
+            assert!(
+                (f64::from(n) / 1000.0 - share).abs() < 0.06,
+                "{what}: {n} of 1000"
+            );
+        }
+        // In the frames: a container's brightest pixel (lit from above,
+        // jittered) is far from both scenario colours in some of them.
+        let far = (0..8)
+            .filter(|&k| {
+                let s = sample(4, k).expect("sample");
+                let mut best = [0u8; 3];
+                for (i, &v) in s.frame.instance.iter().enumerate() {
+                    if matches!(Instance::decode(v), Instance::Container(_)) {
+                        let px = &s.frame.rgb[i * 3..i * 3 + 3];
+                        if px.iter().map(|&c| u32::from(c)).sum::<u32>()
+                            > best.iter().map(|&c| u32::from(c)).sum::<u32>()
+                        {
+                            best.copy_from_slice(px);
+                        }
+                    }
+                }
+                [[200u8, 40, 40], [235, 235, 235]].iter().all(|own| {
+                    own.iter()
+                        .zip(best)
+                        .map(|(&a, b)| (i32::from(a) - i32::from(b)).abs())
+                        .max()
+                        .unwrap_or(0)
+                        > 60
+                })
+            })
+            .count();
+        assert!(far >= 1, "{far} of 8 frames");
+    }
 }
