@@ -42,9 +42,15 @@ struct Rect {
 
 impl Rect {
     fn new(c: Vector2<f64>, yaw: f64, half: [f64; 2]) -> Self {
+        let (sin, cos) = yaw.sin_cos();
+        Self::along(c, Vector2::new(cos, sin), half)
+    }
+
+    /// With its first side along the unit vector `u`.
+    fn along(c: Vector2<f64>, u: Vector2<f64>, half: [f64; 2]) -> Self {
         Self {
             c,
-            u: Vector2::new(yaw.cos(), yaw.sin()),
+            u,
             half,
             r: (half[0] * half[0] + half[1] * half[1]).sqrt(),
         }
@@ -79,16 +85,23 @@ impl Rect {
     }
 
     /// Whether the two overlap (separating axis test, after a test of
-    /// bounding circles: many pairs a release spot weighs are apart).
+    /// bounding circles: many pairs a release spot weighs are apart). On
+    /// its own axes a rectangle reaches its half extents; the other's reach
+    /// along them needs only the cosine and sine between the two (their
+    /// axes' four dot products are ±those two).
     fn overlaps(&self, other: &Rect) -> bool {
         let d = other.c - self.c;
         if d.norm_squared() >= (self.r + other.r).powi(2) {
             return false;
         }
-        self.axes()
-            .iter()
-            .chain(other.axes().iter())
-            .all(|ax| d.dot(ax).abs() < self.reach(ax) + other.reach(ax))
+        let (a, b) = (self.u, Vector2::new(-self.u.y, self.u.x));
+        let (c, s) = (a.dot(&other.u).abs(), b.dot(&other.u).abs());
+        let (h, k) = (self.half, other.half);
+        let ob = Vector2::new(-other.u.y, other.u.x);
+        d.dot(&a).abs() < h[0] + k[0] * c + k[1] * s
+            && d.dot(&b).abs() < h[1] + k[0] * s + k[1] * c
+            && d.dot(&other.u).abs() < k[0] + h[0] * c + h[1] * s
+            && d.dot(&ob).abs() < k[1] + h[0] * s + h[1] * c
     }
 }
 
@@ -101,8 +114,10 @@ struct Item {
     top: f64,
     /// The lowest the fingertips go when picking it.
     grasp_z: f64,
-    /// The opening of the fingers around it for each yaw in `yaws`.
-    yaws: Vec<(f64, f64)>,
+    /// The finger yaws of its grasps: each as a unit vector across the
+    /// fingers' side and the opening of the fingers there (shared by its
+    /// copies moved about the floor).
+    yaws: std::rc::Rc<[(Vector2<f64>, f64)]>,
     /// The radius of the wrist (the link-7 capsule around the hand's axis,
     /// [`crate::collision::LINK_RADII`]) at the container's rim when the
     /// fingers are down at the grasp; 0 when it stays above the rim.
@@ -137,7 +152,10 @@ impl Item {
         let open = 2.0 * proact_model::panda::FINGER_MAX;
         let yaws = Planner::grasp_yaws(rot, label, 0.0)
             .into_iter()
-            .map(|y| (y, open))
+            .map(|y| {
+                let (sin, cos) = y.sin_cos();
+                (Vector2::new(cos, sin), open)
+            })
             .collect();
         // The capsule's lower end is a half ball around the flange.
         let r = crate::collision::LINK_RADII[4];
@@ -164,12 +182,12 @@ impl Item {
         }
     }
 
-    /// The finger box of a pick of it across `yaw`, `opening` apart,
-    /// with room to spare.
-    fn fingers(&self, yaw: f64, opening: f64) -> Rect {
-        Rect::new(
+    /// The finger box of a pick of it across the yaw whose unit vector is
+    /// `u`, `opening` apart, with room to spare.
+    fn fingers(&self, u: Vector2<f64>, opening: f64) -> Rect {
+        Rect::along(
             self.foot.c,
-            yaw,
+            u,
             [FINGER_HALF_WIDTH, opening / 2.0 + FINGER_THICKNESS],
         )
         .grown(self.gap)
@@ -197,7 +215,7 @@ impl Item {
         }
         self.yaws
             .iter()
-            .map(|&(yaw, w)| self.fingers(yaw, w))
+            .map(|&(u, w)| self.fingers(u, w))
             .filter(|f| {
                 others
                     .iter()
@@ -710,15 +728,20 @@ fn choose(
                     .zip(&inside_clear)
                     .filter(|(o, clear)| !clear.is_empty() && !blocks(&s.item, o, clear))
                     .count();
-            let capacity = probes
-                .iter()
-                .filter(|p| {
-                    (p.item.foot.c - at).norm() > 1e-9
-                        && !p.item.foot.grown(floor.gap).overlaps(&s.item.foot)
-                        && !blocks(&s.item, &p.item, &p.clear)
-                        && !blocks(&p.item, &s.item, &s.clear)
-                })
-                .count();
+            // A spot with no clear grasp blocks itself for every probe.
+            let capacity = if s.clear.is_empty() {
+                0
+            } else {
+                probes
+                    .iter()
+                    .filter(|p| {
+                        (p.item.foot.c - at).norm() > 1e-9
+                            && !p.item.foot.grown(floor.gap).overlaps(&s.item.foot)
+                            && !blocks(&s.item, &p.item, &p.clear)
+                            && !blocks(&p.item, &s.item, &s.clear)
+                    })
+                    .count()
+            };
             Scored {
                 pickable,
                 capacity,
