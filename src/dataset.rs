@@ -48,6 +48,11 @@ pub struct Args {
     /// held back from training: another seed is the cleaner way).
     #[arg(long, default_value_t = 0, value_name = "K")]
     first: u32,
+    /// Paint the containers in any colour (the scenario's red and white 40 %,
+    /// light greys and whites 30 %, anything 30 %) instead of red and
+    /// white. Not how the shipped model's data was drawn (docs/perception.md).
+    #[arg(long)]
+    paint_containers: bool,
 }
 
 pub fn command(_config: &ProactConfig, args: Args) -> ExitCode {
@@ -92,11 +97,16 @@ fn write(args: &Args) -> anyhow::Result<String> {
     }
     let _ = writeln!(
         yaml,
-        "# seed {}, frames {}..{}, every {}th to val",
+        "# seed {}, frames {}..{}, every {}th to val{}",
         args.seed,
         args.first,
         args.first + args.frames,
-        args.val_every
+        args.val_every,
+        if args.paint_containers {
+            ", containers painted"
+        } else {
+            ""
+        }
     );
     std::fs::write(out.join("data.yaml"), yaml).context("cannot write data.yaml")?;
 
@@ -113,7 +123,10 @@ fn write(args: &Args) -> anyhow::Result<String> {
                 s.spawn(move || -> anyhow::Result<Vec<(u32, String, usize)>> {
                     let mut lines = Vec::new();
                     for k in mine {
-                        let sample = dataset::sample(args.seed, k)
+                        let options = dataset::Options {
+                            paint_containers: args.paint_containers,
+                        };
+                        let sample = dataset::sample_with(args.seed, k, options)
                             .map_err(|e| anyhow::anyhow!("frame {k}: {e}"))?;
                         let n = sample.objects.len();
                         let line = save(out, split(args, k), k, &sample)?;

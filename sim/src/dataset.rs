@@ -9,8 +9,8 @@
 //! - the arm in the ready pose, or its hand anywhere above the table (IK to
 //!   a random top-down pose), so that the arm and the hand occlude objects
 //!   as they do during picks — a held object moves with the hand;
-//! - containers of any colour (their scenario's, light greys and whites,
-//!   anything), so that no object is learnt only against two basket colours;
+//! - with [`Options::paint_containers`], containers of any colour (their
+//!   scenario's, light greys and whites, anything);
 //! - lighting and colour jitter applied to the image (gain, per-channel
 //!   gain, offset, pixel noise), and seeded depth noise;
 //! - every object visible in at least [`MIN_LABEL_PX`] pixels labelled with
@@ -68,8 +68,25 @@ pub struct Sample {
     pub objects: Vec<Labelled>,
 }
 
-/// Frame `index` of `seed`. An error is the scenario generator's.
+/// How [`sample_with`] draws a frame beyond its seed and index.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Options {
+    /// Containers painted in any colour ([`container_colour`]) rather
+    /// than their scenario's red and white (`proact dataset
+    /// --paint-containers`). Off for the shipped model's data: see
+    /// docs/perception.md for what a model trained with it did.
+    pub paint_containers: bool,
+}
+
+/// Frame `index` of `seed`, as the shipped model's data was drawn. An error
+/// is the scenario generator's.
 pub fn sample(seed: u64, index: u32) -> Result<Sample, ScenarioError> {
+    sample_with(seed, index, Options::default())
+}
+
+/// Frame `index` of `seed` drawn with `options`; the rest of the frame is
+/// the same whatever the options.
+pub fn sample_with(seed: u64, index: u32, options: Options) -> Result<Sample, ScenarioError> {
     let mix = seed
         .wrapping_mul(0xA076_1D64_78BD_642F)
         .wrapping_add(u64::from(index).wrapping_mul(0xE703_7ED1_A0B4_28DB))
@@ -80,10 +97,12 @@ pub fn sample(seed: u64, index: u32) -> Result<Sample, ScenarioError> {
     let scene_seed = seed.wrapping_add(0xDA7A_5E70);
     let mut generated = generate::generate(scene_seed, index)?;
     // Containers of any colour, from a stream of their own (the rest of
-    // the frame is drawn as before).
-    let mut paint = fastrand::Rng::with_seed(mix ^ 0xC010_0125_0000_0000);
-    for c in &mut generated.scenario.containers {
-        c.color = container_colour(&mut paint, c.color);
+    // the frame is drawn as without).
+    if options.paint_containers {
+        let mut paint = fastrand::Rng::with_seed(mix ^ 0xC010_0125_0000_0000);
+        for c in &mut generated.scenario.containers {
+            c.color = container_colour(&mut paint, c.color);
+        }
     }
     let mut world = World::new(&generated.scenario, 30.0);
     // The arm: ready, or the hand above the table, pointing down.
@@ -124,13 +143,13 @@ pub fn sample(seed: u64, index: u32) -> Result<Sample, ScenarioError> {
     })
 }
 
-/// A container's colour in a training frame: its scenario's (red or white)
+/// A container's colour in a painted frame: its scenario's (red or white)
 /// 40 % of the time, a light neutral grey or white, slightly tinted, 30 %
 /// (where light objects — a baseball, a lemon-yellow banana — have the
 /// least contrast), any colour 30 %. A network trained on two basket
 /// colours only learns what a baseball looks like against those two: the
-/// first built-in model found a baseball in a red basket at 0.98 and never
-/// in a grey or white one (S4).
+/// shipped model finds a baseball in a red basket at 0.98 and never in a
+/// grey or white one (S4).
 fn container_colour(rng: &mut fastrand::Rng, own: [u8; 3]) -> [u8; 3] {
     let r = rng.f64();
     if r < 0.4 {
@@ -499,30 +518,41 @@ mod tests {
         }
         // In the frames: a container's brightest pixel (lit from above,
         // jittered) is far from both scenario colours in some of them.
-        let far = (0..8)
-            .filter(|&k| {
-                let s = sample(4, k).expect("sample");
-                let mut best = [0u8; 3];
-                for (i, &v) in s.frame.instance.iter().enumerate() {
-                    if matches!(Instance::decode(v), Instance::Container(_)) {
-                        let px = &s.frame.rgb[i * 3..i * 3 + 3];
-                        if px.iter().map(|&c| u32::from(c)).sum::<u32>()
-                            > best.iter().map(|&c| u32::from(c)).sum::<u32>()
-                        {
-                            best.copy_from_slice(px);
+        let painted = Options {
+            paint_containers: true,
+        };
+        let far = |options: Options| {
+            (0..8)
+                .filter(|&k| {
+                    let s = sample_with(4, k, options).expect("sample");
+                    let mut best = [0u8; 3];
+                    for (i, &v) in s.frame.instance.iter().enumerate() {
+                        if matches!(Instance::decode(v), Instance::Container(_)) {
+                            let px = &s.frame.rgb[i * 3..i * 3 + 3];
+                            if px.iter().map(|&c| u32::from(c)).sum::<u32>()
+                                > best.iter().map(|&c| u32::from(c)).sum::<u32>()
+                            {
+                                best.copy_from_slice(px);
+                            }
                         }
                     }
-                }
-                [[200u8, 40, 40], [235, 235, 235]].iter().all(|own| {
-                    own.iter()
-                        .zip(best)
-                        .map(|(&a, b)| (i32::from(a) - i32::from(b)).abs())
-                        .max()
-                        .unwrap_or(0)
-                        > 60
+                    [[200u8, 40, 40], [235, 235, 235]].iter().all(|own| {
+                        own.iter()
+                            .zip(best)
+                            .map(|(&a, b)| (i32::from(a) - i32::from(b)).abs())
+                            .max()
+                            .unwrap_or(0)
+                            > 60
+                    })
                 })
-            })
-            .count();
-        assert!(far >= 1, "{far} of 8 frames");
+                .count()
+        };
+        assert!(far(painted) >= 1, "{} of 8 painted frames", far(painted));
+        assert_eq!(far(Options::default()), 0, "unpainted: red and white only");
+        let (a, b) = (
+            sample_with(4, 2, painted).expect("sample"),
+            sample(4, 2).expect("sample"),
+        );
+        assert_eq!(a.objects.len(), b.objects.len(), "the same scene");
     }
 }
