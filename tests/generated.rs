@@ -112,3 +112,45 @@ fn generated_scenarios_reach_their_goals_without_wasted_actions() {
     assert!(succeeded >= AT_LEAST_SUCCEEDING, "{report}");
     assert!(wasted <= AT_MOST_WASTED, "{report}");
 }
+
+/// Generated G7-0692 (`proact scenarios --generate 1000 --seed 7`, a copy
+/// in tests/data): a sugar box put into a crowded basket, every release spot
+/// the chooser offered within 5 cm of the first, each leaving the tennis
+/// ball beside it unpickable for the wrist; the box was moved aside twice
+/// and the episode gave up. Alternatives 3 cm apart reach a spot that
+/// leaves the ball pickable.
+#[test]
+fn a_release_tries_spots_apart_enough_to_leave_a_neighbour_pickable() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/G7-0692.toml"),
+        dir.path().join("G7-0692.toml"),
+    )
+    .expect("scenario copied");
+    let json = dir.path().join("eval.json");
+    let out = proact()
+        .args([
+            "eval",
+            "--level",
+            "episode",
+            "--trials",
+            "1",
+            "--quiet",
+            "--scenarios",
+        ])
+        .arg(dir.path())
+        .arg("--out")
+        .arg(&json)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
+}

@@ -625,8 +625,12 @@ struct Choice {
 const ALTERNATIVES: usize = 6;
 
 /// How far apart the spots [`release_spots`] offers are, metres: the
-/// floor's grid repeats a spot for each way of picking there.
-const ALTERNATIVES_APART: f64 = 0.01;
+/// floor's grid repeats a spot for each way of picking there, and spots a
+/// centimetre apart in a crowded container spoil the same picks (generated
+/// G7-0692: a sugar box's six alternatives within 5 cm of each other all
+/// left the tennis ball beside it in the wrist's way; 3 cm apart, one does
+/// not).
+const ALTERNATIVES_APART: f64 = 0.03;
 
 /// Up to [`ALTERNATIVES`] of `ranked`, in order, each at least
 /// [`ALTERNATIVES_APART`] from `first` and from those taken before it.
