@@ -31,6 +31,35 @@ fn proact() -> Command {
     c
 }
 
+/// `proact eval` at episode level, one trial, over the scenario files in
+/// `dir`: its JSON report and its stderr (the agents' reasons).
+fn eval(dir: &Path) -> (Value, String) {
+    let json = dir.join("eval.json");
+    let out = proact()
+        .args([
+            "eval",
+            "--level",
+            "episode",
+            "--trials",
+            "1",
+            "--quiet",
+            "--scenarios",
+        ])
+        .arg(dir)
+        .arg("--out")
+        .arg(&json)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    (report, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
 #[test]
 fn generated_scenarios_reach_their_goals_without_wasted_actions() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -51,30 +80,7 @@ fn generated_scenarios_reach_their_goals_without_wasted_actions() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let json = dir.path().join("eval.json");
-    let out = proact()
-        .args([
-            "eval",
-            "--level",
-            "episode",
-            "--trials",
-            "1",
-            "--quiet",
-            "--scenarios",
-        ])
-        .arg(dir.path())
-        .arg("--out")
-        .arg(&json)
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    let (report, stderr) = eval(dir.path());
     let rows = report["scenarios"].as_array().expect("scenarios");
     assert_eq!(rows.len(), COUNT, "one row per generated scenario");
     let keep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("generated-failures");
@@ -127,29 +133,7 @@ fn a_release_tries_spots_apart_enough_to_leave_a_neighbour_pickable() {
         dir.path().join("G7-0692.toml"),
     )
     .expect("scenario copied");
-    let json = dir.path().join("eval.json");
-    let out = proact()
-        .args([
-            "eval",
-            "--level",
-            "episode",
-            "--trials",
-            "1",
-            "--quiet",
-            "--scenarios",
-        ])
-        .arg(dir.path())
-        .arg("--out")
-        .arg(&json)
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("eval.json")).expect("JSON");
+    let (report, _) = eval(dir.path());
     let row = &report["scenarios"][0];
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");

@@ -30,6 +30,17 @@ fn frame() -> (Vec<u8>, Vec<f32>) {
     (vec![90u8; 640 * 480 * 3], vec![1.0f32; 640 * 480])
 }
 
+/// A real camera's 640 × 480 frame (no instance buffer).
+fn view<'a>(rgb: &'a [u8], depth: &'a [f32]) -> FrameView<'a> {
+    FrameView {
+        width: 640,
+        height: 480,
+        rgb,
+        depth,
+        sim: None,
+    }
+}
+
 #[test]
 fn the_tiny_model_decodes_to_its_known_detections() {
     let Some(path) = model() else { return };
@@ -40,13 +51,7 @@ fn the_tiny_model_decodes_to_its_known_detections() {
         "names from metadata"
     );
     let (rgb, depth) = frame();
-    let view = FrameView {
-        width: 640,
-        height: 480,
-        rgb: &rgb,
-        depth: &depth,
-        sim: None,
-    };
+    let view = view(&rgb, &depth);
     let dets = seg.segment(&view).expect("runs");
     let found: Vec<(&str, f32)> = dets.iter().map(|d| (d.label.as_str(), d.score)).collect();
     assert_eq!(
@@ -164,13 +169,7 @@ fn a_genuine_ultralytics_export_loads_and_decodes() {
     );
     let rgb: Vec<u8> = (0..640 * 480 * 3).map(|i| (i * 7 % 251) as u8).collect();
     let depth = vec![1.0f32; 640 * 480];
-    let view = FrameView {
-        width: 640,
-        height: 480,
-        rgb: &rgb,
-        depth: &depth,
-        sim: None,
-    };
+    let view = view(&rgb, &depth);
     // Random weights: whatever it finds, each detection decodes to a
     // named class, a score and a mask in the frame.
     let dets = seg.segment(&view).expect("decodes its outputs");
@@ -201,13 +200,7 @@ fn detector_boxes_prompt_sam_and_efficientsam_decoders() {
     let Some(tiny) = model() else { return };
     let dir = tiny.parent().expect("the model's folder");
     let (rgb, depth) = frame();
-    let view = FrameView {
-        width: 640,
-        height: 480,
-        rgb: &rgb,
-        depth: &depth,
-        sim: None,
-    };
+    let view = view(&rgb, &depth);
     let detector = dir.join("tiny-detect.onnx");
     for (encoder, decoder) in [
         ("tiny-sam-encoder.onnx", "tiny-sam-decoder.onnx"),

@@ -184,29 +184,38 @@ impl Letterbox {
                 {
                     continue;
                 }
-                let (x0, y0) = (ox.floor().max(0.0) as u32, oy.floor().max(0.0) as u32);
-                let (x1, y1) = ((x0 + 1).min(width - 1), (y0 + 1).min(height - 1));
-                let (fx, fy) = (
-                    (ox - f64::from(x0)).clamp(0.0, 1.0),
-                    (oy - f64::from(y0)).clamp(0.0, 1.0),
-                );
-                for c in 0..3 {
-                    let at = |u: u32, v: u32| {
-                        f64::from(
-                            rgb.get(((v * width + u) * 3) as usize + c)
-                                .copied()
-                                .unwrap_or(0),
-                        )
-                    };
-                    let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-                    let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-                    out[c * iw * ih + y * iw + x] =
-                        ((top * (1.0 - fy) + bottom * fy) / 255.0) as f32;
+                let px = bilinear_rgb(rgb, width, height, ox, oy);
+                for (c, v) in px.iter().enumerate() {
+                    out[c * iw * ih + y * iw + x] = (v / 255.0) as f32;
                 }
             }
         }
         out
     }
+}
+
+/// The RGB of an RGB8 frame at (x, y) in pixel units (pixel centres at
+/// integers), bilinear, clamped to the frame.
+pub(crate) fn bilinear_rgb(rgb: &[u8], width: u32, height: u32, x: f64, y: f64) -> [f64; 3] {
+    let (x, y) = (
+        x.clamp(0.0, f64::from(width - 1)),
+        y.clamp(0.0, f64::from(height - 1)),
+    );
+    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+    let (x1, y1) = ((x0 + 1).min(width - 1), (y0 + 1).min(height - 1));
+    let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
+    std::array::from_fn(|c| {
+        let at = |u: u32, v: u32| {
+            f64::from(
+                rgb.get(((v * width + u) * 3) as usize + c)
+                    .copied()
+                    .unwrap_or(0),
+            )
+        };
+        let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
+        let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
+        top * (1.0 - fy) + bottom * fy
+    })
 }
 
 /// One candidate before NMS, in input pixels.

@@ -48,8 +48,8 @@ use ort::value::{DynTensor, Tensor, TensorElementType};
 
 use crate::perception::mask::Mask;
 use crate::perception::onnx::{
-    Claims, Letterbox, OnnxError, candidates, class_names, image_input, nms, open_session,
-    output_shape,
+    Claims, Letterbox, OnnxError, bilinear_rgb, candidates, class_names, image_input, nms,
+    open_session, output_shape,
 };
 use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
 
@@ -653,24 +653,12 @@ pub fn sam_input(
         f64::from(height) / f64::from(rh),
     );
     for y in 0..rh {
-        let oy = ((f64::from(y) + 0.5) * sy - 0.5).clamp(0.0, f64::from(height - 1));
-        let (y0, fy) = (oy.floor() as u32, oy - oy.floor());
-        let y1 = (y0 + 1).min(height - 1);
+        let oy = (f64::from(y) + 0.5) * sy - 0.5;
         for x in 0..rw {
-            let ox = ((f64::from(x) + 0.5) * sx - 0.5).clamp(0.0, f64::from(width - 1));
-            let (x0, fx) = (ox.floor() as u32, ox - ox.floor());
-            let x1 = (x0 + 1).min(width - 1);
-            for c in 0..3 {
-                let at = |u: u32, v: u32| {
-                    f64::from(
-                        rgb.get(((v * width + u) * 3) as usize + c)
-                            .copied()
-                            .unwrap_or(0),
-                    )
-                };
-                let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-                let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-                let value = (top * (1.0 - fy) + bottom * fy) as f32;
+            let ox = (f64::from(x) + 0.5) * sx - 0.5;
+            let px = bilinear_rgb(rgb, width, height, ox, oy);
+            for (c, &v) in px.iter().enumerate() {
+                let value = v as f32;
                 if padded {
                     out[c * s * s + y as usize * s + x as usize] =
                         (value - SAM_MEAN[c]) / SAM_STD[c];
