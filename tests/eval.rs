@@ -210,7 +210,8 @@ fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
 /// model on at once (10 % missed detections, 5 % look-alike labels, masks
 /// ±2 px, 1 mm depth noise), S1–S7 × 5 trials at a fixed seed, episode
 /// level: at least 97 % of the episodes reach their goals (one failure in
-/// 35 at most). Measured at 99.3 % over 140 trials (seed 5) when written.
+/// 35 at most), with no false report and no wasted action. Measured at
+/// 100 %, 0 and 0 here and over 70 trials at seeds 5 and 100 (session 28).
 #[test]
 fn under_noisy_perception_at_least_97_percent_of_episodes_reach_their_goals() {
     let dir = scenarios();
@@ -235,6 +236,12 @@ fn under_noisy_perception_at_least_97_percent_of_episodes_reach_their_goals() {
     assert_eq!(rows.len(), 7, "S1–S7");
     let success = v["average"]["success_rate"].as_f64().expect("a number");
     assert!(success >= 97.0, "{success} % under noise:\n{md}");
+    // Issue 16's targets: no false reports (an object missed in the first
+    // frame, a look-alike label, reported added) and no wasted actions.
+    for (name, s) in &rows {
+        assert_eq!(s["false_detections"], 0.0, "{name} under noise: {s}");
+        assert_eq!(s["wasted_actions"], 0.0, "{name} under noise: {s}");
+    }
 }
 
 #[test]

@@ -503,6 +503,12 @@ impl EdgeConfig {
             c.at_least_one("perception.confirm_frames", n)?;
         }
         c.range(
+            "perception.initial_frames",
+            perception.initial_frames,
+            1,
+            300,
+        )?;
+        c.range(
             "perception.cmr_threshold",
             perception.cmr_threshold,
             0.0,

@@ -138,7 +138,7 @@ fn a_stale_reply_is_ignored_and_the_newest_adopted() {
     std::thread::sleep(Duration::from_millis(300));
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml");
     let text = std::fs::read_to_string(&p).expect("S1")
-        + "\n[[disturbance]]\nwhen = { time_s = 0.2 }\nadd = { kind = \"apple\", at = [0.66, 0.18] }\n";
+        + "\n[[disturbance]]\nwhen = { time_s = 0.5 }\nadd = { kind = \"apple\", at = [0.66, 0.18] }\n";
     let scenario = Scenario::parse(&text, &p).expect("valid");
     let cfg = AgentConfig {
         robot: robot.clone(),

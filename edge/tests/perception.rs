@@ -852,6 +852,7 @@ yaw_deg = 30
     let first_added = |confirm_frames: u32, show: fn(u64) -> bool| {
         let params = EstimatorParams {
             confirm_frames,
+            initial_frames: 1,
             ..EstimatorParams::default()
         };
         let seg = only(SimSegmenter::new(ErrorModel::default(), 60, 7), show);
@@ -876,4 +877,140 @@ yaw_deg = 30
     assert_eq!(first_added(2, |k| k >= 3), Some(5));
     assert_eq!(first_added(3, |k| k >= 3), Some(5));
     assert_eq!(first_added(3, |k| k >= 4), Some(6));
+}
+
+/// A scene of one cube standing at (0.40, 0.10), yawed 20°.
+fn a_cube() -> World {
+    let text = r#"
+name = "a cube"
+goal = { text = "Put the cube into the red_basket.", assign = { "cube" = "red_basket" } }
+
+[[container]]
+id = "red_basket"
+kind = "basket"
+color = [200, 40, 40]
+center = [0.6, -0.367]
+size = [0.22, 0.239, 0.091]
+
+[[object]]
+kind = "cube"
+at = [0.40, 0.10]
+yaw_deg = 20
+"#;
+    let s = Scenario::parse(text, std::path::Path::new("cube.toml")).expect("valid");
+    World::new(&s, 30.0)
+}
+
+#[test]
+fn the_initial_scene_is_taken_from_the_first_frames_not_the_first_alone() {
+    // Under a 10 % miss rate one object of five is missed in the first
+    // frame every other episode: from that frame alone it was no part of
+    // the initial scene, and the next update reported it added although
+    // it stood there from the start (noisy S1: "object_added" of a cube
+    // nobody added).
+    let world = a_cube();
+    let added_at = |initial_frames: u32| {
+        let params = EstimatorParams {
+            initial_frames,
+            ..EstimatorParams::default()
+        };
+        // Missed in frames 0 and 1.
+        let seg = only(SimSegmenter::new(ErrorModel::default(), 60, 7), |k| k >= 2);
+        let mut at = None;
+        let mut settled_after = None;
+        watch_still_with(&world, params, seg, 12, |k, est, r| {
+            if at.is_none() && !r.added.is_empty() {
+                at = Some(k);
+            }
+            if settled_after.is_none() && !est.settling() {
+                settled_after = Some(k);
+            }
+        });
+        (at, settled_after)
+    };
+    // Five initial frames: each runs the update; the cube is found on
+    // frame 2, within the initial scene (settling ends after frame 4).
+    assert_eq!(added_at(5), (Some(2), Some(4)));
+    // One: found only at the next update (frame 5), after the scene.
+    assert_eq!(added_at(1), (Some(5), Some(0)));
+}
+
+#[test]
+fn a_look_alike_label_on_a_tracked_object_that_depth_still_shows_is_no_new_object() {
+    // Noisy S1 (seed 9): a tennis ball at rest in a basket, its last mask
+    // cut by the arm, seen next as a baseball with its whole mask: too
+    // little overlap for a label that differs to continue it, new by the
+    // CMR test, and a second object where the ball stood — reported added.
+    let world = a_cube();
+    let seg = Edited::new(
+        SimSegmenter::new(ErrorModel::default(), 60, 7),
+        |k, out: &mut Vec<Detection>| {
+            for d in out.iter_mut().filter(|d| d.label == "cube") {
+                if k < 10 {
+                    // The left 40 % of it, as past the arm.
+                    let w = d.mask.width;
+                    let cols: Vec<u32> = d.mask.pixels().iter().map(|p| p % w).collect();
+                    let lo = cols.iter().copied().min().unwrap_or(0);
+                    let hi = cols.iter().copied().max().unwrap_or(0);
+                    let cut = lo + (hi - lo) * 2 / 5;
+                    let keep: Vec<u32> = d
+                        .mask
+                        .pixels()
+                        .iter()
+                        .copied()
+                        .filter(|p| p % w <= cut)
+                        .collect();
+                    d.mask = Mask::from_indices(w, d.mask.height, keep);
+                } else if k == 10 {
+                    d.label = "sugar_box".into();
+                }
+            }
+        },
+    );
+    let mut ids = Vec::new();
+    let est = watch_still(&world, seg, 16, |_, est, r| {
+        ids.extend(r.added.iter().copied());
+        assert!(
+            est.tracks().len() <= 1,
+            "a second object: {:?}",
+            est.tracks()
+        );
+    });
+    assert_eq!(ids, vec![1], "one object, one ID");
+    assert_eq!(est.tracks()[0].label(), "cube");
+}
+
+#[test]
+fn the_initial_scene_waits_for_labels_that_agree_within_three_times_its_frames() {
+    // Noisy S7 (seed 100): a cube taken for a sugar box in two of its
+    // first three detections went into the initial plan as a sugar box
+    // fitted 3 cm into the table; its first pick was wasted.
+    let world = a_cube();
+    let settled = |wrong_first: u64, flicker: bool| {
+        let seg = Edited::new(
+            SimSegmenter::new(ErrorModel::default(), 60, 7),
+            move |k, out: &mut Vec<Detection>| {
+                for d in out.iter_mut().filter(|d| d.label == "cube") {
+                    if k < wrong_first || flicker && k % 2 == 1 {
+                        d.label = "sugar_box".into();
+                    }
+                    d.score = 0.9;
+                }
+            },
+        );
+        let mut at = None;
+        watch_still(&world, seg, 20, |k, est, _| {
+            if at.is_none() && !est.settling() {
+                at = Some((k, est.tracks()[0].label().to_owned()));
+            }
+        });
+        at
+    };
+    // Agreed from the start: the five frames.
+    assert_eq!(settled(0, false), Some((4, "cube".into())));
+    // Two wrong first: 2 : 3 after frame 4, 2 : 4 after frame 5 — three
+    // quarters only at 2 : 6, after frame 7.
+    assert_eq!(settled(2, false), Some((7, "cube".into())));
+    // Never agreed: the scene is taken after fifteen frames at most.
+    assert_eq!(settled(0, true).map(|s| s.0), Some(14));
 }

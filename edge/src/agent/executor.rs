@@ -28,6 +28,9 @@ const HAND_WAIT_S: f64 = 0.5;
 pub enum Exec {
     /// No episode yet (waiting for a goal).
     Idle,
+    /// Taking the initial scene over the estimator's first frames
+    /// (`perception.initial_frames`), before the first plan request.
+    Settling,
     /// Bringing a held object that the hand hides into view, before the
     /// first plan request.
     Inspecting {
@@ -145,7 +148,7 @@ impl Agent {
         disturbances: Vec<Disturbance>,
     ) {
         match self.exec.clone() {
-            Exec::Idle | Exec::Finished | Exec::Inspecting { .. } => {}
+            Exec::Idle | Exec::Finished | Exec::Settling | Exec::Inspecting { .. } => {}
             Exec::Parking { path, stopping } => {
                 self.park_step(io, state, path, stopping, disturbances)
             }

@@ -563,12 +563,35 @@ impl Agent {
             },
         );
         let state = self.sense(io);
-        if io.driver.grasped() && state.gripper.holding.is_none() && !self.external {
-            self.begin_inspect(io, &state);
+        if !self.external && self.estimator.settling() {
+            self.exec = Exec::Settling;
             return;
         }
-        io.link.publish(Outbound::State(&state));
-        self.send_request(io.link, &state, Reason::Initial, Vec::new());
+        self.begin(io, &state);
+    }
+
+    /// The initial scene is taken: the first plan request (after showing a
+    /// held object the hand hides to the camera).
+    fn begin(&mut self, io: &mut Io<'_>, state: &EnvState) {
+        tracing::debug!(
+            "t = {:.2} s: the initial scene: {}",
+            self.now - self.started,
+            state
+                .objects
+                .iter()
+                .map(|o| format!(
+                    "{} {} ({:.2}) {:?} at {:.3?}",
+                    o.id, o.label, o.confidence, o.location, o.pose.p
+                ))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+        if io.driver.grasped() && state.gripper.holding.is_none() && !self.external {
+            self.begin_inspect(io, state);
+            return;
+        }
+        io.link.publish(Outbound::State(state));
+        self.send_request(io.link, state, Reason::Initial, Vec::new());
     }
 
     /// After the episode: perception goes on, the state is published, and a
@@ -663,6 +686,12 @@ impl Agent {
                     },
                 );
             }
+        }
+        if matches!(self.exec, Exec::Settling) {
+            if self.external || !self.estimator.settling() {
+                self.begin(io, &state);
+            }
+            return;
         }
         if matches!(self.exec, Exec::Inspecting { .. }) {
             self.inspect_step(io, &state);

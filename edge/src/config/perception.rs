@@ -30,6 +30,8 @@ pub struct PerceptionRaw {
     /// sim segmenter (its errors are misses and wrong labels, never masks
     /// of nothing), 2 for a learned one.
     pub confirm_frames: Option<u32>,
+    /// Frames the initial scene is taken from before the first plan.
+    pub initial_frames: u32,
     pub onnx: OnnxRaw,
     /// The sim segmenter's detection errors.
     pub sim: SimSegRaw,
@@ -57,6 +59,7 @@ impl Default for PerceptionRaw {
             min_area_px: 150,
             removal_timeout_s: 0.25,
             confirm_frames: None,
+            initial_frames: 5,
             onnx: OnnxRaw::default(),
             sim: SimSegRaw::default(),
         }
@@ -77,6 +80,7 @@ impl PerceptionRaw {
                 SegmenterKind::Sim => 1,
                 SegmenterKind::Onnx => 2,
             }),
+            initial_frames: self.initial_frames.max(1),
             ..Default::default()
         }
     }

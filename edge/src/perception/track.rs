@@ -77,6 +77,15 @@ impl Track {
         ((top / total) * (self.score_sum / self.detections as f32)).clamp(0.0, 1.0)
     }
 
+    /// Whether the label's votes agree: the top label holds at least three
+    /// quarters of the score (two look-alike votes against one right one,
+    /// or one against one, do not).
+    pub fn label_agreed(&self) -> bool {
+        let total: f32 = self.votes.iter().map(|v| v.1).sum();
+        let top = self.votes.iter().map(|v| v.1).fold(0.0f32, f32::max);
+        top * 4.0 >= total * 3.0
+    }
+
     pub fn is_held(&self) -> bool {
         self.held.is_some()
     }

@@ -7,6 +7,9 @@
 //! `container_removed` naming it; a goal change for `goal_changed`. A
 //! report that concerns nothing that fired is false (a phantom, a track
 //! lost and found under a new ID); what never gets its report is missed.
+//! An addition first reported under a look-alike's label is the added
+//! object's report once its track's label turns to that object's (within
+//! [`RELABEL_S`]): identity is the ID, the label is what it is seen as.
 //! Removals of objects that left with a container belong to that
 //! container's report and count as neither.
 
@@ -39,12 +42,26 @@ struct Pending {
     container: Option<ContainerId>,
 }
 
+/// Seconds within which an addition reported under a look-alike's label
+/// may turn out, by its track's label, to be the added object.
+pub const RELABEL_S: f64 = 2.0;
+
 /// Where a perceived ID was last seen.
 #[derive(Debug, Clone)]
 struct Perceived {
     label: String,
     place: Vector3<f64>,
     held: bool,
+}
+
+impl Perceived {
+    fn of(o: &proact_protocol::Object) -> Self {
+        Self {
+            label: o.label.clone(),
+            place: Vector3::from(o.pose.p),
+            held: o.location == Location::Gripper,
+        }
+    }
 }
 
 /// The disturbances of one episode and Φ's reports of them.
@@ -58,6 +75,9 @@ pub struct Ledger {
     pub latencies: Vec<(DisturbanceKind, f64)>,
     /// Reports that concerned nothing that fired.
     pub false_reports: u32,
+    /// Additions reported (ID, when) that matched no pending one, counted
+    /// false until their track's label may say otherwise ([`RELABEL_S`]).
+    relabel: Vec<(ObjectId, f64)>,
     /// The goal in force: a goal change to it again is a message, not a
     /// change, and has no report to wait for.
     goal: Option<Goal>,
@@ -169,20 +189,15 @@ impl Ledger {
                 .iter()
                 .position(|p| p.kind == kind && p.container.as_ref() == container),
             DisturbanceKind::ObjectAdded => {
-                let seen = object.and_then(|id| state?.object(id)).map(|o| Perceived {
-                    label: o.label.clone(),
-                    place: Vector3::from(o.pose.p),
-                    held: o.location == Location::Gripper,
-                });
-                seen.and_then(|s| {
-                    self.nearest(kind, &s, |p| {
-                        let now = world.object(p.uid?)?;
-                        if s.held {
-                            return (world.held() == p.uid).then_some(0.0);
-                        }
-                        Some((now.pose.translation.vector - s.place).norm())
-                    })
-                })
+                let found = object
+                    .and_then(|id| state?.object(id))
+                    .and_then(|o| self.added(&Perceived::of(o), world));
+                if found.is_none()
+                    && let Some(id) = object
+                {
+                    self.relabel.push((id, now));
+                }
+                found
             }
             DisturbanceKind::ObjectRemoved => {
                 let seen = object.and_then(|id| self.perceived.get(&id)).cloned();
@@ -219,6 +234,18 @@ impl Ledger {
         }
     }
 
+    /// The pending addition that `seen`, reported added, is: of its label,
+    /// where the added object is now (or in the hand, if it is held).
+    fn added(&self, seen: &Perceived, world: &World) -> Option<usize> {
+        self.nearest(DisturbanceKind::ObjectAdded, seen, |p| {
+            let now = world.object(p.uid?)?;
+            if seen.held {
+                return (world.held() == p.uid).then_some(0.0);
+            }
+            Some((now.pose.translation.vector - seen.place).norm())
+        })
+    }
+
     /// The pending disturbance of `kind` and `seen`'s label nearest by
     /// `dist` within [`MATCH_M`].
     fn nearest(
@@ -238,8 +265,32 @@ impl Ledger {
     }
 
     /// Remembers where each perceived ID is (removal reports name IDs that
-    /// the state no longer holds).
-    pub fn saw(&mut self, state: &EnvState) {
+    /// the state no longer holds); an addition reported under a
+    /// look-alike's label whose track has since turned to the added
+    /// object's label is that addition's report after all, from when it
+    /// was made.
+    pub fn saw(&mut self, state: &EnvState, world: &World) {
+        if !self.relabel.is_empty() {
+            let now = world.time;
+            let mut i = 0;
+            while i < self.relabel.len() {
+                let (id, at) = self.relabel[i];
+                let found = state
+                    .object(id)
+                    .and_then(|o| self.added(&Perceived::of(o), world));
+                if let Some(p) = found {
+                    let p = self.pending.remove(p);
+                    self.latencies
+                        .push((DisturbanceKind::ObjectAdded, (at - p.at).max(0.0)));
+                    self.false_reports = self.false_reports.saturating_sub(1);
+                    self.relabel.swap_remove(i);
+                } else if now - at > RELABEL_S {
+                    self.relabel.swap_remove(i);
+                } else {
+                    i += 1;
+                }
+            }
+        }
         for o in &state.objects {
             let place = Vector3::from(o.pose.p);
             let held = o.location == Location::Gripper;
@@ -289,7 +340,7 @@ mod tests {
         let world = World::new(&scenario, 100.0);
         let state = world.truth(&RobotId::new("r").expect("id"), 0);
         let mut ledger = Ledger::default();
-        ledger.saw(&state);
+        ledger.saw(&state, &world);
         (world, state, ledger)
     }
 
@@ -333,7 +384,7 @@ mod tests {
             o.pose.p[2] = 0.02;
             o.location = Location::Table;
         }
-        l.saw(&state);
+        l.saw(&state, &world);
         let hand = taken.iter().find(|t| t.0 == 2).map(|t| t.2.z);
         assert!(hand.is_some_and(|z| z > 0.02 + MATCH_M), "{hand:?}");
         l.reported(2.2, REMOVED, Some(2), None, Some(&state), &world);
@@ -362,6 +413,46 @@ mod tests {
         l.fired(3.0, &Fired::Added { uid: 2 }, &snapshot(&world), &world);
         l.reported(3.1, ADDED, Some(2), None, Some(&state), &world);
         assert_eq!(l.pending(), 0, "the banana is in the hand in both");
+    }
+
+    #[test]
+    fn an_addition_first_seen_under_a_look_alikes_label_is_its_report_once_relabelled() {
+        let (mut world, state, mut l) = s5();
+        // The bottle (uid 4) was added at 2.0 s; at 2.1 s Φ reports it
+        // added as a sugar box, its track's first label.
+        l.fired(2.0, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
+        let mut first = state.clone();
+        if let Some(o) = first.objects.iter_mut().find(|o| o.id == 4) {
+            o.label = "sugar_box".into();
+        }
+        l.reported(2.1, ADDED, Some(4), None, Some(&first), &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1));
+        // Still a sugar box a frame later: nothing changes.
+        world.time = 2.2;
+        l.saw(&first, &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1));
+        // Its votes turn to the bottle: the report was the bottle's, 0.1 s
+        // after it was added.
+        world.time = 2.3;
+        l.saw(&state, &world);
+        assert_eq!((l.false_reports, l.pending()), (0, 0));
+        assert!((l.latencies[0].1 - 0.1).abs() < 1e-9);
+
+        // One that turns only after RELABEL_S stays false, and the
+        // addition missed.
+        let (mut world, state, mut l) = s5();
+        l.fired(2.0, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
+        l.reported(2.1, ADDED, Some(4), None, Some(&first), &world);
+        world.time = 2.1 + RELABEL_S + 0.1;
+        l.saw(&first, &world);
+        l.saw(&state, &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1));
+        // A phantom of another label nowhere near stays false too.
+        let (world, state, mut l) = s5();
+        l.fired(2.0, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
+        l.reported(2.1, ADDED, Some(1), None, Some(&state), &world);
+        l.saw(&state, &world);
+        assert_eq!((l.false_reports, l.pending()), (1, 1));
     }
 
     #[test]

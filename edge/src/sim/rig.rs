@@ -290,7 +290,7 @@ impl SimRig {
                             self.agent
                                 .latest_state()
                                 .and_then(|s| s.object(action.object()))
-                                .map(|o| (&o.location, o.pose.p)),
+                                .map(|o| (&o.label, &o.location, o.pose.p)),
                             self.world.held()
                         );
                         self.score.wasted += 1;
@@ -321,7 +321,7 @@ impl SimRig {
             self.world.set_action(step, progress);
         }
         if let Some(state) = self.agent.latest_state() {
-            self.score.ledger.saw(state);
+            self.score.ledger.saw(state, &self.world);
         }
         // An operator's goal (from the goal key) is the goal in force —
         // unless the scenario's own change is still on its way.
@@ -386,21 +386,27 @@ impl PlanLink for Intake<'_, '_> {
 }
 
 /// The simulator object a perceived ID stands for: the held one for a held
-/// ID, else the nearest true object with the same label within 5 cm.
+/// ID, else the nearest true object within 5 cm, one of the same label
+/// first (a track whose label flickered to a look-alike's is still that
+/// object: S4 under noise, the added baseball's pick judged wasted because
+/// its young track read "tennis_ball" for a frame).
 fn truth_of(world: &World, state: &EnvState, id: proact_protocol::ObjectId) -> Option<u32> {
     let o = state.object(id)?;
     if o.location == Location::Gripper {
         return world.held();
     }
     let p = nalgebra::Vector3::from(o.pose.p);
-    world
-        .objects
-        .iter()
-        .filter(|t| t.kind.label == o.label)
-        .map(|t| (t.uid, (t.pose.translation.vector - p).norm()))
-        .filter(|&(_, d)| d < 0.05)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(u, _)| u)
+    let nearest = |same: bool| {
+        world
+            .objects
+            .iter()
+            .filter(|t| !same || t.kind.label == o.label)
+            .map(|t| (t.uid, (t.pose.translation.vector - p).norm()))
+            .filter(|&(_, d)| d < 0.05)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(u, _)| u)
+    };
+    nearest(true).or_else(|| nearest(false))
 }
 
 impl Cell for SimRig {
@@ -441,5 +447,33 @@ impl Cell for SimRig {
 
     fn outcome(&self) -> Outcome {
         SimRig::outcome(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proact_protocol::RobotId;
+
+    #[test]
+    fn a_perceived_id_is_the_true_object_where_it_is_whatever_label_it_reads() {
+        // S5: cube 1 in the red basket, banana 2 in the gripper, tennis
+        // ball 3 and mustard bottle 4 on the table (IDs are the uids).
+        let scenario = proact_sim::builtin("S5").expect("S5");
+        let world = World::new(&scenario, 100.0);
+        let mut state = world.truth(&RobotId::new("r").expect("id"), 0);
+        assert_eq!(truth_of(&world, &state, 3), Some(3));
+        assert_eq!(truth_of(&world, &state, 2), world.held(), "in the hand");
+        // The ball's track reads its look-alike's label: still the ball.
+        if let Some(o) = state.objects.iter_mut().find(|o| o.id == 3) {
+            o.label = "baseball".into();
+        }
+        assert_eq!(truth_of(&world, &state, 3), Some(3));
+        // Perceived 10 cm from anything true: nothing.
+        if let Some(o) = state.objects.iter_mut().find(|o| o.id == 3) {
+            o.pose.p[1] += 0.10;
+        }
+        assert_eq!(truth_of(&world, &state, 3), None);
+        assert_eq!(truth_of(&world, &state, 99), None, "no such ID");
     }
 }

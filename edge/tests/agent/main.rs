@@ -222,9 +222,15 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
         };
         agent.start(&mut link);
         let q0 = agent.world().q;
+        // Due from the first request (sent once the initial scene is
+        // taken, perception.initial_frames).
+        let mut asked = (link.requests > 0).then_some(agent.world().time);
         let mut reported = None;
         for _ in 0..(8 * 30) {
             agent.step(&mut link);
+            if asked.is_none() && link.requests > 0 {
+                asked = Some(agent.world().time);
+            }
             if reported.is_none()
                 && link
                     .events
@@ -234,10 +240,10 @@ fn without_a_planner_the_robot_holds_retries_and_reports_unreachable() {
                 reported = Some(agent.world().time);
             }
         }
-        let at = reported.expect("planner_unreachable reported");
+        let at = reported.expect("planner_unreachable reported") - asked.expect("asked");
         assert!(
             (due_s - 0.1..=due_s + 0.1).contains(&at),
-            "{alive:?}: reported at {at:.2} s, due at {due_s} s"
+            "{alive:?}: reported {at:.2} s after the first request, due at {due_s} s"
         );
         assert!(agent.agent().waiting(), "still waiting, holding");
         assert_eq!(agent.world().q, q0, "{alive:?}: the arm did not move");
