@@ -10,6 +10,8 @@
 //! An addition first reported under a look-alike's label is the added
 //! object's report once its track's label turns to that object's (within
 //! [`RELABEL_S`]): identity is the ID, the label is what it is seen as.
+//! What fires before the initial plan request and is in its state is
+//! reported by that request ([`Ledger::initial`]).
 //! Removals of objects that left with a container belong to that
 //! container's report and count as neither.
 
@@ -234,6 +236,39 @@ impl Ledger {
         }
     }
 
+    /// The initial plan request went out at `now` with `state`: what fired
+    /// before it (while the initial scene was taken,
+    /// `perception.initial_frames`) and is in that state as it now is —
+    /// an added object perceived where it is, a removed one no longer
+    /// perceived where it was, a container gone, the goal in force — needs
+    /// no report: the first plan has it.
+    pub fn initial(&mut self, now: f64, state: &EnvState, world: &World) {
+        let mut i = 0;
+        while i < self.pending.len() {
+            let p = &self.pending[i];
+            let taken = match p.kind {
+                DisturbanceKind::ObjectAdded => state.objects.iter().any(|o| {
+                    let seen = Perceived::of(o);
+                    self.added(&seen, world).is_some_and(|k| k == i)
+                }),
+                DisturbanceKind::ObjectRemoved => !state.objects.iter().any(|o| {
+                    o.label == p.label && (Vector3::from(o.pose.p) - p.place).xy().norm() < MATCH_M
+                }),
+                DisturbanceKind::ContainerRemoved => !state
+                    .containers
+                    .iter()
+                    .any(|c| Some(&c.id) == p.container.as_ref()),
+                DisturbanceKind::GoalChanged => true,
+            };
+            if taken {
+                let p = self.pending.remove(i);
+                self.latencies.push((p.kind, (now - p.at).max(0.0)));
+            } else {
+                i += 1;
+            }
+        }
+    }
+
     /// The pending addition that `seen`, reported added, is: of its label,
     /// where the added object is now (or in the hand, if it is held).
     fn added(&self, seen: &Perceived, world: &World) -> Option<usize> {
@@ -453,6 +488,35 @@ mod tests {
         l.reported(2.1, ADDED, Some(1), None, Some(&state), &world);
         l.saw(&state, &world);
         assert_eq!((l.false_reports, l.pending()), (1, 1));
+    }
+
+    #[test]
+    fn what_fired_before_the_initial_request_and_is_in_its_state_needs_no_report() {
+        // The bottle (uid 4) added and the ball (uid 3) removed at 0.1 s,
+        // while the initial scene was taken; the initial request at 0.27 s
+        // has the bottle where it is and no ball.
+        let (mut world, state, mut l) = s5();
+        l.fired(0.1, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
+        let before = snapshot(&world);
+        world.objects.retain(|o| o.uid != 3);
+        l.fired(0.1, &Fired::Removed { uid: 3 }, &before, &world);
+        let mut initial = state.clone();
+        initial.objects.retain(|o| o.id != 3);
+        l.initial(0.27, &initial, &world);
+        assert_eq!((l.false_reports, l.pending()), (0, 0));
+        assert_eq!(l.latencies.len(), 2);
+        assert!(l.latencies.iter().all(|(_, s)| (s - 0.17).abs() < 1e-9));
+        // One the initial state does not show stays pending: the bottle
+        // added but not yet seen, the ball removed but still believed there.
+        let (mut world, state, mut l) = s5();
+        l.fired(0.1, &Fired::Added { uid: 4 }, &snapshot(&world), &world);
+        let before = snapshot(&world);
+        world.objects.retain(|o| o.uid != 3);
+        l.fired(0.1, &Fired::Removed { uid: 3 }, &before, &world);
+        let mut unseen = state.clone();
+        unseen.objects.retain(|o| o.id != 4);
+        l.initial(0.27, &unseen, &world);
+        assert_eq!((l.false_reports, l.pending()), (0, 2));
     }
 
     #[test]

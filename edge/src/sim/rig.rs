@@ -282,6 +282,14 @@ impl SimRig {
                     self.agent.latest_state(),
                     &self.world,
                 ),
+                EventBody::ReplanRequested {
+                    reason: proact_protocol::Reason::Initial,
+                    ..
+                } => {
+                    if let Some(state) = self.agent.latest_state() {
+                        self.score.ledger.initial(now, state, &self.world);
+                    }
+                }
                 EventBody::ActionStarted { step, action, .. } => {
                     if self.wasted(action) {
                         tracing::debug!(
