@@ -44,7 +44,7 @@
 use std::path::{Path, PathBuf};
 
 use ort::session::Session;
-use ort::value::{DynTensor, Tensor, TensorElementType};
+use ort::value::{DynTensor, DynValue, Tensor, TensorElementType};
 
 use crate::perception::mask::Mask;
 use crate::perception::onnx::{
@@ -377,8 +377,9 @@ impl PromptedSegmenter {
             .collect())
     }
 
-    /// The image embedding: its shape and data.
-    fn encode(&mut self, frame: &FrameView<'_>) -> Result<DynTensor, String> {
+    /// The image embedding: the encoder's first output, handed to the
+    /// decoder as it is (not copied: a SAM embedding is 4 MB).
+    fn encode(&mut self, frame: &FrameView<'_>) -> Result<DynValue, String> {
         let (w, h) = (frame.width, frame.height);
         let tensor = match self.enc {
             EncoderInput::SamPadded { size } => {
@@ -406,13 +407,14 @@ impl PromptedSegmenter {
             .encoder
             .run(ort::inputs![self.enc_input.as_str() => tensor])
             .map_err(|e| format!("encoder: {e}"))?;
-        let (shape, data) = outputs[0]
+        let (_, embedding) = outputs
+            .into_iter()
+            .next()
+            .ok_or("the encoder gave no output")?;
+        embedding
             .try_extract_tensor::<f32>()
             .map_err(|e| format!("encoder output: {e}"))?;
-        let dims: Vec<usize> = shape.iter().map(|&d| d.max(0) as usize).collect();
-        Tensor::from_array((dims, data.to_vec()))
-            .map(|t| t.upcast())
-            .map_err(|e| format!("image embedding: {e}"))
+        Ok(embedding)
     }
 
     fn size_tensor(w: u32, h: u32, as_i64: bool) -> Result<DynTensor, String> {
@@ -424,12 +426,14 @@ impl PromptedSegmenter {
         .map_err(|e| format!("orig_im_size: {e}"))
     }
 
-    /// Each box's mask logits, sampled at frame pixels by `logit(u, v)`.
+    /// Each box's mask: the frame pixels (row-major indices) where the
+    /// decoder's logits for it are above 0, within the box grown by
+    /// [`BOX_MARGIN`].
     fn masks(
         &mut self,
         frame: &FrameView<'_>,
         boxes: &[(usize, f32, [f64; 4])],
-        embedding: DynTensor,
+        embedding: DynValue,
     ) -> Result<Vec<Vec<u32>>, String> {
         let (w, h) = (frame.width, frame.height);
         let mut out = Vec::with_capacity(boxes.len());
