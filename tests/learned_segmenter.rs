@@ -210,7 +210,10 @@ fn eval_on_pixels(dir: &std::path::Path) -> serde_json::Value {
 /// was made an object anyway, the removal test took it away 0.27 s later and
 /// the next detection brought it back: 647 additions, removals and replans,
 /// and the episode never finished. A detection that depth contradicts is no
-/// object.
+/// object. Then (session 28, the initial scene over five frames shifting
+/// every later moment) another corner of the basket made an apple fitted
+/// into both walls, whose pick was refused four times: what lies on a
+/// container's walls is the wall.
 #[test]
 fn a_detection_depth_contradicts_does_not_come_and_go() {
     if !runtime() {
@@ -229,6 +232,33 @@ fn a_detection_depth_contradicts_does_not_come_and_go() {
     let false_reports = s["false_detections"].as_f64().expect("a number");
     assert!(replans <= 20.0, "{replans} replans: {s}");
     assert!(false_reports <= 20.0, "{false_reports} false reports: {s}");
+    assert_eq!(s["success_rate"].as_f64(), Some(100.0), "{s}");
+}
+
+/// Generated G3-0031 (`proact scenarios --generate 40 --seed 3`, a copy in
+/// tests/data): the network takes the white hand for a baseball, 11 cm
+/// from the TCP, resting on the sugar box below it; made an object, it was
+/// removed a quarter-second later and found again as the stopped pick was
+/// tried again — 48 false reports and 49 replans in a 75 s episode. What
+/// lies on the robot's hand is the robot.
+#[test]
+fn the_robots_hand_taken_for_a_ball_is_no_object() {
+    if !runtime() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/data/G3-0031.toml"),
+        dir.path().join("G3-0031.toml"),
+    )
+    .expect("scenario copied");
+    let v = eval_on_pixels(dir.path());
+    let s = &v["scenarios"][0];
+    let replans = s["replans"].as_f64().expect("a number");
+    let false_reports = s["false_detections"].as_f64().expect("a number");
+    assert!(replans <= 8.0, "{replans} replans: {s}");
+    assert!(false_reports <= 5.0, "{false_reports} false reports: {s}");
     assert_eq!(s["success_rate"].as_f64(), Some(100.0), "{s}");
 }
 
