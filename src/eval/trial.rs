@@ -65,9 +65,9 @@ pub(crate) struct Ctx<'a> {
     pub(crate) rig: RigConfig,
     pub(crate) under_test: Backend,
     pub(crate) builtin: Backend,
-    /// The perfect observer's steps per scenario (index into the options'
+    /// The perfect observer's run per scenario (index into the options'
     /// scenarios). It sees the ground truth, so seeds do not change it.
-    pub(crate) oracle: Vec<std::sync::OnceLock<Option<u32>>>,
+    pub(crate) oracle: Vec<std::sync::OnceLock<Option<Observed>>>,
 }
 
 impl Ctx<'_> {
@@ -93,10 +93,11 @@ impl Ctx<'_> {
         Ok(SimRig::new(cfg, rig, scenario, segmenter))
     }
 
-    /// The perfect observer's steps on scenario `index`.
-    pub(crate) fn oracle_steps(&self, index: usize, scenario: &Scenario) -> Option<u32> {
-        *self.oracle[index]
+    /// The perfect observer's run of scenario `index`.
+    pub(crate) fn oracle(&self, index: usize, scenario: &Scenario) -> Option<&Observed> {
+        self.oracle[index]
             .get_or_init(|| observe(self.agent.clone(), self.rig, scenario, &self.builtin))
+            .as_ref()
     }
 
     pub(crate) fn episode(
@@ -113,11 +114,13 @@ impl Ctx<'_> {
         };
         let mut link = InProcess::new(&self.under_test);
         let o = rig.run(&mut link);
+        let oracle = self.oracle(index, scenario);
         // Executed = run to the end or run until it failed; an action
         // stopped early because the scene changed is not counted.
         Trial {
             steps: o.steps + o.failed_actions,
-            min_steps: self.oracle_steps(index, scenario),
+            min_steps: oracle.map(|b| b.steps),
+            wasted: wasted_beyond(&o.wasted_by, oracle.map_or(&[], |b| &b.wasted_by)),
             replans: o.replans,
             filtered: o.filtered,
             vlm_calls: link.calls,
@@ -204,20 +207,51 @@ impl Ctx<'_> {
     }
 }
 
-/// A perfect observer's steps on `scenario` (ground-truth state without
-/// delay, continuous monitoring, the optimal planner): the minimum that
-/// efficiency is measured against. `None` if even it cannot finish. Seeds
-/// change nothing for it (it does not perceive).
+/// What the perfect observer did on a scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Observed {
+    /// Its steps: the minimum efficiency is measured against.
+    pub(crate) steps: u32,
+    /// The actions of its own that the wasted-action rule flags (true
+    /// object, pick): what the scenario needs although the rule would call
+    /// it wasted — a blocker moved aside out of its target.
+    pub(crate) wasted_by: Vec<(Option<u32>, bool)>,
+}
+
+/// A perfect observer's run of `scenario` (ground-truth state without
+/// delay, continuous monitoring, the optimal planner). `None` if even it
+/// cannot finish. Seeds change nothing for it (it does not perceive).
 pub(crate) fn observe(
     mut cfg: AgentConfig,
     rig: RigConfig,
     scenario: &Scenario,
     builtin: &Backend,
-) -> Option<u32> {
+) -> Option<Observed> {
     cfg.monitor = MonitorMode::Continuous;
     let mut rig = SimRig::new(cfg, rig, scenario, SimRig::perfect_detector(0)).with_ground_truth();
     let o = rig.run(&mut InProcess::new(builtin));
-    o.success.then_some(o.steps)
+    o.success.then_some(Observed {
+        steps: o.steps,
+        wasted_by: o.wasted_by,
+    })
+}
+
+/// The wasted actions of `run` beyond those the perfect observer took too
+/// (`observer`, matched once each by true object and kind): what it took
+/// was needed, whatever the rule says of it. Without a true object an
+/// action matches nothing.
+pub(crate) fn wasted_beyond(run: &[(Option<u32>, bool)], observer: &[(Option<u32>, bool)]) -> u32 {
+    let mut left: Vec<(Option<u32>, bool)> = observer.to_vec();
+    let mut wasted = 0;
+    for w in run {
+        match left.iter().position(|o| o.0.is_some() && o == w) {
+            Some(i) => {
+                left.swap_remove(i);
+            }
+            None => wasted += 1,
+        }
+    }
+    wasted
 }
 
 /// [`observe`] with the config's agent settings, for one-off summaries.
@@ -229,6 +263,7 @@ pub fn oracle_steps(config: &ProactConfig, scenario: &Scenario) -> Option<u32> {
         scenario,
         &builtin(&rt),
     )
+    .map(|o| o.steps)
 }
 
 /// Why a plan-level trial failed, as a kind: for a refused answer the
@@ -312,6 +347,20 @@ mod tests {
     use proact_protocol::Action;
 
     use super::*;
+
+    #[test]
+    fn a_wasted_action_the_observer_took_too_is_excused_once() {
+        // The run picked object 6 out of its target twice and placed 3
+        // wrongly; the observer moved 6 aside once (the scenario needs it).
+        let run = [(Some(6), true), (Some(6), true), (Some(3), false)];
+        assert_eq!(wasted_beyond(&run, &[(Some(6), true)]), 2);
+        // Matched by object and kind: a place of 6 does not excuse a pick.
+        assert_eq!(wasted_beyond(&run, &[(Some(6), false)]), 3);
+        // No observer run (it failed): nothing is excused.
+        assert_eq!(wasted_beyond(&run, &[]), 3);
+        // An action on no true object matches nothing, not even its like.
+        assert_eq!(wasted_beyond(&[(None, true)], &[(None, true)]), 1);
+    }
 
     /// What the planner makes of a flawed answer of kind `flaw` to S2's
     /// replan request, as a reply.

@@ -14,6 +14,10 @@ pub struct Outcome {
     pub planner_calls: u32,
     /// Actions a perfect observer would not have started (scored by a rig).
     pub wasted_actions: u32,
+    /// Each of them: the true object's uid (`None`: no true object) and
+    /// whether it was a pick. An evaluation excuses those its perfect
+    /// observer took too (a blocker moved aside out of its target).
+    pub wasted_by: Vec<(Option<u32>, bool)>,
     pub aborted_actions: u32,
     pub failed_actions: u32,
     /// Seconds from each disturbance happening to Φ reporting it (scored by

@@ -58,6 +58,8 @@ struct Score {
     /// Disturbances fired and Φ's reports of them, paired by identity.
     ledger: Ledger,
     wasted: u32,
+    /// Each wasted action's true object (if any) and whether a pick.
+    wasted_by: Vec<(Option<u32>, bool)>,
     /// Set when the agent finished: the goal in force holds in the truth.
     success: Option<bool>,
 }
@@ -189,6 +191,7 @@ impl SimRig {
         let mut o = self.agent.outcome().clone();
         o.success = self.score.success.unwrap_or(false);
         o.wasted_actions = self.score.wasted;
+        o.wasted_by.clone_from(&self.score.wasted_by);
         let ledger = &self.score.ledger;
         o.detection_latency_s = ledger.latencies.iter().map(|l| l.1).collect();
         o.detection_latency_by_kind = ledger.latencies.clone();
@@ -291,7 +294,7 @@ impl SimRig {
                     }
                 }
                 EventBody::ActionStarted { step, action, .. } => {
-                    if self.wasted(action) {
+                    if let Some(uid) = self.wasted(action) {
                         tracing::debug!(
                             "step {step}: {action:?} is wasted (the observer would not start it): \
                              perceived {:?}, held {:?}",
@@ -302,6 +305,7 @@ impl SimRig {
                             self.world.held()
                         );
                         self.score.wasted += 1;
+                        self.score.wasted_by.push((uid, action.is_pick()));
                     }
                     self.world.set_action(*step, 0.0);
                 }
@@ -341,19 +345,21 @@ impl SimRig {
         }
     }
 
-    /// Whether a perfect observer would not have started `action` now.
-    fn wasted(&self, action: &Action) -> bool {
+    /// Whether a perfect observer would not have started `action` now:
+    /// `Some` with the true object it concerns (`None` if none), else
+    /// `None`.
+    fn wasted(&self, action: &Action) -> Option<Option<u32>> {
         let Some(state) = self.agent.latest_state() else {
-            return true;
+            return Some(None);
         };
         let Some(uid) = truth_of(&self.world, state, action.object()) else {
-            return true;
+            return Some(None);
         };
         let Some(o) = self.world.object(uid) else {
-            return true;
+            return Some(None);
         };
         let target = self.world.goal.target_for_label(o.kind.label).cloned();
-        match action {
+        let wasted = match action {
             Action::Pick { .. } => {
                 let in_target = matches!(o.at, Where::In(i) if Some(&self.world.containers[i].id) == target.as_ref());
                 in_target || target.is_none()
@@ -361,7 +367,8 @@ impl SimRig {
             Action::Place { target: t, .. } => {
                 self.world.held() != Some(uid) || target.as_ref() != Some(t)
             }
-        }
+        };
+        wasted.then_some(Some(uid))
     }
 }
 
