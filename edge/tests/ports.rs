@@ -729,3 +729,32 @@ fn two_picks_refused_by_turns_end_the_episode_instead_of_taking_turns_for_ever()
         r.kinds()
     );
 }
+
+/// A camera that never delivers anything (unplugged, its driver down).
+#[derive(Debug)]
+struct Blind;
+
+impl CameraSource for Blind {
+    fn next(&mut self) -> Option<Capture<'_>> {
+        None
+    }
+}
+
+#[test]
+fn a_camera_that_delivers_no_frames_delays_the_first_plan_by_three_seconds_not_for_ever() {
+    // The initial scene is taken over the first frames
+    // (perception.initial_frames); with none coming, the agent says so
+    // and asks for a plan on what perception has, after 3 s.
+    let mut r = setup(Faults::default());
+    r.cell.camera = Box::new(Blind);
+    r.run(|_, _, _| {}, |l| !l.requests.is_empty());
+    assert_eq!(r.link.requests.len(), 1, "the initial request went out");
+    let at = r.clock.get();
+    assert!((2.9..=3.2).contains(&at), "asked at {at:.2} s");
+    assert!(
+        r.link.requests[0].state.objects.is_empty(),
+        "nothing perceived: {:?}",
+        r.link.requests[0].state.objects
+    );
+    assert_eq!(r.link.requests[0].reason, proact_protocol::Reason::Initial);
+}

@@ -18,6 +18,10 @@ use crate::perception::track::Seen;
 const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
 /// How near the ready pose's TCP the arm is out of the camera's way, m.
 const PARKED_WITHIN_M: f64 = 0.05;
+/// Seconds the initial scene may take ([`Exec::Settling`]): a camera that
+/// delivers no frames is reported and the first plan asked for what
+/// perception has, not waited for in silence.
+pub(super) const SETTLE_MAX_S: f64 = 3.0;
 
 /// Longest a stopped action waits for perception to see a grasp the
 /// gripper reports before it asks for a plan anyway, seconds.
@@ -29,8 +33,11 @@ pub enum Exec {
     /// No episode yet (waiting for a goal).
     Idle,
     /// Taking the initial scene over the estimator's first frames
-    /// (`perception.initial_frames`), before the first plan request.
-    Settling,
+    /// (`perception.initial_frames`), before the first plan request;
+    /// since when (agent clock).
+    Settling {
+        since: f64,
+    },
     /// Bringing a held object that the hand hides into view, before the
     /// first plan request.
     Inspecting {
@@ -148,7 +155,7 @@ impl Agent {
         disturbances: Vec<Disturbance>,
     ) {
         match self.exec.clone() {
-            Exec::Idle | Exec::Finished | Exec::Settling | Exec::Inspecting { .. } => {}
+            Exec::Idle | Exec::Finished | Exec::Settling { .. } | Exec::Inspecting { .. } => {}
             Exec::Parking { path, stopping } => {
                 self.park_step(io, state, path, stopping, disturbances)
             }

@@ -564,7 +564,7 @@ impl Agent {
         );
         let state = self.sense(io);
         if !self.external && self.estimator.settling() {
-            self.exec = Exec::Settling;
+            self.exec = Exec::Settling { since: now };
             return;
         }
         self.begin(io, &state);
@@ -687,8 +687,19 @@ impl Agent {
                 );
             }
         }
-        if matches!(self.exec, Exec::Settling) {
-            if self.external || !self.estimator.settling() {
+        if let Exec::Settling { since } = self.exec {
+            let late = now - since >= executor::SETTLE_MAX_S;
+            if late && !self.external && self.estimator.settling() {
+                tracing::warn!(
+                    "robot {}: the initial scene is not taken after {:.0} s ({} camera \
+                     frame(s) perceived); asking for a plan on what perception has — \
+                     check the camera",
+                    self.cfg.robot,
+                    now - since,
+                    self.estimator.frames()
+                );
+            }
+            if self.external || !self.estimator.settling() || late {
                 self.begin(io, &state);
             }
             return;

@@ -285,6 +285,11 @@ impl<S: Segmenter> Estimator<S> {
         self.force_update = true;
     }
 
+    /// Frames perceived so far.
+    pub fn frames(&self) -> u64 {
+        self.frame
+    }
+
     /// Whether the initial scene is still being taken
     /// ([`EstimatorParams::initial_frames`]): the first plan waits. Past
     /// those frames (when more than one) it goes on, up to three times as
