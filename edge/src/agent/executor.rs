@@ -8,20 +8,14 @@ use std::sync::Arc;
 
 use proact_protocol::{Action, Disturbance, EnvState, EventBody, Reason};
 
-use super::{Agent, EMPTY_GRASP, Io, Outbound};
+use super::{Agent, EMPTY_GRASP, Io};
 use crate::driver::{GripStatus, MotionStatus};
 use crate::monitor::Moment;
 use crate::motion::{self, Grip, JointPath, Motion, Segment};
 use crate::perception::track::Seen;
 
-/// Where the TCP shows a held object to the camera when the hand hides it.
-const INSPECT_AT: [f64; 3] = [0.60, 0.0, 0.32];
 /// How near the ready pose's TCP the arm is out of the camera's way, m.
 const PARKED_WITHIN_M: f64 = 0.05;
-/// Seconds the initial scene may take ([`Exec::Settling`]): a camera that
-/// delivers no frames is reported and the first plan asked for what
-/// perception has, not waited for in silence.
-pub(super) const SETTLE_MAX_S: f64 = 3.0;
 
 /// Longest a stopped action waits for perception to see a grasp the
 /// gripper reports before it asks for a plan anyway, seconds.
@@ -753,94 +747,6 @@ impl Agent {
             let found = std::mem::take(&mut self.carry);
             self.send_request(io.link, state, Reason::Replan, found);
         }
-    }
-
-    /// The gripper is closed on something the camera cannot see (the hand
-    /// hides it): bring it into view below the hand, as an operator would
-    /// have the robot do, until perception has it.
-    pub(super) fn begin_inspect(&mut self, io: &mut Io<'_>, state: &EnvState) {
-        let scene = crate::collision::Scene::from_state(state, &[]);
-        let path = match self.planner.move_to(
-            &self.joints,
-            INSPECT_AT.into(),
-            "show the held object",
-            &scene,
-            None,
-        ) {
-            Ok(m) => m.segments.into_iter().find_map(|s| match s {
-                Segment::Move(p) => Some(Arc::new(p)),
-                Segment::Grip(_) => None,
-            }),
-            Err(e) => {
-                tracing::warn!("showing the held object: {e}");
-                None
-            }
-        };
-        let path = match path {
-            Some(p) => match self.guard.follow(io.driver, p.clone()) {
-                Ok(()) => Some(p),
-                Err(e) => {
-                    tracing::warn!("showing the held object: {e}");
-                    None
-                }
-            },
-            None => None,
-        };
-        self.exec = Exec::Inspecting {
-            path,
-            stopping: false,
-            settle: self.cfg.perception.update_every.max(1) * 2,
-        };
-    }
-
-    /// One tick of the inspection: stop once the held object is seen, look
-    /// a few more frames after the move, then ask for the first plan.
-    pub(super) fn inspect_step(&mut self, io: &mut Io<'_>, state: &EnvState) {
-        let Exec::Inspecting {
-            path,
-            stopping,
-            settle,
-        } = self.exec.clone()
-        else {
-            return;
-        };
-        let seen = state.gripper.holding.is_some();
-        let status = match io.driver.motion_status() {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!("showing the held object: {e}");
-                MotionStatus::Idle
-            }
-        };
-        let moving = matches!(status, MotionStatus::Following { .. });
-        if moving {
-            if seen
-                && !stopping
-                && let (Some(p), MotionStatus::Following { t }) = (&path, status)
-            {
-                let stop = Arc::new(p.stopping_from(t));
-                if let Err(e) = self.guard.stop(io.driver, stop) {
-                    tracing::warn!("showing the held object: {e}");
-                }
-                self.exec = Exec::Inspecting {
-                    path,
-                    stopping: true,
-                    settle,
-                };
-            }
-            return;
-        }
-        if !seen && settle > 0 {
-            self.estimator.request_update();
-            self.exec = Exec::Inspecting {
-                path: None,
-                stopping,
-                settle: settle - 1,
-            };
-            return;
-        }
-        io.link.publish(Outbound::State(state));
-        self.send_request(io.link, state, Reason::Initial, Vec::new());
     }
 }
 

@@ -24,6 +24,7 @@
 pub mod executor;
 pub mod outcome;
 mod request;
+mod startup;
 
 use proact_model::Workcell;
 use proact_model::camera::Camera;
@@ -570,30 +571,6 @@ impl Agent {
         self.begin(io, &state);
     }
 
-    /// The initial scene is taken: the first plan request (after showing a
-    /// held object the hand hides to the camera).
-    fn begin(&mut self, io: &mut Io<'_>, state: &EnvState) {
-        tracing::debug!(
-            "t = {:.2} s: the initial scene: {}",
-            self.now - self.started,
-            state
-                .objects
-                .iter()
-                .map(|o| format!(
-                    "{} {} ({:.2}) {:?} at {:.3?}",
-                    o.id, o.label, o.confidence, o.location, o.pose.p
-                ))
-                .collect::<Vec<_>>()
-                .join("; ")
-        );
-        if io.driver.grasped() && state.gripper.holding.is_none() && !self.external {
-            self.begin_inspect(io, state);
-            return;
-        }
-        io.link.publish(Outbound::State(state));
-        self.send_request(io.link, state, Reason::Initial, Vec::new());
-    }
-
     /// After the episode: perception goes on, the state is published, and a
     /// new goal (from [`Agent::set_goal`] or the goal key) starts planning
     /// again. For agents that run until stopped.
@@ -688,20 +665,7 @@ impl Agent {
             }
         }
         if let Exec::Settling { since } = self.exec {
-            let late = now - since >= executor::SETTLE_MAX_S;
-            if late && !self.external && self.estimator.settling() {
-                tracing::warn!(
-                    "robot {}: the initial scene is not taken after {:.0} s ({} camera \
-                     frame(s) perceived); asking for a plan on what perception has — \
-                     check the camera",
-                    self.cfg.robot,
-                    now - since,
-                    self.estimator.frames()
-                );
-            }
-            if self.external || !self.estimator.settling() || late {
-                self.begin(io, &state);
-            }
+            self.settle_step(io, &state, since);
             return;
         }
         if matches!(self.exec, Exec::Inspecting { .. }) {

@@ -29,10 +29,10 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proact_model::camera::Camera;
-use proact_model::panda;
 use proact_protocol::{Container, ContainerId, EnvState, Gripper, Location, Object, RobotId, V1};
 
 use crate::perception::cmr::{self, CmrParams};
+use crate::perception::fixtures::{on_a_wall, on_the_hand};
 use crate::perception::mask::{LabelMap, Mask};
 use crate::perception::pose::{self, IcpParams, Model};
 use crate::perception::segment::{FrameView, SegmentError, Segmenter};
@@ -968,71 +968,6 @@ fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
     })
 }
 
-/// How far from a container wall's surface (depth noise, the wall not
-/// quite where the container's bounds say) a point still lies on it.
-pub const ON_WALL_M: f64 = 0.006;
-
-/// The share of a detection's points that, on a container's walls, make
-/// it the wall.
-pub const ON_WALL_SHARE: f64 = 0.6;
-
-/// The Franka hand in the TCP frame (z towards the fingertips, y along
-/// the fingers' travel): its body from the flange (10.34 cm above the TCP)
-/// to the fingers' base (4.5 cm above), 6.3 × 20.4 cm across, and the
-/// fingers below it, with [`ON_HAND_M`] to spare.
-const HAND_BODY: ([f64; 3], [f64; 3]) = ([-0.0315, -0.102, -0.1034], [0.0315, 0.102, -0.045]);
-const FINGERS: ([f64; 3], [f64; 3]) = (
-    [-0.01, -panda::FINGER_MAX - 0.01, -0.045],
-    [0.01, panda::FINGER_MAX + 0.01, 0.0],
-);
-/// How far outside the hand's boxes a point still lies on it.
-pub const ON_HAND_M: f64 = 0.01;
-
-/// Whether most of `points` lie on the hand: in its body, or between and on
-/// the fingers while they hold nothing (an object between closed fingers
-/// is the held one, [`Estimator`]'s in-hand case).
-fn on_the_hand(points: &[Point3<f64>], robot: &Proprioception) -> bool {
-    if points.is_empty() {
-        return false;
-    }
-    let to_tcp = robot.tcp.inverse();
-    let within = |q: &Point3<f64>, (lo, hi): ([f64; 3], [f64; 3])| {
-        (0..3).all(|k| q[k] >= lo[k] - ON_HAND_M && q[k] <= hi[k] + ON_HAND_M)
-    };
-    let on = points
-        .iter()
-        .filter(|p| {
-            let q = to_tcp * **p;
-            within(&q, HAND_BODY) || !robot.grasped && within(&q, FINGERS)
-        })
-        .count();
-    on as f64 >= ON_WALL_SHARE * points.len() as f64
-}
-
-/// The container whose walls (each [`crate::collision::WALL`] thick, inside
-/// its bounds, grown by [`ON_WALL_M`]) hold at least [`ON_WALL_SHARE`] of
-/// `points`. A real object's visible surface is its own: where it touches a
-/// wall, only the points along the contact lie on it.
-fn on_a_wall<'a>(points: &[Point3<f64>], containers: &'a [Container]) -> Option<&'a Container> {
-    if points.is_empty() {
-        return None;
-    }
-    let w = crate::collision::WALL;
-    containers.iter().find(|c| {
-        let (lo, hi) = (c.min, c.max);
-        let on = points
-            .iter()
-            .filter(|p| {
-                let inside = (0..3).all(|k| p[k] >= lo[k] - ON_WALL_M && p[k] <= hi[k] + ON_WALL_M);
-                inside
-                    && (0..2)
-                        .any(|k| p[k] <= lo[k] + w + ON_WALL_M || p[k] >= hi[k] - w - ON_WALL_M)
-            })
-            .count();
-        on as f64 >= ON_WALL_SHARE * points.len() as f64
-    })
-}
-
 /// How far outside the held object's box (pose error of the grasp, the arm
 /// and the camera) points still count as the held object's.
 const HELD_MARGIN_M: f64 = 0.03;
@@ -1040,92 +975,3 @@ const HELD_MARGIN_M: f64 = 0.03;
 /// How far outside an object's box the TCP may be for a fit to have it
 /// between the fingers (the pads close on its faces, the TCP between them).
 const IN_HAND_M: f64 = 0.01;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn basket() -> Container {
-        Container {
-            id: "red_basket".parse().expect("id"),
-            label: "basket".into(),
-            min: [0.2, 0.0, 0.0],
-            max: [0.44, 0.24, 0.09],
-        }
-    }
-
-    /// A grid of points on the plane `x = x0` over y, z in the ranges.
-    fn plane_x(x0: f64, y: (f64, f64), z: (f64, f64)) -> Vec<Point3<f64>> {
-        let mut out = Vec::new();
-        for i in 0..=10 {
-            for j in 0..=10 {
-                let yy = y.0 + (y.1 - y.0) * f64::from(i) / 10.0;
-                let zz = z.0 + (z.1 - z.0) * f64::from(j) / 10.0;
-                out.push(Point3::new(x0, yy, zz));
-            }
-        }
-        out
-    }
-
-    /// Points on a sphere of radius `r` at `c`, the half facing −x (the
-    /// camera's side).
-    fn ball(c: Point3<f64>, r: f64) -> Vec<Point3<f64>> {
-        let mut out = Vec::new();
-        for i in 0..12 {
-            for j in 0..12 {
-                let th = std::f64::consts::PI * (f64::from(i) + 0.5) / 12.0;
-                let ph = std::f64::consts::PI * (f64::from(j) + 0.5) / 12.0;
-                out.push(Point3::new(
-                    c.x - r * th.sin() * ph.sin(),
-                    c.y + r * th.sin() * ph.cos(),
-                    c.z + r * th.cos(),
-                ));
-            }
-        }
-        out
-    }
-
-    #[test]
-    fn points_on_a_container_wall_are_the_wall_and_an_object_beside_it_is_not() {
-        let c = [basket()];
-        // The inside face of the far wall (x = 0.44 − 8 mm), a corner's
-        // worth, and its outer face.
-        let inner = plane_x(0.432, (0.17, 0.23), (0.02, 0.08));
-        assert!(on_a_wall(&inner, &c).is_some());
-        assert!(on_a_wall(&plane_x(0.441, (0.17, 0.23), (0.02, 0.08)), &c).is_some());
-        // A ball of 3.7 cm radius on the floor, touching that wall: its
-        // visible surface is its own.
-        let touching = ball(Point3::new(0.432 - 0.037, 0.12, 0.045), 0.037);
-        assert!(on_a_wall(&touching, &c).is_none());
-        // In the middle of the basket, and out on the table.
-        assert!(on_a_wall(&ball(Point3::new(0.32, 0.12, 0.045), 0.037), &c).is_none());
-        assert!(on_a_wall(&plane_x(0.6, (0.0, 0.2), (0.0, 0.05)), &c).is_none());
-        assert!(on_a_wall(&[], &c).is_none());
-    }
-
-    #[test]
-    fn points_on_the_hand_are_the_robot_and_a_held_object_is_not() {
-        // Fingers down over (0.5, 0, 0.2): the TCP frame's z points down.
-        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-        let tcp = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.2), down);
-        let open = Proprioception {
-            tcp,
-            grasped: false,
-        };
-        // The hand body 7 cm above the TCP, seen from the side.
-        let body = plane_x(0.47, (-0.08, 0.08), (0.255, 0.29));
-        assert!(on_the_hand(&body, &open));
-        // Between the open fingers, and the same while they hold something
-        // (the held object's, not the robot's).
-        let between = ball(Point3::new(0.5, 0.0, 0.215), 0.02);
-        assert!(on_the_hand(&between, &open));
-        let closed = Proprioception { tcp, grasped: true };
-        assert!(!on_the_hand(&between, &closed));
-        assert!(on_the_hand(&body, &closed), "the body is the body");
-        // A ball on the table under the hand.
-        assert!(!on_the_hand(
-            &ball(Point3::new(0.5, 0.0, 0.037), 0.037),
-            &open
-        ));
-    }
-}

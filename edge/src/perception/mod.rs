@@ -14,6 +14,7 @@ pub mod assign;
 pub mod augment;
 pub mod cmr;
 pub mod estimator;
+pub mod fixtures;
 pub mod kdtree;
 pub mod mask;
 pub mod onnx;

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::perception::estimator::{Estimator, EstimatorParams, Proprioception, Seen};
-use proact_edge::perception::segment::{ErrorModel, FrameView, SimSegmenter, SimTruth};
+use proact_edge::perception::segment::{ErrorModel, FrameView, Segmenter, SimSegmenter, SimTruth};
 use proact_model::camera::Camera;
 use proact_model::{ik, panda};
 use proact_protocol::{Location, RobotId};
@@ -316,4 +316,59 @@ impl Rig {
             .expect("container");
         Vector3::new(c.center[0], c.center[1], 0.0)
     }
+}
+
+/// The scene of scenario `s` rendered once, standing still, and an
+/// estimator with `segmenter` stepped on it `frames` times at 15 fps;
+/// `each` sees the frame index, the estimator and its report after every
+/// step.
+pub fn watch_still<S: Segmenter>(
+    world: &World,
+    segmenter: S,
+    frames: u32,
+    each: impl FnMut(u32, &Estimator<S>, &proact_edge::perception::estimator::StepReport),
+) -> Estimator<S> {
+    watch_still_with(world, EstimatorParams::default(), segmenter, frames, each)
+}
+
+/// [`watch_still`] with the estimator's `params`.
+pub fn watch_still_with<S: Segmenter>(
+    world: &World,
+    params: EstimatorParams,
+    segmenter: S,
+    frames: u32,
+    mut each: impl FnMut(u32, &Estimator<S>, &proact_edge::perception::estimator::StepReport),
+) -> Estimator<S> {
+    let camera = Camera::default_tabletop();
+    let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;
+    let mut est = Estimator::new(params, segmenter, camera, containers);
+    let mut renderer = Renderer::new(camera, 0.0, 1);
+    let mut frame = Frame::new(camera.width, camera.height);
+    renderer.render(world, &mut frame);
+    let labels: HashMap<u32, &'static str> = world
+        .objects
+        .iter()
+        .map(|o| (o.uid, o.kind.label))
+        .collect();
+    let robot = Proprioception {
+        tcp: panda::tcp(&world.q),
+        grasped: false,
+    };
+    for k in 0..frames {
+        let view = FrameView {
+            width: frame.width,
+            height: frame.height,
+            rgb: &frame.rgb,
+            depth: &frame.depth,
+            sim: Some(SimTruth {
+                instance: &frame.instance,
+                labels: &labels,
+                region: None,
+                object_base: proact_sim::render::OBJECT_BASE,
+            }),
+        };
+        let report = est.step(&view, &robot, f64::from(k) / 15.0).expect("steps");
+        each(k, &est, &report);
+    }
+    est
 }
