@@ -138,3 +138,48 @@ fn a_release_tries_spots_apart_enough_to_leave_a_neighbour_pickable() {
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G7-0383, G7-0578 and G7-0939 (copies in tests/data): an object
+/// the camera lost behind a tall one the robot had stood in a basket — a
+/// tennis ball added on the table behind a sugar box (never reported, the
+/// goal missed), one put into a basket behind a mustard bottle (the same),
+/// a tennis ball on the table that two mustard bottles hid (its removal seen
+/// only when the arm picked at its place: a wasted pick). Release spots
+/// that hide the least from the camera, the objects about first, keep them
+/// in view: every disturbance reported, no action wasted.
+#[test]
+fn tall_objects_are_released_where_the_camera_keeps_its_view() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for name in ["G7-0383", "G7-0578", "G7-0939"] {
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/data/{name}.toml")),
+            dir.path().join(format!("{name}.toml")),
+        )
+        .expect("scenario copied");
+    }
+    let (report, _) = eval(dir.path());
+    for row in report["scenarios"].as_array().expect("scenarios") {
+        assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+        assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
+        assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
+    }
+}
+
+/// Generated G7-0755 (a copy in tests/data): a pick refused because an
+/// object that already stands in its target is in the way, which the
+/// builtin planner then moves aside within its basket. The truth refuses
+/// that pick for the same object, so moving it is what a perfect observer
+/// must do too: not a wasted action (docs/evaluation.md, `wasted_actions`).
+#[test]
+fn a_blocker_moved_aside_for_a_pick_the_truth_refuses_too_is_not_wasted() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/G7-0755.toml"),
+        dir.path().join("G7-0755.toml"),
+    )
+    .expect("scenario copied");
+    let (report, _) = eval(dir.path());
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
+}

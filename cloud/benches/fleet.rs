@@ -228,6 +228,8 @@ async fn main() {
     }
     handle.shutdown().await;
 
+    planner_process(&keys, duration).await;
+
     // A 1 s "VLM" with a cap of C calls in flight.
     let cap = 8;
     let backend = Arc::new(ScriptedBackend::optimal(Duration::from_secs(1), cap));
@@ -330,6 +332,130 @@ async fn main() {
         rates.push(rate);
     }
     println!("\n3 instances / 1: {:.2}×", rates[1] / rates[0]);
+}
+
+/// CPU seconds (user + system, every thread) that process `pid` has used,
+/// from /proc (Linux; `USER_HZ` is 100 on every Linux ABI).
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // The command name is in parentheses and may hold spaces: count after it.
+    let after = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|f| f.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 here.
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// `robots` robots each asking every `robots / rate` seconds (staggered),
+/// the next request once the previous one is answered and its time has
+/// come: an open loop at `rate` requests per second while the planner keeps
+/// up. (ok replies, seconds, their latencies in ms).
+async fn paced(
+    client: &Arc<zenoh::Session>,
+    keys: &KeySpace,
+    robots: usize,
+    rate: f64,
+    duration: Duration,
+) -> (usize, f64, Vec<f64>) {
+    let period = Duration::from_secs_f64(robots as f64 / rate);
+    let started = tokio::time::Instant::now();
+    let deadline = started + duration;
+    let mut tasks = Vec::new();
+    for r in 0..robots {
+        let client = client.clone();
+        let keys = keys.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut lat = Vec::new();
+            let mut next = started + period.mul_f64(r as f64 / robots as f64);
+            let mut seq = 1;
+            while next < deadline {
+                tokio::time::sleep_until(next).await;
+                let req = robot_request(20_000 + r, seq);
+                let t = Instant::now();
+                let reply: PlanReply = decode(
+                    &get(
+                        &client,
+                        &keys.planner_plan(&req.robot),
+                        encode(&req).expect("e"),
+                    )
+                    .await,
+                )
+                .expect("reply");
+                if reply.status == ReplyStatus::Ok {
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                seq += 1;
+                next += period;
+            }
+            lat
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.expect("joined"));
+    }
+    (all.len(), started.elapsed().as_secs_f64(), all)
+}
+
+/// The planner as a site deploys it: `proact-cloud` in its own process
+/// (router mode, builtin backend, dedup off as above), the robots' clients
+/// in this one. Besides the robots' view (throughput, latency), the
+/// planner process's own CPU time per request: what one request costs the
+/// planner host, Zenoh's side of the query included, with nothing of the
+/// clients' work in it — the figure that sizes a planner host whose robots
+/// are elsewhere (`capacity` = its cores / that cost).
+async fn planner_process(keys: &KeySpace, duration: Duration) {
+    let port = free_port();
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/cloud.toml");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_proact-cloud"))
+        .args(["--config", config])
+        .args(["--set", "zenoh.mode=router"])
+        .args(["--set", &format!("zenoh.listen=[\"tcp/127.0.0.1:{port}\"]")])
+        .args(["--set", "planner.instance=bench-process"])
+        .args(["--set", "planner.metrics_listen=\"\""])
+        .args(["--set", "planner.scheduler.dedup_ttl_ms=0"])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("proact-cloud starts");
+    let client = Arc::new(session(None, Some(port)).await);
+    wait_for_planner(&client, keys).await;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+    println!("## Builtin backend, `proact-cloud` in its own process\n");
+    println!(
+        "| robots | load | requests | req/s | p50 ms | p99 ms | planner CPU µs/request | \
+         capacity on {cores} cores, req/s |\n|---|---|---|---|---|---|---|---|"
+    );
+    let row =
+        |robots: usize, load: String, (count, secs, mut all): (usize, f64, Vec<f64>), cpu: f64| {
+            let us = cpu * 1e6 / count.max(1) as f64;
+            println!(
+                "| {robots} | {load} | {count} | {:.0} | {:.2} | {:.2} | {us:.1} | {:.0} |",
+                count as f64 / secs,
+                percentile(&mut all, 0.5),
+                percentile(&mut all, 0.99),
+                cores * 1e6 / us
+            );
+        };
+    for robots in [1usize, 100, 1000] {
+        let before = cpu_seconds(child.id());
+        let run = closed_loop(&client, keys, robots, duration).await;
+        let cpu = cpu_seconds(child.id()) - before;
+        row(robots, "closed loop".into(), run, cpu);
+    }
+    for rate in [2_000.0, 5_000.0, 10_000.0] {
+        let before = cpu_seconds(child.id());
+        let run = paced(&client, keys, 1000, rate, duration).await;
+        let cpu = cpu_seconds(child.id()) - before;
+        row(1000, format!("{rate:.0} req/s offered"), run, cpu);
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    println!();
 }
 
 /// `robots` robots, each with its presence token, ask once each through a

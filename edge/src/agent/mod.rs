@@ -272,6 +272,8 @@ impl Agent {
     /// An agent for `workcell` with `segmenter` behind its estimator.
     pub fn new(cfg: AgentConfig, workcell: &Workcell, segmenter: Box<dyn Segmenter>) -> Self {
         let camera = workcell.camera.camera(cfg.camera);
+        let mut motion = cfg.motion;
+        motion.camera_eye = Some(camera.base_from_camera.translation.vector.into());
         let estimator = Estimator::new(
             cfg.perception,
             segmenter,
@@ -281,7 +283,7 @@ impl Agent {
         Self {
             estimator,
             monitor: Monitor::new(cfg.monitor),
-            planner: motion::Planner::new(cfg.motion),
+            planner: motion::Planner::new(motion),
             workcell: workcell.clone(),
             goal: None,
             new_goal: false,

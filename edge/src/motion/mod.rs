@@ -54,6 +54,11 @@ pub struct MotionParams {
     /// How far the links keep from a perceived object's convex hull,
     /// metres ([`LINK_MARGIN`](crate::collision::LINK_MARGIN) by default).
     pub link_margin: f64,
+    /// Where the camera that watches the table is, base frame: a release
+    /// spot that would hide table from it is avoided where another as good
+    /// does not (`placement::release_spots`). `None`: not weighed. The
+    /// agent sets it from its work cell's camera.
+    pub camera_eye: Option<[f64; 3]>,
 }
 
 impl Default for MotionParams {
@@ -65,6 +70,7 @@ impl Default for MotionParams {
             clearance: 0.05,
             pose_tolerance: 0.004,
             link_margin: crate::collision::LINK_MARGIN,
+            camera_eye: None,
         }
     }
 }

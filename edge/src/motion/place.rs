@@ -123,7 +123,8 @@ impl Planner {
             up,
             beside,
         };
-        let spots = release_spots(state, target, label, transit);
+        let eye = self.params.camera_eye.map(Vector3::from);
+        let spots = release_spots(state, target, label, transit, eye.as_ref());
         let checked = spots.len() > 1 && held_obj.is_some();
         let mut first_error = None;
         let mut fallback: Option<(usize, Motion)> = None;

@@ -62,6 +62,9 @@ struct Score {
     wasted_by: Vec<(Option<u32>, bool)>,
     /// Set when the agent finished: the goal in force holds in the truth.
     success: Option<bool>,
+    /// The latest pick refused for an object in the way: the true objects
+    /// of the pick and of the obstacle its reason names.
+    refused: Option<(u32, u32)>,
 }
 
 /// One simulated robot cell with its edge agent.
@@ -312,9 +315,29 @@ impl SimRig {
                 // An action that ends before a progress its disturbances
                 // wait for (stopped, failed) ends their moment too: the
                 // person acts during that action either way.
-                EventBody::ActionFinished { step, .. }
-                | EventBody::ActionAborted { step, .. }
-                | EventBody::ActionFailed { step, .. } => self.world.set_action(*step, 1.0),
+                EventBody::ActionFinished { step, .. } | EventBody::ActionAborted { step, .. } => {
+                    self.world.set_action(*step, 1.0)
+                }
+                EventBody::ActionFailed {
+                    step,
+                    action,
+                    reason,
+                } => {
+                    let failure = proact_protocol::ActionFailure {
+                        action: action.clone(),
+                        reason: reason.clone(),
+                    };
+                    if let (Action::Pick { object }, Some(by), Some(state)) =
+                        (action, failure.obstacle(), self.agent.latest_state())
+                        && let (Some(y), Some(x)) = (
+                            truth_of(&self.world, state, *object),
+                            truth_of(&self.world, state, by),
+                        )
+                    {
+                        self.score.refused = Some((y, x));
+                    }
+                    self.world.set_action(*step, 1.0);
+                }
                 EventBody::EpisodeFinished { .. } => {
                     self.score.success = Some(self.world.goal_reached());
                     let misplaced = self.world.misplaced();
@@ -362,13 +385,55 @@ impl SimRig {
         let wasted = match action {
             Action::Pick { .. } => {
                 let in_target = matches!(o.at, Where::In(i) if Some(&self.world.containers[i].id) == target.as_ref());
-                in_target || target.is_none()
+                (in_target || target.is_none()) && !self.blocks_in_truth(uid)
             }
             Action::Place { target: t, .. } => {
                 self.world.held() != Some(uid) || target.as_ref() != Some(t)
             }
         };
         wasted.then_some(Some(uid))
+    }
+}
+
+impl SimRig {
+    /// Whether the true object `x`, which the goal leaves where it is, is
+    /// moved out of the way of a pick that was refused for it and that
+    /// the truth refuses for it too: the motion planner, asked for that
+    /// pick from the true state and the arm's joints now, names `x` in the
+    /// way. Moving it aside is then the least a perfect observer must do
+    /// as well, not a wasted action (generated G7-0099: a tennis ball that
+    /// a goal change sends elsewhere, let go in a full basket between a
+    /// mustard bottle and a sugar box that the wrist hits on every way
+    /// down). Where only the perceived poses put `x` in the way, the pick
+    /// stays wasted.
+    fn blocks_in_truth(&self, x: u32) -> bool {
+        let Some((y, by)) = self.score.refused else {
+            return false;
+        };
+        if by != x || self.world.held().is_some() {
+            return false;
+        }
+        let truth = self
+            .world
+            .truth(&self.agent.config().robot, self.world.tick);
+        match crate::motion::Planner::new(self.cfg.motion).pick(&self.world.q, &truth, y) {
+            Err(crate::motion::MotionError::Collision { hit, .. }) => {
+                let blocks = proact_protocol::ActionFailure {
+                    action: Action::Pick { object: y },
+                    reason: hit.clone(),
+                }
+                .obstacle()
+                    == Some(x);
+                if blocks {
+                    tracing::debug!(
+                        "object #{x} is moved out of the way of #{y}, whose pick the truth \
+                         refuses too ({hit}): not wasted"
+                    );
+                }
+                blocks
+            }
+            _ => false,
+        }
     }
 }
 

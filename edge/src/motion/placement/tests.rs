@@ -41,7 +41,7 @@ fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
             confidence: 1.0,
         });
         state.gripper.holding = Some(id);
-        let spot = release_spots(&state, &target, label, 0.3)[0];
+        let spot = release_spots(&state, &target, label, 0.3, None)[0];
         let (at, turn) = (spot.at, spot.turn.to_degrees());
         let rest = WALL + half_height(label);
         let o = state.objects.last_mut().expect("just pushed");
@@ -141,7 +141,7 @@ fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
     let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.14, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 90.0);
-    let spot = release_spots(&state, &target, "banana", 0.3)[0];
+    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
         "turned by {}",
@@ -173,7 +173,7 @@ fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
     let (q, mut state) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 0.0);
-    let spot = release_spots(&state, &target, "banana", 0.3)[0];
+    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
         "turned by {:.1}°",
@@ -215,7 +215,7 @@ fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
         });
     }
     hold(&mut state, &q, 3, "banana", -70.0);
-    let spot = release_spots(&state, &target, "banana", 0.3)[0];
+    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
     let lies = proact_model::panda::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
     assert!(
         lies.abs() < 1e-6,
@@ -250,7 +250,7 @@ fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         confidence: 1.0,
     });
     state.gripper.holding = Some(1);
-    let at = release_spots(&state, &target, "tennis_ball", 0.3)[0].at;
+    let at = release_spots(&state, &target, "tennis_ball", 0.3, None)[0].at;
     assert!(
         (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
         "{at:?}"
@@ -265,7 +265,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
     // dropped onto the banana, which could not be picked again.
     let mut state: EnvState = serde_json::from_str(r#"{"v":1,"robot":"r1","seq":302,"stamp_ms":20000,"objects":[{"id":1,"label":"apple","pose":{"p":[0.525018042179101,0.38604829956563985,0.045432705128551513],"q":[0.040674641530654185,-0.12788143619512787,-0.0966996114563458,0.9862256825682525]},"location":"white_basket","confidence":0.9206066},{"id":2,"label":"tennis_ball","pose":{"p":[0.5543626564674953,-0.14635175078273027,0.040616974332170076],"q":[-0.026099132391761204,-0.14093936809440602,-0.27683383331954237,0.9501673318627382]},"location":"red_basket","confidence":0.923164},{"id":3,"label":"banana","pose":{"p":[0.6248586762658053,0.1651575251291605,0.2991146271731645],"q":[-0.0036745048032902168,0.0013074976320267846,-0.4619906294373693,0.8868762296828436]},"location":"gripper","confidence":0.91740423}],"containers":[{"id":"red_basket","label":"basket","min":[0.45899999999999996,-0.192,0.0],"max":[0.749,0.0020000000000000018,0.101]},{"id":"white_basket","label":"basket","min":[0.4745,0.28450000000000003,0.0],"max":[0.7195,0.5215000000000001,0.081]},{"id":"green_basket","label":"basket","min":[0.3445,-0.5415,0.0],"max":[0.5954999999999999,-0.3005,0.116]}],"gripper":{"holding":3}}"#).expect("state");
     let target = state.container("white_basket").expect("basket").clone();
-    let banana = release_spots(&state, &target, "banana", 0.3)[0];
+    let banana = release_spots(&state, &target, "banana", 0.3, None)[0];
     let_go(
         &mut state,
         &target,
@@ -280,7 +280,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
         .expect("ball");
     ball.location = Location::Gripper;
     state.gripper.holding = Some(ball.id);
-    let spot = release_spots(&state, &target, "tennis_ball", 0.3)[0];
+    let spot = release_spots(&state, &target, "tennis_ball", 0.3, None)[0];
     assert!(
         proact_model::reach::reachable(spot.at.x, spot.at.y, 0.3),
         "the ball goes to ({:.3}, {:.3}), beyond the hand",
@@ -368,10 +368,10 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
         confidence: 1.0,
     });
     hold(&mut state, &q, 2, "tennis_ball", 0.0);
-    let first = release_spots(&state, &target, "tennis_ball", 0.3)[0];
+    let first = release_spots(&state, &target, "tennis_ball", 0.3, None)[0];
     let_go(&mut state, &target, &first, 0.0);
     hold(&mut state, &q, 3, "cube", 0.0);
-    let spots = release_spots(&state, &target, "cube", 0.3);
+    let spots = release_spots(&state, &target, "cube", 0.3, None);
     assert!(spots.len() > 1, "alternatives offered: {spots:?}");
     // The first spot spoils the cube's own pick.
     let mut there = state.clone();
@@ -411,4 +411,79 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
             );
         }
     }
+}
+
+/// [`Floor::hides`] for `label` standing upright at `(x, y)` in the basket
+/// of `state`, seen from `eye`.
+fn hidden_at(state: &EnvState, label: &str, x: f64, y: f64, eye: [f64; 3]) -> f64 {
+    let target = state.containers[0].clone();
+    let floor = Floor::new(state, &target, 1.0);
+    let item = floor
+        .item(label, &UnitQuaternion::identity())
+        .moved_to(Vector2::new(x, y));
+    floor.hides(&item, &Vector3::from(eye), &target)
+}
+
+#[test]
+fn what_a_tall_object_hides_from_the_camera_and_what_it_does_not() {
+    let (_, state) = empty_basket([0.5, 0.0], [0.3, 0.26, 0.1]);
+    // The default camera: in front of the table, 0.95 m up.
+    let eye = [1.2, 0.0, 0.95];
+    for x in [0.40, 0.5, 0.6] {
+        // A mustard bottle (19 cm, above the 10 cm rim) hides more than
+        // two small objects' worth of floor or table wherever it stands.
+        let bottle = hidden_at(&state, "mustard_bottle", x, 0.0, eye);
+        assert!(bottle > 2.0 * HIDDEN_STEP, "x {x}: {bottle}");
+        // A 5 cm cube hides less than a cube's footprint.
+        let cube = hidden_at(&state, "cube", x, 0.0, eye);
+        assert!(cube < HIDDEN_STEP, "x {x}: {cube}");
+        // Seen from straight above, nothing beyond its own footprint.
+        let above = hidden_at(&state, "mustard_bottle", x, 0.0, [x, 0.0, 1.5]);
+        assert!(above < 1e-9, "x {x}: {above}");
+    }
+    // Seen from higher up the same camera line, the shadow is shorter.
+    let high = hidden_at(&state, "mustard_bottle", 0.6, 0.0, [1.2, 0.0, 1.6]);
+    assert!(high < hidden_at(&state, "mustard_bottle", 0.6, 0.0, eye));
+}
+
+#[test]
+fn a_tall_object_is_released_where_it_hides_the_least_from_the_camera() {
+    // A cube at the basket's far side: by room alone the bottle goes to
+    // the near side, farthest from it, where its shadow covers the floor
+    // between them.
+    let (_, mut state) = empty_basket([0.5, 0.0], [0.3, 0.26, 0.1]);
+    let target = state.containers[0].clone();
+    state.objects.push(Object {
+        id: 1,
+        label: "cube".into(),
+        pose: pose([0.40, 0.0, WALL + 0.025], 0.0),
+        location: Location::Container(target.id.clone()),
+        confidence: 1.0,
+    });
+    state.objects.push(Object {
+        id: 2,
+        label: "mustard_bottle".into(),
+        pose: pose([0.4, 0.3, 0.3], 0.0),
+        location: Location::Gripper,
+        confidence: 1.0,
+    });
+    state.gripper.holding = Some(2);
+    let eye = Vector3::new(1.2, 0.0, 0.95);
+    let blind = release_spots(&state, &target, "mustard_bottle", 0.3, None)[0].at;
+    let seeing = release_spots(&state, &target, "mustard_bottle", 0.3, Some(&eye))[0].at;
+    state.objects.truncate(1);
+    let (h_blind, h_seeing) = (
+        hidden_at(&state, "mustard_bottle", blind.x, blind.y, eye.into()),
+        hidden_at(&state, "mustard_bottle", seeing.x, seeing.y, eye.into()),
+    );
+    assert!(
+        h_seeing + HIDDEN_STEP / 2.0 <= h_blind,
+        "at ({:.3}, {:.3}) {:.0} cm² hidden, by room alone ({:.3}, {:.3}) {:.0} cm²",
+        seeing.x,
+        seeing.y,
+        h_seeing * 1e4,
+        blind.x,
+        blind.y,
+        h_blind * 1e4
+    );
 }
