@@ -67,10 +67,26 @@ pub struct FleetReport {
     /// fleet started): e.g. how fast a pool recovered from a killed
     /// instance.
     pub reply_wait_by_second: Vec<SecondWaits>,
+    /// Robots whose planner instance went away (killed, or the pool moved
+    /// them): from the moment their link saw its owner token go (or the
+    /// request's first send, if later) to their next answer. `None`: no
+    /// robot lost its instance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failover: Option<Failover>,
     pub wall_s: f64,
     /// With `--soak`: the process's resident memory over the run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub soak: Option<SoakReport>,
+}
+
+/// [`FleetReport::failover`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Failover {
+    /// Robots that lost their instance at least once.
+    pub robots: usize,
+    /// Losses followed by an answer (one robot may lose twice).
+    pub answers: usize,
+    pub wait_ms: proact_protocol::Latency,
 }
 
 /// Answers that came within one second of the run.
@@ -121,8 +137,8 @@ pub struct Options {
 /// A link that counts what goes through it: requests by (episode, seq),
 /// re-sent copies, replies, and `planner_unreachable` events.
 #[derive(Debug)]
-struct Counted<L> {
-    inner: L,
+struct Counted {
+    inner: ZenohLink,
     episode: u32,
     open: std::collections::BTreeSet<(u32, u64)>,
     newest: Option<(u32, u64)>,
@@ -134,9 +150,48 @@ struct Counted<L> {
     resent: u64,
     replies: u64,
     unreachable: u64,
+    /// The pool instance that owned this robot when last looked at.
+    owner: Option<proact_protocol::InstanceId>,
+    /// Since when the robot has been without the instance that owned it
+    /// (it died, or the pool moved the robot), until its next answer.
+    lost: Option<Instant>,
+    /// For each such loss: ms from the loss (or the request's first send,
+    /// if later) to the next answer.
+    failovers: Vec<f64>,
 }
 
-impl<L: PlanLink> PlanLink for Counted<L> {
+impl Counted {
+    fn new(inner: ZenohLink) -> Self {
+        Self {
+            inner,
+            episode: 0,
+            open: Default::default(),
+            newest: None,
+            sent: Default::default(),
+            waits: Vec::new(),
+            requests: 0,
+            resent: 0,
+            replies: 0,
+            unreachable: 0,
+            owner: None,
+            lost: None,
+            failovers: Vec::new(),
+        }
+    }
+
+    /// Notes when the owning instance goes away.
+    fn watch_owner(&mut self) {
+        let now = self.inner.planner_owner();
+        if self.owner.is_some() && now != self.owner && self.lost.is_none() {
+            self.lost = Some(Instant::now());
+        }
+        if now.is_some() {
+            self.owner = now;
+        }
+    }
+}
+
+impl PlanLink for Counted {
     fn request(&mut self, req: &proact_protocol::PlanRequest) {
         // Sequence numbers grow within an episode: one not above the
         // newest seen is a re-sent copy (answered already or not).
@@ -153,6 +208,7 @@ impl<L: PlanLink> PlanLink for Counted<L> {
     }
 
     fn poll(&mut self) -> Option<proact_protocol::PlanReply> {
+        self.watch_owner();
         let r = self.inner.poll()?;
         self.replies += 1;
         let key = (self.episode, r.seq);
@@ -160,8 +216,13 @@ impl<L: PlanLink> PlanLink for Counted<L> {
         if r.status != proact_protocol::ReplyStatus::Superseded
             && let Some(t) = self.sent.remove(&key)
         {
-            self.waits
-                .push((Instant::now(), t.elapsed().as_secs_f64() * 1e3));
+            let now = Instant::now();
+            self.waits.push((now, t.elapsed().as_secs_f64() * 1e3));
+            if let Some(lost) = self.lost.take() {
+                let from = lost.max(t);
+                self.failovers
+                    .push(now.duration_since(from).as_secs_f64() * 1e3);
+            }
         }
         Some(r)
     }
@@ -183,7 +244,7 @@ impl<L: PlanLink> PlanLink for Counted<L> {
     }
 
     fn planners_alive(&self) -> Option<usize> {
-        self.inner.planners_alive()
+        PlanLink::planners_alive(&self.inner)
     }
 
     fn wants_images(&self) -> bool {
@@ -307,18 +368,7 @@ pub fn run(
         let soak_until = opts.soak.map(|d| started + d);
         let ground_truth = opts.ground_truth;
         handles.push(std::thread::spawn(move || {
-            let mut link = Counted {
-                inner: link,
-                episode: 0,
-                open: std::collections::BTreeSet::new(),
-                newest: None,
-                sent: std::collections::BTreeMap::new(),
-                waits: Vec::new(),
-                requests: 0,
-                resent: 0,
-                replies: 0,
-                unreachable: 0,
-            };
+            let mut link = Counted::new(link);
             let mut total = RobotResult {
                 robot: robot.to_string(),
                 scenario: scenarios[0].name.clone(),
@@ -384,7 +434,8 @@ pub fn run(
             total.planner_unreachable = link.unreachable;
             link.inner.stop();
             let waits = std::mem::take(&mut link.waits);
-            (total, s, waits)
+            let failovers = std::mem::take(&mut link.failovers);
+            (total, s, waits, failovers)
         }));
     }
     let all_started = started.elapsed().as_secs_f64();
@@ -409,9 +460,13 @@ pub fn run(
     let mut results = Vec::new();
     let mut sessions = Vec::new();
     let mut waits: Vec<(f64, String, f64)> = Vec::new();
+    let mut failovers = Vec::new();
+    let mut failover_robots = 0;
     for h in handles {
         match h.join() {
-            Ok((r, s, w)) => {
+            Ok((r, s, w, f)) => {
+                failover_robots += usize::from(!f.is_empty());
+                failovers.extend(f);
                 waits.extend(
                     w.into_iter().map(|(t, ms)| {
                         (t.duration_since(started).as_secs_f64(), r.robot.clone(), ms)
@@ -431,6 +486,12 @@ pub fn run(
     planners.sort_by(|a, b| a.instance.cmp(&b.instance));
     let planner = planners.first().cloned();
     let reply_wait_ms = proact_protocol::Latency::of_samples(waits.iter().map(|w| w.2).collect());
+    let failover =
+        proact_protocol::Latency::of_samples(failovers.clone()).map(|wait_ms| Failover {
+            robots: failover_robots,
+            answers: failovers.len(),
+            wait_ms,
+        });
     let mut by_second: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
     for (t, _, ms) in &waits {
         by_second.entry(*t as u32).or_default().push(*ms);
@@ -482,6 +543,7 @@ pub fn run(
         reply_wait_ms,
         slowest_replies: waits,
         reply_wait_by_second,
+        failover,
         wall_s: wall.as_secs_f64(),
         soak,
     })
@@ -566,6 +628,14 @@ pub fn summary(r: &FleetReport) -> String {
             s,
             "request to answer: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
             w.p50, w.p99, w.max
+        );
+    }
+    if let Some(f) = &r.failover {
+        let _ = writeln!(
+            s,
+            "{} robots lost their planner instance: loss to next answer p50 {:.1} ms, \
+             p99 {:.1} ms, max {:.1} ms ({} answers)",
+            f.robots, f.wait_ms.p50, f.wait_ms.p99, f.wait_ms.max, f.answers
         );
     }
     s

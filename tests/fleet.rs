@@ -327,4 +327,17 @@ fn a_fleet_spreads_over_a_pool_of_planner_processes_and_survives_one_s_death() {
             .is_some_and(|ms| ms > 2000.0 && ms < 4500.0),
         "{v}"
     );
+    // The report's failover figure: pool-c's robots (3 of the 9) saw their
+    // owner go, and each had its next answer a think time after that
+    // moment, as above, not after a query timeout.
+    let f = &v["failover"];
+    assert!(
+        f["robots"].as_u64().is_some_and(|n| (3..=9).contains(&n)),
+        "{f}"
+    );
+    assert!(f["answers"].as_u64() >= f["robots"].as_u64(), "{f}");
+    assert!(
+        f["wait_ms"]["max"].as_f64().is_some_and(|ms| ms < 4500.0),
+        "{f}"
+    );
 }

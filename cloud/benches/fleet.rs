@@ -447,7 +447,7 @@ async fn planner_process(keys: &KeySpace, duration: Duration) {
         let cpu = cpu_seconds(child.id()) - before;
         row(robots, "closed loop".into(), run, cpu);
     }
-    for rate in [2_000.0, 5_000.0, 10_000.0] {
+    for rate in [2_000.0, 5_000.0, 10_000.0, 20_000.0, 30_000.0] {
         let before = cpu_seconds(child.id());
         let run = paced(&client, keys, 1000, rate, duration).await;
         let cpu = cpu_seconds(child.id()) - before;

@@ -38,7 +38,16 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(ik::solve(&far, &w.q).expect("reachable")))
     });
 
-    let planner = Planner::default();
+    // As the agent plans: release spots weigh what they hide from the
+    // work cell's camera.
+    let eye = proact_model::camera::Camera::default_tabletop()
+        .base_from_camera
+        .translation
+        .vector;
+    let planner = Planner::new(proact_edge::motion::MotionParams {
+        camera_eye: Some(eye.into()),
+        ..Default::default()
+    });
     let cube = state.objects[0].id;
     c.bench_function("pick motion plan with collision checks", |b| {
         b.iter(|| black_box(planner.pick(&w.q, &state, cube).expect("plans")))
@@ -115,6 +124,45 @@ fn bench(c: &mut Criterion) {
             black_box(
                 planner
                     .place(&pick.end, &crowded, "cube", hang_of("cube"), &bin)
+                    .expect("plans"),
+            )
+        })
+    });
+    // The same with a mustard bottle in the hand: taller than the rim, so
+    // every spot of the first rank casts its lines of sight.
+    let mut tall = crowded.clone();
+    tall.objects[0].label = "mustard_bottle".into();
+    tall.objects[0].pose.p[2] = tcp.z + 0.03 - 0.095;
+    c.bench_function(
+        "place a mustard bottle into a basket holding three objects",
+        |b| {
+            b.iter(|| {
+                black_box(
+                    planner
+                        .place(
+                            &pick.end,
+                            &tall,
+                            "mustard_bottle",
+                            hang_of("mustard_bottle"),
+                            &bin,
+                        )
+                        .expect("plans"),
+                )
+            })
+        },
+    );
+    let blind = Planner::default();
+    c.bench_function("the same, the camera not weighed", |b| {
+        b.iter(|| {
+            black_box(
+                blind
+                    .place(
+                        &pick.end,
+                        &tall,
+                        "mustard_bottle",
+                        hang_of("mustard_bottle"),
+                        &bin,
+                    )
                     .expect("plans"),
             )
         })
