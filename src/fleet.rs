@@ -345,7 +345,15 @@ pub fn run(
     for i in 0..robots {
         let robot =
             RobotId::new(format!("r{}", i + 1)).map_err(|e| anyhow::anyhow!("robot id: {e}"))?;
-        let s = rt.block_on(crate::loopback_session("[]", &endpoint))?;
+        // Against a deployed planner's router, each robot is a client of
+        // it, as an edge agent on a site is (config/zenoh/client.json5),
+        // without shared memory (`session_as`).
+        let mode = if opts.planner_at.is_some() {
+            "client"
+        } else {
+            "peer"
+        };
+        let s = rt.block_on(crate::session_as(mode, "[]", &endpoint))?;
         let mut edge = config.edge.clone();
         edge.robot = robot.clone();
         edge.sim.seed = edge.sim.seed.wrapping_add(i as u64);

@@ -92,12 +92,25 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 /// A Zenoh peer session on loopback (multicast scouting off) listening on
 /// and connecting to the given JSON endpoint lists.
 async fn loopback_session(listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> {
+    session_as("peer", listen, connect).await
+}
+
+/// [`loopback_session`] in Zenoh mode `mode` ("peer" or "client").
+async fn session_as(mode: &str, listen: &str, connect: &str) -> anyhow::Result<zenoh::Session> {
     let mut cfg = zenoh::Config::default();
     let mut set = |k: &str, v: &str| {
         cfg.insert_json5(k, v)
             .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))
     };
-    set("mode", "\"peer\"")?;
+    set("mode", &format!("\"{mode}\""))?;
+    if mode == "client" {
+        // Simulated robots on the router's host would each map a shared
+        // memory segment into the router, which refuses new transports
+        // past ~350 of them (zenoh 1.10: "close GENERIC in response to an
+        // OpenSyn"); a site's robots are on other hosts, where no memory is
+        // shared anyway.
+        set("transport/shared_memory/enabled", "false")?;
+    }
     set("listen/endpoints", listen)?;
     set("connect/endpoints", connect)?;
     set("scouting/multicast/enabled", "false")?;
