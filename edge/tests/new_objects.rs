@@ -101,13 +101,15 @@ fn first_label_wrong(
 }
 
 #[test]
-fn an_object_first_taken_for_a_look_alike_is_estimated_again_as_what_it_is() {
-    // Generated noisy S2 (seed 16): a cube first detected as a sugar box
-    // got the sugar box's pose — its top at the cube's, 3.8 cm into the
-    // table (nothing plausible fits a 17.5 cm box to a cube's points);
-    // when the votes turned to cube the mask had not moved, the pose was
-    // not estimated again, and every pick of the "cube" 3.8 cm under the
-    // table was refused: "the fingers would hit the table", four times.
+fn an_object_taken_for_a_look_alike_that_would_stand_in_the_table_is_no_object() {
+    // Noisy S2 (seed 16): a cube first detected as a sugar box got the
+    // sugar box's pose — its top at the cube's, 3.8 cm into the table
+    // (nothing plausible fits a 17.5 cm box to a cube's points) — and every
+    // pick of it was refused: "the fingers would hit the table". Noisy S2
+    // (seed 8): the tracked cube read as a sugar box for a frame became a
+    // second object 3.8 cm into the table beside it, in the fingers' way of
+    // every pick of the cube. A fit that far into the table is no object:
+    // the cube is found as the cube it is once its label reads so.
     let world = one_object("cube", [0.33, 0.14], 20.0);
     let truth = world.objects[0].pose;
     let segmenter = first_label_wrong(
@@ -115,12 +117,16 @@ fn an_object_first_taken_for_a_look_alike_is_estimated_again_as_what_it_is() {
         3,
         "sugar_box",
     );
-    let mut first_pose = None;
     let est = watch_still(&world, segmenter, 30, |k, est, _| {
         if k == 2 {
-            assert_eq!(est.tracks().len(), 1);
-            assert_eq!(est.tracks()[0].label(), "sugar_box");
-            first_pose = Some(est.tracks()[0].pose);
+            assert!(
+                est.tracks().is_empty(),
+                "a sugar box fitted into the table was taken for an object: {:?}",
+                est.tracks()
+                    .iter()
+                    .map(|t| (t.label(), t.pose.translation.vector))
+                    .collect::<Vec<_>>()
+            );
         }
     });
     assert_eq!(est.tracks().len(), 1);
@@ -130,9 +136,8 @@ fn an_object_first_taken_for_a_look_alike_is_estimated_again_as_what_it_is() {
     let (dp, _) = pose::pose_error(&model, &t.pose, &truth);
     assert!(
         dp < 0.01,
-        "the cube is believed {dp:.3} m from where it stands: at {:?} (as a sugar box: {:?})",
-        t.pose.translation.vector,
-        first_pose.map(|p| p.translation.vector)
+        "the cube is believed {dp:.3} m from where it stands: at {:?}",
+        t.pose.translation.vector
     );
 }
 
@@ -272,7 +277,9 @@ fn a_look_alike_label_on_a_tracked_object_that_depth_still_shows_is_no_new_objec
 fn the_initial_scene_waits_for_labels_that_agree_within_three_times_its_frames() {
     // Noisy S7 (seed 100): a cube taken for a sugar box in two of its
     // first three detections went into the initial plan as a sugar box
-    // fitted 3 cm into the table; its first pick was wasted.
+    // fitted 3 cm into the table; its first pick was wasted. (A fit that
+    // far into the table is no object now: played here by a look-alike
+    // that rests on the table, a ball.)
     let world = a_cube();
     let settled = |wrong_first: u64, flicker: bool| {
         let seg = Edited::new(
@@ -280,7 +287,7 @@ fn the_initial_scene_waits_for_labels_that_agree_within_three_times_its_frames()
             move |k, out: &mut Vec<Detection>| {
                 for d in out.iter_mut().filter(|d| d.label == "cube") {
                     if k < wrong_first || flicker && k % 2 == 1 {
-                        d.label = "sugar_box".into();
+                        d.label = "tennis_ball".into();
                     }
                     d.score = 0.9;
                 }

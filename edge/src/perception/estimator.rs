@@ -561,6 +561,29 @@ impl<S: Segmenter> Estimator<S> {
                     continue;
                 };
                 report.icp_runs += 1;
+                // Nothing stands in the table: a fit reaching more than
+                // [`BELOW_TABLE_M`] below it (none resting anywhere fitted
+                // the points) is a detection of something else — under
+                // label noise, a cube read as a sugar box, fitted 3.8 cm
+                // into the table beside the cube's own track (S2), found
+                // in the fingers' way of every pick of the cube.
+                // (A ball's box turns with its arbitrary orientation: it
+                // reaches its radius below its centre.)
+                let below = if model.rotation_free {
+                    model.half_height
+                } else {
+                    model.reach_below(&fit.pose.rotation)
+                };
+                let bottom = fit.pose.translation.vector.z - below;
+                if !in_hand && bottom < -BELOW_TABLE_M {
+                    tracing::debug!(
+                        "a {} ({:.2}) fitted {:.3} m into the table: no object",
+                        o.det.label,
+                        o.det.score,
+                        -bottom
+                    );
+                    continue;
+                }
                 // Where depth calls the fitted object's place empty, the
                 // removal test would take it away again a quarter-second
                 // later and the same detection bring it back: a detection
@@ -975,3 +998,8 @@ const HELD_MARGIN_M: f64 = 0.03;
 /// How far outside an object's box the TCP may be for a fit to have it
 /// between the fingers (the pads close on its faces, the TCP between them).
 const IN_HAND_M: f64 = 0.01;
+
+/// How far into the table (z = 0) a new object's fitted box may reach:
+/// more than a fit's error on a partial view, less than any object's
+/// half extent.
+const BELOW_TABLE_M: f64 = 0.02;
