@@ -60,6 +60,20 @@ fn eval(dir: &Path) -> (Value, String) {
     (report, String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
+/// [`eval`] over copies of the scenario files `names` of tests/data: its
+/// JSON report.
+fn eval_data(names: &[&str]) -> Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for name in names {
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/data/{name}.toml")),
+            dir.path().join(format!("{name}.toml")),
+        )
+        .expect("scenario copied");
+    }
+    eval(dir.path()).0
+}
+
 #[test]
 fn generated_scenarios_reach_their_goals_without_wasted_actions() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -127,13 +141,7 @@ fn generated_scenarios_reach_their_goals_without_wasted_actions() {
 /// leaves the ball pickable.
 #[test]
 fn a_release_tries_spots_apart_enough_to_leave_a_neighbour_pickable() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/G7-0692.toml"),
-        dir.path().join("G7-0692.toml"),
-    )
-    .expect("scenario copied");
-    let (report, _) = eval(dir.path());
+    let report = eval_data(&["G7-0692"]);
     let row = &report["scenarios"][0];
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
@@ -149,15 +157,7 @@ fn a_release_tries_spots_apart_enough_to_leave_a_neighbour_pickable() {
 /// in view: every disturbance reported, no action wasted.
 #[test]
 fn tall_objects_are_released_where_the_camera_keeps_its_view() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    for name in ["G7-0383", "G7-0578", "G7-0939"] {
-        std::fs::copy(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/data/{name}.toml")),
-            dir.path().join(format!("{name}.toml")),
-        )
-        .expect("scenario copied");
-    }
-    let (report, _) = eval(dir.path());
+    let report = eval_data(&["G7-0383", "G7-0578", "G7-0939"]);
     for row in report["scenarios"].as_array().expect("scenarios") {
         assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
         assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
@@ -172,13 +172,7 @@ fn tall_objects_are_released_where_the_camera_keeps_its_view() {
 /// must do too: not a wasted action (docs/evaluation.md, `wasted_actions`).
 #[test]
 fn a_blocker_moved_aside_for_a_pick_the_truth_refuses_too_is_not_wasted() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    std::fs::copy(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/G7-0755.toml"),
-        dir.path().join("G7-0755.toml"),
-    )
-    .expect("scenario copied");
-    let (report, _) = eval(dir.path());
+    let report = eval_data(&["G7-0755"]);
     let row = &report["scenarios"][0];
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");

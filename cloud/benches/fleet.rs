@@ -107,6 +107,23 @@ async fn wait_for_planner(client: &zenoh::Session, keys: &KeySpace) {
     }
 }
 
+/// Robot `r`'s request `seq` through the planner: its latency in ms when
+/// answered `ok`.
+async fn ask(client: &zenoh::Session, keys: &KeySpace, r: usize, seq: u64) -> Option<f64> {
+    let req = robot_request(r, seq);
+    let t = Instant::now();
+    let reply: PlanReply = decode(
+        &get(
+            client,
+            &keys.planner_plan(&req.robot),
+            encode(&req).expect("e"),
+        )
+        .await,
+    )
+    .expect("reply");
+    (reply.status == ReplyStatus::Ok).then(|| t.elapsed().as_secs_f64() * 1e3)
+}
+
 /// `robots` tasks each asking again as soon as answered, for `duration`:
 /// (ok replies, seconds, their latencies in ms).
 async fn closed_loop(
@@ -125,20 +142,7 @@ async fn closed_loop(
             let mut lat = Vec::new();
             let mut seq = 1;
             while Instant::now() < deadline {
-                let req = robot_request(r, seq);
-                let t = Instant::now();
-                let reply: PlanReply = decode(
-                    &get(
-                        &client,
-                        &keys.planner_plan(&req.robot),
-                        encode(&req).expect("e"),
-                    )
-                    .await,
-                )
-                .expect("reply");
-                if reply.status == ReplyStatus::Ok {
-                    lat.push(t.elapsed().as_secs_f64() * 1e3);
-                }
+                lat.extend(ask(&client, &keys, r, seq).await);
                 seq += 1;
             }
             lat
@@ -375,20 +379,7 @@ async fn paced(
             let mut seq = 1;
             while next < deadline {
                 tokio::time::sleep_until(next).await;
-                let req = robot_request(20_000 + r, seq);
-                let t = Instant::now();
-                let reply: PlanReply = decode(
-                    &get(
-                        &client,
-                        &keys.planner_plan(&req.robot),
-                        encode(&req).expect("e"),
-                    )
-                    .await,
-                )
-                .expect("reply");
-                if reply.status == ReplyStatus::Ok {
-                    lat.push(t.elapsed().as_secs_f64() * 1e3);
-                }
+                lat.extend(ask(&client, &keys, 20_000 + r, seq).await);
                 seq += 1;
                 next += period;
             }

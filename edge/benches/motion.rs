@@ -133,30 +133,18 @@ fn bench(c: &mut Criterion) {
     let mut tall = crowded.clone();
     tall.objects[0].label = "mustard_bottle".into();
     tall.objects[0].pose.p[2] = tcp.z + 0.03 - 0.095;
-    c.bench_function(
-        "place a mustard bottle into a basket holding three objects",
-        |b| {
+    let blind = Planner::default();
+    for (name, p) in [
+        (
+            "place a mustard bottle into a basket holding three objects",
+            &planner,
+        ),
+        ("the same, the camera not weighed", &blind),
+    ] {
+        c.bench_function(name, |b| {
             b.iter(|| {
                 black_box(
-                    planner
-                        .place(
-                            &pick.end,
-                            &tall,
-                            "mustard_bottle",
-                            hang_of("mustard_bottle"),
-                            &bin,
-                        )
-                        .expect("plans"),
-                )
-            })
-        },
-    );
-    let blind = Planner::default();
-    c.bench_function("the same, the camera not weighed", |b| {
-        b.iter(|| {
-            black_box(
-                blind
-                    .place(
+                    p.place(
                         &pick.end,
                         &tall,
                         "mustard_bottle",
@@ -164,9 +152,10 @@ fn bench(c: &mut Criterion) {
                         &bin,
                     )
                     .expect("plans"),
-            )
-        })
-    });
+                )
+            })
+        });
+    }
     let scene = Scene::from_state(&state, &[]);
     c.bench_function("collision check of one configuration", |b| {
         b.iter(|| black_box(scene.collision(&w.q, Hand::OPEN)))

@@ -1,0 +1,226 @@
+//! The environment update's new objects: a detection no track took and
+//! the CMR test calls new is checked against what it cannot be (a tracked
+//! object seen again, the hand, a container's wall, a fit in the table,
+//! a place depth shows empty), confirmed over frames, fitted at rest and
+//! given a new ID (eq. 7).
+
+use super::*;
+
+/// How far outside an object's box the TCP may be for a fit to have it
+/// between the fingers (the pads close on its faces, the TCP between them).
+const IN_HAND_M: f64 = 0.01;
+
+/// How far into the table (z = 0) a new object's fitted box may reach:
+/// more than a fit's error on a partial view, less than any object's
+/// half extent.
+const BELOW_TABLE_M: f64 = 0.02;
+
+impl<S: Segmenter> Estimator<S> {
+    /// The environment update for one detection `o` that no track took and
+    /// CMR calls new: a new track, or the reason it is none (logged);
+    /// `paired` are the tracks the tracker paired this frame, `first`
+    /// whether this is the first frame.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn consider_new(
+        &mut self,
+        o: &Observed,
+        paired: &[u32],
+        first: bool,
+        robot: &Proprioception,
+        depth: &[f32],
+        t: f64,
+        report: &mut StepReport,
+    ) {
+        // Where a tracked object is, a mask the tracker did not pair
+        // with it (a part of it seen past the arm, the held object
+        // past the fingers) is that object, never a new one.
+        if let Some(ti) = self.track_containing(o) {
+            let tr = &self.tracks[ti];
+            if tr.held.is_none() && !paired.contains(&tr.id) {
+                tracing::debug!(
+                    "a {} inside object {}'s box: taken as object {}, not a new one",
+                    o.det.label,
+                    tr.id,
+                    tr.id
+                );
+                report.icp_runs += self.continue_track(ti, o, depth);
+            } else {
+                tracing::debug!(
+                    "a {} inside object {}'s box: part of it, not a new object",
+                    o.det.label,
+                    tr.id
+                );
+            }
+            return;
+        }
+        // Seen in the frames just before too, or it waits: the
+        // next frame runs the update again (one frame's delay, not
+        // an update period's).
+        let need = self.params.confirm_frames.saturating_sub(1) as usize;
+        let confirmed = first
+            || self.recent.len() >= need
+                && self
+                    .recent
+                    .iter()
+                    .rev()
+                    .take(need)
+                    .all(|masks| masks.iter().any(|m| m.iou(&o.det.mask) >= CONFIRM_IOU));
+        if !confirmed {
+            tracing::debug!(
+                "a {} ({:.2}) not yet seen in {} frames in a row: waiting a frame",
+                o.det.label,
+                o.det.score,
+                need + 1
+            );
+            self.confirm_next = true;
+            return;
+        }
+        // Containers are fixtures of known shape: what lies on a
+        // wall's surface is the wall (generated G3-0024 on the
+        // learned model: a corner of the red basket taken for an
+        // apple, fitted into both walls, a pick of it refused four
+        // times, the episode given up).
+        // Nor is the robot's own hand an object: white, round at
+        // its ends, it reads as a ball to a learned model
+        // (generated G3-0031: a "baseball" 11 cm from the TCP,
+        // found and removed again 25 times as the same pick was
+        // stopped and tried again).
+        if on_the_hand(&o.points, robot) {
+            tracing::debug!(
+                "a {} ({:.2}) on the hand: the robot, no object",
+                o.det.label,
+                o.det.score
+            );
+            return;
+        }
+        if let Some(c) = on_a_wall(&o.points, &self.containers) {
+            tracing::debug!(
+                "a {} ({:.2}) on the wall of {}: the wall, no object",
+                o.det.label,
+                o.det.score,
+                c.id
+            );
+            return;
+        }
+        let Some(model) = self.models.get(&o.det.label) else {
+            return;
+        };
+        let supports = self.supports(None);
+        let (camera, eye) = (&self.camera, &self.eye);
+        // First seen between the closed fingers, nothing tracked in
+        // them: it hangs in the hand, on nothing; its box holds the
+        // TCP (generated G7-0583: a sugar box held at the start, fitted
+        // "at rest", slid off to the table behind the robot, and the
+        // hand held nothing for good).
+        let tcp = robot.tcp.translation.vector;
+        let in_hand = robot.grasped
+            && self.tracks.iter().all(|t| t.held.is_none())
+            && o.centroid
+                .is_some_and(|c| (c.coords - tcp).norm() <= model.radius + HELD_MARGIN_M);
+        let rests = |p: &Isometry3<f64>| {
+            let placed = if in_hand {
+                box_distance(p, model.half_extents, &tcp) <= IN_HAND_M
+            } else {
+                supports.holds(model, p)
+            };
+            placed && !seen_through(model, p, camera, eye, depth)
+        };
+        // In the hand the first guess is a grasp's: upright, centred
+        // between the fingers, across them.
+        let grasp = in_hand.then(|| {
+            let across = robot.tcp.rotation * Vector3::y();
+            let yaw = across.y.atan2(across.x) - std::f64::consts::FRAC_PI_2;
+            Isometry3::from_parts(
+                Translation3::from(tcp),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            )
+        });
+        let Some(fit) = pose::estimate_where(
+            model,
+            &o.points,
+            &self.eye,
+            grasp,
+            self.params.icp,
+            &rests,
+            // Between the fingers nothing stands between it and
+            // the camera but the hand.
+            !in_hand,
+        ) else {
+            return;
+        };
+        report.icp_runs += 1;
+        // Nothing stands in the table: a fit reaching more than
+        // [`BELOW_TABLE_M`] below it (none resting anywhere fitted
+        // the points) is a detection of something else — under
+        // label noise, a cube read as a sugar box, fitted 3.8 cm
+        // into the table beside the cube's own track (S2), found
+        // in the fingers' way of every pick of the cube.
+        // (A ball's box turns with its arbitrary orientation: it
+        // reaches its radius below its centre.)
+        let below = if model.rotation_free {
+            model.half_height
+        } else {
+            model.reach_below(&fit.pose.rotation)
+        };
+        let bottom = fit.pose.translation.vector.z - below;
+        if !in_hand && bottom < -BELOW_TABLE_M {
+            tracing::debug!(
+                "a {} ({:.2}) fitted {:.3} m into the table: no object",
+                o.det.label,
+                o.det.score,
+                -bottom
+            );
+            return;
+        }
+        // Where depth calls the fitted object's place empty, the
+        // removal test would take it away again a quarter-second
+        // later and the same detection bring it back: a detection
+        // depth contradicts (a red basket's wall taken for an apple,
+        // generated G3-0024: 647 additions and removals) is no object.
+        if !in_hand && visibility(model, &fit.pose, &self.camera, &self.eye, depth) == Seen::Absent
+        {
+            tracing::debug!(
+                "a {} ({:.2}) where depth shows nothing of it: no object",
+                o.det.label,
+                o.det.score
+            );
+            return;
+        }
+        let id = self.next_id;
+        self.next_id += 1;
+        let p = fit.pose.translation.vector;
+        tracing::debug!(
+            "t = {t:.2} s: new object {id}, a {} ({:.2}) at ({:.3}, {:.3}, {:.3}), \
+             {:.3} m from the TCP",
+            o.det.label,
+            o.det.score,
+            p.x,
+            p.y,
+            p.z,
+            (p - tcp).norm()
+        );
+        let mut tr = Track {
+            id,
+            votes: Vec::new(),
+            detections: 0,
+            score_sum: 0.0,
+            mask: o.det.mask.clone(),
+            centroid: o
+                .centroid
+                .unwrap_or_else(|| Point3::from(fit.pose.translation.vector)),
+            pose_at_centroid: fit.pose,
+            pose: fit.pose,
+            pose_mask: Some(o.det.mask.clone()),
+            pose_label: o.det.label.clone(),
+            held: None,
+            absent_s: 0.0,
+            seen: Seen::Detected,
+            put_down: false,
+        };
+        tr.vote(&o.det.label, o.det.score);
+        // Eq. (7): Tⁿ = Tⁿ⁻¹ + N.
+        cmr::merge(&mut self.labels, &[(id, &o.det.mask)]);
+        self.tracks.push(tr);
+        report.added.push(id);
+    }
+}
