@@ -177,3 +177,18 @@ fn a_blocker_moved_aside_for_a_pick_the_truth_refuses_too_is_not_wasted() {
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G7-0547 (a copy in tests/data): a goal change swaps two
+/// crowded baskets while the hand holds a baseball for the one full of
+/// food. Let go where it was farthest from the others, it stood against
+/// the apple's grasps; the pick of the apple and of the ball itself were
+/// refused in turn and the ball was moved twice (2 wasted). A spot in a
+/// full container is now chosen for the objects it leaves pickable and
+/// checked by the motion planner's picks as a clear one is.
+#[test]
+fn an_object_let_go_in_a_full_basket_leaves_the_others_pickable() {
+    let report = eval_data(&["G7-0547"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
+}

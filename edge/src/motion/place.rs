@@ -46,8 +46,10 @@ impl Planner {
     /// released one and those within [`RELEASE_CHECK_RADIUS`] of the spot
     /// (`Planner::spoiled_picks`; generated G7-0099: a tennis ball let
     /// go beside a mustard bottle, where the wrist then hit the bottle on
-    /// every way down to it). Where every spot spoils some, the one that
-    /// spoils the fewest. A spot whose motion fails (not the rise, which
+    /// every way down to it). A spot in a full container, where the object
+    /// comes to rest against the others, is checked the same way (G7-0547:
+    /// a baseball let go against an apple that was to leave the basket).
+    /// Where every spot spoils some, the one that spoils the fewest. A spot whose motion fails (not the rise, which
     /// no spot changes) gives way to the next too.
     pub fn place(
         &self,
@@ -131,7 +133,7 @@ impl Planner {
         for spot in &spots {
             match self.place_at(q0, target, &placing, spot) {
                 Ok(m) => {
-                    let spoiled = if checked && spot.clear {
+                    let spoiled = if checked {
                         self.spoiled_picks(&m.end, state, target, spot)
                     } else {
                         Vec::new()

@@ -419,17 +419,23 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 /// 1. those that leave the most objects pickable — each of them, the new
 ///    one included, keeps a grasp whose fingers (and wrist) clear the
 ///    others and the walls;
-/// 2. of those, the ones that keep at least three quarters of the best
+/// 2. of those, with the work cell's camera at `eye`, the ones where the
+///    camera sees the object's own top over the walls
+///    ([`Floor::out_of_sight`]);
+/// 3. of those, the ones that keep at least three quarters of the best
 ///    spot's room for what may come next: how many spots each kind of
 ///    object outside the container (and this one's) could still be put in
 ///    and picked from;
-/// 3. of those, the one farthest from the objects already inside, nearest
+/// 4. of those, the ones that hide the fewest objects about from the
+///    camera, then the least surface ([`Floor::view_lost`]);
+/// 5. of those, the one farthest from the objects already inside, nearest
 ///    the centre among equals.
 ///
 /// Spots the hand cannot reach at `carry` (the transit height) are
 /// skipped: a basket near the edge of the arm's reach fills from its near
-/// side. When the object fits nowhere clear of the others, the spot
-/// farthest from them. The object is tried as it hangs, then turned
+/// side. When the object fits nowhere clear of the others, the spot that
+/// leaves the most of them pickable, farthest from them among equals. The
+/// object is tried as it hangs, then turned
 /// ([`release_turns`], [`Release::turn`]): a turn is taken only where it
 /// leaves more objects pickable.
 ///
@@ -672,24 +678,48 @@ fn choose(
     let reachable = |c: &Vector2<f64>| reach.at(c);
     let spots = floor.spots(&new);
     if spots.is_empty() {
-        // Full: as far from the others as it gets (it will rest on them).
-        let mut far: Vec<(f64, f64, Vector2<f64>)> = floor
+        // Full: it will rest on the others. Where it leaves the most of
+        // them pickable (generated G7-0547: a goal change sent a baseball
+        // into a basket full of food that was to leave it; let go as far
+        // from the others as it got, it stood against the apple's only
+        // grasps and every pick of the apple was refused), then as far
+        // from them as it gets.
+        let inside_clear = floor.inside_clear();
+        let mut far: Vec<(usize, f64, f64, Vector2<f64>)> = floor
             .grid(&new)
             .iter()
-            .map(|s| (floor.room(&s.foot.c), (s.foot.c - mid).norm(), s.foot.c))
+            .map(|s| {
+                let pickable = floor
+                    .inside
+                    .iter()
+                    .zip(&inside_clear)
+                    .filter(|(o, clear)| !s.foot.overlaps(&o.foot) && !blocks(s, o, clear))
+                    .count();
+                (
+                    pickable,
+                    floor.room(&s.foot.c),
+                    (s.foot.c - mid).norm(),
+                    s.foot.c,
+                )
+            })
             .collect();
-        far.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
-        let mut ranked = far.iter().filter(|s| reachable(&s.2)).map(|s| s.2);
-        let at = ranked.next()?;
-        let next = apart(at, ranked);
+        far.sort_by(|a, b| {
+            b.0.cmp(&a.0)
+                .then(b.1.total_cmp(&a.1))
+                .then(a.2.total_cmp(&b.2))
+        });
+        let mut ranked = far.iter().filter(|s| reachable(&s.3));
+        let &(pickable, _, _, at) = ranked.next()?;
+        let next = apart(at, ranked.map(|s| s.3));
         return Some(Choice {
             at,
-            pickable: 0,
+            pickable,
             total,
             next,
             clear: false,
             why: format!(
-                "no spot clear of the {} objects inside (margins × {scale}); at ({:.3}, {:.3})",
+                "no spot clear of the {} objects inside (margins × {scale}); at ({:.3}, {:.3}), \
+                 {pickable} of them left pickable",
                 floor.inside.len(),
                 at.x,
                 at.y
@@ -723,6 +753,8 @@ fn choose(
         /// The objects about and the surface it hides from the camera,
         /// the latter in [`HIDDEN_STEP`]s.
         hides: (usize, i64),
+        /// Whether the camera sees its top ([`Floor::out_of_sight`]).
+        seen: bool,
         room: f64,
         off: f64,
         at: Vector2<f64>,
@@ -756,6 +788,7 @@ fn choose(
                 pickable,
                 capacity,
                 hides: (0, 0),
+                seen: true,
                 room: floor.room(&at),
                 off: (at - mid).norm(),
                 at,
@@ -770,13 +803,21 @@ fn choose(
         .max()
         .unwrap_or(0);
     let enough = (most_room as f64 * (1.0 - CAPACITY_SLACK)).ceil() as usize;
-    let rank = |s: &Scored| (s.pickable == most_pickable, s.capacity >= enough);
+    // Where the camera sees the object's own top (it is watched for a
+    // removal), before the room left.
+    if let Some(e) = eye {
+        for (s, spot) in scored.iter_mut().zip(&spots) {
+            s.seen = s.pickable != most_pickable || !floor.out_of_sight(&spot.item, e, target);
+        }
+    }
+    let rank = |s: &Scored| (s.pickable == most_pickable, s.seen, s.capacity >= enough);
+    let first = scored.iter().map(rank).max();
     // What the camera loses, weighed among the spots of the first rank
     // alone (it costs a grid of lines of sight each).
     if let Some(e) = eye {
         let tops = view::tops(state);
         for (s, spot) in scored.iter_mut().zip(&spots) {
-            if rank(s) == (true, true) {
+            if Some(rank(s)) == first {
                 let (objects, area) = floor.view_lost(&spot.item, e, target, &tops);
                 s.hides = (objects, (area / HIDDEN_STEP).round() as i64);
             }
@@ -795,7 +836,7 @@ fn choose(
     let why = format!(
         "at ({:.3}, {:.3}): footprint {:.3} x {:.3} m turned {:.0}°, {} of {total} objects \
          left pickable, room for {} more (best {most_room}), {:.3} m from the nearest, \
-         {} objects and {:.0} cm² hidden from the camera (margins × {scale})",
+         {} objects and {:.0} cm² hidden from the camera{} (margins × {scale})",
         best.at.x,
         best.at.y,
         2.0 * new.foot.half[0],
@@ -806,6 +847,11 @@ fn choose(
         best.room,
         best.hides.0,
         best.hides.1 as f64 * HIDDEN_STEP * 1e4,
+        if best.seen {
+            ""
+        } else {
+            ", its own top out of its sight"
+        },
     );
     Some(Choice {
         at: best.at,

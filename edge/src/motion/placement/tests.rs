@@ -487,3 +487,62 @@ fn a_tall_object_is_released_where_it_hides_the_least_from_the_camera() {
         h_blind * 1e4
     );
 }
+
+#[test]
+fn a_small_object_is_released_where_the_camera_sees_it_over_the_walls() {
+    // Generated G7-0453's green basket: 12 cm deep, its near wall (towards
+    // the camera) at x 0.405; a mug at its far side. By room alone the
+    // cube goes to the near side, where the wall hides its top.
+    let (_, mut state) = empty_basket([0.305, -0.162], [0.201, 0.223, 0.118]);
+    let target = state.containers[0].clone();
+    state.objects.push(Object {
+        id: 1,
+        label: "mug".into(),
+        pose: pose([0.262, -0.196, WALL + half_height("mug")], 0.0),
+        location: Location::Container(target.id.clone()),
+        confidence: 1.0,
+    });
+    state.objects.push(Object {
+        id: 2,
+        label: "cube".into(),
+        pose: pose([0.4, 0.3, 0.3], 34.0),
+        location: Location::Gripper,
+        confidence: 1.0,
+    });
+    state.gripper.holding = Some(2);
+    let eye = Vector3::new(1.2, 0.0, 0.95);
+    let floor = Floor::new(&state, &target, 1.0);
+    let cube_at = |at: Vector3<f64>| {
+        floor
+            .item("cube", &UnitQuaternion::identity())
+            .moved_to(Vector2::new(at.x, at.y))
+    };
+    let blind = release_spots(&state, &target, "cube", 0.3, None)[0].at;
+    assert!(
+        floor.out_of_sight(&cube_at(blind), &eye, &target),
+        "by room alone at ({:.3}, {:.3}): the test needs a spot the wall hides",
+        blind.x,
+        blind.y
+    );
+    let seeing = release_spots(&state, &target, "cube", 0.3, Some(&eye))[0].at;
+    assert!(
+        !floor.out_of_sight(&cube_at(seeing), &eye, &target),
+        "at ({:.3}, {:.3}) the wall hides the cube's top",
+        seeing.x,
+        seeing.y
+    );
+    // A mustard bottle stands above the rim: seen anywhere; and seen from
+    // straight above, a cube is seen anywhere too.
+    for x in [0.24, 0.30, 0.37] {
+        let at = Vector2::new(x, -0.12);
+        let bottle = floor
+            .item("mustard_bottle", &UnitQuaternion::identity())
+            .moved_to(at);
+        assert!(!floor.out_of_sight(&bottle, &eye, &target), "x {x}");
+        let cube = floor.item("cube", &UnitQuaternion::identity()).moved_to(at);
+        assert!(
+            !floor.out_of_sight(&cube, &Vector3::new(x, -0.12, 1.5), &target),
+            "x {x}"
+        );
+    }
+}

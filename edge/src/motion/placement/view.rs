@@ -117,26 +117,7 @@ impl Floor {
             }
             true
         };
-        // Whether a wall hides the probe `q` already: the line of sight
-        // crosses the container's outline below the rim, going in (a
-        // probe inside) or coming out (one beyond it).
-        let behind_wall = |q: &Vector3<f64>, inside: bool| {
-            let d = Vector2::new(q.x, q.y) - e;
-            let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-            for k in 0..2 {
-                if d[k].abs() < 1e-12 {
-                    if e[k] <= olo[k] || e[k] >= ohi[k] {
-                        return false;
-                    }
-                    continue;
-                }
-                let (u, v) = ((olo[k] - e[k]) / d[k], (ohi[k] - e[k]) / d[k]);
-                t0 = t0.max(u.min(v));
-                t1 = t1.min(u.max(v));
-            }
-            let t = if inside { t0 } else { t1 };
-            t0 <= t1 && (0.0..=1.0).contains(&t) && eye.z + t * (q.z - eye.z) < self.rim
-        };
+        let behind_wall = |q: &Vector3<f64>, inside: bool| self.behind_wall(eye, target, q, inside);
         let steps = |from: f64, to: f64| ((to - from) / PROBE_STEP).ceil().max(0.0) as usize;
         let (nx, ny) = (steps(lo.x, hi.x), steps(lo.y, hi.y));
         let mut hidden = 0usize;
@@ -162,5 +143,56 @@ impl Floor {
         }
         let objects = tops.iter().filter(|q| through_box(q)).count();
         (objects, hidden as f64 * PROBE_STEP * PROBE_STEP)
+    }
+
+    /// Whether the container's walls hide the line of sight from `eye` to
+    /// `q`: it crosses the container's outline below the rim, going in (a
+    /// point `inside`) or coming out (one beyond it).
+    fn behind_wall(
+        &self,
+        eye: &Vector3<f64>,
+        target: &Container,
+        q: &Vector3<f64>,
+        inside: bool,
+    ) -> bool {
+        let e = Vector2::new(eye.x, eye.y);
+        let (olo, ohi) = (
+            Vector2::new(target.min[0], target.min[1]),
+            Vector2::new(target.max[0], target.max[1]),
+        );
+        let d = Vector2::new(q.x, q.y) - e;
+        let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+        for k in 0..2 {
+            if d[k].abs() < 1e-12 {
+                if e[k] <= olo[k] || e[k] >= ohi[k] {
+                    return false;
+                }
+                continue;
+            }
+            let (u, v) = ((olo[k] - e[k]) / d[k], (ohi[k] - e[k]) / d[k]);
+            t0 = t0.max(u.min(v));
+            t1 = t1.min(u.max(v));
+        }
+        let t = if inside { t0 } else { t1 };
+        t0 <= t1 && (0.0..=1.0).contains(&t) && eye.z + t * (q.z - eye.z) < self.rim
+    }
+
+    /// Whether the walls of `target` hide any of `item`'s own top from a
+    /// camera at `eye`: of 9 points just below it, out to 0.8 of its half
+    /// sides (the estimator needs a good part of the top in sight). An
+    /// object the camera does not see may be taken away unnoticed
+    /// (generated G7-0453: a cube put beside a deep basket's near wall,
+    /// removed, and picked at its empty place after a goal change).
+    pub(super) fn out_of_sight(&self, item: &Item, eye: &Vector3<f64>, target: &Container) -> bool {
+        let [a, b] = item.foot.axes();
+        let [ha, hb] = item.foot.half;
+        let z = item.top - 0.005;
+        [-0.8, 0.0, 0.8]
+            .iter()
+            .flat_map(|&sa| [-0.8, 0.0, 0.8].map(|sb| (sa, sb)))
+            .any(|(sa, sb)| {
+                let p = item.foot.c + a * (sa * ha) + b * (sb * hb);
+                self.behind_wall(eye, target, &Vector3::new(p.x, p.y, z), true)
+            })
     }
 }

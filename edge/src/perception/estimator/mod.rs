@@ -710,6 +710,7 @@ impl<S: Segmenter> Estimator<S> {
             None => Seen::Occluded,
         };
         let tr = &mut self.tracks[ti];
+        tracing::trace!("object {} ({}) not detected: {seen:?}", tr.id, tr.label());
         // The removal clock counts the time between consecutive observations
         // of an empty place; an occluded frame pauses it.
         if seen == Seen::Absent && tr.seen == Seen::Absent {
