@@ -192,3 +192,17 @@ fn an_object_let_go_in_a_full_basket_leaves_the_others_pickable() {
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G7-0997 (a copy in tests/data): a banana added into a basket
+/// across the banana already there, half of its points inside the first
+/// one's long box. Taken for a piece of the first (which had its own mask
+/// that frame), it was never reported; a second mask is a piece of a
+/// paired track only with 80 % of its points in its box.
+#[test]
+fn an_object_added_across_a_tracked_one_of_its_kind_is_reported() {
+    let report = eval_data(&["G7-0997"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
+    assert_eq!(row["false_detections"].as_f64(), Some(0.0), "{row}");
+}

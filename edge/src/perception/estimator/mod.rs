@@ -583,7 +583,13 @@ impl<S: Segmenter> Estimator<S> {
     /// ball put into a basket, seen there as a baseball with a mask the
     /// arm cut below half its last one, became a second object, reported
     /// added).
-    fn track_containing(&self, o: &Observed) -> Option<usize> {
+    ///
+    /// For a track `paired` with a mask of its own this frame, a second
+    /// mask is a piece of it only with [`PIECE_SHARE`] of its points in
+    /// the box (generated G7-0997: a banana added across another in a
+    /// basket, half its points in the long box of the first, was taken
+    /// for a piece of it and never reported).
+    fn track_containing(&self, o: &Observed, paired: &[u32]) -> Option<usize> {
         if o.points.is_empty() {
             return None;
         }
@@ -607,7 +613,12 @@ impl<S: Segmenter> Estimator<S> {
                     (0..3).all(|k| q[k].abs() <= m.half_extents[k] + HELD_MARGIN_M)
                 })
                 .count();
-            inside * 2 >= o.points.len()
+            let share = if t.held.is_none() && paired.contains(&t.id) {
+                PIECE_SHARE
+            } else {
+                0.5
+            };
+            inside as f64 >= share * o.points.len() as f64
         })
     }
 
@@ -803,6 +814,11 @@ fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
         )
     })
 }
+
+/// The share of a mask's points that must lie in the box of a track
+/// paired with another mask this frame for it to be a piece of that
+/// object ([`Estimator::track_containing`]).
+const PIECE_SHARE: f64 = 0.8;
 
 /// How far outside the held object's box (pose error of the grasp, the arm
 /// and the camera) points still count as the held object's.

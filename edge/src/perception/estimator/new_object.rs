@@ -34,7 +34,7 @@ impl<S: Segmenter> Estimator<S> {
         // Where a tracked object is, a mask the tracker did not pair
         // with it (a part of it seen past the arm, the held object
         // past the fingers) is that object, never a new one.
-        if let Some(ti) = self.track_containing(o) {
+        if let Some(ti) = self.track_containing(o, paired) {
             let tr = &self.tracks[ti];
             if tr.held.is_none() && !paired.contains(&tr.id) {
                 tracing::debug!(
