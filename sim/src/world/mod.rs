@@ -92,6 +92,11 @@ fn yaw(a: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
 }
 
+/// How much room the robot's open hand takes over a container's floor
+/// where a person puts an object in ([`World::roomiest_slot`]), metres: the
+/// wrist's radius.
+const HAND_RADIUS: f64 = 0.045;
+
 /// How many floor slots a container has ([`World::slot`]).
 const SLOTS: usize = 5;
 
@@ -243,8 +248,22 @@ impl World {
     /// the slots), else anywhere its footprint is inside the walls: never
     /// into what is there already (generated scenario G3-0026 had an apple
     /// half inside a baseball). Whether it fits is judged on the objects'
-    /// outlines ([`ObjectKind::outline_radius`]).
+    /// outlines ([`ObjectKind::outline_radius`]). Nor where the robot's
+    /// hand is over the container: what it holds (or the open hand) takes
+    /// room there as if already put down (generated G2-0086: a baseball
+    /// put into a basket where the hand was letting go of a sugar box,
+    /// which landed on it and hid it for good).
     fn roomiest_slot(&self, i: usize, kind: &ObjectKind) -> (f64, f64) {
+        let c = &self.containers[i];
+        let tcp = panda::tcp(&self.q).translation.vector;
+        let over = (0..2).all(|k| (tcp[k] - c.center[k]).abs() <= c.size[k] / 2.0);
+        let hand = over.then(|| {
+            let r = self
+                .held()
+                .and_then(|u| self.object(u))
+                .map_or(HAND_RADIUS, |o| o.kind.outline_radius().max(HAND_RADIUS));
+            (tcp.x, tcp.y, r)
+        });
         let room_by = |(x, y): (f64, f64), radius: &dyn Fn(&ObjectKind) -> f64| {
             self.objects
                 .iter()
@@ -253,6 +272,7 @@ impl World {
                     let p = o.pose.translation.vector;
                     (x - p.x).hypot(y - p.y) - radius(o.kind) - radius(kind)
                 })
+                .chain(hand.map(|(hx, hy, r)| (x - hx).hypot(y - hy) - r - radius(kind)))
                 .fold(f64::INFINITY, f64::min)
         };
         let fits = |at| room_by(at, &|k: &ObjectKind| k.outline_radius());
@@ -268,7 +288,6 @@ impl World {
             }
         }
         let mut best = (best.0, fits(best.0));
-        let c = &self.containers[i];
         let r = kind.outline_radius();
         for margin in [c.kind.wall + FINGER_ROOM, c.kind.wall + r] {
             if best.1 >= 0.0 {

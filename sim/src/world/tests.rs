@@ -241,6 +241,40 @@ fn an_object_added_to_a_basket_goes_where_there_is_room() {
 }
 
 #[test]
+fn an_object_added_to_a_basket_keeps_clear_of_the_hand_over_it() {
+    // G2-0086: a baseball put into a basket where the hand was letting go
+    // of a sugar box, which landed on it and hid it for good.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\nwhen = { action = 1, progress = 0.5 }\n\
+           add = { kind = \"baseball\", at = \"red_basket\" }\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S1-add.toml")).expect("valid");
+    let mut w = World::new(&s, 30.0);
+    let red = w
+        .containers
+        .iter()
+        .position(|c| c.id.as_str() == "red_basket")
+        .expect("red");
+    // An empty basket: the ball would go to slot 0, where the hand is.
+    let (x0, y0) = w.slot(red, 0);
+    let rim = w.containers[red].size[2];
+    move_tcp(&mut w, down_at(x0, y0, rim + 0.1));
+    w.set_action(1, 0.5);
+    assert_eq!(w.tick().len(), 1, "the ball is added");
+    let ball = w.objects.last().expect("ball").pose.translation.vector;
+    let ball_r = w.objects.last().expect("ball").kind.outline_radius();
+    let apart = (ball.x - x0).hypot(ball.y - y0);
+    assert!(
+        apart >= HAND_RADIUS + ball_r - 1e-9,
+        "the ball at ({:.3}, {:.3}) is {apart:.3} m from the hand at slot 0",
+        ball.x,
+        ball.y
+    );
+}
+
+#[test]
 fn an_object_added_where_no_slot_has_room_goes_into_nothing() {
     // G3-0026: a baseball in the middle of a small basket leaves no
     // slot room for an apple (every slot is 5.6 cm from the centre; the
