@@ -206,3 +206,16 @@ fn an_object_added_across_a_tracked_one_of_its_kind_is_reported() {
     assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
     assert_eq!(row["false_detections"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G11-0050 (`--seed 11`, a copy in tests/data): a second apple
+/// let go in a full basket at the spot that left the most of the others
+/// pickable — against the wall, where no finger yaw of its own grasps
+/// cleared it; after a goal change every pick of it was refused. A full
+/// container's spot now counts the object's own grasps clear of the walls.
+#[test]
+fn a_full_basket_spot_leaves_the_released_object_itself_pickable() {
+    let report = eval_data(&["G11-0050"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
+}

@@ -467,8 +467,12 @@ pub(crate) fn release_spots(
             let Some(c) = choose(state, target, label, &reach, eye, scale, turn) else {
                 continue;
             };
-            let all = c.pickable == c.total;
-            if best.as_ref().is_none_or(|(b, _)| c.pickable > b.pickable) {
+            // A full container's spot (not clear) never ends the search:
+            // without the margins a clear one may fit.
+            let all = c.clear && c.pickable == c.total;
+            if best.as_ref().is_none_or(|(b, _)| {
+                c.pickable > b.pickable || (c.pickable == b.pickable && c.clear && !b.clear)
+            }) {
                 best = Some((c, turn));
             }
             if all {
@@ -689,12 +693,19 @@ fn choose(
             .grid(&new)
             .iter()
             .map(|s| {
-                let pickable = floor
-                    .inside
-                    .iter()
-                    .zip(&inside_clear)
-                    .filter(|(o, clear)| !s.foot.overlaps(&o.foot) && !blocks(s, o, clear))
-                    .count();
+                // Itself, by its grasps clear of the walls (it rests
+                // against the others: generated G11-0050, an apple let go
+                // against a basket's wall, where no finger yaw cleared it).
+                let own = !s
+                    .clear_grasps(&floor.walls, &floor.fixed[..floor.walls.len()])
+                    .is_empty();
+                let pickable = usize::from(own)
+                    + floor
+                        .inside
+                        .iter()
+                        .zip(&inside_clear)
+                        .filter(|(o, clear)| !s.foot.overlaps(&o.foot) && !blocks(s, o, clear))
+                        .count();
                 (
                     pickable,
                     floor.room(&s.foot.c),
@@ -719,7 +730,7 @@ fn choose(
             clear: false,
             why: format!(
                 "no spot clear of the {} objects inside (margins × {scale}); at ({:.3}, {:.3}), \
-                 {pickable} of them left pickable",
+                 {pickable} of {total} objects left pickable",
                 floor.inside.len(),
                 at.x,
                 at.y
