@@ -219,3 +219,17 @@ fn a_full_basket_spot_leaves_the_released_object_itself_pickable() {
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G1-0041 (`--seed 1`, a copy in tests/data): a basket at the
+/// edge of the arm's reach, its roomiest spots beyond it. The release
+/// spots were ranked with those and the mustard bottle went to the first
+/// reachable one, what it hid from the camera never weighed; a baseball
+/// added behind it was never seen. Spots are ranked among the reachable
+/// ones now.
+#[test]
+fn release_spots_are_ranked_among_those_the_hand_reaches() {
+    let report = eval_data(&["G1-0041"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
+}

@@ -432,8 +432,8 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 ///    the centre among equals.
 ///
 /// Spots the hand cannot reach at `carry` (the transit height) are
-/// skipped: a basket near the edge of the arm's reach fills from its near
-/// side. When the object fits nowhere clear of the others, the spot that
+/// left out before the ranking: a basket near the edge of the arm's reach
+/// fills from its near side. When the object fits nowhere clear of the others, the spot that
 /// leaves the most of them pickable, farthest from them among equals. The
 /// object is tried as it hangs, then turned
 /// ([`release_turns`], [`Release::turn`]): a turn is taken only where it
@@ -737,6 +737,18 @@ fn choose(
             ),
         });
     }
+    // Ranked among the spots the hand reaches only (generated G1-0041: a
+    // basket at the edge of the reach, its roomiest spots out of it; the
+    // mustard bottle went to the first reachable spot of a ranking made
+    // without them, its view of the camera never weighed, and hid the
+    // baseball added behind it).
+    let spots: Vec<Spot> = spots
+        .into_iter()
+        .filter(|s| reachable(&s.item.foot.c))
+        .collect();
+    if spots.is_empty() {
+        return None;
+    }
     // What may come next: an object of each kind outside the container,
     // turned as it is now, and one more like this.
     let mut kinds: Vec<(&str, nalgebra::UnitQuaternion<f64>)> = vec![(label, rot)];
@@ -841,7 +853,7 @@ fn choose(
             .then(b.room.total_cmp(&a.room))
             .then(a.off.total_cmp(&b.off))
     });
-    let mut ranked = scored.iter().filter(|s| reachable(&s.at));
+    let mut ranked = scored.iter();
     let best = ranked.next()?;
     let next = apart(best.at, ranked.map(|s| s.at));
     let why = format!(
