@@ -49,8 +49,9 @@ impl Planner {
     /// every way down to it). A spot in a full container, where the object
     /// comes to rest against the others, is checked the same way (G7-0547:
     /// a baseball let go against an apple that was to leave the basket).
-    /// Where every spot spoils some, the one that spoils the fewest. A spot whose motion fails (not the rise, which
-    /// no spot changes) gives way to the next too.
+    /// Where every spot spoils some, the one that spoils the fewest. A spot
+    /// whose motion fails (not the rise, which no spot changes) gives way
+    /// to the next too.
     pub fn place(
         &self,
         q0: &Joints,

@@ -203,8 +203,9 @@ fn time_disturbances_follow_the_fixed_clock_and_runs_repeat() {
     assert_eq!((a, ta), (b, tb), "deterministic");
 }
 
-#[test]
-fn an_object_added_to_a_basket_goes_where_there_is_room() {
+/// S1's world with a baseball added to its red basket halfway through
+/// action 1, and the red basket's index.
+fn s1_adding_a_baseball_to_the_red_basket() -> (World, usize) {
     let text = std::fs::read_to_string(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
     )
@@ -212,12 +213,18 @@ fn an_object_added_to_a_basket_goes_where_there_is_room() {
         + "\n[[disturbance]]\nwhen = { action = 1, progress = 0.5 }\n\
            add = { kind = \"baseball\", at = \"red_basket\" }\n";
     let s = Scenario::parse(&text, std::path::Path::new("S1-add.toml")).expect("valid");
-    let mut w = World::new(&s, 30.0);
+    let w = World::new(&s, 30.0);
     let red = w
         .containers
         .iter()
         .position(|c| c.id.as_str() == "red_basket")
         .expect("red");
+    (w, red)
+}
+
+#[test]
+fn an_object_added_to_a_basket_goes_where_there_is_room() {
+    let (mut w, red) = s1_adding_a_baseball_to_the_red_basket();
     // The robot has put the cube down where the next slot in order is
     // (not where slot 0 is): the ball goes to the opposite corner, not
     // onto the cube.
@@ -244,19 +251,7 @@ fn an_object_added_to_a_basket_goes_where_there_is_room() {
 fn an_object_added_to_a_basket_keeps_clear_of_the_hand_over_it() {
     // G2-0086: a baseball put into a basket where the hand was letting go
     // of a sugar box, which landed on it and hid it for good.
-    let text = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
-    )
-    .expect("S1")
-        + "\n[[disturbance]]\nwhen = { action = 1, progress = 0.5 }\n\
-           add = { kind = \"baseball\", at = \"red_basket\" }\n";
-    let s = Scenario::parse(&text, std::path::Path::new("S1-add.toml")).expect("valid");
-    let mut w = World::new(&s, 30.0);
-    let red = w
-        .containers
-        .iter()
-        .position(|c| c.id.as_str() == "red_basket")
-        .expect("red");
+    let (mut w, red) = s1_adding_a_baseball_to_the_red_basket();
     // An empty basket: the ball would go to slot 0, where the hand is.
     let (x0, y0) = w.slot(red, 0);
     let rim = w.containers[red].size[2];

@@ -433,9 +433,9 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 ///
 /// Spots the hand cannot reach at `carry` (the transit height) are
 /// left out before the ranking: a basket near the edge of the arm's reach
-/// fills from its near side. When the object fits nowhere clear of the others, the spot that
-/// leaves the most of them pickable, farthest from them among equals. The
-/// object is tried as it hangs, then turned
+/// fills from its near side. When the object fits nowhere clear of the
+/// others, the spot that leaves the most objects pickable, farthest from
+/// them among equals. The object is tried as it hangs, then turned
 /// ([`release_turns`], [`Release::turn`]): a turn is taken only where it
 /// leaves more objects pickable.
 ///
@@ -827,7 +827,8 @@ fn choose(
         .unwrap_or(0);
     let enough = (most_room as f64 * (1.0 - CAPACITY_SLACK)).ceil() as usize;
     // Where the camera sees the object's own top (it is watched for a
-    // removal), before the room left.
+    // removal), before the room left; asked of the spots that leave the
+    // most pickable only (the others rank below them anyway).
     if let Some(e) = eye {
         for (s, spot) in scored.iter_mut().zip(&spots) {
             s.seen = s.pickable != most_pickable || !floor.out_of_sight(&spot.item, e, target);
