@@ -3,6 +3,8 @@
 known outputs, for the ONNX segmenter's end-to-end tests.
 
     python3 scripts/make_tiny_yoloseg.py OUT.onnx
+    python3 scripts/make_tiny_yoloseg.py --bad DIR    (models to refuse)
+    python3 scripts/make_tiny_yoloseg.py --rgbd DIR   (tiny-rgbd.onnx, below)
 
 Input  "images"  float32 [1, 3, 64, 64] (RGB, 0..1, letterboxed).
 Output "output0" float32 [1, 4 + nc + nm, N]: per anchor cx, cy, w, h (input
@@ -29,7 +31,7 @@ from onnx import TensorProto, helper, numpy_helper
 NC, NM, N, S, P = 2, 4, 6, 64, 16
 
 
-def main(out):
+def constants():
     o0 = np.zeros((1, 4 + NC + NM, N), dtype=np.float32)
     anchors = [
         # cx, cy, w, h, scores, coefficients
@@ -48,7 +50,11 @@ def main(out):
     o1[0, 0, 4:8, 3:7] = 4.0    # rows y 4..7, columns x 3..6: anchor 0's box
     o1[0, 1, 5:11, 9:13] = 4.0  # anchor 2's box
     o1[0, 3, :, :] = 0.0
+    return o0, o1
 
+
+def main(out):
+    o0, o1 = constants()
     images = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, S, S])
     out0 = helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(o0.shape))
     out1 = helper.make_tensor_value_info("output1", TensorProto.FLOAT, list(o1.shape))
@@ -83,7 +89,8 @@ def bad(out_dir):
     bad-dynamic.onnx  the input's height and width are symbolic;
     bad-detect.onnx   one output (a detection export, not -seg);
     bad-nonames.onnx  no `names` metadata;
-    bad-classes.onnx  `names` has 3 classes, the outputs 4 + 2 + 4 channels."""
+    bad-classes.onnx  `names` has 3 classes, the outputs 4 + 2 + 4 channels;
+    bad-depth.onnx    a second input `depth` at half the image's size."""
     import os
 
     def write(name, dims, outputs, names):
@@ -111,12 +118,58 @@ def bad(out_dir):
     write("bad-detect.onnx", [1, 3, S, S], seg[:1], two)
     write("bad-nonames.onnx", [1, 3, S, S], seg, None)
     write("bad-classes.onnx", [1, 3, S, S], seg, "{0: 'cube', 1: 'banana', 2: 'mug'}")
+    # A second input that is not a `depth` of the image's size.
+    depth_model(os.path.join(out_dir, "bad-depth.onnx"), [1, 1, S // 2, S // 2])
+
+
+def depth_model(out, depth_dims):
+    """The tiny model with a second input `depth` of `depth_dims`, whose
+    anchor-0 cube score is 1.2 x mean(depth) - 0.9 + 0.9: on a 640 x 480
+    frame with depth 1 m everywhere the letterbox's 8 px of padding top and
+    bottom (depth 0) leave a mean of 0.75, so the cube scores 0.90 as in the
+    RGB model; at depth 0 it scores 0 (and anchor 1's 0.8 cube is found)."""
+    o0, o1 = constants()
+    onehot = np.zeros_like(o0)
+    onehot[0, 4, 0] = 1.0
+    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, S, S])
+    depth = helper.make_tensor_value_info("depth", TensorProto.FLOAT, depth_dims)
+    out0 = helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(o0.shape))
+    out1 = helper.make_tensor_value_info("output1", TensorProto.FLOAT, list(o1.shape))
+    nodes = [
+        helper.make_node("ReduceMean", ["images"], ["mean"], keepdims=0),
+        helper.make_node("Mul", ["mean", "zero"], ["nothing"]),
+        helper.make_node("ReduceMean", ["depth"], ["dmean"], keepdims=0),
+        helper.make_node("Mul", ["dmean", "gain"], ["dgain"]),
+        helper.make_node("Sub", ["dgain", "base"], ["dterm"]),
+        helper.make_node("Mul", ["onehot", "dterm"], ["shift"]),
+        helper.make_node("Add", ["c0", "shift"], ["c0d"]),
+        helper.make_node("Add", ["c0d", "nothing"], ["output0"]),
+        helper.make_node("Add", ["c1", "nothing"], ["output1"]),
+    ]
+    inits = [
+        numpy_helper.from_array(o0, "c0"),
+        numpy_helper.from_array(o1, "c1"),
+        numpy_helper.from_array(onehot, "onehot"),
+        numpy_helper.from_array(np.array(0.0, dtype=np.float32), "zero"),
+        numpy_helper.from_array(np.array(1.2, dtype=np.float32), "gain"),
+        numpy_helper.from_array(np.array(0.9, dtype=np.float32), "base"),
+    ]
+    graph = helper.make_graph(nodes, "tiny-rgbd", [images, depth], [out0, out1], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    model.metadata_props.add(key="names", value="{0: 'cube', 1: 'banana'}")
+    onnx.checker.check_model(model)
+    onnx.save(model, out)
 
 
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--bad":
         bad(sys.argv[2])
+    elif len(sys.argv) == 3 and sys.argv[1] == "--rgbd":
+        import os
+
+        depth_model(os.path.join(sys.argv[2], "tiny-rgbd.onnx"), [1, 1, S, S])
     elif len(sys.argv) == 2:
         main(sys.argv[1])
     else:
-        sys.exit("usage: make_tiny_yoloseg.py OUT.onnx | --bad DIR")
+        sys.exit("usage: make_tiny_yoloseg.py OUT.onnx | --bad DIR | --rgbd DIR")

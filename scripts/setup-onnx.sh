@@ -38,6 +38,8 @@ MODEL=target/onnx/tiny-yoloseg.onnx
 "$VENV/bin/python" scripts/make_tiny_yoloseg.py "$MODEL"
 # Beside it, models the loader must refuse (edge/tests/onnx.rs).
 "$VENV/bin/python" scripts/make_tiny_yoloseg.py --bad target/onnx
+# An RGB-D model: a second input `depth` its output depends on.
+"$VENV/bin/python" scripts/make_tiny_yoloseg.py --rgbd target/onnx
 # And the detector + box-prompted mask decoder signatures (SAM, EfficientSAM).
 "$VENV/bin/python" scripts/make_tiny_prompted.py target/onnx
 echo "export ORT_DYLIB_PATH='$LIB'"

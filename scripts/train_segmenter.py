@@ -49,7 +49,14 @@ PH, PW = IN_H // PSTRIDE, IN_W // PSTRIDE
 NM = 16
 MAX_OBJ = 12
 
-# (name, in, out, stride) of each 3x3 convolution, in order.
+# Depth (an optional 4th input channel, `--depth`): metres, 0 where the
+# camera measured nothing; the network sees (d - DEPTH_MID) * DEPTH_GAIN where
+# measured and 0 elsewhere (the graph does the same to its `depth` input).
+DEPTH_MID = 1.1
+DEPTH_GAIN = 3.0
+
+# (name, in, out, stride) of each 3x3 convolution, in order; c1 reads 3
+# channels, or 4 with depth.
 BACKBONE = [
     ("c1", 3, 16, 2),
     ("c2a", 16, 32, 2),
@@ -79,15 +86,31 @@ def read_names(data):
     return [names[i] for i in range(len(names))]
 
 
-def load_split(data, split, limit=None):
-    """Images at the model's input size, and per object its class, box
-    (input pixels) and mask at the prototypes' resolution (0..1)."""
+def half_depth(mm):
+    """A 16-bit depth image in mm at the model's input size in metres: the
+    mean of the measured pixels of each 2 x 2 block (0 where none is), as
+    the edge's letterbox does (onnx.rs `Letterbox::depth_input`)."""
+    d = mm.astype(np.float32).reshape(IN_H, 2, IN_W, 2) / 1000.0
+    n = (d > 0).sum((1, 3))
+    return np.where(n > 0, d.sum((1, 3)) / np.maximum(n, 1), 0.0).astype(np.float32)
+
+
+def depth_channel(d):
+    """Metres (0: not measured) as the network's input channel."""
+    return np.where(d > 0, (d - DEPTH_MID) * DEPTH_GAIN, 0.0).astype(np.float32)
+
+
+def load_split(data, split, limit=None, depth=False):
+    """Images at the model's input size (and with `depth` the depth in mm
+    there, else None), and per object its class, box (input pixels) and
+    mask at the prototypes' resolution (0..1)."""
     idir = os.path.join(data, "images", split)
     if not os.path.isdir(idir):
         sys.exit(f"{idir}: no such folder (is {data} a `proact dataset` folder?)")
     files = sorted(f for f in os.listdir(idir) if f.endswith(".png"))[:limit]
     n = len(files)
     imgs = np.zeros((n, IN_H, IN_W, 3), np.uint8)
+    deps = np.zeros((n, IN_H, IN_W), np.uint16) if depth else None
     cls = np.zeros((n, MAX_OBJ), np.int32)
     box = np.zeros((n, MAX_OBJ, 4), np.float32)
     valid = np.zeros((n, MAX_OBJ), np.float32)
@@ -99,6 +122,14 @@ def load_split(data, split, limit=None):
         if (h, w) != (2 * IN_H, 2 * IN_W):
             sys.exit(f"{f}: {w}x{h}; this script trains at half of 640x480")
         imgs[i] = (rgb.reshape(IN_H, 2, IN_W, 2, 3).mean((1, 3)) + 0.5).astype(np.uint8)
+        if depth:
+            dpath = os.path.join(data, "depth", split, f)
+            if not os.path.isfile(dpath):
+                sys.exit(f"{dpath}: no depth image (--depth needs a `proact dataset` folder with depth/)")
+            mm = np.asarray(Image.open(dpath))
+            if mm.shape != (2 * IN_H, 2 * IN_W):
+                sys.exit(f"{dpath}: {mm.shape[1]}x{mm.shape[0]}; expected 640x480")
+            deps[i] = np.round(half_depth(mm) * 1000.0).astype(np.uint16)
         mask = np.asarray(Image.open(os.path.join(data, "masks", split, f)))
         with open(os.path.join(data, "labels", split, f[:-4] + ".txt")) as lf:
             classes = [int(l.split()[0]) for l in lf if l.strip()]
@@ -112,10 +143,43 @@ def load_split(data, split, limit=None):
             box[i, k] = [xs.min() / 2, ys.min() / 2, (xs.max() + 1) / 2, (ys.max() + 1) / 2]
             valid[i, k] = 1
             pm[i, k] = np.round(m.reshape(PH, 8, PW, 8).mean((1, 3)) * 255).astype(np.uint8)
-    return files, imgs, cls, box, valid, pm, full
+    return files, imgs, deps, cls, box, valid, pm, full
 
 
-def init_params(key, nc):
+def network_input(imgs, deps):
+    """[B, H, W, 3 or 4] float32: RGB in 0..1, then the depth channel."""
+    x = imgs.astype(np.float32) / 255.0
+    if deps is None:
+        return x
+    d = depth_channel(deps.astype(np.float32) / 1000.0)
+    return np.concatenate([x, d[..., None]], axis=-1)
+
+
+def params_from_onnx(path, params):
+    """The weights of an earlier export (`--init-from`), for fine-tuning: the
+    same network, where a depth channel the earlier one lacks starts at
+    zero weight, so the fine-tune starts from what that model computes."""
+    import onnx
+    from onnx import numpy_helper
+
+    inits = {i.name: numpy_helper.to_array(i) for i in onnx.load(path).graph.initializer}
+    out = {}
+    for name, p in params.items():
+        if name + ".w" not in inits:
+            sys.exit(f"{path}: no weights {name}.w (not an export of this script?)")
+        w = np.transpose(inits[name + ".w"], (2, 3, 1, 0))  # OIHW -> HWIO
+        want = tuple(p["w"].shape)
+        if w.shape != want:
+            if w.shape[:2] == want[:2] and w.shape[3] == want[3] and w.shape[2] < want[2]:
+                pad = np.zeros(want[:2] + (want[2] - w.shape[2], want[3]), np.float32)
+                w = np.concatenate([w, pad], axis=2)
+            else:
+                sys.exit(f"{path}: {name}.w is {w.shape} (HWIO); this network needs {want}")
+        out[name] = {"w": w.astype(np.float32), "b": inits[name + ".b"].astype(np.float32)}
+    return out
+
+
+def init_params(key, nc, cin=3):
     import jax
 
     params = {}
@@ -126,8 +190,8 @@ def init_params(key, nc):
             "b": np.full((cout,), bias, np.float32),
         }
     keys = iter(jax.random.split(key, 32))
-    for name, cin, cout, _ in BACKBONE:
-        conv(name, 3, cin, cout, next(keys))
+    for name, ci, cout, _ in BACKBONE:
+        conv(name, 3, cin if name == "c1" else ci, cout, next(keys))
     conv("p3", 3, 96 + 64, 48, next(keys))
     conv("h1", 3, 48, 48, next(keys))
     conv("hcls", 1, 48, nc, next(keys), bias=-2.19)
@@ -140,7 +204,7 @@ def init_params(key, nc):
 
 
 def forward(params, x):
-    """x: [B, H, W, 3] in 0..1. Returns class logits [B, GH, GW, nc], box
+    """x: [B, H, W, 3 or 4]: RGB in 0..1 (and the depth channel). Returns class logits [B, GH, GW, nc], box
     log-distances [B, GH, GW, 4] (stride units), coefficients [B, GH, GW, NM]
     and prototypes [B, PH, PW, NM]."""
     import jax
@@ -267,8 +331,10 @@ def adam(params, grads, state, lr, b1=0.9, b2=0.999, eps=1e-8):
     return params, (m, v, t)
 
 
-def export(params, names, path, meta):
-    """The ONNX graph of `forward` plus Ultralytics' in-graph decoding."""
+def export(params, names, path, meta, depth=False):
+    """The ONNX graph of `forward` plus Ultralytics' in-graph decoding. With
+    `depth`, a second input `depth` [1, 1, H, W] in metres (0: not
+    measured), turned into the network's 4th channel in the graph."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
@@ -305,6 +371,17 @@ def export(params, names, path, meta):
         return name
 
     y = "images"
+    inputs = [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, IN_H, IN_W])]
+    if depth:
+        inputs.append(helper.make_tensor_value_info("depth", TensorProto.FLOAT, [1, 1, IN_H, IN_W]))
+        zero = init("depth_zero", np.array(0.0, np.float32))
+        mid = init("depth_mid", np.array(DEPTH_MID, np.float32))
+        gain = init("depth_gain", np.array(DEPTH_GAIN, np.float32))
+        nodes.append(helper.make_node("Greater", ["depth", zero], ["depth_valid"]))
+        nodes.append(helper.make_node("Sub", ["depth", mid], ["depth_c"]))
+        nodes.append(helper.make_node("Mul", ["depth_c", gain], ["depth_n"]))
+        nodes.append(helper.make_node("Where", ["depth_valid", "depth_n", zero], ["depth_ch"]))
+        y = concat("images", "depth_ch", "rgbd")
     for name, _, _, s in BACKBONE:
         y = conv(name, y, s)
     p3 = conv("p3", concat(up("c4b", "c4b_up"), "c3b", "p3_in"))
@@ -341,7 +418,7 @@ def export(params, names, path, meta):
     nodes.append(helper.make_node("Reshape", ["per_cell", "out_shape"], ["output0"]))
     graph = helper.make_graph(
         nodes, "proact-seg",
-        [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, IN_H, IN_W])],
+        inputs,
         [helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, 4 + nc + NM, GH * GW]),
          helper.make_tensor_value_info("output1", TensorProto.FLOAT, [1, NM, PH, PW])],
         inits)
@@ -356,7 +433,9 @@ def export(params, names, path, meta):
         "author": "ProAct",
         "license": "Apache-2.0",
         "description": "ProAct tabletop segmenter (CenterNet-style heatmap head, "
-                       "YOLACT-style masks) in the YOLO-seg output layout",
+                       "YOLACT-style masks) in the YOLO-seg output layout"
+                       + (", RGB-D: input `depth` [1, 1, H, W] in metres, 0 where not measured"
+                          if depth else ""),
     }
     props.update({k: str(v) for k, v in meta.items()})
     helper.set_model_props(model, props)
@@ -416,7 +495,15 @@ def decode(out0, out1, nc, score_thr=0.25, iou_thr=0.5):
     return dets
 
 
-def evaluate(session, imgs, full, nc):
+def feeds(imgs, deps, i):
+    """The ONNX Runtime inputs for frame i."""
+    x = {"images": (imgs[i:i + 1].astype(np.float32) / 255.0).transpose(0, 3, 1, 2)}
+    if deps is not None:
+        x["depth"] = (deps[i:i + 1].astype(np.float32) / 1000.0)[:, None]
+    return x
+
+
+def evaluate(session, imgs, deps, full, nc):
     """Mask AP at IoU 0.5 (per class, then the mean), and over matches by
     mask IoU >= 0.5 regardless of class: recall, label accuracy, mean IoU."""
     per_class = {k: [] for k in range(nc)}  # (score, true positive)
@@ -424,9 +511,8 @@ def evaluate(session, imgs, full, nc):
     matched = labels_right = 0
     ious = []
     total_true = 0
-    for img, (mask, classes) in zip(imgs, full):
-        x = (img.astype(np.float32) / 255.0).transpose(2, 0, 1)[None]
-        out0, out1 = session.run(None, {"images": x})
+    for i, (mask, classes) in enumerate(full):
+        out0, out1 = session.run(None, feeds(imgs, deps, i))
         dets = decode(out0, out1, nc)
         truth = [(c, mask == k + 1) for k, c in enumerate(classes)]
         total_true += len(truth)
@@ -490,6 +576,9 @@ def main():
     ap.add_argument("--seed", type=int, default=0, help="weight initialisation and batch order")
     ap.add_argument("--limit", type=int, default=None, help="use only the first N training frames")
     ap.add_argument("--minutes", type=float, default=None, help="stop after this long (the schedule shortens to fit)")
+    ap.add_argument("--depth", action="store_true", help="RGB-D: depth as a 4th input channel (a `depth` input in the export)")
+    ap.add_argument("--init-from", default=None, help="start from the weights of an earlier export of this script (fine-tuning)")
+    ap.add_argument("--warmup", type=int, default=200, help="learning-rate warm-up steps")
     args = ap.parse_args()
 
     import jax
@@ -498,11 +587,13 @@ def main():
     names = read_names(args.data)
     nc = len(names)
     t0 = time.time()
-    _, imgs, cls, box, valid, pm, _ = load_split(args.data, "train", args.limit)
-    vfiles, vimgs, _, _, _, _, vfull = load_split(args.data, "val")
+    _, imgs, deps, cls, box, valid, pm, _ = load_split(args.data, "train", args.limit, args.depth)
+    vfiles, vimgs, vdeps, _, _, _, _, vfull = load_split(args.data, "val", None, args.depth)
     print(f"loaded {len(imgs)} train and {len(vimgs)} val frames in {time.time() - t0:.0f} s", flush=True)
 
-    params = init_params(jax.random.PRNGKey(args.seed), nc)
+    params = init_params(jax.random.PRNGKey(args.seed), nc, 4 if args.depth else 3)
+    if args.init_from:
+        params = params_from_onnx(args.init_from, params)
     params = jax.tree.map(jnp.asarray, params)
     state = (jax.tree.map(jnp.zeros_like, params), jax.tree.map(jnp.zeros_like, params), 0)
     loss_fn = make_loss(nc)
@@ -517,7 +608,7 @@ def main():
     n = len(imgs)
     steps_per_epoch = n // args.batch
     total_steps = args.epochs * steps_per_epoch
-    warm = min(200, total_steps // 10)
+    warm = min(args.warmup, total_steps // 10)
     started = time.time()
     s = 0
     for epoch in range(args.epochs):
@@ -525,7 +616,7 @@ def main():
         run = np.zeros(4)
         for bi in range(steps_per_epoch):
             idx = order[bi * args.batch:(bi + 1) * args.batch]
-            x = imgs[idx].astype(np.float32) / 255.0
+            x = network_input(imgs[idx], None if deps is None else deps[idx])
             b = box[idx].copy()
             m = pm[idx]
             flip = rng.random(len(idx)) < 0.5
@@ -562,25 +653,26 @@ def main():
         "train_steps": s,
         "train_seconds": round(train_s),
         "init_seed": args.seed,
+        "inputs": "rgb+depth" if args.depth else "rgb",
         "data": json.dumps(open(os.path.join(args.data, "data.yaml")).read().splitlines()[-1]),
     }
-    export(params, names, args.out, meta)
+    export(params, names, args.out, meta, args.depth)
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     session = ort.InferenceSession(args.out, so, providers=["CPUExecutionProvider"])
     # The export computes what the JAX forward pass does.
-    x = vimgs[:1].astype(np.float32) / 255.0
+    x = network_input(vimgs[:1], None if vdeps is None else vdeps[:1])
     lg, lb, co, pr = forward(params, jnp.asarray(x))
-    out0, out1 = session.run(None, {"images": x.transpose(0, 3, 1, 2)})
+    out0, out1 = session.run(None, feeds(vimgs, vdeps, 0))
     assert np.allclose(out1[0], np.transpose(np.asarray(pr[0]), (2, 0, 1)), atol=1e-3), "prototypes differ"
     got = out0[0, 4:4 + nc].reshape(nc, GH, GW)
     want = np.transpose(np.asarray(jax.nn.sigmoid(lg[0])), (2, 0, 1))
     assert np.allclose(got, want, atol=1e-4), "scores differ"
     t = time.time()
     for _ in range(20):
-        session.run(None, {"images": x.transpose(0, 3, 1, 2)})
+        session.run(None, feeds(vimgs, vdeps, 0))
     infer_ms = (time.time() - t) / 20 * 1e3
-    metrics = evaluate(session, vimgs, vfull, nc)
+    metrics = evaluate(session, vimgs, vdeps, vfull, nc)
     with open(os.path.join(args.data, "data.yaml")) as f:
         data_line = f.read().splitlines()[-1].lstrip("# ")
     report_head = {
@@ -589,6 +681,8 @@ def main():
         "train_command": " ".join(["scripts/train_segmenter.py", *sys.argv[1:]]),
         "train_frames": len(imgs),
         "init_seed": args.seed,
+        "init_from": args.init_from,
+        "inputs": "rgb+depth" if args.depth else "rgb",
         "batch": args.batch,
         "lr": args.lr,
         "versions": {"jax": jax.__version__, "onnxruntime": ort.__version__},

@@ -53,6 +53,11 @@ pub struct Args {
     /// white. Not how the shipped model's data was drawn (docs/perception.md).
     #[arg(long)]
     paint_containers: bool,
+    /// Fill the containers as mid-sorting: up to three more objects of any
+    /// kind in each, where they fit (the built-in model's data,
+    /// docs/perception.md).
+    #[arg(long)]
+    fill_containers: bool,
 }
 
 pub fn command(_config: &ProactConfig, args: Args) -> ExitCode {
@@ -97,13 +102,18 @@ fn write(args: &Args) -> anyhow::Result<String> {
     }
     let _ = writeln!(
         yaml,
-        "# seed {}, frames {}..{}, every {}th to val{}",
+        "# seed {}, frames {}..{}, every {}th to val{}{}",
         args.seed,
         args.first,
         args.first + args.frames,
         args.val_every,
         if args.paint_containers {
             ", containers painted"
+        } else {
+            ""
+        },
+        if args.fill_containers {
+            ", containers filled"
         } else {
             ""
         }
@@ -123,10 +133,7 @@ fn write(args: &Args) -> anyhow::Result<String> {
                 s.spawn(move || -> anyhow::Result<Vec<(u32, String, usize)>> {
                     let mut lines = Vec::new();
                     for k in mine {
-                        let options = dataset::Options {
-                            paint_containers: args.paint_containers,
-                        };
-                        let sample = dataset::sample_with(args.seed, k, options)
+                        let sample = dataset::sample_with(args.seed, k, options(args))
                             .map_err(|e| anyhow::anyhow!("frame {k}: {e}"))?;
                         let n = sample.objects.len();
                         let line = save(out, split(args, k), k, &sample)?;
@@ -207,16 +214,7 @@ fn save(out: &Path, split: &str, k: u32, s: &Sample) -> anyhow::Result<String> {
         .context("mask of the wrong size")?
         .save(&p)
         .with_context(|| format!("cannot write {}", p.display()))?;
-    let depth: Vec<u16> = f
-        .depth
-        .iter()
-        .map(|&d| (f64::from(d) * 1e3).round().clamp(0.0, 65535.0) as u16)
-        .collect();
-    let p = path("depth", "png");
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, depth)
-        .context("depth of the wrong size")?
-        .save(&p)
-        .with_context(|| format!("cannot write {}", p.display()))?;
+    save_depth_mm(&path("depth", "png"), w, h, &f.depth)?;
     let c = &s.camera;
     let t = c.base_from_camera.translation.vector;
     let r = c.base_from_camera.rotation.coords;
@@ -255,12 +253,21 @@ const PALETTE: [[u8; 3]; 8] = [
 
 /// The first frames, at half size, 4 to a row, every labelled outline drawn
 /// in its class's colour.
+/// How the frames are drawn beyond their seed and index.
+fn options(args: &Args) -> dataset::Options {
+    dataset::Options {
+        paint_containers: args.paint_containers,
+        fill_containers: args.fill_containers,
+    }
+}
+
 fn grid(out: &Path, args: &Args, frames: &[u32]) -> anyhow::Result<()> {
     let (cols, tw, th) = (4u32, 320u32, 240u32);
     let rows = (frames.len() as u32).div_ceil(cols).max(1);
     let mut canvas = image::RgbImage::new(cols * tw, rows * th);
     for (i, &k) in frames.iter().enumerate() {
-        let s = dataset::sample(args.seed, k).map_err(|e| anyhow::anyhow!("frame {k}: {e}"))?;
+        let s = dataset::sample_with(args.seed, k, options(args))
+            .map_err(|e| anyhow::anyhow!("frame {k}: {e}"))?;
         let f = &s.frame;
         let (ox, oy) = ((i as u32 % cols) * tw, (i as u32 / cols) * th);
         let (sx, sy) = (
@@ -297,5 +304,18 @@ fn grid(out: &Path, args: &Args, frames: &[u32]) -> anyhow::Result<()> {
     let p = out.join("grid.png");
     canvas
         .save(&p)
+        .with_context(|| format!("cannot write {}", p.display()))
+}
+
+/// Depth in metres (0: nothing measured) as a 16-bit grey PNG in mm, the
+/// dataset's `depth/` format (also `proact render`'s `depth_mm.png`).
+pub fn save_depth_mm(p: &Path, w: u32, h: u32, depth: &[f32]) -> anyhow::Result<()> {
+    let mm: Vec<u16> = depth
+        .iter()
+        .map(|&d| (f64::from(d) * 1e3).round().clamp(0.0, 65535.0) as u16)
+        .collect();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, mm)
+        .context("depth of the wrong size")?
+        .save(p)
         .with_context(|| format!("cannot write {}", p.display()))
 }

@@ -1,6 +1,7 @@
 //! `proact render --scenario FILE --out DIR [--at-time T]`: what the
 //! simulated camera sees, as `rgb.png`, `depth.png` (colour-mapped) and
-//! `ids.png` (one colour per instance), for a person to look at.
+//! `ids.png` (one colour per instance), for a person to look at, and
+//! `depth_mm.png` (16-bit, mm, as `proact dataset` writes depth) for tools.
 
 use std::path::Path;
 
@@ -31,6 +32,7 @@ pub fn run(scenario: &Scenario, out: &Path, at_time: f64, sim: &SimRaw) -> anyho
     save(out, "rgb.png", w, h, frame.rgb.clone())?;
     save(out, "depth.png", w, h, colour_depth(&frame))?;
     save(out, "ids.png", w, h, colour_ids(&frame))?;
+    crate::dataset::save_depth_mm(&out.join("depth_mm.png"), w, h, &frame.depth)?;
     Ok(frame)
 }
 
@@ -104,7 +106,7 @@ pub fn command(config: &crate::config::ProactConfig, args: Args) -> std::process
     match run(&scenario, &out, at_time, &config.edge.sim) {
         Ok(_) => {
             println!(
-                "wrote {}/rgb.png, depth.png, ids.png ({} at t = {at_time} s)",
+                "wrote {}/rgb.png, depth.png, ids.png, depth_mm.png ({} at t = {at_time} s)",
                 out.display(),
                 scenario.name
             );

@@ -172,10 +172,15 @@ fn render_writes_three_images_and_refuses_bad_scenarios() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for name in ["rgb.png", "depth.png", "ids.png"] {
+    for name in ["rgb.png", "depth.png", "ids.png", "depth_mm.png"] {
         let bytes = std::fs::read(dir.path().join(name)).expect(name);
         assert!(bytes.starts_with(b"\x89PNG"), "{name} is a PNG");
     }
+    // Metric depth: 16-bit mm, the table 0.6–2 m from the camera.
+    let depth = image::open(dir.path().join("depth_mm.png")).expect("decodes");
+    let depth = depth.as_luma16().expect("16-bit grey");
+    let mid = depth.get_pixel(depth.width() / 2, depth.height() * 3 / 4)[0];
+    assert!((600..2000).contains(&mid), "{mid} mm");
     // The camera comes from config.
     let small = dir.path().join("small");
     let out = proact()

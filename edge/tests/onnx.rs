@@ -118,6 +118,11 @@ fn models_of_the_wrong_signature_are_refused_naming_what_was_expected() {
             vec![],
             "4 + 3 classes + 4 mask coefficients = 11",
         ),
+        (
+            "bad-depth.onnx",
+            vec![],
+            "second input \"depth\" of shape [1, 1, 32, 32]; expected `depth` of shape [1, 1, 64, 64]",
+        ),
         // Names from config that do not fit the outputs either.
         (
             "tiny-yoloseg.onnx",
@@ -142,6 +147,37 @@ fn models_of_the_wrong_signature_are_refused_naming_what_was_expected() {
     )
     .expect("names from config");
     assert_eq!(named.classes, vec!["x", "y"]);
+}
+
+/// An RGB-D model (a second input `depth`, as the built-in model has) gets
+/// the frame's depth in metres through the letterbox, 0 in its padding:
+/// the tiny RGB-D model's first cube scores 1.2 × mean(depth) (so 0.9 at
+/// 1 m with the 640 × 480 frame's padding rows at 0, and 0 at depth 0).
+#[test]
+fn an_rgbd_model_is_fed_the_frames_depth_in_metres() {
+    let Some(tiny) = model() else { return };
+    let path = tiny
+        .parent()
+        .expect("the model's folder")
+        .join("tiny-rgbd.onnx");
+    let mut seg = OnnxSegmenter::load(&path, &[], 0.25, 0.5).expect("loads");
+    let rgb = vec![90u8; 640 * 480 * 3];
+    let score = |seg: &mut OnnxSegmenter, d: f32| {
+        let depth = vec![d; 640 * 480];
+        let dets = seg.segment(&view(&rgb, &depth)).expect("runs");
+        dets.iter().find(|d| d.label == "cube").map(|d| d.score)
+    };
+    let at_1m = score(&mut seg, 1.0).expect("the cube at 1 m");
+    assert!((at_1m - 0.9).abs() < 1e-3, "{at_1m}");
+    // No depth measured: anchor 0 scores 0, and anchor 1's 0.8 cube, which
+    // NMS removed behind it, is the one found.
+    let none = score(&mut seg, 0.0).expect("anchor 1's cube");
+    assert!((none - 0.8).abs() < 1e-3, "{none}");
+    let near = score(&mut seg, 0.9).expect("the cube at 0.9 m");
+    assert!((near - 0.81).abs() < 1e-3, "{near}");
+    // A depth buffer that does not fit the frame is refused.
+    let short = vec![1.0f32; 10];
+    assert!(seg.segment(&view(&rgb, &short)).is_err());
 }
 
 /// A genuine Ultralytics YOLO11-seg export (random weights, made by

@@ -11,6 +11,10 @@
 //!   as they do during picks — a held object moves with the hand;
 //! - with [`Options::paint_containers`], containers of any colour (their
 //!   scenario's, light greys and whites, anything);
+//! - with [`Options::fill_containers`], containers filled as they are
+//!   mid-sorting: up to three more objects of any kind each, where they
+//!   fit (the generator's initial scenes have few objects in baskets, and a
+//!   white ball in a white basket half behind its wall was rare);
 //! - lighting and colour jitter applied to the image (gain, per-channel
 //!   gain, offset, pixel noise), and seeded depth noise;
 //! - every object visible in at least [`MIN_LABEL_PX`] pixels labelled with
@@ -76,6 +80,10 @@ pub struct Options {
     /// --paint-containers`). Off for the shipped model's data: see
     /// docs/perception.md for what a model trained with it did.
     pub paint_containers: bool,
+    /// Up to three more objects of any kind in each container, where they
+    /// fit, as a person adding them would put them (`proact dataset
+    /// --fill-containers`).
+    pub fill_containers: bool,
 }
 
 /// Frame `index` of `seed`, as the shipped model's data was drawn. An error
@@ -105,6 +113,16 @@ pub fn sample_with(seed: u64, index: u32, options: Options) -> Result<Sample, Sc
         }
     }
     let mut world = World::new(&generated.scenario, 30.0);
+    if options.fill_containers {
+        let mut fill = fastrand::Rng::with_seed(mix ^ 0xF111_C0F7_0000_0000);
+        for i in 0..world.containers.len() {
+            for _ in 0..fill.usize(0..=3) {
+                let kind = &OBJECTS[fill.usize(..OBJECTS.len())];
+                let yaw = lerp(&mut fill, -std::f64::consts::PI, std::f64::consts::PI);
+                world.add_if_room(i, kind, yaw);
+            }
+        }
+    }
     // The arm: ready, or the hand above the table, pointing down.
     if rng.f64() < 0.6 {
         let x = lerp(&mut rng, 0.25, 0.75);
@@ -520,6 +538,7 @@ mod tests {
         // jittered) is far from both scenario colours in some of them.
         let painted = Options {
             paint_containers: true,
+            ..Options::default()
         };
         let far = |options: Options| {
             (0..8)
@@ -554,5 +573,31 @@ mod tests {
             sample(4, 2).expect("sample"),
         );
         assert_eq!(a.objects.len(), b.objects.len(), "the same scene");
+    }
+
+    #[test]
+    fn filled_containers_show_more_objects_in_the_same_scenes() {
+        let filled = Options {
+            fill_containers: true,
+            ..Options::default()
+        };
+        let (mut plain, mut more, mut fuller) = (0, 0, 0);
+        for k in 0..8 {
+            let a = sample(6, k).expect("sample");
+            let b = sample_with(6, k, filled).expect("sample");
+            plain += a.objects.len();
+            more += b.objects.len();
+            // What was there still is, by kind (a filled container may hide
+            // a little more of what stands behind it).
+            for label in classes() {
+                let count = |s: &Sample| s.objects.iter().filter(|o| o.label == label).count();
+                assert!(count(&b) + 1 >= count(&a), "frame {k}: fewer {label}s");
+            }
+            // The new objects show: more labelled object pixels.
+            let shown = |s: &Sample| s.objects.iter().map(|o| o.pixels.len()).sum::<usize>();
+            fuller += usize::from(shown(&b) > shown(&a));
+        }
+        assert!(more >= plain + 8, "{more} objects filled against {plain}");
+        assert!(fuller >= 5, "{fuller} of 8 frames show more object pixels");
     }
 }

@@ -10,6 +10,12 @@
 //! its box. Class names come from config or the model's `names` metadata
 //! (`{0: 'person', 1: 'bicycle'}`).
 //!
+//! RGB-D models (the built-in one): a second input named `depth`,
+//! `[1, 1, H, W]`, gets the frame's depth in metres through the same
+//! letterbox (the bilinear weights of the measured pixels only; 0 where
+//! none was measured, and in the padding). Any other second input is an
+//! error naming it.
+//!
 //! ONNX Runtime is found through `ORT_DYLIB_PATH`, else by asking the
 //! installed Python `onnxruntime` package where its library is.
 
@@ -187,6 +193,51 @@ impl Letterbox {
                 let px = bilinear_rgb(rgb, width, height, ox, oy);
                 for (c, v) in px.iter().enumerate() {
                     out[c * iw * ih + y * iw + x] = (v / 255.0) as f32;
+                }
+            }
+        }
+        out
+    }
+
+    /// The model's `depth` input (1 × H × W, metres) for a depth frame in
+    /// metres with 0 where nothing was measured: at each input pixel the
+    /// bilinear mean of the measured frame pixels it reads (weights
+    /// renormalised over them), 0 where none is and in the padding. At half
+    /// size that is the mean of the measured pixels of each 2 × 2 block, as
+    /// scripts/train_segmenter.py's `half_depth`.
+    pub fn depth_input(&self, depth: &[f32], width: u32, height: u32) -> Vec<f32> {
+        let (iw, ih) = (self.in_w as usize, self.in_h as usize);
+        let (w, h) = (width as usize, height as usize);
+        let mut out = vec![0.0f32; iw * ih];
+        if w == 0 || h == 0 || depth.len() < w * h {
+            return out;
+        }
+        for y in 0..ih {
+            for x in 0..iw {
+                let ox = (x as f64 + 0.5 - self.pad_x) / self.scale - 0.5;
+                let oy = (y as f64 + 0.5 - self.pad_y) / self.scale - 0.5;
+                if ox < -0.5 || oy < -0.5 || ox > w as f64 - 0.5 || oy > h as f64 - 0.5 {
+                    continue;
+                }
+                let (cx, cy) = (ox.clamp(0.0, (w - 1) as f64), oy.clamp(0.0, (h - 1) as f64));
+                let (x0, y0) = (cx.floor() as usize, cy.floor() as usize);
+                let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+                let (fx, fy) = (cx - x0 as f64, cy - y0 as f64);
+                let (mut sum, mut weight) = (0.0f64, 0.0f64);
+                for (px, py, wt) in [
+                    (x0, y0, (1.0 - fx) * (1.0 - fy)),
+                    (x1, y0, fx * (1.0 - fy)),
+                    (x0, y1, (1.0 - fx) * fy),
+                    (x1, y1, fx * fy),
+                ] {
+                    let d = depth[py * w + px];
+                    if d > 0.0 && d.is_finite() && wt > 0.0 {
+                        sum += f64::from(d) * wt;
+                        weight += wt;
+                    }
+                }
+                if weight > 0.0 {
+                    out[y * iw + x] = (sum / weight) as f32;
                 }
             }
         }
@@ -469,6 +520,8 @@ pub fn decode(
 pub struct OnnxSegmenter {
     session: Session,
     input: String,
+    /// The `depth` input of an RGB-D model.
+    depth_input: Option<String>,
     in_w: u32,
     in_h: u32,
     pub classes: Vec<String>,
@@ -536,6 +589,39 @@ pub(crate) fn image_input(
         )));
     }
     Ok((input.name().to_owned(), dims[3] as u32, dims[2] as u32))
+}
+
+/// A second input, which must be an RGB-D model's `depth` `[1, 1, H, W]`
+/// at the image input's size: its name, or `None` for an RGB model.
+pub(crate) fn depth_input(
+    session: &Session,
+    in_w: u32,
+    in_h: u32,
+    bad: &dyn Fn(String) -> OnnxError,
+) -> Result<Option<String>, OnnxError> {
+    let inputs = session.inputs();
+    if inputs.len() > 2 {
+        return Err(bad(format!(
+            "{} inputs; expected the image and at most a `depth` input",
+            inputs.len()
+        )));
+    }
+    let Some(input) = inputs.get(1) else {
+        return Ok(None);
+    };
+    let dims: Vec<i64> = input
+        .dtype()
+        .tensor_shape()
+        .map(|s| s.iter().copied().collect())
+        .unwrap_or_default();
+    let want = [1, 1, i64::from(in_h), i64::from(in_w)];
+    if input.name() != "depth" || dims != want {
+        return Err(bad(format!(
+            "second input {:?} of shape {dims:?}; expected `depth` of shape {want:?} (metres) or none",
+            input.name()
+        )));
+    }
+    Ok(Some(input.name().to_owned()))
 }
 
 /// Class names: `classes` where configured, else the model's Ultralytics
@@ -614,6 +700,7 @@ impl OnnxSegmenter {
             message,
         };
         let (input, in_w, in_h) = image_input(&session, &bad)?;
+        let depth_input = depth_input(&session, in_w, in_h, &bad)?;
         if session.outputs().len() < 2 {
             return Err(bad(
                 "expected two outputs (detections and mask prototypes): is this a -seg export?"
@@ -643,6 +730,7 @@ impl OnnxSegmenter {
         }
         Ok(Self {
             input,
+            depth_input,
             in_w,
             in_h,
             session,
@@ -665,13 +753,30 @@ impl Segmenter for OnnxSegmenter {
         }
         let lb = Letterbox::new(w, h, self.in_w, self.in_h);
         let data = lb.input(frame.rgb, w, h);
-        let tensor =
-            Tensor::from_array(([1usize, 3, self.in_h as usize, self.in_w as usize], data))
-                .map_err(|e| SegmentError::Backend(format!("input tensor: {e}")))?;
-        let outputs = self
-            .session
-            .run(ort::inputs![self.input.as_str() => tensor])
-            .map_err(|e| SegmentError::Backend(format!("ONNX Runtime: {e}")))?;
+        let (iw, ih) = (self.in_w as usize, self.in_h as usize);
+        let tensor = Tensor::from_array(([1usize, 3, ih, iw], data))
+            .map_err(|e| SegmentError::Backend(format!("input tensor: {e}")))?;
+        let outputs = match &self.depth_input {
+            None => self
+                .session
+                .run(ort::inputs![self.input.as_str() => tensor]),
+            Some(name) => {
+                if frame.depth.len() != (w * h) as usize {
+                    return Err(SegmentError::BadFrame {
+                        width: w,
+                        height: h,
+                    });
+                }
+                let depth =
+                    Tensor::from_array(([1usize, 1, ih, iw], lb.depth_input(frame.depth, w, h)))
+                        .map_err(|e| SegmentError::Backend(format!("depth tensor: {e}")))?;
+                self.session.run(ort::inputs![
+                    self.input.as_str() => tensor,
+                    name.as_str() => depth
+                ])
+            }
+        }
+        .map_err(|e| SegmentError::Backend(format!("ONNX Runtime: {e}")))?;
         if outputs.len() < 2 {
             return Err(SegmentError::Backend(
                 "the model returned fewer than two outputs".into(),
@@ -713,6 +818,31 @@ mod tests {
         assert_eq!(parse_names("{}"), Some(vec![]));
         assert_eq!(parse_names("[0, 1]"), None);
         assert_eq!(parse_names("{0: 'a', 2: 'b'}"), None, "gaps");
+    }
+
+    #[test]
+    fn depth_is_letterboxed_over_the_measured_pixels_only() {
+        // Half size: the mean of the measured pixels of each 2 × 2 block.
+        let (w, h) = (8u32, 4u32);
+        let mut depth = vec![1.0f32; (w * h) as usize];
+        depth[0] = 0.0; // block (0, 0): 1, 1, 1 measured
+        depth[2] = 2.0; // block (1, 0): 2, 1, 1, 1
+        for i in [4, 5, 12, 13] {
+            depth[i] = 0.0; // block (2, 0): nothing measured
+        }
+        let lb = Letterbox::new(w, h, 4, 2);
+        let d = lb.depth_input(&depth, w, h);
+        assert_eq!(d.len(), 8);
+        assert!((d[0] - 1.0).abs() < 1e-6, "{d:?}");
+        assert!((d[1] - 1.25).abs() < 1e-6, "{d:?}");
+        assert_eq!(d[2], 0.0, "{d:?}");
+        assert!((d[3] - 1.0).abs() < 1e-6 && (d[4] - 1.0).abs() < 1e-6);
+        // Padding rows (a 4 × 4 input for the 8 × 4 frame: 1 row each side).
+        let lb = Letterbox::new(w, h, 4, 4);
+        let d = lb.depth_input(&vec![1.5; (w * h) as usize], w, h);
+        assert_eq!(&d[0..4], &[0.0; 4]);
+        assert_eq!(&d[12..16], &[0.0; 4]);
+        assert!(d[4..12].iter().all(|&v| (v - 1.5).abs() < 1e-6), "{d:?}");
     }
 
     #[test]

@@ -312,6 +312,41 @@ impl World {
         best.0
     }
 
+    /// Adds an object into container `i` as a person would (the roomiest
+    /// spot, [`Self::roomiest_slot`]) where it fits clear of what is
+    /// already inside; `None` (nothing added) where it does not.
+    pub fn add_if_room(
+        &mut self,
+        i: usize,
+        kind: &'static ObjectKind,
+        yaw_rad: f64,
+    ) -> Option<u32> {
+        let c = self.containers.get(i)?;
+        let id = c.id.clone();
+        let (x, y) = self.roomiest_slot(i, kind);
+        let r = kind.outline_radius();
+        let (hx, hy) = (c.size[0] / 2.0 - c.kind.wall, c.size[1] / 2.0 - c.kind.wall);
+        let inside =
+            (x - c.center[0]).abs() + r <= hx + 1e-9 && (y - c.center[1]).abs() + r <= hy + 1e-9;
+        let clear = self
+            .objects
+            .iter()
+            .filter(|o| o.at == Where::In(i))
+            .all(|o| {
+                let p = o.pose.translation.vector;
+                (x - p.x).hypot(y - p.y) >= r + o.kind.outline_radius()
+            });
+        if !(inside && clear) {
+            return None;
+        }
+        let spec = ObjectSpec {
+            kind,
+            at: Placement::Container(id),
+            yaw: yaw_rad,
+        };
+        Some(self.spawn_with(&spec, Slot::Roomiest))
+    }
+
     pub fn object(&self, uid: u32) -> Option<&SimObject> {
         self.objects.iter().find(|o| o.uid == uid)
     }

@@ -270,6 +270,50 @@ fn an_object_added_to_a_basket_keeps_clear_of_the_hand_over_it() {
 }
 
 #[test]
+fn objects_are_added_to_a_basket_only_where_they_fit_inside_and_apart() {
+    let (mut w, red) = s1_adding_a_baseball_to_the_red_basket();
+    let baseball = proact_model::objects::object("baseball").expect("a kind");
+    let before = w.objects.len();
+    let mut added = 0;
+    while w.add_if_room(red, baseball, 0.0).is_some() {
+        added += 1;
+        assert!(added < 50, "the basket is never full");
+    }
+    assert!(added >= 2, "{added} balls fit in S1's red basket");
+    assert_eq!(
+        w.objects.len(),
+        before + added,
+        "a refused add adds nothing"
+    );
+    let c = &w.containers[red];
+    let inside: Vec<&SimObject> = w
+        .objects
+        .iter()
+        .filter(|o| o.at == Where::In(red))
+        .collect();
+    for (k, o) in inside.iter().enumerate() {
+        let p = o.pose.translation.vector;
+        let r = o.kind.outline_radius();
+        for a in 0..2 {
+            assert!(
+                (p[a] - c.center[a]).abs() + r <= c.size[a] / 2.0 - c.kind.wall + 1e-9,
+                "{} past the wall",
+                o.kind.label
+            );
+        }
+        assert!(
+            (p.z - (c.kind.wall + o.kind.size()[2] / 2.0)).abs() < 1e-9,
+            "on the floor"
+        );
+        for q in &inside[k + 1..] {
+            let d = (p.xy() - q.pose.translation.vector.xy()).norm();
+            assert!(d >= r + q.kind.outline_radius() - 1e-9, "{d:.3} m apart");
+        }
+    }
+    assert_eq!(w.add_if_room(99, baseball, 0.0), None, "no such container");
+}
+
+#[test]
 fn an_object_added_where_no_slot_has_room_goes_into_nothing() {
     // G3-0026: a baseball in the middle of a small basket leaves no
     // slot room for an apple (every slot is 5.6 cm from the centre; the
