@@ -77,6 +77,7 @@ fn benches(c: &mut Criterion) {
                         seq: 1,
                         deadline: None,
                         holding: true,
+                        waited: Duration::ZERO,
                     },
                     now,
                 );

@@ -15,11 +15,14 @@
 //!   replaces its older one before any backend call is spent on it.
 //! - **Caps.** At most `max_concurrency` jobs run at once (the smaller of the
 //!   global and the backend's cap); the rest wait.
-//! - **Fairness.** Robots are served in the order their jobs arrived, except
+//! - **Fairness.** Robots are served in the order they first asked, except
 //!   that a robot holding still for its plan goes before robots that do not
-//!   (`PlanRequest.background`) which arrived less than
+//!   (`PlanRequest.background`) which asked less than
 //!   [`crate::limits::HOLD_LEAD`] earlier; a robot whose queued job is
-//!   replaced keeps its place, so nobody is starved.
+//!   replaced keeps its place, so nobody is starved. A re-sent request
+//!   (`PlanRequest.waited_ms`: its robot's planner instance went away, or
+//!   it asked again on its backoff) counts from its first send, up to
+//!   [`MAX_WAIT_CREDIT`], not from when this copy arrived.
 //! - **Deadlines.** A queued job whose `deadline_ms` passes is answered
 //!   `deadline_exceeded`.
 //! - **Backpressure.** Beyond `max_queue` queued jobs a new one is answered
@@ -29,6 +32,11 @@ use std::collections::{HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use proact_protocol::RobotId;
+
+/// The most of a re-sent request's `waited_ms` that moves it up the queue:
+/// enough for any failover or backoff, not enough for one robot's claim to
+/// put it ahead of a whole busy fleet for long.
+pub const MAX_WAIT_CREDIT: Duration = Duration::from_secs(60);
 
 /// Identifies a job for the life of the service.
 pub type JobId = u64;
@@ -44,6 +52,9 @@ pub struct Ticket {
     /// jobs of robots that do not hold which arrived less than
     /// [`crate::limits::HOLD_LEAD`] earlier.
     pub holding: bool,
+    /// How long the robot had already waited for this request when this
+    /// copy was sent (`PlanRequest.waited_ms`; zero on a first send).
+    pub waited: Duration,
 }
 
 /// What the driver must do.
@@ -127,10 +138,13 @@ impl Scheduler {
             out.push(Decision::Overloaded(t.id));
             return out;
         } else {
+            let asked = now
+                .checked_sub(t.waited.min(MAX_WAIT_CREDIT))
+                .unwrap_or(now);
             let key = if t.holding {
-                now.checked_sub(crate::limits::HOLD_LEAD).unwrap_or(now)
+                asked.checked_sub(crate::limits::HOLD_LEAD).unwrap_or(asked)
             } else {
-                now
+                asked
             };
             let at = self.order.partition_point(|(k, _)| *k <= key);
             self.order.insert(at, (key, t.robot.clone()));
@@ -235,6 +249,7 @@ mod tests {
             seq,
             deadline: None,
             holding: false,
+            waited: Duration::ZERO,
         }
     }
 
@@ -461,5 +476,48 @@ mod tests {
             s.finished(&r("b"), 2, late),
             vec![Decision::Dispatch(vec![4])]
         );
+    }
+
+    #[test]
+    fn a_request_sent_again_queues_by_its_first_send_up_to_the_credit() {
+        let mut s = Scheduler::new(Limits {
+            max_concurrency: 1,
+            max_batch: 10,
+            ..limits()
+        });
+        let t0 = Instant::now() + Duration::from_secs(600);
+        let hold = |id, robot: &str, waited_s: u64| Ticket {
+            holding: true,
+            waited: Duration::from_secs(waited_s),
+            ..t(id, robot, 1)
+        };
+        assert_eq!(
+            s.submit(hold(0, "busy", 0), t0),
+            vec![Decision::Dispatch(vec![0])]
+        );
+        // Two robots queue; then, 1 s later, a robot whose instance died
+        // after it had waited 3 s sends its request here.
+        let _ = (s.submit(hold(1, "a", 0), t0), s.submit(hold(2, "b", 0), t0));
+        let t1 = t0 + Duration::from_secs(1);
+        assert_eq!(s.submit(hold(3, "moved", 3), t1), vec![]);
+        // A claim beyond the credit counts as the credit only: one that
+        // says it waited an hour goes after one that waited the credit
+        // and a second longer.
+        let credit = MAX_WAIT_CREDIT.as_secs();
+        let _ = s.submit(hold(4, "hour", 3600), t1);
+        let _ = s.submit(hold(5, "credit", credit + 1), t1 + Duration::from_secs(1));
+        let mut order = Vec::new();
+        let mut running = (r("busy"), 0);
+        let robots = ["", "a", "b", "moved", "hour", "credit"];
+        for _ in 0..5 {
+            let d = s.finished(&running.0, running.1, t1);
+            let [Decision::Dispatch(ids)] = d.as_slice() else {
+                panic!("one dispatch: {d:?}");
+            };
+            let id = ids[0];
+            order.push(robots[id as usize]);
+            running = (r(robots[id as usize]), id);
+        }
+        assert_eq!(order, ["hour", "credit", "moved", "a", "b"], "{order:?}");
     }
 }

@@ -385,6 +385,7 @@ pub mod fixtures {
             deadline_ms: None,
             failure: None,
             background: false,
+            waited_ms: None,
         }
     }
 

@@ -26,7 +26,8 @@ pub const QUERY_TIMEOUT: Duration = Duration::from_secs(30);
 
 #[derive(Debug)]
 enum Out {
-    Request(Vec<u8>),
+    /// A plan request and when the agent handed it over.
+    Request(Box<PlanRequest>, std::time::Instant),
     Put {
         key: String,
         bytes: Vec<u8>,
@@ -179,7 +180,14 @@ impl ZenohLink {
                             tracing::warn!("put {key}: {e}");
                         }
                     }
-                    Out::Request(bytes) => {
+                    Out::Request(req, handed) => {
+                        let bytes = match encode(&*req) {
+                            Ok(b) => b,
+                            Err(e) => {
+                                tracing::error!("plan request not sent: {e}");
+                                continue;
+                            }
+                        };
                         let session = session.clone();
                         let tx = reply_tx.clone();
                         let st = st.clone();
@@ -195,14 +203,29 @@ impl ZenohLink {
                                 .ok()
                                 .and_then(|o| o.first().cloned())
                                 .map(|i| keys.planner_plan_at(&robot, &i));
+                            let mut bytes = bytes;
                             if let Some(key) = addressed {
                                 if ask(&session, &key, bytes.clone(), &tx, &st).await > 0 {
                                     return;
                                 }
                                 // Nobody answered there (the instance went
                                 // away, or does not know the addressed key
-                                // yet): the general key reaches any live one.
+                                // yet): the general key reaches any live one,
+                                // told how long the request has waited so
+                                // that it queues it by its first send.
                                 tracing::debug!("no reply on {key}; asking {general}");
+                                let waited = u64::try_from(handed.elapsed().as_millis())
+                                    .unwrap_or(u64::MAX)
+                                    .saturating_add(req.waited_ms.unwrap_or(0))
+                                    .min(PlanRequest::MAX_WAITED_MS);
+                                let again = PlanRequest {
+                                    waited_ms: Some(waited),
+                                    ..*req
+                                };
+                                match encode(&again) {
+                                    Ok(b) => bytes = b,
+                                    Err(e) => tracing::warn!("plan request re-encoded: {e}"),
+                                }
                             }
                             ask(&session, &general, bytes, &tx, &st).await;
                         });
@@ -294,10 +317,10 @@ async fn ask(
 
 impl PlanLink for ZenohLink {
     fn request(&mut self, req: &PlanRequest) {
-        match encode(req) {
-            Ok(bytes) => self.send(Out::Request(bytes)),
-            Err(e) => tracing::error!("plan request not sent: {e}"),
-        }
+        self.send(Out::Request(
+            Box::new(req.clone()),
+            std::time::Instant::now(),
+        ));
     }
 
     fn poll(&mut self) -> Option<PlanReply> {

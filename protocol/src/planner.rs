@@ -290,11 +290,33 @@ pub struct PlanRequest {
     /// Absent means false — an edge holds while it waits.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub background: bool,
+    /// Milliseconds the robot has already waited for an answer to this
+    /// request when it sends it again (a re-send, or its planner instance
+    /// went away and another one gets it): the planner queues it by when it
+    /// was first asked, not by when this copy arrived, so a robot moved off
+    /// a dead instance does not wait at the back of the new one's queue.
+    /// Absent: the first send. At most [`PlanRequest::MAX_WAITED_MS`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(max = 86_400_000))]
+    pub waited_ms: Option<u64>,
+}
+
+impl PlanRequest {
+    /// The largest `waited_ms` accepted (a day).
+    pub const MAX_WAITED_MS: u64 = 86_400_000;
 }
 
 impl Validate for PlanRequest {
     fn validate_at(&self, at: Path<'_>) -> Result<(), Invalid> {
         request_id(at.field("request_id"), &self.request_id)?;
+        if let Some(w) = self.waited_ms
+            && w > Self::MAX_WAITED_MS
+        {
+            return Err(at.field("waited_ms").invalid(format_args!(
+                "is {w}; at most {} (a day)",
+                Self::MAX_WAITED_MS
+            )));
+        }
         let state = at.field("state");
         self.state.validate_at(state)?;
         if self.state.robot != self.robot {

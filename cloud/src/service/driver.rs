@@ -88,6 +88,7 @@ impl Driver {
             seq: m.req.seq,
             deadline,
             holding: !m.req.background,
+            waited: Duration::from_millis(m.req.waited_ms.unwrap_or(0)),
         };
         // The fingerprint serves dedup and the recording; skip it otherwise.
         let hash = if self.dedup_ttl.is_zero() && self.s.recorder.is_none() {

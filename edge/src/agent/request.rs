@@ -116,6 +116,7 @@ impl Agent {
             deadline_ms: None,
             failure: self.failure.take(),
             background: false,
+            waited_ms: None,
         };
         self.event(
             link,
@@ -192,14 +193,20 @@ impl Agent {
         let alive = link.planners_alive();
         let back = matches!((self.planners_seen, alive), (Some(0), Some(n)) if n > 0);
         self.planners_seen = alive;
+        // A re-send says how long this request has waited, so that the
+        // planner (maybe another instance) queues it by its first send.
+        let again = |req: &PlanRequest| PlanRequest {
+            waited_ms: Some(((t - since).max(0.0) * 1e3) as u64),
+            ..req.clone()
+        };
         if back && let Some(req) = &self.pending {
-            link.request(req);
+            link.request(&again(req));
             next_retry = t + self.cfg.retry.0;
             backoff = self.cfg.retry.0;
         } else if t >= next_retry
             && let Some(req) = &self.pending
         {
-            link.request(req);
+            link.request(&again(req));
             backoff = (backoff * 2.0).min(self.cfg.retry.1);
             next_retry = t + backoff;
         }
