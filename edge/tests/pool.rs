@@ -277,3 +277,83 @@ fn a_pool_spreads_robots_evenly_and_loses_no_request_when_an_instance_dies() {
         let _ = router.close().await;
     });
 }
+
+/// A request whose addressed instance goes away without answering is asked
+/// again on the general key saying how long it has waited
+/// (`PlanRequest.waited_ms`), so that the instance that gets it queues it
+/// by its first send rather than behind what it queued meanwhile.
+#[test]
+fn a_request_moved_off_a_dead_instance_says_how_long_it_waited() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let open = |mode: &str, listen: bool| {
+        rt.block_on(async {
+            tokio::time::timeout(T, zenoh::open(config(mode, &endpoint, listen)))
+                .await
+                .expect("in time")
+                .expect("session")
+        })
+    };
+    let _router = open("router", true);
+    let ghost = open("client", false);
+    let live = open("client", false);
+    let host = open("client", false);
+    let keys = KeySpace::default();
+    let robot = RobotId::new("robot-moved").expect("valid");
+    let instance = InstanceId::new("ghost").expect("valid");
+    // The instance that owns the robot takes its query and dies 300 ms
+    // later without an answer (its queries are finalised with none).
+    let (_token, _dead, general) = rt.block_on(async {
+        let token = ghost
+            .liveliness()
+            .declare_token(keys.planner_owner(&robot, &instance))
+            .await
+            .expect("owner token");
+        let dead = ghost
+            .declare_queryable(keys.planner_plan_at(&robot, &instance))
+            .callback(|query| {
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(300));
+                    drop(query);
+                });
+            })
+            .await
+            .expect("addressed queryable");
+        let (tx, rx) = std::sync::mpsc::channel();
+        let general = live
+            .declare_queryable(keys.planner_plan(&robot))
+            .callback(move |query| {
+                let bytes = query.payload().map(|p| p.to_bytes().to_vec());
+                let req = bytes
+                    .and_then(|b| proact_protocol::decode::<proact_protocol::PlanRequest>(&b).ok());
+                let _ = tx.send(req.map(|r| r.waited_ms));
+            })
+            .await
+            .expect("general queryable");
+        (token, dead, (general, rx))
+    });
+    let mut link = ZenohLink::spawn(rt.handle(), host, keys, robot.clone(), 8);
+    let t0 = Instant::now();
+    while link.planner_owner().is_none() {
+        assert!(t0.elapsed() < T, "the owner token never showed");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut req = s2_replan(Strategy::Proact);
+    req.robot = robot.clone();
+    req.state.robot = robot;
+    req.seq = 1;
+    req.request_id = "robot-moved-1".into();
+    link.request(&req);
+    let waited = general
+        .1
+        .recv_timeout(T)
+        .expect("asked on the general key")
+        .expect("a plan request");
+    let ms = waited.expect("waited_ms set on the second ask");
+    assert!((300..5_000).contains(&ms), "waited_ms {ms}");
+    link.stop();
+}
