@@ -70,6 +70,7 @@ fn limits(cap: usize) -> Limits {
         max_batch: 32,
         max_queue: 4096,
         max_concurrency: cap,
+        wait_credit: proact_cloud::scheduler::DEFAULT_WAIT_CREDIT,
     }
 }
 

@@ -67,6 +67,7 @@ fn benches(c: &mut Criterion) {
                 max_batch: 32,
                 max_queue: 1024,
                 max_concurrency: 64,
+                wait_credit: Duration::ZERO,
             });
             let now = Instant::now();
             for (i, r) in robots.iter().enumerate() {

@@ -144,6 +144,8 @@ pub struct SchedulerRaw {
     pub max_queue: usize,
     pub max_concurrency: usize,
     pub dedup_ttl_ms: u64,
+    /// How much of a re-sent request's `waited_ms` moves it up the queue.
+    pub wait_credit_ms: u64,
 }
 
 impl Default for SchedulerRaw {
@@ -154,6 +156,7 @@ impl Default for SchedulerRaw {
             max_queue: 1024,
             max_concurrency: 64,
             dedup_ttl_ms: 2000,
+            wait_credit_ms: 60_000,
         }
     }
 }
@@ -339,6 +342,7 @@ impl PlannerConfig {
                 max_batch: s.max_batch,
                 max_queue: s.max_queue,
                 max_concurrency: s.max_concurrency,
+                wait_credit: std::time::Duration::from_millis(s.wait_credit_ms),
             },
             dedup_ttl: std::time::Duration::from_millis(s.dedup_ttl_ms),
             recorder: None,

@@ -22,7 +22,7 @@
 //!   replaced keeps its place, so nobody is starved. A re-sent request
 //!   (`PlanRequest.waited_ms`: its robot's planner instance went away, or
 //!   it asked again on its backoff) counts from its first send, up to
-//!   [`MAX_WAIT_CREDIT`], not from when this copy arrived.
+//!   [`Limits::wait_credit`], not from when this copy arrived.
 //! - **Deadlines.** A queued job whose `deadline_ms` passes is answered
 //!   `deadline_exceeded`.
 //! - **Backpressure.** Beyond `max_queue` queued jobs a new one is answered
@@ -33,10 +33,10 @@ use std::time::{Duration, Instant};
 
 use proact_protocol::RobotId;
 
-/// The most of a re-sent request's `waited_ms` that moves it up the queue:
-/// enough for any failover or backoff, not enough for one robot's claim to
-/// put it ahead of a whole busy fleet for long.
-pub const MAX_WAIT_CREDIT: Duration = Duration::from_secs(60);
+/// The default of [`Limits::wait_credit`]: enough for any failover or
+/// backoff, not enough for one robot's claim to put it ahead of a whole busy
+/// fleet for long.
+pub const DEFAULT_WAIT_CREDIT: Duration = Duration::from_secs(60);
 
 /// Identifies a job for the life of the service.
 pub type JobId = u64;
@@ -79,6 +79,9 @@ pub struct Limits {
     pub max_batch: usize,
     pub max_queue: usize,
     pub max_concurrency: usize,
+    /// The most of a re-sent request's `waited_ms` that moves it up the
+    /// queue (`planner.scheduler.wait_credit_ms`; zero: queued by arrival).
+    pub wait_credit: Duration,
 }
 
 #[derive(Debug)]
@@ -139,7 +142,7 @@ impl Scheduler {
             return out;
         } else {
             let asked = now
-                .checked_sub(t.waited.min(MAX_WAIT_CREDIT))
+                .checked_sub(t.waited.min(self.limits.wait_credit))
                 .unwrap_or(now);
             let key = if t.holding {
                 asked.checked_sub(crate::limits::HOLD_LEAD).unwrap_or(asked)
@@ -239,6 +242,7 @@ mod tests {
             max_batch: 4,
             max_queue: 8,
             max_concurrency: 3,
+            wait_credit: DEFAULT_WAIT_CREDIT,
         }
     }
 
@@ -503,7 +507,7 @@ mod tests {
         // A claim beyond the credit counts as the credit only: one that
         // says it waited an hour goes after one that waited the credit
         // and a second longer.
-        let credit = MAX_WAIT_CREDIT.as_secs();
+        let credit = DEFAULT_WAIT_CREDIT.as_secs();
         let _ = s.submit(hold(4, "hour", 3600), t1);
         let _ = s.submit(hold(5, "credit", credit + 1), t1 + Duration::from_secs(1));
         let mut order = Vec::new();
@@ -519,5 +523,18 @@ mod tests {
             running = (r(robots[id as usize]), id);
         }
         assert_eq!(order, ["hour", "credit", "moved", "a", "b"], "{order:?}");
+        // With no credit (`planner.scheduler.wait_credit_ms = 0`), by arrival.
+        let mut s = Scheduler::new(Limits {
+            max_concurrency: 1,
+            wait_credit: Duration::ZERO,
+            ..limits()
+        });
+        let _ = s.submit(hold(0, "busy", 0), t0);
+        let _ = s.submit(hold(1, "a", 0), t0);
+        let _ = s.submit(hold(3, "moved", 3), t1);
+        assert_eq!(
+            s.finished(&r("busy"), 0, t1),
+            vec![Decision::Dispatch(vec![1])]
+        );
     }
 }

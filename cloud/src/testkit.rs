@@ -273,6 +273,7 @@ pub async fn builtin_service(
             max_batch: 8,
             max_queue: 64,
             max_concurrency: 4,
+            wait_credit: crate::scheduler::DEFAULT_WAIT_CREDIT,
         },
         dedup_ttl: Duration::from_secs(5),
         recorder: None,

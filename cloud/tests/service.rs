@@ -146,6 +146,7 @@ fn limits() -> Limits {
         max_batch: 32,
         max_queue: 1024,
         max_concurrency: 64,
+        wait_credit: proact_cloud::scheduler::DEFAULT_WAIT_CREDIT,
     }
 }
 

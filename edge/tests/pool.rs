@@ -46,6 +46,7 @@ async fn instance(endpoint: &str, name: &str) -> Instance {
             max_batch: 64,
             max_queue: 1024,
             max_concurrency: 64,
+            wait_credit: proact_cloud::scheduler::DEFAULT_WAIT_CREDIT,
         },
         // Every robot asks the same question; with dedup off each is a
         // backend call of its own, in flight for 300 ms.
