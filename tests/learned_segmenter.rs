@@ -171,9 +171,9 @@ fn the_built_in_model_segments_frames_it_never_saw() {
 }
 
 /// Thresholds: below what the shipped model measures on these frames
-/// (recall 0.994, labels 0.994, mean IoU 0.910, 1 false detection in 24
-/// frames: docs/perception.md), above what a model that ignores the image
-/// gets.
+/// (the RGB-D model: recall 0.969, labels 0.994, mean IoU 0.913, 3 false
+/// detections in 24 frames; docs/perception.md), above what a model that
+/// ignores the image gets.
 const RECALL: f64 = 0.95;
 const LABELS: f64 = 0.97;
 const IOU: f64 = 0.85;
@@ -213,7 +213,10 @@ fn eval_on_pixels(dir: &std::path::Path) -> serde_json::Value {
 /// object. Then (session 28, the initial scene over five frames shifting
 /// every later moment) another corner of the basket made an apple fitted
 /// into both walls, whose pick was refused four times: what lies on a
-/// container's walls is the wall.
+/// container's walls is the wall. And (session 31, the RGB-D model) a
+/// tennis ball read on the banana the robot had put in a basket, fitted into
+/// it: each blocked the other's pick until the episode was given up — a new
+/// object does not stand inside a tracked one.
 #[test]
 fn a_detection_depth_contradicts_does_not_come_and_go() {
     if !runtime() {
@@ -262,16 +265,19 @@ fn the_robots_hand_taken_for_a_ball_is_no_object() {
     assert_eq!(s["success_rate"].as_f64(), Some(100.0), "{s}");
 }
 
-/// S2, S5 and S7 closed loop at episode level with the built-in model in
-/// place of the sim segmenter: perception from the rendered pixels alone.
+/// S2, S4, S5 and S7 closed loop at episode level with the built-in model
+/// in place of the sim segmenter: perception from the rendered pixels
+/// alone. S4's added baseball lands in the white basket, white on white and
+/// half behind its wall: the RGB model never found it (S4 0 %); the RGB-D
+/// one sees it stand out of the floor in depth.
 #[test]
-fn s2_s5_and_s7_reach_their_goals_on_the_learned_segmenter() {
+fn s2_s4_s5_and_s7_reach_their_goals_on_the_learned_segmenter() {
     if !runtime() {
         return;
     }
     let dir = tempfile::tempdir().expect("temp dir");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    for s in ["S2", "S5", "S7"] {
+    for s in ["S2", "S4", "S5", "S7"] {
         std::fs::copy(
             root.join(format!("config/scenarios/{s}.toml")),
             dir.path().join(format!("{s}.toml")),

@@ -294,6 +294,40 @@ fn detector_boxes_prompt_sam_and_efficientsam_decoders() {
     assert!(strict.segment(&bad).is_err());
 }
 
+/// The built-in model is an RGB-D network: as the prompted path's detector
+/// (no detector configured) it gets the frame's depth too, and its boxes on
+/// a rendered frame prompt the decoder.
+#[test]
+fn the_built_in_rgbd_detector_prompts_a_mask_decoder() {
+    use proact_edge::perception::prompted::{PromptedModels, PromptedSegmenter};
+    let Some(tiny) = model() else { return };
+    let dir = tiny.parent().expect("the model's folder");
+    let models = PromptedModels {
+        detector: None,
+        encoder: &dir.join("tiny-sam-encoder.onnx"),
+        decoder: &dir.join("tiny-sam-decoder.onnx"),
+    };
+    let mut seg = PromptedSegmenter::load(models, &[], 0.4, 0.5).expect("loads");
+    let sample = proact_sim::dataset::sample(9001, 0).expect("a rendered frame");
+    let f = &sample.frame;
+    let view = FrameView {
+        width: f.width,
+        height: f.height,
+        rgb: &f.rgb,
+        depth: &f.depth,
+        sim: None,
+    };
+    let dets = seg.segment(&view).expect("runs with depth");
+    assert!(!dets.is_empty(), "the built-in detector finds objects");
+    for d in &dets {
+        assert!(
+            sample.objects.iter().any(|o| o.label == d.label),
+            "{} is not in the frame",
+            d.label
+        );
+    }
+}
+
 /// Prompted models that cannot work together are refused at load, naming
 /// the file and what was expected.
 #[test]

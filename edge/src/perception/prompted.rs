@@ -48,8 +48,8 @@ use ort::value::{DynTensor, DynValue, Tensor, TensorElementType};
 
 use crate::perception::mask::Mask;
 use crate::perception::onnx::{
-    Claims, Letterbox, OnnxError, bilinear_rgb, candidates, class_names, image_input, nms,
-    open_session, output_shape,
+    Claims, Letterbox, OnnxError, bilinear_rgb, candidates, class_names, depth_input, image_input,
+    nms, open_session, output_shape,
 };
 use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
 
@@ -114,6 +114,8 @@ enum DecoderKind {
 pub struct PromptedSegmenter {
     detector: Session,
     det_input: String,
+    /// The `depth` input of an RGB-D detector (the built-in model).
+    det_depth: Option<String>,
     det_w: u32,
     det_h: u32,
     /// Mask coefficients a segmentation export's boxes carry (0 for a
@@ -196,6 +198,7 @@ impl PromptedSegmenter {
         };
         let bad = model_error(&det_path);
         let (det_input, det_w, det_h) = image_input(&detector, &bad)?;
+        let det_depth = depth_input(&detector, det_w, det_h, &bad)?;
         let classes = class_names(&detector, classes, &bad)?;
         let nc = classes.len() as i64;
         let o0 = output_shape(&detector, 0);
@@ -332,6 +335,7 @@ impl PromptedSegmenter {
         Ok(Self {
             detector,
             det_input,
+            det_depth,
             det_w,
             det_h,
             det_nm,
@@ -353,13 +357,30 @@ impl PromptedSegmenter {
         let (w, h) = (frame.width, frame.height);
         let lb = Letterbox::new(w, h, self.det_w, self.det_h);
         let data = lb.input(frame.rgb, w, h);
-        let tensor =
-            Tensor::from_array(([1usize, 3, self.det_h as usize, self.det_w as usize], data))
-                .map_err(|e| format!("detector input: {e}"))?;
-        let outputs = self
-            .detector
-            .run(ort::inputs![self.det_input.as_str() => tensor])
-            .map_err(|e| format!("detector: {e}"))?;
+        let (dw, dh) = (self.det_w as usize, self.det_h as usize);
+        let tensor = Tensor::from_array(([1usize, 3, dh, dw], data))
+            .map_err(|e| format!("detector input: {e}"))?;
+        let outputs = match &self.det_depth {
+            None => self
+                .detector
+                .run(ort::inputs![self.det_input.as_str() => tensor]),
+            Some(name) => {
+                if frame.depth.len() != (w * h) as usize {
+                    return Err(format!(
+                        "a depth buffer of {} values for a {w}×{h} frame",
+                        frame.depth.len()
+                    ));
+                }
+                let depth =
+                    Tensor::from_array(([1usize, 1, dh, dw], lb.depth_input(frame.depth, w, h)))
+                        .map_err(|e| format!("detector depth input: {e}"))?;
+                self.detector.run(ort::inputs![
+                    self.det_input.as_str() => tensor,
+                    name.as_str() => depth
+                ])
+            }
+        }
+        .map_err(|e| format!("detector: {e}"))?;
         let (s0, d0) = outputs[0]
             .try_extract_tensor::<f32>()
             .map_err(|e| format!("detector output 0: {e}"))?;

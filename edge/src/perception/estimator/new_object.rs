@@ -15,6 +15,47 @@ const IN_HAND_M: f64 = 0.01;
 /// half extent.
 const BELOW_TABLE_M: f64 = 0.02;
 
+/// Solid objects do not pass through each other: a new object whose fitted
+/// box has this share or more of its volume inside a tracked object's box
+/// is a piece of that object read as another kind.
+const SOLID_SHARE: f64 = 0.02;
+
+/// How far inside its box a tracked object's solid part starts, for
+/// [`SOLID_SHARE`]: boxes of objects that merely touch overlap by a fit's
+/// error.
+const SOLID_MARGIN_M: f64 = 0.005;
+
+/// The share of the box `half` at `pose` that lies inside the box `other`
+/// at `other_pose` shrunk by `margin` (a 7 × 7 × 7 grid of the first box's
+/// volume).
+pub(super) fn box_overlap(
+    pose: &Isometry3<f64>,
+    half: [f64; 3],
+    other_pose: &Isometry3<f64>,
+    other: [f64; 3],
+    margin: f64,
+) -> f64 {
+    const N: usize = 7;
+    let inv = other_pose.inverse() * pose;
+    let lim = other.map(|h| h - margin);
+    if lim.iter().any(|&h| h <= 0.0) {
+        return 0.0;
+    }
+    let at = |i: usize, h: f64| h * ((i as f64 + 0.5) / N as f64 * 2.0 - 1.0);
+    let mut inside = 0usize;
+    for i in 0..N {
+        for j in 0..N {
+            for k in 0..N {
+                let p = inv * Point3::new(at(i, half[0]), at(j, half[1]), at(k, half[2]));
+                if (0..3).all(|a| p[a].abs() <= lim[a]) {
+                    inside += 1;
+                }
+            }
+        }
+    }
+    inside as f64 / (N * N * N) as f64
+}
+
 impl<S: Segmenter> Estimator<S> {
     /// The environment update for one detection `o` that no track took and
     /// CMR calls new: a new track, or the reason it is none (logged);
@@ -186,6 +227,43 @@ impl<S: Segmenter> Estimator<S> {
             );
             return;
         }
+        // Nor does it stand inside an object already there: a piece of a
+        // banana in a basket read as a tennis ball, fitted into it, made
+        // each of the two block the other's pick for good (generated
+        // G3-0018, G3-0024, G3-0033 on the RGB-D model).
+        let inside = self
+            .tracks
+            .iter()
+            .filter_map(|tr| {
+                let m = self.models.get(tr.label())?;
+                let share = box_overlap(
+                    &fit.pose,
+                    model.half_extents,
+                    &tr.pose,
+                    m.half_extents,
+                    SOLID_MARGIN_M,
+                );
+                Some((tr.id, share))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((other, share)) = inside
+            && share > 0.0
+        {
+            tracing::debug!(
+                "a {} ({:.2}) overlaps object {other} by {:.2} of its box",
+                o.det.label,
+                o.det.score,
+                share
+            );
+            if !in_hand && share >= SOLID_SHARE {
+                tracing::debug!(
+                    "a {} ({:.2}) fitted inside object {other}: a piece of it, no object",
+                    o.det.label,
+                    o.det.score
+                );
+                return;
+            }
+        }
         let id = self.next_id;
         self.next_id += 1;
         let p = fit.pose.translation.vector;
@@ -222,5 +300,63 @@ impl<S: Segmenter> Estimator<S> {
         cmr::merge(&mut self.labels, &[(id, &o.det.mask)]);
         self.tracks.push(tr);
         report.added.push(id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        )
+    }
+
+    #[test]
+    fn box_overlap_is_the_share_of_a_box_inside_another_shrunk_by_the_margin() {
+        let cube = [0.025; 3];
+        let banana = [0.09, 0.02, 0.018];
+        let o = at(0.4, 0.0, 0.02, 0.3);
+        assert!((box_overlap(&o, cube, &o, cube, 0.0) - 1.0).abs() < 1e-9);
+        // Touching side by side: nothing inside, even at a fit's error.
+        let beside = at(0.4 + 0.05 + 0.002, 0.0, 0.02, 0.0);
+        let o0 = at(0.4, 0.0, 0.02, 0.0);
+        assert_eq!(box_overlap(&beside, cube, &o0, cube, SOLID_MARGIN_M), 0.0);
+        assert!(box_overlap(&at(0.4 + 0.04, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0) > 0.1);
+        assert_eq!(
+            box_overlap(
+                &at(0.4 + 0.048, 0.0, 0.02, 0.0),
+                cube,
+                &o0,
+                cube,
+                SOLID_MARGIN_M
+            ),
+            0.0,
+            "2 mm of overlap is within the margin"
+        );
+        // Half of it inside along x: 3 or 4 of 7 layers.
+        let half = box_overlap(&at(0.425, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0);
+        assert!(
+            (3.0 / 7.0 - 1e-9..=4.0 / 7.0 + 1e-9).contains(&half),
+            "{half}"
+        );
+        // A ball fitted into the middle of a banana lying in a basket.
+        let ball = [0.033; 3];
+        let lying = at(0.33, 0.40, 0.026, 0.4);
+        let share = box_overlap(
+            &at(0.33, 0.40, 0.02, 0.0),
+            ball,
+            &lying,
+            banana,
+            SOLID_MARGIN_M,
+        );
+        assert!(share >= SOLID_SHARE, "{share}");
+        // A box too thin to have a solid inside holds nothing.
+        assert_eq!(
+            box_overlap(&o, cube, &o, [0.004, 0.1, 0.1], SOLID_MARGIN_M),
+            0.0
+        );
     }
 }
