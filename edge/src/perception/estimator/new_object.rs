@@ -15,45 +15,72 @@ const IN_HAND_M: f64 = 0.01;
 /// half extent.
 const BELOW_TABLE_M: f64 = 0.02;
 
-/// Solid objects do not pass through each other: a new object whose fitted
-/// box has this share or more of its volume inside a tracked object's box
-/// is a piece of that object read as another kind.
-const SOLID_SHARE: f64 = 0.02;
+/// Solid objects do not pass through each other: a new object with this
+/// share or more of its solid ([`Solid`]) inside a tracked object's of
+/// another kind is a piece of that object read as another kind.
+const SOLID_SHARE: f64 = 0.1;
 
 /// How far inside its box a tracked object's solid part starts, for
 /// [`SOLID_SHARE`]: boxes of objects that merely touch overlap by a fit's
 /// error.
 const SOLID_MARGIN_M: f64 = 0.005;
 
-/// The share of the box `half` at `pose` that lies inside the box `other`
-/// at `other_pose` shrunk by `margin` (a 7 × 7 × 7 grid of the first box's
-/// volume).
-pub(super) fn box_overlap(
+/// An object's solid, roughly: a sphere's ball (rotation-free models,
+/// radius the smallest half extent), else its box.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Solid {
+    pub half: [f64; 3],
+    pub ball: bool,
+}
+
+impl Solid {
+    fn of(m: &Model) -> Self {
+        Self {
+            half: m.half_extents,
+            ball: m.rotation_free,
+        }
+    }
+
+    /// Whether `p` (object frame) lies inside, `margin` in from the surface.
+    fn holds(&self, p: &Point3<f64>, margin: f64) -> bool {
+        if self.ball {
+            let r = self.half.iter().copied().fold(f64::INFINITY, f64::min) - margin;
+            r > 0.0 && p.coords.norm() <= r
+        } else {
+            (0..3).all(|a| p[a].abs() <= self.half[a] - margin)
+        }
+    }
+}
+
+/// The share of solid `a` at `pose` that lies inside solid `b` at
+/// `other_pose` shrunk by `margin` (a 7 × 7 × 7 grid of `a`'s box, the
+/// points inside `a`).
+pub(super) fn solid_overlap(
     pose: &Isometry3<f64>,
-    half: [f64; 3],
+    a: Solid,
     other_pose: &Isometry3<f64>,
-    other: [f64; 3],
+    b: Solid,
     margin: f64,
 ) -> f64 {
     const N: usize = 7;
     let inv = other_pose.inverse() * pose;
-    let lim = other.map(|h| h - margin);
-    if lim.iter().any(|&h| h <= 0.0) {
-        return 0.0;
-    }
     let at = |i: usize, h: f64| h * ((i as f64 + 0.5) / N as f64 * 2.0 - 1.0);
-    let mut inside = 0usize;
+    let (mut own, mut inside) = (0usize, 0usize);
     for i in 0..N {
         for j in 0..N {
             for k in 0..N {
-                let p = inv * Point3::new(at(i, half[0]), at(j, half[1]), at(k, half[2]));
-                if (0..3).all(|a| p[a].abs() <= lim[a]) {
+                let p = Point3::new(at(i, a.half[0]), at(j, a.half[1]), at(k, a.half[2]));
+                if !a.holds(&p, 0.0) {
+                    continue;
+                }
+                own += 1;
+                if b.holds(&(inv * p), margin) {
                     inside += 1;
                 }
             }
         }
     }
-    inside as f64 / (N * N * N) as f64
+    inside as f64 / own.max(1) as f64
 }
 
 impl<S: Segmenter> Estimator<S> {
@@ -234,13 +261,14 @@ impl<S: Segmenter> Estimator<S> {
         let inside = self
             .tracks
             .iter()
+            .filter(|tr| tr.label() != o.det.label)
             .filter_map(|tr| {
                 let m = self.models.get(tr.label())?;
-                let share = box_overlap(
+                let share = solid_overlap(
                     &fit.pose,
-                    model.half_extents,
+                    Solid::of(model),
                     &tr.pose,
-                    m.half_extents,
+                    Solid::of(m),
                     SOLID_MARGIN_M,
                 );
                 Some((tr.id, share))
@@ -315,37 +343,47 @@ mod tests {
     }
 
     #[test]
-    fn box_overlap_is_the_share_of_a_box_inside_another_shrunk_by_the_margin() {
-        let cube = [0.025; 3];
-        let banana = [0.09, 0.02, 0.018];
+    fn solid_overlap_is_the_share_of_a_solid_inside_another_shrunk_by_the_margin() {
+        let cube = Solid {
+            half: [0.025; 3],
+            ball: false,
+        };
+        let banana = Solid {
+            half: [0.09, 0.02, 0.018],
+            ball: false,
+        };
+        let ball = Solid {
+            half: [0.033; 3],
+            ball: true,
+        };
         let o = at(0.4, 0.0, 0.02, 0.3);
-        assert!((box_overlap(&o, cube, &o, cube, 0.0) - 1.0).abs() < 1e-9);
+        assert!((solid_overlap(&o, cube, &o, cube, 0.0) - 1.0).abs() < 1e-9);
         // Touching side by side: nothing inside, even at a fit's error.
-        let beside = at(0.4 + 0.05 + 0.002, 0.0, 0.02, 0.0);
         let o0 = at(0.4, 0.0, 0.02, 0.0);
-        assert_eq!(box_overlap(&beside, cube, &o0, cube, SOLID_MARGIN_M), 0.0);
-        assert!(box_overlap(&at(0.4 + 0.04, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0) > 0.1);
+        let near = at(0.4 + 0.048, 0.0, 0.02, 0.0);
         assert_eq!(
-            box_overlap(
-                &at(0.4 + 0.048, 0.0, 0.02, 0.0),
-                cube,
-                &o0,
-                cube,
-                SOLID_MARGIN_M
-            ),
+            solid_overlap(&near, cube, &o0, cube, SOLID_MARGIN_M),
             0.0,
-            "2 mm of overlap is within the margin"
+            "2 mm in"
         );
+        assert!(solid_overlap(&at(0.44, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0) > 0.1);
         // Half of it inside along x: 3 or 4 of 7 layers.
-        let half = box_overlap(&at(0.425, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0);
+        let half = solid_overlap(&at(0.425, 0.0, 0.02, 0.0), cube, &o0, cube, 0.0);
         assert!(
             (3.0 / 7.0 - 1e-9..=4.0 / 7.0 + 1e-9).contains(&half),
             "{half}"
         );
+        // A ball touching a turned box's corner region: its box would
+        // overlap, its solid does not.
+        let turned = at(0.4, 0.0, 0.02, 36f64.to_radians());
+        let beside = at(0.4 + 0.025 + 0.033 + 0.012, 0.0, 0.033, 0.0);
+        assert_eq!(
+            solid_overlap(&beside, ball, &turned, cube, SOLID_MARGIN_M),
+            0.0
+        );
         // A ball fitted into the middle of a banana lying in a basket.
-        let ball = [0.033; 3];
         let lying = at(0.33, 0.40, 0.026, 0.4);
-        let share = box_overlap(
+        let share = solid_overlap(
             &at(0.33, 0.40, 0.02, 0.0),
             ball,
             &lying,
@@ -353,10 +391,5 @@ mod tests {
             SOLID_MARGIN_M,
         );
         assert!(share >= SOLID_SHARE, "{share}");
-        // A box too thin to have a solid inside holds nothing.
-        assert_eq!(
-            box_overlap(&o, cube, &o, [0.004, 0.1, 0.1], SOLID_MARGIN_M),
-            0.0
-        );
     }
 }
