@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Trains ProAct's learned segmenter on a `proact dataset` folder and exports
 it to ONNX in Ultralytics' YOLO-seg layout, which the edge's `onnx` segmenter
-decodes (edge/src/perception/onnx.rs). See docs/perception.md, "A learned
+decodes (edge/src/perception/onnx/). See docs/perception.md, "A learned
 segmenter", for the design, the commands and the measured results.
 
     proact dataset --out data/seg --frames 3000 --seed 1
@@ -89,7 +89,7 @@ def read_names(data):
 def half_depth(mm):
     """A 16-bit depth image in mm at the model's input size in metres: the
     mean of the measured pixels of each 2 x 2 block (0 where none is), as
-    the edge's letterbox does (onnx.rs `Letterbox::depth_input`)."""
+    the edge's letterbox does (onnx/letterbox.rs `Letterbox::depth_input`)."""
     d = mm.astype(np.float32).reshape(IN_H, 2, IN_W, 2) / 1000.0
     n = (d > 0).sum((1, 3))
     return np.where(n > 0, d.sum((1, 3)) / np.maximum(n, 1), 0.0).astype(np.float32)
@@ -444,7 +444,7 @@ def export(params, names, path, meta, depth=False):
 
 
 def decode(out0, out1, nc, score_thr=0.25, iou_thr=0.5):
-    """The edge decoder's rule (onnx.rs `decode`) at 640x480: detections as
+    """The edge decoder's rule (onnx/decode.rs `decode`) at 640x480: detections as
     (class, score, mask [480, 640] bool)."""
     c = out0[0]  # 4 + nc + NM, cells
     protos = out1[0]  # NM, PH, PW

@@ -48,8 +48,8 @@ use ort::value::{DynTensor, DynValue, Tensor, TensorElementType};
 
 use crate::perception::mask::Mask;
 use crate::perception::onnx::{
-    Claims, Letterbox, OnnxError, bilinear_rgb, candidates, class_names, depth_input, image_input,
-    nms, open_session, output_shape,
+    Claims, Letterbox, OnnxError, RunError, bilinear_rgb, candidates, class_names, depth_input,
+    image_input, nms, open_session, output_shape, run_image_model,
 };
 use crate::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
 
@@ -356,31 +356,19 @@ impl PromptedSegmenter {
     fn boxes(&mut self, frame: &FrameView<'_>) -> Result<Vec<(usize, f32, [f64; 4])>, String> {
         let (w, h) = (frame.width, frame.height);
         let lb = Letterbox::new(w, h, self.det_w, self.det_h);
-        let data = lb.input(frame.rgb, w, h);
-        let (dw, dh) = (self.det_w as usize, self.det_h as usize);
-        let tensor = Tensor::from_array(([1usize, 3, dh, dw], data))
-            .map_err(|e| format!("detector input: {e}"))?;
-        let outputs = match &self.det_depth {
-            None => self
-                .detector
-                .run(ort::inputs![self.det_input.as_str() => tensor]),
-            Some(name) => {
-                if frame.depth.len() != (w * h) as usize {
-                    return Err(format!(
-                        "a depth buffer of {} values for a {w}×{h} frame",
-                        frame.depth.len()
-                    ));
-                }
-                let depth =
-                    Tensor::from_array(([1usize, 1, dh, dw], lb.depth_input(frame.depth, w, h)))
-                        .map_err(|e| format!("detector depth input: {e}"))?;
-                self.detector.run(ort::inputs![
-                    self.det_input.as_str() => tensor,
-                    name.as_str() => depth
-                ])
+        let outputs = run_image_model(
+            &mut self.detector,
+            &self.det_input,
+            self.det_depth.as_deref(),
+            &lb,
+            frame,
+        )
+        .map_err(|e| match e {
+            RunError::DepthSize(n) => {
+                format!("a depth buffer of {n} values for a {w}×{h} frame")
             }
-        }
-        .map_err(|e| format!("detector: {e}"))?;
+            RunError::Backend(e) => format!("detector: {e}"),
+        })?;
         let (s0, d0) = outputs[0]
             .try_extract_tensor::<f32>()
             .map_err(|e| format!("detector output 0: {e}"))?;
