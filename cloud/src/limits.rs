@@ -8,7 +8,11 @@
 //!   admits it *and* no call of higher priority waits. Priority: a robot
 //!   whose arm holds still for this plan goes before one that does not,
 //!   unless that one has waited [`HOLD_LEAD`] longer, so nobody starves;
-//!   within a class, the older first.
+//!   within a class, the older first — by when its robot first asked
+//!   ([`Limiter::admit_asked`]: the planner passes the time a request
+//!   queued at the scheduler and the credited `waited_ms` of a re-sent one),
+//!   so a call that waited in the queue, or was moved off a dead instance,
+//!   is not put behind those that arrived since.
 //! - **Shared across a pool**: the configured limits are the provider key's,
 //!   for the whole pool; each instance enforces its share, the limit divided
 //!   by the live instances it sees ([`crate::pool::PoolView`]). When an
@@ -344,12 +348,28 @@ impl Limiter {
         holding: bool,
         deadline: Option<Instant>,
     ) -> Result<Admitted, Refused> {
+        self.admit_asked(tokens, holding, Instant::now(), deadline)
+            .await
+    }
+
+    /// [`Self::admit`] for a call whose robot first asked at `asked`
+    /// (before now: it waited in the scheduler's queue, or was sent again):
+    /// its place among the waiters is by `asked`, not by when it came here.
+    /// `max_wait_ms` still counts from now.
+    pub async fn admit_asked(
+        &self,
+        tokens: u64,
+        holding: bool,
+        asked: Instant,
+        deadline: Option<Instant>,
+    ) -> Result<Admitted, Refused> {
         let arrived = Instant::now();
+        let asked = asked.min(arrived);
         let place = Place {
             key: if holding {
-                arrived.checked_sub(HOLD_LEAD).unwrap_or(arrived)
+                asked.checked_sub(HOLD_LEAD).unwrap_or(asked)
             } else {
-                arrived
+                asked
             },
             id: self.next_id.fetch_add(1, Ordering::Relaxed),
         };
@@ -731,6 +751,53 @@ mod tests {
             "served after later holding calls: {order:?}"
         );
         assert!(order[..bg].len() >= 15, "holding ones first: {order:?}");
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_call_whose_robot_asked_earlier_goes_before_later_arrivals() {
+        let l = limiter(1, 1000, 60_000);
+        let a = l.admit(10, true, None).await.expect("room");
+        l.settle(a, None);
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let call = |name: &'static str, holding: bool, waited_s: u64| {
+            let (l, order) = (l.clone(), order.clone());
+            let asked = Instant::now()
+                .checked_sub(Duration::from_secs(waited_s))
+                .expect("a paused clock starts late enough");
+            tokio::spawn(async move {
+                let a = l
+                    .admit_asked(10, holding, asked, None)
+                    .await
+                    .expect("admitted");
+                order.lock().expect("lock").push(name);
+                l.settle(a, None);
+            })
+        };
+        // Two holding calls arrive, then one whose robot asked 3 s ago (moved
+        // off a dead instance: 13 s ahead with the holding lead), then a
+        // background call that waited 12 s in the queue (more than
+        // HOLD_LEAD: before holding calls that just came), then a fresh
+        // holding call. By arrival alone the order would be the spawn order.
+        let mut tasks = Vec::new();
+        for (name, holding, waited) in [
+            ("first", true, 0),
+            ("second", true, 0),
+            ("moved", true, 3),
+            ("background, 12 s", false, 12),
+            ("fresh", true, 0),
+        ] {
+            tasks.push(call(name, holding, waited));
+            tokio::task::yield_now().await;
+        }
+        for t in tasks {
+            t.await.expect("joined");
+        }
+        let order = order.lock().expect("lock").clone();
+        assert_eq!(
+            order,
+            vec!["moved", "background, 12 s", "first", "second", "fresh"],
+            "by first ask, holding ones {HOLD_LEAD:?} ahead"
+        );
     }
 
     #[tokio::test(start_paused = true)]

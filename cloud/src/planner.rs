@@ -86,6 +86,17 @@ impl Planner {
     /// `backend_error`, a goal it cannot plan is `unsupported`, K invalid
     /// answers are `invalid_plan`.
     pub async fn plan(&self, req: &PlanRequest) -> Outcome {
+        self.plan_after(req, std::time::Duration::ZERO).await
+    }
+
+    /// [`Self::plan`] for a request whose robot has already waited `waited`
+    /// for it (queued at the scheduler, the credited `waited_ms` of a
+    /// re-sent copy): where a provider limit binds, its calls take their
+    /// place among the waiting ones by that first ask.
+    pub async fn plan_after(&self, req: &PlanRequest, waited: std::time::Duration) -> Outcome {
+        let asked = tokio::time::Instant::now()
+            .checked_sub(waited)
+            .unwrap_or_else(tokio::time::Instant::now);
         let strategy = req.strategy.unwrap_or(self.default_strategy);
         let prompt = if self.backend.reads_prompt() {
             prompt::build(req, strategy)
@@ -107,7 +118,10 @@ impl Planner {
             let admitted = match self.backend.limiter() {
                 Some(l) => {
                     let tokens = l.estimate(&prompt, &turns);
-                    match l.admit(tokens, !req.background, deadline).await {
+                    match l
+                        .admit_asked(tokens, !req.background, asked, deadline)
+                        .await
+                    {
                         Ok(a) => Some((l, a)),
                         Err(refused) => {
                             return Outcome {

@@ -119,6 +119,12 @@ impl Scheduler {
         self.running.len()
     }
 
+    /// How much of a re-sent request's `waited` counts toward its place:
+    /// at most [`Limits::wait_credit`].
+    pub fn credit(&self, waited: Duration) -> Duration {
+        waited.min(self.limits.wait_credit)
+    }
+
     /// A new job arrived at `now`.
     pub fn submit(&mut self, t: Ticket, now: Instant) -> Vec<Decision> {
         let mut out = Vec::new();
@@ -141,9 +147,7 @@ impl Scheduler {
             out.push(Decision::Overloaded(t.id));
             return out;
         } else {
-            let asked = now
-                .checked_sub(t.waited.min(self.limits.wait_credit))
-                .unwrap_or(now);
+            let asked = now.checked_sub(self.credit(t.waited)).unwrap_or(now);
             let key = if t.holding {
                 asked.checked_sub(crate::limits::HOLD_LEAD).unwrap_or(asked)
             } else {

@@ -377,3 +377,57 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
     let l = backend.limiter().expect("the HTTP backend has a limiter");
     assert!(l.counters.waits.load(std::sync::atomic::Ordering::Relaxed) >= 3);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_that_waited_elsewhere_goes_before_later_ones_at_the_rate_limit() {
+    use proact_cloud::limits::LimitSettings;
+    let fake = FakeVlm::start().await.expect("fake");
+    fake.fallback(|_| Scripted::chat(GOOD));
+    let mut h = http();
+    h.limits = LimitSettings {
+        rpm: 1,
+        window_ms: 300,
+        max_wait_ms: 20_000,
+        ..LimitSettings::default()
+    };
+    let p = ProviderRaw {
+        base_url: fake.base_url(),
+        model: "fake-vl".into(),
+        ..ProviderRaw::openai()
+    };
+    let backend: Arc<dyn VlmBackend> = Arc::new(OpenAiBackend::new(&p, &h, None).expect("client"));
+    let planner = Planner::new(backend, 3, Strategy::Proact);
+    let done = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let ask = |name: &'static str, waited_ms: u64| {
+        let (planner, done) = (planner.clone(), done.clone());
+        tokio::spawn(async move {
+            let o = planner
+                .plan_after(
+                    &s2_replan(Strategy::Proact),
+                    Duration::from_millis(waited_ms),
+                )
+                .await;
+            assert!(o.result.is_ok(), "{name}: {:?}", o.result);
+            done.lock().expect("lock").push(name.to_owned());
+        })
+    };
+    // One call takes the window; two robots queue behind it; then one that
+    // had waited 5 s for its plan on an instance that died.
+    let mut tasks = vec![ask("first", 0)];
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    for (name, waited) in [("a", 0), ("b", 0), ("moved, waited 5 s", 5000)] {
+        tasks.push(ask(name, waited));
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    for t in tasks {
+        tokio::time::timeout(Duration::from_secs(20), t)
+            .await
+            .expect("in time")
+            .expect("joined");
+    }
+    assert_eq!(
+        *done.lock().expect("lock"),
+        vec!["first", "moved, waited 5 s", "a", "b"],
+        "served by first ask, not by arrival"
+    );
+}

@@ -182,16 +182,25 @@ impl Driver {
             .req
             .deadline_ms
             .map(|ms| Duration::from_millis(ms).saturating_sub(job.received.elapsed()));
+        // How long the robot has waited when its calls start: here, and
+        // before (a re-sent copy's credited `waited_ms`), so that provider
+        // limits serve it by its first ask as the queue did.
+        let waited = job.received.elapsed()
+            + self
+                .sched
+                .credit(Duration::from_millis(job.req.waited_ms.unwrap_or(0)));
         let planner = self.s.planner.clone();
         let done = self.done_tx.clone();
         let recorded = self.s.recorder.as_ref().map(|_| req.clone());
         let task = tokio::spawn(async move {
             let outcome = match remaining {
-                None => planner.plan(&req).await,
-                Some(left) => match tokio::time::timeout(left, planner.plan(&req)).await {
-                    Ok(o) => o,
-                    Err(_) => deadline_outcome(&planner, &req),
-                },
+                None => planner.plan_after(&req, waited).await,
+                Some(left) => {
+                    match tokio::time::timeout(left, planner.plan_after(&req, waited)).await {
+                        Ok(o) => o,
+                        Err(_) => deadline_outcome(&planner, &req),
+                    }
+                }
             };
             let _ = done.send(Done { hash: key, outcome });
         });
