@@ -8,7 +8,9 @@
 //! 3. A scripted backend of 1 s latency with a cap of C calls: throughput,
 //!    and the backend calls that supersession and dedup save under bursts.
 //!
-//! Prints a Markdown table. Bounded in time; loopback only.
+//! Prints a Markdown table. Bounded in time; loopback only. `--quick`
+//! shortens every section; `--process-only` runs only the one with
+//! `proact-cloud` in its own process.
 #![allow(clippy::print_stdout)]
 
 use std::sync::Arc;
@@ -160,6 +162,14 @@ async fn closed_loop(
 async fn main() {
     // Criterion-style flags (e.g. --bench) are accepted and ignored.
     let quick = std::env::args().any(|a| a == "--quick");
+    // Only section "`proact-cloud` in its own process" (to compare the
+    // planner process's settings, e.g. ZENOH_RUNTIME or
+    // PROACT__ZENOH__CONFIG_FILE, which it inherits).
+    if std::env::args().any(|a| a == "--process-only") {
+        let duration = Duration::from_secs(if quick { 1 } else { 3 });
+        planner_process(&KeySpace::default(), duration).await;
+        return;
+    }
     let port = free_port();
     let server = session(Some(port), None).await;
     let client = session(None, Some(port)).await;
