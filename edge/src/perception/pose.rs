@@ -276,6 +276,25 @@ impl Model {
         out
     }
 
+    /// How far `q` (object frame) lies outside the model's surface, from
+    /// the nearest surface sample and its outward normal: negative inside
+    /// (the distance to that sample), positive outside, ±0 on it. Good to
+    /// about a sample spacing ([`MODEL_SPACING`]) near the surface, exact
+    /// in sign for a closed surface sampled that densely.
+    pub fn signed_distance(&self, q: &Point3<f64>) -> f64 {
+        match self.tree.nearest(q) {
+            None => f64::INFINITY,
+            Some((j, d2)) => {
+                let d = d2.sqrt();
+                if (q - self.points[j]).dot(&self.normals[j]) < 0.0 {
+                    -d
+                } else {
+                    d
+                }
+            }
+        }
+    }
+
     /// The nearest model point to `q` (object frame) within `sqrt(bound2)`.
     fn nearest(&self, q: &Point3<f64>, bound2: f64) -> Option<(usize, f64)> {
         self.tree.nearest_within(q, bound2)

@@ -25,19 +25,24 @@ const SOLID_SHARE: f64 = 0.1;
 /// error.
 const SOLID_MARGIN_M: f64 = 0.005;
 
-/// An object's solid, roughly: a sphere's ball (rotation-free models,
-/// radius the smallest half extent), else its box.
+/// An object's solid: a sphere's ball (rotation-free models, radius the
+/// smallest half extent), else the inside of its model's surface (a
+/// banana's curve, a mug's body and handle: not their boxes, most of which
+/// is air another object may stand in), within its box.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Solid {
+pub(super) struct Solid<'m> {
     pub half: [f64; 3],
     pub ball: bool,
+    /// The surface whose inside is solid; `None`: the whole box.
+    pub surface: Option<&'m Model>,
 }
 
-impl Solid {
-    fn of(m: &Model) -> Self {
+impl<'m> Solid<'m> {
+    fn of(m: &'m Model) -> Self {
         Self {
             half: m.half_extents,
             ball: m.rotation_free,
+            surface: Some(m),
         }
     }
 
@@ -45,10 +50,15 @@ impl Solid {
     fn holds(&self, p: &Point3<f64>, margin: f64) -> bool {
         if self.ball {
             let r = self.half.iter().copied().fold(f64::INFINITY, f64::min) - margin;
-            r > 0.0 && p.coords.norm() <= r
-        } else {
-            (0..3).all(|a| p[a].abs() <= self.half[a] - margin)
+            return r > 0.0 && p.coords.norm() <= r;
         }
+        (0..3).all(|a| p[a].abs() <= self.half[a] - margin)
+            && self.surface.is_none_or(|m| m.signed_distance(p) <= -margin)
+    }
+
+    /// No point of the solid lies farther than this from its centre.
+    fn radius(&self) -> f64 {
+        self.half.iter().map(|h| h * h).sum::<f64>().sqrt()
     }
 }
 
@@ -57,12 +67,16 @@ impl Solid {
 /// points inside `a`).
 pub(super) fn solid_overlap(
     pose: &Isometry3<f64>,
-    a: Solid,
+    a: Solid<'_>,
     other_pose: &Isometry3<f64>,
-    b: Solid,
+    b: Solid<'_>,
     margin: f64,
 ) -> f64 {
     const N: usize = 7;
+    let apart = (pose.translation.vector - other_pose.translation.vector).norm();
+    if apart >= a.radius() + b.radius() {
+        return 0.0;
+    }
     let inv = other_pose.inverse() * pose;
     let at = |i: usize, h: f64| h * ((i as f64 + 0.5) / N as f64 * 2.0 - 1.0);
     let (mut own, mut inside) = (0usize, 0usize);
@@ -278,7 +292,7 @@ impl<S: Segmenter> Estimator<S> {
             && share > 0.0
         {
             tracing::debug!(
-                "a {} ({:.2}) overlaps object {other} by {:.2} of its box",
+                "a {} ({:.2}) overlaps object {other} by {:.2} of its solid",
                 o.det.label,
                 o.det.score,
                 share
@@ -347,14 +361,17 @@ mod tests {
         let cube = Solid {
             half: [0.025; 3],
             ball: false,
+            surface: None,
         };
         let banana = Solid {
             half: [0.09, 0.02, 0.018],
             ball: false,
+            surface: None,
         };
         let ball = Solid {
             half: [0.033; 3],
             ball: true,
+            surface: None,
         };
         let o = at(0.4, 0.0, 0.02, 0.3);
         assert!((solid_overlap(&o, cube, &o, cube, 0.0) - 1.0).abs() < 1e-9);
@@ -391,5 +408,51 @@ mod tests {
             SOLID_MARGIN_M,
         );
         assert!(share >= SOLID_SHARE, "{share}");
+    }
+
+    #[test]
+    fn a_mug_standing_in_a_bananas_curve_is_beside_it_not_inside() {
+        // Generated G7-0067: a mug added into a basket beside a banana
+        // overlapped the banana's box by 17 % of its own and was refused
+        // as a piece of it; the banana's solid is its curved body.
+        let lib = pose::library();
+        let (banana, mug) = (&lib["banana"], &lib["mug"]);
+        let lying = at(0.4, 0.0, banana.half_extents[2], 0.0);
+        let boxed = |s: Solid<'_>| Solid { surface: None, ..s };
+        // The curve's open side (+y): the boxes overlap, the solids hardly.
+        let beside = at(0.4, 0.04, mug.half_extents[2], 0.0);
+        let by_box = solid_overlap(
+            &beside,
+            boxed(Solid::of(mug)),
+            &lying,
+            boxed(Solid::of(banana)),
+            SOLID_MARGIN_M,
+        );
+        let by_solid = solid_overlap(
+            &beside,
+            Solid::of(mug),
+            &lying,
+            Solid::of(banana),
+            SOLID_MARGIN_M,
+        );
+        assert!(by_box >= SOLID_SHARE, "{by_box}");
+        assert!(by_solid < 0.05, "{by_solid}");
+        // A tennis ball fitted into the banana's middle is inside it.
+        let ball = &lib["tennis_ball"];
+        let into = at(0.4, 0.0, banana.half_extents[2], 0.0);
+        let share = solid_overlap(
+            &into,
+            Solid::of(ball),
+            &lying,
+            Solid::of(banana),
+            SOLID_MARGIN_M,
+        );
+        assert!(share >= SOLID_SHARE, "{share}");
+        // Far apart: nothing, without sampling.
+        let far = at(0.8, 0.3, mug.half_extents[2], 0.0);
+        assert_eq!(
+            solid_overlap(&far, Solid::of(mug), &lying, Solid::of(banana), 0.0),
+            0.0
+        );
     }
 }
