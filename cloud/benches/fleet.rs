@@ -366,6 +366,26 @@ fn cpu_seconds(pid: u32) -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// Context switches (voluntary and not) of every thread of process `pid`
+/// so far, from /proc (Linux): how often its threads hand work to each
+/// other and sleep, which its CPU time per request pays for.
+fn context_switches(pid: u32) -> f64 {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return 0.0;
+    };
+    tasks
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("status")).ok())
+        .flat_map(|status| {
+            status
+                .lines()
+                .filter(|l| l.contains("ctxt_switches:"))
+                .filter_map(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+                .collect::<Vec<_>>()
+        })
+        .sum()
+}
+
 /// `robots` robots each asking every `robots / rate` seconds (staggered),
 /// the next request once the previous one is answered and its time has
 /// come: an open loop at `rate` requests per second while the planner keeps
@@ -411,49 +431,85 @@ async fn paced(
 /// planner host, Zenoh's side of the query included, with nothing of the
 /// clients' work in it — the figure that sizes a planner host whose robots
 /// are elsewhere (`capacity` = its cores / that cost).
+///
+/// `PROACT_BENCH_ZENOH_JSON5=FILE`: both sides' Zenoh settings from FILE
+/// (the planner's `zenoh.config_file`; the clients' config under their
+/// mode and endpoints), to compare transport settings;
+/// `PROACT_BENCH_PLANNER_ZENOH_RUNTIME=SPEC`: the planner's `ZENOH_RUNTIME`
+/// alone (the clients keep this process's).
 async fn planner_process(keys: &KeySpace, duration: Duration) {
     let port = free_port();
+    let zenoh_file = std::env::var("PROACT_BENCH_ZENOH_JSON5").ok();
     let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/cloud.toml");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_proact-cloud"))
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_proact-cloud"));
+    child
         .args(["--config", config])
         .args(["--set", "zenoh.mode=router"])
         .args(["--set", &format!("zenoh.listen=[\"tcp/127.0.0.1:{port}\"]")])
         .args(["--set", "planner.instance=bench-process"])
         .args(["--set", "planner.metrics_listen=\"\""])
         .args(["--set", "planner.scheduler.dedup_ttl_ms=0"])
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("proact-cloud starts");
-    let client = Arc::new(session(None, Some(port)).await);
+        .args(
+            zenoh_file
+                .iter()
+                .flat_map(|f| ["--set".to_owned(), format!("zenoh.config_file={f:?}")]),
+        )
+        .env("RUST_LOG", "warn");
+    if let Ok(rt) = std::env::var("PROACT_BENCH_PLANNER_ZENOH_RUNTIME") {
+        child.env("ZENOH_RUNTIME", rt);
+    }
+    let mut child = child.spawn().expect("proact-cloud starts");
+    let client = Arc::new(match &zenoh_file {
+        None => session(None, Some(port)).await,
+        Some(f) => {
+            let mut c = zenoh::Config::from_file(f).expect("PROACT_BENCH_ZENOH_JSON5 reads");
+            c.insert_json5("mode", "\"peer\"").expect("mode");
+            c.insert_json5("listen/endpoints", "[]").expect("listen");
+            c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+                .expect("connect");
+            c.insert_json5("scouting/multicast/enabled", "false")
+                .expect("scouting");
+            zenoh::open(c).await.expect("session")
+        }
+    });
     wait_for_planner(&client, keys).await;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
     println!("## Builtin backend, `proact-cloud` in its own process\n");
     println!(
         "| robots | load | requests | req/s | p50 ms | p99 ms | planner CPU µs/request | \
-         capacity on {cores} cores, req/s |\n|---|---|---|---|---|---|---|---|"
+         planner context switches/request | capacity on {cores} cores, req/s |\n\
+         |---|---|---|---|---|---|---|---|---|"
     );
-    let row =
-        |robots: usize, load: String, (count, secs, mut all): (usize, f64, Vec<f64>), cpu: f64| {
-            let us = cpu * 1e6 / count.max(1) as f64;
-            println!(
-                "| {robots} | {load} | {count} | {:.0} | {:.2} | {:.2} | {us:.1} | {:.0} |",
-                count as f64 / secs,
-                percentile(&mut all, 0.5),
-                percentile(&mut all, 0.99),
-                cores * 1e6 / us
-            );
-        };
+    let pid = child.id();
+    let usage = move || (cpu_seconds(pid), context_switches(pid));
+    let row = |robots: usize,
+               load: String,
+               (count, secs, mut all): (usize, f64, Vec<f64>),
+               (cpu, switches): (f64, f64)| {
+        let n = count.max(1) as f64;
+        let us = cpu * 1e6 / n;
+        println!(
+            "| {robots} | {load} | {count} | {:.0} | {:.2} | {:.2} | {us:.1} | {:.2} | {:.0} |",
+            count as f64 / secs,
+            percentile(&mut all, 0.5),
+            percentile(&mut all, 0.99),
+            switches / n,
+            cores * 1e6 / us
+        );
+    };
+    let since = |(c0, s0): (f64, f64)| {
+        let (c1, s1) = usage();
+        (c1 - c0, s1 - s0)
+    };
     for robots in [1usize, 100, 1000] {
-        let before = cpu_seconds(child.id());
+        let before = usage();
         let run = closed_loop(&client, keys, robots, duration).await;
-        let cpu = cpu_seconds(child.id()) - before;
-        row(robots, "closed loop".into(), run, cpu);
+        row(robots, "closed loop".into(), run, since(before));
     }
     for rate in [2_000.0, 5_000.0, 10_000.0, 20_000.0, 30_000.0] {
-        let before = cpu_seconds(child.id());
+        let before = usage();
         let run = paced(&client, keys, 1000, rate, duration).await;
-        let cpu = cpu_seconds(child.id()) - before;
-        row(1000, format!("{rate:.0} req/s offered"), run, cpu);
+        row(1000, format!("{rate:.0} req/s offered"), run, since(before));
     }
     let _ = child.kill();
     let _ = child.wait();

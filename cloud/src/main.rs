@@ -33,6 +33,30 @@ async fn shutdown_signal() -> std::io::Result<()> {
     }
 }
 
+/// Zenoh's own thread pools, where `ZENOH_RUNTIME` does not set them:
+/// reading from the network (`rx`) and accepting connections (`acc`)
+/// handed over to the application pool of `workers` threads. Zenoh's
+/// defaults give every pool its own threads (six on any host), so each
+/// query crosses from an `rx` thread to the others and back; handed over,
+/// the planner's threads switched 20–30 % less often per request below
+/// 5k requests/s on the reference 2-core host, and used less CPU at light
+/// load (docs/planner.md, "Benchmarks"). A `ZENOH_RUNTIME` of the user's is
+/// kept as it is.
+#[allow(unsafe_code)]
+fn zenoh_threads(workers: usize) {
+    if std::env::var_os("ZENOH_RUNTIME").is_some() {
+        return;
+    }
+    let spec = format!(
+        "(rx: (handover: app), acc: (handover: app), app: (worker_threads: {}))",
+        workers.max(1)
+    );
+    // SAFETY: called from `main` before the async runtime or Zenoh starts a
+    // thread, and before anything reads the environment concurrently.
+    unsafe { std::env::set_var("ZENOH_RUNTIME", &spec) };
+    tracing::debug!("ZENOH_RUNTIME={spec}");
+}
+
 fn main() -> ExitCode {
     proact_runtime::logging::init("info");
     let cli = Cli::parse();
@@ -54,6 +78,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    zenoh_threads(config.workers());
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(config.workers())
         .enable_all()

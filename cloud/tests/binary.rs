@@ -16,6 +16,16 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// The names of process `pid`'s threads (Linux).
+fn thread_names(pid: u32) -> Vec<String> {
+    std::fs::read_dir(format!("/proc/{pid}/task"))
+        .expect("a Linux /proc")
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("comm")).ok())
+        .map(|n| n.trim().to_owned())
+        .collect()
+}
+
 /// Kills the child if the test fails before it stops it.
 struct Reap(Option<std::process::Child>);
 
@@ -106,6 +116,19 @@ async fn serves_records_exports_metrics_and_stops_on_sigterm() {
         ),
         "{metrics}"
     );
+    // Zenoh's network reads run on the application pool (ZENOH_RUNTIME
+    // unset: proact-cloud's default), not on threads of their own.
+    let pid = reap
+        .0
+        .as_ref()
+        .map(std::process::Child::id)
+        .expect("running");
+    let threads = thread_names(pid);
+    assert!(
+        threads.iter().any(|t| t.starts_with("app-"))
+            && !threads.iter().any(|t| t.starts_with("rx-")),
+        "{threads:?}"
+    );
     let _ = client.close().await;
 
     let child = reap.0.take().expect("still running");
@@ -164,4 +187,55 @@ fn bad_config_and_unavailable_keys_exit_2() {
         .expect("runs");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.mcap"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn zenoh_runtime_set_by_the_user_is_kept() {
+    let zport = free_port();
+    let child = Command::new(env!("CARGO_BIN_EXE_proact-cloud"))
+        .args(["--set", "zenoh.mode=peer"])
+        .args([
+            "--set",
+            &format!("zenoh.listen=[\"tcp/127.0.0.1:{zport}\"]"),
+        ])
+        .args(["--set", "planner.metrics_listen=\"\""])
+        .env("ZENOH_RUNTIME", "(rx: (worker_threads: 1))")
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("starts");
+    let reap = Reap(Some(child));
+    let pid = reap
+        .0
+        .as_ref()
+        .map(std::process::Child::id)
+        .expect("running");
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"client\"").expect("mode");
+    cfg.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{zport}\"]"))
+        .expect("connect");
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    let client = tokio::time::timeout(Duration::from_secs(20), async {
+        loop {
+            if let Ok(s) = zenoh::open(cfg.clone()).await {
+                return s;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await
+    .expect("connects");
+    // The connection is read by the user's own rx pool.
+    let found = tokio::time::timeout(Duration::from_secs(10), async {
+        loop {
+            let threads = thread_names(pid);
+            if threads.iter().any(|t| t == "rx-0") {
+                return threads;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    })
+    .await;
+    assert!(found.is_ok(), "no rx-0 thread: {:?}", thread_names(pid));
+    let _ = client.close().await;
 }
