@@ -198,7 +198,7 @@ impl Window {
     }
 
     /// Whether one more retry fits the budget (`ratio` of the calls in the
-    /// window, at least [`MIN_RETRIES`]); counts it if so.
+    /// window, at least `MIN_RETRIES`); counts it if so.
     pub fn retry(&mut self, now: Instant, window: Duration, ratio: f64) -> bool {
         self.prune(now, window);
         let allowed = ((self.calls.len() as f64 * ratio) as usize).max(MIN_RETRIES);

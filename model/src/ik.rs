@@ -142,7 +142,7 @@ pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolutio
 /// Distinct configurations whose TCP is at `target` (no two within
 /// [`DISTINCT`] rad in every joint), nearest `seed` first: what the search
 /// finds from the seed, the restarts around it, the ready pose and every
-/// [`facing`] start. For planning a motion backwards from its goal, where
+/// `facing` start. For planning a motion backwards from its goal, where
 /// the solution nearest the current configuration may be on a branch that
 /// cannot move on from there.
 pub fn solutions(target: &Isometry3<f64>, seed: &Joints) -> Vec<Joints> {

@@ -75,7 +75,7 @@ pub struct Sample {
 /// How [`sample_with`] draws a frame beyond its seed and index.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Options {
-    /// Containers painted in any colour ([`container_colour`]) rather
+    /// Containers painted in any colour (`container_colour`) rather
     /// than their scenario's red and white (`proact dataset
     /// --paint-containers`). Off for the shipped model's data: see
     /// docs/perception.md for what a model trained with it did.

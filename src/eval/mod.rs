@@ -346,7 +346,7 @@ pub struct Args {
     /// Planner backend under test (overrides planner.backend).
     #[arg(long, value_name = "B")]
     pub backend: Option<String>,
-    /// Model of the backend (overrides planner.<backend>.model).
+    /// Model of the backend (overrides `planner.<backend>.model`).
     #[arg(long, value_name = "M")]
     pub model: Option<String>,
     /// Prompting strategies, comma-separated (default: planner.strategy).

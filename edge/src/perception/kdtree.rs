@@ -4,7 +4,7 @@
 //! Built once per object model (a few thousand points), queried thousands of
 //! times per ICP iteration. The tree is implicit: the points are reordered so
 //! that each range's median is its splitting node, with the split axis (the
-//! axis of largest spread) stored beside it; ranges of at most [`LEAF`]
+//! axis of largest spread) stored beside it; ranges of at most `LEAF`
 //! points are scanned linearly. A query may start from a known upper bound
 //! (the previous iteration's correspondence), which prunes most of the tree.
 

@@ -561,7 +561,7 @@ pub fn estimate(
 /// support): the best hypothesis whose fit it accepts wins over a better
 /// fitting one it refuses — a partial view (a sliver past an occluder) fits
 /// many poses — and the prior's fit wins unless another is better by
-/// [`PRIOR_SLACK`]. When it accepts none, the best fit overall.
+/// `PRIOR_SLACK`. When it accepts none, the best fit overall.
 /// `past_occluders`: the view may be the far side of an object whose near
 /// side something hides (a basket wall between it and the camera), so
 /// centres towards the camera are tried too when nothing else is

@@ -1,8 +1,8 @@
 //! What depth says about where an object or a container should be: the
 //! surface samples facing the camera projected into the depth image. Used
 //! by the estimator to tell an object hidden from one gone
-//! ([`visibility`]), a container taken away ([`container_seen`]), and a
-//! pose the camera sees through from a plausible one ([`seen_through`]).
+//! (`visibility`), a container taken away (`container_seen`), and a
+//! pose the camera sees through from a plausible one (`seen_through`).
 
 use nalgebra::{Isometry3, Point3};
 use proact_model::camera::Camera;

@@ -313,7 +313,7 @@ impl World {
     }
 
     /// Adds an object into container `i` as a person would (the roomiest
-    /// spot, [`Self::roomiest_slot`]) where it fits clear of what is
+    /// spot, `roomiest_slot`) where it fits clear of what is
     /// already inside; `None` (nothing added) where it does not.
     pub fn add_if_room(
         &mut self,
