@@ -28,7 +28,8 @@ struct Level {
 
 #[derive(Debug, Clone, Copy)]
 enum Region {
-    Everywhere,
+    /// The table: everywhere but under a container, where its floor is.
+    Table,
     Rect(Rect),
     Disc {
         x: f64,
@@ -63,7 +64,7 @@ impl Region {
     /// along x and y (its footprint's half extents) stands on this region.
     fn holds(&self, x: f64, y: f64, reach: [f64; 2]) -> bool {
         match *self {
-            Region::Everywhere => true,
+            Region::Table => true,
             Region::Rect(rect) => rect.contains(x, y),
             Region::Disc { x: cx, y: cy, r } => (x - cx).hypot(y - cy) <= r,
             Region::Rim { outer, inner } => {
@@ -80,24 +81,40 @@ impl Region {
 #[derive(Debug, Clone, Default)]
 pub struct Supports {
     levels: Vec<Level>,
+    /// The containers' outer footprints, where the table is not reachable.
+    footprints: Vec<Rect>,
+}
+
+/// The height of what stands under (`x`, `y`) at the bottom: a container's
+/// floor inside its footprint (the highest, where bounds overlap), else the
+/// table (z = 0).
+pub fn floor_under(containers: &[Container], x: f64, y: f64) -> f64 {
+    containers
+        .iter()
+        .filter(|c| x >= c.min[0] && x <= c.max[0] && y >= c.min[1] && y <= c.max[1])
+        .map(|c| c.min[2] + FLOOR_M)
+        .fold(0.0, f64::max)
 }
 
 impl Supports {
-    /// The table (z = 0), each container's floor and rim, and the top of
-    /// each of `objects` (model and pose) over its footprint.
+    /// The table (z = 0) outside the containers, each container's floor
+    /// and rim, and the top of each of `objects` (model and pose) over its
+    /// footprint.
     pub fn new<'a>(
         containers: &[Container],
         objects: impl IntoIterator<Item = (&'a Model, Isometry3<f64>)>,
     ) -> Self {
         let mut levels = vec![Level {
             z: 0.0,
-            region: Region::Everywhere,
+            region: Region::Table,
         }];
+        let mut footprints = Vec::with_capacity(containers.len());
         for c in containers {
             let outer = Rect {
                 min: [c.min[0], c.min[1]],
                 max: [c.max[0], c.max[1]],
             };
+            footprints.push(outer);
             levels.push(Level {
                 z: c.min[2] + FLOOR_M,
                 region: Region::Rect(outer),
@@ -126,7 +143,7 @@ impl Supports {
                 },
             });
         }
-        Self { levels }
+        Self { levels, footprints }
     }
 
     /// Whether `model` at `pose` stands on one of the surfaces: its lowest
@@ -140,9 +157,12 @@ impl Supports {
                 .map(|k| r[(i, k)].abs() * model.half_extents[k])
                 .sum::<f64>()
         });
-        self.levels
-            .iter()
-            .any(|l| (bottom - l.z).abs() <= REST_TOLERANCE_M && l.region.holds(p.x, p.y, reach))
+        let on_table = !self.footprints.iter().any(|f| f.contains(p.x, p.y));
+        self.levels.iter().any(|l| {
+            (bottom - l.z).abs() <= REST_TOLERANCE_M
+                && l.region.holds(p.x, p.y, reach)
+                && (on_table || !matches!(l.region, Region::Table))
+        })
     }
 }
 
@@ -189,6 +209,32 @@ mod tests {
             !s.holds(sugar, &at(0.6, 0.0, h, side)),
             "on its side at the upright height"
         );
+    }
+
+    #[test]
+    fn inside_a_container_the_floor_stands_under_an_object_not_the_table() {
+        // Generated G3-0033 on the RGB-D model: a "tennis ball" fitted 1.6
+        // cm into the table inside a basket rested on the table under the
+        // floor, 2.4 cm below the floor.
+        let lib = pose::library();
+        let ball = &lib["tennis_ball"];
+        let up = UnitQuaternion::identity();
+        let r = ball.half_height;
+        let s = Supports::new(&[basket()], []);
+        let sunk = at(0.3, -0.5, r - 0.016, up);
+        assert!(
+            !s.holds(ball, &sunk),
+            "in the basket, 2.4 cm into its floor"
+        );
+        assert!(s.holds(ball, &at(0.6, 0.0, r - 0.016, up)), "on the table");
+        assert!(
+            s.holds(ball, &at(0.3, -0.5, FLOOR_M + r, up)),
+            "on the floor"
+        );
+        assert_eq!(floor_under(&[basket()], 0.3, -0.5), FLOOR_M);
+        assert_eq!(floor_under(&[basket()], 0.6, 0.0), 0.0);
+        // Without the basket, the same spot is the table's.
+        assert!(Supports::new(&[], []).holds(ball, &sunk));
     }
 
     #[test]

@@ -536,11 +536,7 @@ impl<S: Segmenter> Estimator<S> {
     fn settle(&self, tr: &Track, put_down: bool) -> Isometry3<f64> {
         let p = tr.pose.translation.vector;
         let half = self.models.get(tr.label()).map_or(0.03, |m| m.half_height);
-        let floor = self
-            .containers
-            .iter()
-            .find(|c| inside_xy(c, p.x, p.y))
-            .map_or(0.0, |c| c.min[2] + support::FLOOR_M);
+        let floor = support::floor_under(&self.containers, p.x, p.y);
         let floor = self
             .tracks
             .iter()

@@ -10,9 +10,9 @@ use super::*;
 /// between the fingers (the pads close on its faces, the TCP between them).
 const IN_HAND_M: f64 = 0.01;
 
-/// How far into the table (z = 0) a new object's fitted box may reach:
-/// more than a fit's error on a partial view, less than any object's
-/// half extent.
+/// How far into the table (z = 0), or into the floor of the container it
+/// stands in, a new object's fitted box may reach: more than a fit's error
+/// on a partial view, less than any object's half extent.
 const BELOW_TABLE_M: f64 = 0.02;
 
 /// Solid objects do not pass through each other: a new object with this
@@ -244,13 +244,25 @@ impl<S: Segmenter> Estimator<S> {
         } else {
             model.reach_below(&fit.pose.rotation)
         };
-        let bottom = fit.pose.translation.vector.z - below;
-        if !in_hand && bottom < -BELOW_TABLE_M {
+        // Inside a container its floor is what stands under it, not the
+        // table below the floor (generated G3-0033 on the RGB-D model: a
+        // piece of a banana in a basket read as a tennis ball, fitted 1.6
+        // cm into the table and 2.4 cm into the floor, blocked the banana's
+        // pick for good).
+        let p = fit.pose.translation.vector;
+        let floor = support::floor_under(&self.containers, p.x, p.y);
+        let bottom = p.z - below;
+        if !in_hand && bottom < floor - BELOW_TABLE_M {
             tracing::debug!(
-                "a {} ({:.2}) fitted {:.3} m into the table: no object",
+                "a {} ({:.2}) fitted {:.3} m into the {}: no object",
                 o.det.label,
                 o.det.score,
-                -bottom
+                floor - bottom,
+                if floor > 0.0 {
+                    "floor under it"
+                } else {
+                    "table"
+                }
             );
             return;
         }
