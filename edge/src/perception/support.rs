@@ -54,6 +54,14 @@ struct Rect {
 }
 
 impl Rect {
+    /// A container's outer footprint.
+    fn of(c: &Container) -> Self {
+        Self {
+            min: [c.min[0], c.min[1]],
+            max: [c.max[0], c.max[1]],
+        }
+    }
+
     fn contains(&self, x: f64, y: f64) -> bool {
         x >= self.min[0] && x <= self.max[0] && y >= self.min[1] && y <= self.max[1]
     }
@@ -61,10 +69,11 @@ impl Rect {
 
 impl Region {
     /// Whether an object centred at (`x`, `y`) reaching `reach` either way
-    /// along x and y (its footprint's half extents) stands on this region.
-    fn holds(&self, x: f64, y: f64, reach: [f64; 2]) -> bool {
+    /// along x and y (its footprint's half extents) stands on this region,
+    /// `footprints` the containers' (where the table is out of reach).
+    fn holds(&self, x: f64, y: f64, reach: [f64; 2], footprints: &[Rect]) -> bool {
         match *self {
-            Region::Table => true,
+            Region::Table => !footprints.iter().any(|f| f.contains(x, y)),
             Region::Rect(rect) => rect.contains(x, y),
             Region::Disc { x: cx, y: cy, r } => (x - cx).hypot(y - cy) <= r,
             Region::Rim { outer, inner } => {
@@ -91,7 +100,7 @@ pub struct Supports {
 pub fn floor_under(containers: &[Container], x: f64, y: f64) -> f64 {
     containers
         .iter()
-        .filter(|c| x >= c.min[0] && x <= c.max[0] && y >= c.min[1] && y <= c.max[1])
+        .filter(|c| Rect::of(c).contains(x, y))
         .map(|c| c.min[2] + FLOOR_M)
         .fold(0.0, f64::max)
 }
@@ -110,10 +119,7 @@ impl Supports {
         }];
         let mut footprints = Vec::with_capacity(containers.len());
         for c in containers {
-            let outer = Rect {
-                min: [c.min[0], c.min[1]],
-                max: [c.max[0], c.max[1]],
-            };
+            let outer = Rect::of(c);
             footprints.push(outer);
             levels.push(Level {
                 z: c.min[2] + FLOOR_M,
@@ -157,11 +163,9 @@ impl Supports {
                 .map(|k| r[(i, k)].abs() * model.half_extents[k])
                 .sum::<f64>()
         });
-        let on_table = !self.footprints.iter().any(|f| f.contains(p.x, p.y));
         self.levels.iter().any(|l| {
             (bottom - l.z).abs() <= REST_TOLERANCE_M
-                && l.region.holds(p.x, p.y, reach)
-                && (on_table || !matches!(l.region, Region::Table))
+                && l.region.holds(p.x, p.y, reach, &self.footprints)
         })
     }
 }
