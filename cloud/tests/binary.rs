@@ -16,6 +16,27 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A Zenoh client of the planner listening on `zport`, retried until it
+/// listens.
+async fn connect(zport: u16) -> zenoh::Session {
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"client\"").expect("mode");
+    cfg.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{zport}\"]"))
+        .expect("connect");
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    tokio::time::timeout(Duration::from_secs(20), async {
+        loop {
+            if let Ok(s) = zenoh::open(cfg.clone()).await {
+                return s;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    })
+    .await
+    .expect("connects")
+}
+
 /// The names of process `pid`'s threads (Linux).
 fn thread_names(pid: u32) -> Vec<String> {
     std::fs::read_dir(format!("/proc/{pid}/task"))
@@ -64,23 +85,7 @@ async fn serves_records_exports_metrics_and_stops_on_sigterm() {
         .expect("starts");
     let mut reap = Reap(Some(child));
 
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("mode", "\"client\"").expect("mode");
-    cfg.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{zport}\"]"))
-        .expect("connect");
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    // The client retries until the planner listens.
-    let client = tokio::time::timeout(Duration::from_secs(20), async {
-        loop {
-            if let Ok(s) = zenoh::open(cfg.clone()).await {
-                return s;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    })
-    .await
-    .expect("connects");
+    let client = connect(zport).await;
 
     let req = common::s2_replan(proact_protocol::Strategy::Proact);
     let reply: PlanReply = tokio::time::timeout(Duration::from_secs(20), async {
@@ -209,22 +214,7 @@ async fn zenoh_runtime_set_by_the_user_is_kept() {
         .as_ref()
         .map(std::process::Child::id)
         .expect("running");
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("mode", "\"client\"").expect("mode");
-    cfg.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{zport}\"]"))
-        .expect("connect");
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    let client = tokio::time::timeout(Duration::from_secs(20), async {
-        loop {
-            if let Ok(s) = zenoh::open(cfg.clone()).await {
-                return s;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    })
-    .await
-    .expect("connects");
+    let client = connect(zport).await;
     // The connection is read by the user's own rx pool.
     let found = tokio::time::timeout(Duration::from_secs(10), async {
         loop {

@@ -35,14 +35,17 @@ fn http() -> HttpRaw {
 }
 
 fn openai(fake: &FakeVlm) -> Arc<dyn VlmBackend> {
+    openai_with(fake, &http(), Some(Secret::from_value("TEST_KEY", KEY)))
+}
+
+/// The OpenAI-compatible backend against `fake` with HTTP settings `h`.
+fn openai_with(fake: &FakeVlm, h: &HttpRaw, key: Option<Secret>) -> Arc<dyn VlmBackend> {
     let p = ProviderRaw {
         base_url: fake.base_url(),
         model: "fake-vl".into(),
         ..ProviderRaw::openai()
     };
-    Arc::new(
-        OpenAiBackend::new(&p, &http(), Some(Secret::from_value("TEST_KEY", KEY))).expect("client"),
-    )
+    Arc::new(OpenAiBackend::new(&p, h, key).expect("client"))
 }
 
 async fn plan(backend: Arc<dyn VlmBackend>) -> Outcome {
@@ -314,12 +317,7 @@ async fn rate_limits_hold_across_retries_and_holding_robots_go_first() {
         max_wait_ms: 20_000,
         ..LimitSettings::default()
     };
-    let p = ProviderRaw {
-        base_url: fake.base_url(),
-        model: "fake-vl".into(),
-        ..ProviderRaw::openai()
-    };
-    let backend: Arc<dyn VlmBackend> = Arc::new(OpenAiBackend::new(&p, &h, None).expect("client"));
+    let backend = openai_with(&fake, &h, None);
     let planner = Planner::new(backend.clone(), 3, Strategy::Proact);
     let done = Arc::new(std::sync::Mutex::new(Vec::<(String, Instant)>::new()));
     let ask = |name: String, background: bool| {
@@ -390,12 +388,7 @@ async fn a_request_that_waited_elsewhere_goes_before_later_ones_at_the_rate_limi
         max_wait_ms: 20_000,
         ..LimitSettings::default()
     };
-    let p = ProviderRaw {
-        base_url: fake.base_url(),
-        model: "fake-vl".into(),
-        ..ProviderRaw::openai()
-    };
-    let backend: Arc<dyn VlmBackend> = Arc::new(OpenAiBackend::new(&p, &h, None).expect("client"));
+    let backend = openai_with(&fake, &h, None);
     let planner = Planner::new(backend, 3, Strategy::Proact);
     let done = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
     let ask = |name: &'static str, waited_ms: u64| {
