@@ -54,7 +54,11 @@ pub struct ZenohLink {
     task: tokio::task::JoinHandle<()>,
     goal: Arc<std::sync::Mutex<Option<proact_protocol::Goal>>>,
     planners: Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
-    owners: Arc<std::sync::Mutex<std::collections::BTreeSet<proact_protocol::InstanceId>>>,
+    /// Instances whose owner token names this robot, oldest announcement
+    /// first. More than one only during a handover (the new owner's token
+    /// can arrive before the old one's is withdrawn); the newest is the
+    /// assignment in force.
+    owners: Arc<std::sync::Mutex<Vec<proact_protocol::InstanceId>>>,
     /// Set by `stop`: planners going away then are the shutdown, not news.
     closing: Arc<std::sync::atomic::AtomicBool>,
 }
@@ -83,7 +87,7 @@ impl ZenohLink {
         let closing = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let quiet = closing.clone();
         let planner_alive = keys.planner_alive_any();
-        let owners = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+        let owners = Arc::new(std::sync::Mutex::new(Vec::new()));
         let owner_seen = owners.clone();
         let owners_task = owners.clone();
         let owner_key = keys.planner_owner_any(&robot);
@@ -153,17 +157,13 @@ impl ZenohLink {
                     else {
                         return;
                     };
-                    let Ok(mut set) = owner_seen.lock() else {
+                    let Ok(mut seen) = owner_seen.lock() else {
                         return;
                     };
-                    match sample.kind() {
-                        zenoh::sample::SampleKind::Put => {
-                            tracing::debug!("served by planner {instance}");
-                            set.insert(instance);
-                        }
-                        zenoh::sample::SampleKind::Delete => {
-                            set.remove(&instance);
-                        }
+                    seen.retain(|i| *i != instance);
+                    if sample.kind() == zenoh::sample::SampleKind::Put {
+                        tracing::debug!("served by planner {instance}");
+                        seen.push(instance);
                     }
                 })
                 .await
@@ -201,7 +201,7 @@ impl ZenohLink {
                             let addressed = owners
                                 .lock()
                                 .ok()
-                                .and_then(|o| o.first().cloned())
+                                .and_then(|o| o.last().cloned())
                                 .map(|i| keys.planner_plan_at(&robot, &i));
                             let mut bytes = bytes;
                             if let Some(key) = addressed {
@@ -261,7 +261,7 @@ impl ZenohLink {
     /// The pool instance this robot's queries go to now (its owner token's),
     /// if a pool serves it.
     pub fn planner_owner(&self) -> Option<proact_protocol::InstanceId> {
-        self.owners.lock().ok().and_then(|o| o.first().cloned())
+        self.owners.lock().ok().and_then(|o| o.last().cloned())
     }
 
     /// Stops the link's task (queued messages are dropped).

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use proact_cloud::backend::scripted::ScriptedBackend;
 use proact_cloud::planner::Planner;
+use proact_cloud::pool::assign;
 use proact_cloud::scheduler::Limits;
 use proact_cloud::service::{ServiceConfig, ServiceHandle, serve};
 use proact_cloud::testkit::fixtures::s2_replan;
@@ -72,16 +73,17 @@ struct Robot {
     ok: BTreeMap<u64, u32>,
 }
 
-/// Waits until every robot's owner token names one of `live` and the
-/// instances agree on the pool's size.
+/// Waits until every robot's link addresses the instance the pool assigns
+/// it (the assignment is a pure function of the membership: a link that
+/// still sees an old owner's token, or not yet the new one's, is not
+/// settled) and the instances agree on the pool's size.
 fn settle(robots: &[Robot], live: &[&Instance]) {
     let t0 = Instant::now();
+    let expected = assign(robots.iter().map(|r| &r.id), live.iter().map(|i| &i.name));
     loop {
-        let owners_ok = robots.iter().all(|r| {
-            r.link
-                .planner_owner()
-                .is_some_and(|o| live.iter().any(|i| i.name == o))
-        });
+        let owners_ok = robots
+            .iter()
+            .all(|r| r.link.planner_owner().as_ref() == expected.get(&r.id));
         let owned: u32 = live.iter().map(|i| i.handle.pool().owned()).sum();
         let sizes = live
             .iter()
@@ -356,5 +358,68 @@ fn a_request_moved_off_a_dead_instance_says_how_long_it_waited() {
         .expect("a plan request");
     let ms = waited.expect("waited_ms set on the second ask");
     assert!((300..5_000).contains(&ms), "waited_ms {ms}");
+    link.stop();
+}
+
+/// During a handover a robot can see two owner tokens for a moment (the new
+/// owner's declared before the old one's withdrawal arrives). The link
+/// addresses the newest: it is the assignment in force, whatever the names'
+/// order; when it goes, the one still up is addressed again.
+#[test]
+fn the_newest_owner_token_is_the_one_addressed() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let open = |mode: &str, listen: bool| {
+        rt.block_on(async {
+            tokio::time::timeout(T, zenoh::open(config(mode, &endpoint, listen)))
+                .await
+                .expect("in time")
+                .expect("session")
+        })
+    };
+    let _router = open("router", true);
+    let pool = open("client", false);
+    let host = open("client", false);
+    let keys = KeySpace::default();
+    let robot = RobotId::new("robot-handover").expect("valid");
+    let link = ZenohLink::spawn(rt.handle(), host, keys.clone(), robot.clone(), 8);
+    let owner_is = |want: Option<&str>| {
+        let t0 = Instant::now();
+        loop {
+            let now = link.planner_owner();
+            if now.as_ref().map(InstanceId::as_str) == want {
+                return;
+            }
+            assert!(t0.elapsed() < T, "owner {now:?}, want {want:?}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    let token = |name: &str| {
+        let instance = InstanceId::new(name).expect("valid");
+        rt.block_on(async {
+            pool.liveliness()
+                .declare_token(keys.planner_owner(&robot, &instance))
+                .await
+                .expect("owner token")
+        })
+    };
+    // "cloud-z" sorts after "cloud-a": the newest wins, not the first name.
+    let z = token("cloud-z");
+    owner_is(Some("cloud-z"));
+    let a = token("cloud-a");
+    owner_is(Some("cloud-a"));
+    let z2 = {
+        rt.block_on(async { z.undeclare().await.expect("undeclared") });
+        token("cloud-z")
+    };
+    owner_is(Some("cloud-z"));
+    rt.block_on(async { z2.undeclare().await.expect("undeclared") });
+    owner_is(Some("cloud-a"));
+    rt.block_on(async { a.undeclare().await.expect("undeclared") });
+    owner_is(None);
     link.stop();
 }
