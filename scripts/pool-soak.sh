@@ -7,6 +7,11 @@
 #
 #   scripts/pool-soak.sh [ROBOTS] [SECONDS] [OUT.json]     (defaults 500 120 pool-soak.json)
 #
+# PROACT_SOAK_CAP sets each instance's calls in flight (default 8). With 8,
+# a few hundred robots saturate the pool (every answer waits in a queue);
+# a larger cap leaves the survivors room, which is what a failover figure
+# that measures the failover rather than the queue needs.
+#
 # Needs the release binaries (cargo build --release). Prints the fleet's
 # summary (per-instance shares, request-to-answer p50/p99/max) and writes its
 # report to OUT.json; exits with the fleet's status.
@@ -17,6 +22,7 @@ out=${3:-pool-soak.json}
 root=$(cd "$(dirname "$0")/.." && pwd)
 bin=${PROACT_BIN:-$root/target/release}
 port=${PROACT_SOAK_PORT:-17447}
+cap=${PROACT_SOAK_CAP:-8}
 at="tcp/127.0.0.1:$port"
 for b in proact proact-cloud; do
   [[ -x $bin/$b ]] || { echo "pool-soak: $bin/$b is not built (cargo build --release)" >&2; exit 2; }
@@ -34,7 +40,7 @@ for name in pool-a pool-b pool-c; do
   RUST_LOG=warn "$bin/proact-cloud" --config "$root/config/cloud.toml" \
     --set zenoh.mode=client --set "zenoh.connect=[\"$at\"]" \
     --set "planner.instance=$name" --set 'planner.metrics_listen=""' \
-    --set planner.builtin.latency_ms=1000 --set planner.builtin.max_concurrency=8 &
+    --set planner.builtin.latency_ms=1000 --set "planner.builtin.max_concurrency=$cap" &
   pids+=($!)
 done
 victim=${pids[3]}
