@@ -6,6 +6,8 @@
 //! At the end the planner's `Stats` are queried over Zenoh and reported with
 //! each robot's outcome (contract §5, `proact fleet --out`).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -106,9 +108,16 @@ pub struct SoakReport {
     pub all_started_s: f64,
     /// (seconds since start, resident set in MiB), every 10 s.
     pub rss_mib: Vec<(f64, f64)>,
-    /// After warm-up (every robot started + 20 s, and at least the first
-    /// third of the run): last sample minus the first, MiB, and the
-    /// least-squares slope over those samples, MiB per minute.
+    /// Seconds until every robot had run one episode of each of its
+    /// scenarios (each scenario's buffers allocated once: the resident set
+    /// grows until then by design); `None` when the soak ended first.
+    pub warm_s: Option<f64>,
+    /// Robots through every one of their scenarios when the soak ended.
+    pub warm_robots: usize,
+    /// After warm-up (`warm_s`, and at least every robot started + 20 s;
+    /// when the soak ended before `warm_s`, the last two thirds of the run,
+    /// which then still take in warm-up): last sample minus the first, MiB,
+    /// and the least-squares slope over those samples, MiB per minute.
     pub rss_growth_mib: f64,
     pub rss_slope_mib_per_min: f64,
 }
@@ -338,6 +347,10 @@ pub fn run(
     };
     let started = Instant::now();
     let mut handles = Vec::new();
+    // Robots through one episode of each of their scenarios, and when the
+    // last of them got there (the soak's warm-up).
+    let warmed = Arc::new(AtomicUsize::new(0));
+    let warm_at = Arc::new(Mutex::new(None::<f64>));
     let camera = AgentConfig::from_edge(&config.edge).camera;
     for scenario in scenarios.iter() {
         proact_edge::sim::warn_hidden(scenario, &camera);
@@ -375,6 +388,7 @@ pub fn run(
             .collect();
         let soak_until = opts.soak.map(|d| started + d);
         let ground_truth = opts.ground_truth;
+        let (warmed, warm_at) = (warmed.clone(), warm_at.clone());
         handles.push(std::thread::spawn(move || {
             let mut link = Counted::new(link);
             let mut total = RobotResult {
@@ -425,6 +439,12 @@ pub fn run(
                 total.wasted_actions += o.wasted_actions;
                 total.planner_calls += o.planner_calls;
                 total.simulated_s += o.time_s;
+                if total.episodes as usize == scenarios.len()
+                    && warmed.fetch_add(1, Ordering::Relaxed) + 1 == robots
+                    && let Ok(mut at) = warm_at.lock()
+                {
+                    *at = Some(started.elapsed().as_secs_f64());
+                }
                 if soak_until.is_none_or(|t| Instant::now() >= t) {
                     break;
                 }
@@ -528,9 +548,13 @@ pub fn run(
         let _ = planner_session.close().await;
     });
     let soak = opts.soak.map(|d| {
-        // Warm-up: allocator arenas and per-robot buffers settle over the
-        // first few episodes (about 100 s with 100 robots here).
-        let from = (all_started + 20.0).max(d.as_secs_f64() / 3.0);
+        // Warm-up: per-robot buffers grow until each robot has run each of
+        // its scenarios once, and allocator arenas settle meanwhile.
+        let warm_s = warm_at.lock().ok().and_then(|a| *a);
+        let from = match warm_s {
+            Some(w) => w.max(all_started + 20.0),
+            None => (all_started + 20.0).max(d.as_secs_f64() / 3.0),
+        };
         let after: Vec<(f64, f64)> = rss.iter().copied().filter(|(t, _)| *t >= from).collect();
         let growth = match (after.first(), after.last()) {
             (Some(a), Some(b)) => b.1 - a.1,
@@ -539,6 +563,8 @@ pub fn run(
         SoakReport {
             duration_s: d.as_secs_f64(),
             all_started_s: all_started,
+            warm_s,
+            warm_robots: warmed.load(Ordering::Relaxed),
             rss_growth_mib: growth,
             rss_slope_mib_per_min: slope(&after) * 60.0,
             rss_mib: rss,
@@ -599,10 +625,21 @@ pub fn summary(r: &FleetReport) -> String {
         let first = soak.rss_mib.first().map_or(0.0, |x| x.1);
         let max = soak.rss_mib.iter().map(|x| x.1).fold(0.0, f64::max);
         let last = soak.rss_mib.last().map_or(0.0, |x| x.1);
+        let warm = match soak.warm_s {
+            Some(w) => {
+                format!("warm (every robot through all its scenarios) at {w:.0} s; after it")
+            }
+            None => format!(
+                "warm-up not over ({} of {} robots through all their scenarios: \
+                 the growth below is warm-up, not a leak measure); over the last two thirds",
+                soak.warm_robots,
+                r.robots.len()
+            ),
+        };
         let _ = writeln!(
             s,
             "soak {:.0} s ({:.0} s to start every robot): resident memory {first:.1} MiB at start, \
-             {max:.1} MiB max, {last:.1} MiB at the end; after warm-up {:+.1} MiB, {:+.2} MiB/min",
+             {max:.1} MiB max, {last:.1} MiB at the end; {warm} {:+.1} MiB, {:+.2} MiB/min",
             soak.duration_s, soak.all_started_s, soak.rss_growth_mib, soak.rss_slope_mib_per_min
         );
     }

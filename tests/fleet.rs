@@ -112,6 +112,10 @@ fn a_short_soak_repeats_episodes_and_accounts_for_every_request() {
         "truth",
     ]);
     check_soak(&v, 3);
+    // One scenario each and one episode at least: every robot is warm.
+    let soak = &v["soak"];
+    assert_eq!(soak["warm_robots"], 3, "{soak}");
+    assert!(soak["warm_s"].as_f64().is_some_and(|w| w > 0.0), "{soak}");
 }
 
 /// The soak of issue 8: 100 robots for 5 minutes against one planner.
