@@ -11,6 +11,10 @@
 # a few hundred robots saturate the pool (every answer waits in a queue);
 # a larger cap leaves the survivors room, which is what a failover figure
 # that measures the failover rather than the queue needs.
+# PROACT_SOAK_STAGGER (seconds, default 0) starts each robot's first episode
+# after a random delay below it (`proact fleet --stagger`): without one, the
+# robots that run the same scenario ask at the same instants, in bursts of
+# ROBOTS / 7.
 #
 # Needs the release binaries (cargo build --release). Prints the fleet's
 # summary (per-instance shares, request-to-answer p50/p99/max) and writes its
@@ -23,6 +27,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 bin=${PROACT_BIN:-$root/target/release}
 port=${PROACT_SOAK_PORT:-17447}
 cap=${PROACT_SOAK_CAP:-8}
+stagger=${PROACT_SOAK_STAGGER:-0}
 at="tcp/127.0.0.1:$port"
 for b in proact proact-cloud; do
   [[ -x $bin/$b ]] || { echo "pool-soak: $bin/$b is not built (cargo build --release)" >&2; exit 2; }
@@ -46,7 +51,7 @@ done
 victim=${pids[3]}
 sleep 1
 RUST_LOG=warn "$bin/proact" fleet --robots "$robots" --scenarios S1 S2 S3 S4 S5 S6 S7 \
-  --observer truth --soak "$seconds" --planner-at "$at" --out "$out" &
+  --observer truth --soak "$seconds" --stagger "$stagger" --planner-at "$at" --out "$out" &
 fleet=$!
 sleep $((seconds / 2))
 echo "pool-soak: SIGKILL pool-c (pid $victim) at $((seconds / 2)) s" >&2

@@ -138,6 +138,11 @@ pub struct Options {
     /// Robots perceive the simulator's ground truth instead of rendering
     /// and running the estimator (so that 100 robots fit on a small host).
     pub ground_truth: bool,
+    /// Each robot starts its first episode after a delay drawn uniformly
+    /// from `[0, stagger)` (seeded by its index): robots that run the same
+    /// scenario otherwise act in lockstep and ask at the same instants,
+    /// which no real fleet does.
+    pub stagger: Duration,
     /// A deployed planner's (or its router's) Zenoh endpoint; `None`: the
     /// planner runs in this process.
     pub planner_at: Option<String>,
@@ -388,6 +393,7 @@ pub fn run(
             .collect();
         let soak_until = opts.soak.map(|d| started + d);
         let ground_truth = opts.ground_truth;
+        let delay = opts.stagger.mul_f64(fastrand::Rng::with_seed(i as u64 ^ 0x57A6_6E40).f64());
         let (warmed, warm_at) = (warmed.clone(), warm_at.clone());
         handles.push(std::thread::spawn(move || {
             let mut link = Counted::new(link);
@@ -421,6 +427,7 @@ pub fn run(
             while link.inner.planner_owner().is_none() && t0.elapsed() < POOL_SETTLE {
                 std::thread::sleep(Duration::from_millis(10));
             }
+            std::thread::sleep(delay.saturating_sub(t0.elapsed()));
             // One rig per robot; each episode keeps the configured
             // segmenter (ONNX session, detector noise).
             let mut rig = SimRig::new(cfg, rig_cfg, &scenarios[0], segmenter);
@@ -705,6 +712,11 @@ pub struct Args {
     /// unanswered requests and the process's memory over time.
     #[arg(long, value_name = "SECONDS")]
     pub soak: Option<f64>,
+    /// Start each robot's first episode after a delay drawn from
+    /// [0, SECONDS) (seeded by the robot's index), so that robots running
+    /// the same scenario do not ask the planner at the same instants.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    pub stagger: f64,
     /// camera: render and run the estimator (default); truth: perceive
     /// the simulator's ground truth (for large fleets on small hosts).
     #[arg(long, value_enum, default_value = "camera")]
@@ -723,9 +735,16 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
         scenarios,
         out,
         soak,
+        stagger,
         observer,
         planner_at,
     } = args;
+    if !(stagger.is_finite() && stagger >= 0.0) {
+        return crate::fail(
+            crate::BAD_INPUT,
+            &anyhow::anyhow!("--stagger {stagger}: expected seconds ≥ 0"),
+        );
+    }
     if let Some(ep) = &planner_at
         && let Err(e) = ep.parse::<zenoh::config::EndPoint>()
     {
@@ -753,6 +772,7 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
     let opts = Options {
         soak,
         ground_truth: observer == Observer::Truth,
+        stagger: Duration::from_secs_f64(stagger),
         planner_at,
     };
     let scenarios = match crate::eval::load_scenarios(&scenarios) {

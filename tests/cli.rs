@@ -125,6 +125,10 @@ fn bad_input_exits_2_with_the_reason() {
             vec!["fleet", "--scenarios", "S1", "--soak", "0"],
             "--soak 0: expected seconds > 0",
         ),
+        (
+            vec!["fleet", "--scenarios", "S1", "--stagger=-1"],
+            "--stagger -1: expected seconds",
+        ),
     ] {
         let out = proact().args(&args).output().expect("runs");
         assert_eq!(out.status.code(), Some(2), "{args:?}");
