@@ -393,7 +393,9 @@ pub fn run(
             .collect();
         let soak_until = opts.soak.map(|d| started + d);
         let ground_truth = opts.ground_truth;
-        let delay = opts.stagger.mul_f64(fastrand::Rng::with_seed(i as u64 ^ 0x57A6_6E40).f64());
+        let delay = opts
+            .stagger
+            .mul_f64(fastrand::Rng::with_seed(i as u64 ^ 0x57A6_6E40).f64());
         let (warmed, warm_at) = (warmed.clone(), warm_at.clone());
         handles.push(std::thread::spawn(move || {
             let mut link = Counted::new(link);
