@@ -365,8 +365,17 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
             return None;
         }
     }
-    // A removed basket's contents leave with it: the validator refuses an
-    // add into a removed basket; the draw never makes one (live only).
+    // Nor an add into a basket that is removed at all: drawn while the
+    // basket was live, it may still fire after the removal (G12-0008: an
+    // add at action 7 into a basket a time trigger took away at 9.7 s).
+    // The simulator would set it on the table where the basket stood, but
+    // the file would not say what it means.
+    let adds_into_removed = changes
+        .iter()
+        .any(|(_, c)| matches!(c, Change::Add(Obj { at: At::In(b), .. }) if removed.contains(b)));
+    if adds_into_removed {
+        return None;
+    }
     Some(write(
         name, seed, index, &baskets, &objects, &goal, &changes,
     ))

@@ -1,6 +1,41 @@
 use super::*;
 
-use crate::scenario::{Change as C, Placement, RemoveTarget, When as W};
+use crate::scenario::{Change as C, Placement, RemoveTarget, Scenario, When as W};
+
+/// A goal change or an add that names a basket some disturbance removes.
+fn uses_a_removed_basket(s: &Scenario) -> Option<String> {
+    let gone: Vec<_> = s
+        .disturbances
+        .iter()
+        .filter_map(|d| match &d.change {
+            C::Remove(RemoveTarget::Container(c)) => Some(c),
+            _ => None,
+        })
+        .collect();
+    s.disturbances.iter().find_map(|d| match &d.change {
+        C::Goal(goal) => goal
+            .assign
+            .iter()
+            .flat_map(|a| a.values())
+            .find(|c| gone.contains(c))
+            .map(|c| format!("a goal names removed {c}")),
+        C::Add(o) => match &o.at {
+            Placement::Container(c) if gone.contains(&c) => {
+                Some(format!("an add into removed {c}"))
+            }
+            _ => None,
+        },
+        _ => None,
+    })
+}
+
+/// G12-0008 as first drawn: a baseball added at action 7 into the white
+/// basket, which a time trigger took away at 9.7 s — before the add fired.
+#[test]
+fn no_draw_adds_into_a_basket_it_takes_away() {
+    let g = generate(12, 8).expect("a valid draw");
+    assert_eq!(uses_a_removed_basket(&g.scenario), None, "{}", g.text);
+}
 
 #[test]
 fn every_draw_is_valid_and_the_draws_span_the_space() {
@@ -56,23 +91,11 @@ fn every_draw_is_valid_and_the_draws_span_the_space() {
                 g.text
             );
         }
-        // No goal change names a basket the scenario takes away: it may
-        // fire after the removal whatever order they were drawn in.
-        let gone: Vec<_> = s
-            .disturbances
-            .iter()
-            .filter_map(|d| match &d.change {
-                C::Remove(RemoveTarget::Container(c)) => Some(c),
-                _ => None,
-            })
-            .collect();
-        for d in &s.disturbances {
-            if let C::Goal(goal) = &d.change {
-                let named = goal.assign.iter().flat_map(|a| a.values());
-                for c in named {
-                    assert!(!gone.contains(&c), "a goal names removed {c}:\n{}", g.text);
-                }
-            }
+        // No goal change names a basket the scenario takes away, and no
+        // add goes into one: either may fire after the removal whatever
+        // order they were drawn in.
+        if let Some(why) = uses_a_removed_basket(s) {
+            panic!("{why}:\n{}", g.text);
         }
         // Every goal judges every category.
         for goal in

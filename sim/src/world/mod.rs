@@ -173,11 +173,22 @@ impl World {
                     }
                     Slot::Roomiest => self.roomiest_slot(i, spec.kind),
                 };
-                let floor = self.containers[i].kind.wall;
-                (
-                    Isometry3::from_parts(Translation3::new(x, y, floor + half), yaw(spec.yaw)),
-                    Where::In(i),
-                )
+                if self.present.get(i).copied().unwrap_or(false) {
+                    let floor = self.containers[i].kind.wall;
+                    (
+                        Isometry3::from_parts(Translation3::new(x, y, floor + half), yaw(spec.yaw)),
+                        Where::In(i),
+                    )
+                } else {
+                    // Into a container taken away before this fired (a time
+                    // and an action trigger interleave however the episode
+                    // runs): the person sets it down where the container
+                    // stood, on the table.
+                    (
+                        Isometry3::from_parts(Translation3::new(x, y, half), yaw(spec.yaw)),
+                        Where::Table,
+                    )
+                }
             }
             Placement::Gripper => {
                 let tcp = panda::tcp(&self.q);
@@ -264,10 +275,13 @@ impl World {
                 .map_or(HAND_RADIUS, |o| o.kind.outline_radius().max(HAND_RADIUS));
             (tcp.x, tcp.y, r)
         });
+        // A container taken away leaves its floor to the table: what was
+        // let go above it lies there now.
+        let gone = !self.present.get(i).copied().unwrap_or(true);
         let room_by = |(x, y): (f64, f64), radius: &dyn Fn(&ObjectKind) -> f64| {
             self.objects
                 .iter()
-                .filter(|o| o.at == Where::In(i))
+                .filter(|o| o.at == Where::In(i) || (gone && o.at == Where::Table))
                 .map(|o| {
                     let p = o.pose.translation.vector;
                     (x - p.x).hypot(y - p.y) - radius(o.kind) - radius(kind)

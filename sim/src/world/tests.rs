@@ -433,3 +433,58 @@ fn the_goal_check_follows_the_goal_in_force() {
     w.objects[m].at = Where::In(1);
     assert!(w.goal_reached());
 }
+
+#[test]
+fn an_add_into_a_container_taken_away_first_lands_on_the_table_where_it_stood() {
+    // File order (add, then remove) is what the validator checks; the
+    // removal's time trigger fires before the add's action trigger.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/S1.toml"),
+    )
+    .expect("S1")
+        + "\n[[disturbance]]\nwhen = { action = 3, progress = 0.2 }\n\
+           add = { kind = \"baseball\", at = \"white_basket\" }\n\
+           \n[[disturbance]]\nwhen = { time_s = 1.0 }\nremove = { container = \"white_basket\" }\n\
+           \n[[disturbance]]\nwhen = { time_s = 1.5 }\n\
+           goal = { text = \"Everything into the red basket.\", assign = { \"*\" = \"red_basket\" } }\n";
+    let s = Scenario::parse(&text, std::path::Path::new("S1-late-add.toml")).expect("valid");
+    let mut w = World::new(&s, 30.0);
+    let mut fired = Vec::new();
+    while w.time < 2.0 {
+        fired.extend(w.tick());
+    }
+    assert!(
+        matches!(fired[0], Fired::ContainerRemoved { .. }),
+        "{fired:?}"
+    );
+    w.set_action(3, 0.2);
+    let added = w.fire_due();
+    let [Fired::Added { uid }] = added[..] else {
+        panic!("one add: {added:?}");
+    };
+    let o = w.object(uid).expect("added");
+    assert_eq!(o.at, Where::Table, "not into a container that is gone");
+    let p = o.pose.translation.vector;
+    assert!(
+        (p.z - o.kind.size()[2] / 2.0).abs() < 1e-9,
+        "on the table: z {}",
+        p.z
+    );
+    let c = w
+        .containers
+        .iter()
+        .find(|c| c.id.as_str() == "white_basket")
+        .expect("white");
+    for k in 0..2 {
+        assert!(
+            (p[k] - c.center[k]).abs() <= c.size[k] / 2.0,
+            "where it stood"
+        );
+    }
+    let truth = w.truth(&RobotId::new("r1").expect("id"), 0);
+    assert!(
+        encode(&truth).is_ok(),
+        "the truth names no container that is gone"
+    );
+    assert!(!w.goal_reached(), "the baseball still wants the red basket");
+}
