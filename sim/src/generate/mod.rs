@@ -104,9 +104,15 @@ enum When {
     Action(u32, f64),
 }
 
-/// Draws per scenario before the generator gives up (none of the tests'
-/// thousands of scenarios needs more than a few).
-const MAX_DRAWS: u32 = 1000;
+/// Draws per scenario before the generator gives up. Most scenes pass in a
+/// few, but with 9 or 10 objects the rule that every goal fits its baskets
+/// (half their floor in footprints) refuses nearly every draw: about 1 in
+/// 200 passes (measured over seed 13's indices 200–229), so a thousand
+/// draws left one index in some 1,300 without a scenario (G13-0210; `proact
+/// scenarios --generate 300 --seed 13` stopped there). At 20,000 the chance
+/// of that is below e⁻⁶⁰, and a draw refused for room costs no render.
+/// An index that passed within fewer draws gives the same file as before.
+const MAX_DRAWS: u32 = 20_000;
 
 /// Scenario `index` of `seed`. An error is a generator bug: a thousand
 /// draws in a row the validator refused (the last refusal).

@@ -178,3 +178,12 @@ fn the_same_seed_and_index_give_the_same_file() {
     assert_ne!(text(7, 3), text(7, 4));
     assert_ne!(text(7, 3), text(8, 3));
 }
+
+/// Ten objects: the draws pass about 1 in 200; this index's first
+/// thousand all failed (`proact scenarios --generate 300 --seed 13` stopped
+/// there with "the generator found no valid draw").
+#[test]
+fn a_crowded_index_still_gets_its_scenario() {
+    let g = generate(13, 210).expect("a valid draw");
+    assert_eq!(g.scenario.objects.len(), 10, "{}", g.text);
+}
