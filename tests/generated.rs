@@ -233,3 +233,35 @@ fn release_spots_are_ranked_among_those_the_hand_reaches() {
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["missed_detections"].as_f64(), Some(0.0), "{row}");
 }
+
+/// Generated G11-0078 (`--seed 11`, a copy in tests/data): after a goal
+/// change the perfect observer had to take a tennis ball out of a basket
+/// where it had stood a mustard bottle 11 cm from it. Every release spot
+/// offered for the bottle spoiled the ball's pick (link 7 against the
+/// bottle, which footprints do not foresee); moved aside, the bottle went
+/// back to the same spot and the observer gave up, so the scenario had no
+/// efficiency. The edge now tries the floor's spots farthest from the
+/// spoiled objects before letting go where one is spoiled.
+#[test]
+fn a_release_that_spoils_every_offered_spot_looks_farther_away() {
+    let report = eval_data(&["G11-0078"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["observer_failed"].as_f64(), Some(0.0), "{row}");
+    assert!(row["efficiency"].as_f64().is_some(), "{row}");
+}
+
+/// Generated G12-0008 as the generator first drew it (`--seed 12`, a copy
+/// in tests/data): a baseball added at action 7 into a basket that a time
+/// trigger had taken away at 9.7 s. The simulator's truth put it into the
+/// missing basket, the planner refused the perfect observer's state and
+/// the scenario had no efficiency. It lands on the table where the basket
+/// stood now.
+#[test]
+fn an_add_into_a_basket_already_taken_away_lands_on_the_table() {
+    let report = eval_data(&["G12-0008"]);
+    let row = &report["scenarios"][0];
+    assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
+    assert_eq!(row["observer_failed"].as_f64(), Some(0.0), "{row}");
+    assert_eq!(row["efficiency"].as_f64(), Some(100.0), "{row}");
+}

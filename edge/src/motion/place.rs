@@ -4,12 +4,12 @@
 //! [`super::placement`] sees the fingers and the wrist around each object,
 //! not the arm's links above them).
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use proact_model::panda::{self, Joints};
 use proact_protocol::{Container, EnvState, Location, ObjectId};
 
 use super::MotionError;
-use super::placement::{Release, release_spots};
+use super::placement::{ALTERNATIVES_APART, Release, release_spots, release_spots_away};
 use super::planner::{MAX_HANG_ASIDE, Planner, half_height};
 use super::trajectory::{Grip, Motion, Segment};
 use crate::collision::{Hand, Held, Scene, WALL};
@@ -130,7 +130,7 @@ impl Planner {
         let spots = release_spots(state, target, label, transit, eye.as_ref());
         let checked = spots.len() > 1 && held_obj.is_some();
         let mut first_error = None;
-        let mut fallback: Option<(usize, Motion)> = None;
+        let mut fallback: Option<(usize, Motion, Vec<ObjectId>)> = None;
         for spot in &spots {
             match self.place_at(q0, target, &placing, spot) {
                 Ok(m) => {
@@ -149,8 +149,11 @@ impl Planner {
                         spot.at.x,
                         spot.at.y
                     );
-                    if fallback.as_ref().is_none_or(|(n, _)| spoiled.len() < *n) {
-                        fallback = Some((spoiled.len(), m));
+                    if fallback
+                        .as_ref()
+                        .is_none_or(|(n, _, _)| spoiled.len() < *n)
+                    {
+                        fallback = Some((spoiled.len(), m, spoiled));
                     }
                 }
                 Err(e) => {
@@ -168,7 +171,50 @@ impl Planner {
                 }
             }
         }
-        if let Some((_, m)) = fallback {
+        // Every spot offered spoils a pick (by the links, which the
+        // ranking's footprints do not foresee): spots as far from the
+        // spoiled objects as the floor has.
+        if let Some((_, _, spoiled)) = &fallback {
+            let away: Vec<Vector2<f64>> = spoiled
+                .iter()
+                .filter_map(|id| state.object(*id))
+                .map(|o| Vector2::new(o.pose.p[0], o.pose.p[1]))
+                .collect();
+            let tried = |at: &Vector3<f64>| {
+                spots
+                    .iter()
+                    .any(|s| (s.at.xy() - at.xy()).norm() < ALTERNATIVES_APART)
+            };
+            let mut best: Option<(usize, Motion)> = None;
+            for spot in release_spots_away(state, target, label, transit, &away)
+                .iter()
+                .filter(|s| !tried(&s.at))
+            {
+                let Ok(m) = self.place_at(q0, target, &placing, spot) else {
+                    continue;
+                };
+                let spoiled_here = self.spoiled_picks(&m.end, state, target, spot);
+                if spoiled_here.is_empty() {
+                    tracing::debug!(
+                        "release in {} at ({:.3}, {:.3}), away from objects {spoiled:?}: \
+                         leaves every object pickable",
+                        target.id,
+                        spot.at.x,
+                        spot.at.y
+                    );
+                    return Ok(m);
+                }
+                if spoiled_here.len() < spoiled.len()
+                    && best.as_ref().is_none_or(|(n, _)| spoiled_here.len() < *n)
+                {
+                    best = Some((spoiled_here.len(), m));
+                }
+            }
+            if let Some((_, m)) = best {
+                return Ok(m);
+            }
+        }
+        if let Some((_, m, _)) = fallback {
             return Ok(m);
         }
         Err(first_error.unwrap_or_else(|| MotionError::UnknownContainer(target.id.to_string())))
