@@ -149,10 +149,7 @@ impl Planner {
                         spot.at.x,
                         spot.at.y
                     );
-                    if fallback
-                        .as_ref()
-                        .is_none_or(|(n, _, _)| spoiled.len() < *n)
-                    {
+                    if fallback.as_ref().is_none_or(|(n, _, _)| spoiled.len() < *n) {
                         fallback = Some((spoiled.len(), m, spoiled));
                     }
                 }
@@ -175,9 +172,17 @@ impl Planner {
         // ranking's footprints do not foresee): spots as far from the
         // spoiled objects as the floor has.
         if let Some((_, _, spoiled)) = &fallback {
-            let away: Vec<Vector2<f64>> = spoiled
+            // The held object's own pick spoiled: by what stands inside
+            // (the walls the ranking weighs already); another's: by it.
+            let own = state.gripper.holding.filter(|h| spoiled.contains(h));
+            let away: Vec<Vector2<f64>> = state
+                .objects
                 .iter()
-                .filter_map(|id| state.object(*id))
+                .filter(|o| Some(o.id) != state.gripper.holding)
+                .filter(|o| {
+                    spoiled.contains(&o.id)
+                        || (own.is_some() && o.location.container() == Some(&target.id))
+                })
                 .map(|o| Vector2::new(o.pose.p[0], o.pose.p[1]))
                 .collect();
             let tried = |at: &Vector3<f64>| {

@@ -513,8 +513,9 @@ pub(crate) fn release_spots(
 }
 
 /// Release spots for when every spot [`release_spots`] offered leaves a
-/// pick of one of the objects at `away` refused (the arm's links against
-/// what was let go, which footprints do not foresee): the clear, reachable
+/// pick refused (the arm's links against what was let go, which
+/// footprints do not foresee) — of the objects at `away`, or of the held
+/// one itself beside the objects at `away`: the clear, reachable
 /// spots of the floor at every turn [`release_spots`] tries, farthest from
 /// the nearest of `away` first, [`ALTERNATIVES_APART`] apart, at most
 /// [`ALTERNATIVES`]. Generated G11-0078: a mustard bottle moved aside
