@@ -15,7 +15,10 @@ use proact_protocol::{Container, EnvState};
 
 use super::planner::{Planner, half_height};
 use crate::collision::{FINGER_THICKNESS, WALL, extent_along, half_extents};
+use reach::Reach;
 use view::HIDDEN_STEP;
+
+pub(crate) use away::release_spots_away;
 
 /// Candidate spots per side of the floor's grid.
 const GRID: usize = 9;
@@ -512,71 +515,6 @@ pub(crate) fn release_spots(
         .collect()
 }
 
-/// Release spots for when every spot [`release_spots`] offered leaves a
-/// pick refused (the arm's links against what was let go, which
-/// footprints do not foresee) — of the objects at `away`, or of the held
-/// one itself beside the objects at `away`: the clear, reachable
-/// spots of the floor at every turn [`release_spots`] tries, farthest from
-/// the nearest of `away` first, [`ALTERNATIVES_APART`] apart, at most
-/// [`ALTERNATIVES`]. Generated G11-0078: a mustard bottle moved aside
-/// within a basket for a tennis ball whose pick it spoiled went back to the
-/// same spot, since all of the ranked spots were within 11 cm of the ball.
-pub(crate) fn release_spots_away(
-    state: &EnvState,
-    target: &Container,
-    label: &str,
-    carry: f64,
-    away: &[Vector2<f64>],
-) -> Vec<Release> {
-    if away.is_empty() {
-        return Vec::new();
-    }
-    let turned =
-        |o: &proact_protocol::Object| crate::collision::box_pose(&o.label, &o.pose).rotation;
-    let held = state.gripper.holding.and_then(|id| state.object(id));
-    let reach = Reach::new(target, carry);
-    let mut found: Vec<(f64, Vector2<f64>, f64)> = Vec::new();
-    for scale in [1.0, 0.0] {
-        let floor = Floor::new(state, target, scale);
-        for &turn in &release_turns(state, label) {
-            let rot = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
-                * held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
-            for s in floor.spots(&floor.item(label, &rot)) {
-                let c = s.item.foot.c;
-                if s.clear.is_empty() || !reach.at(&c) {
-                    continue;
-                }
-                let d = away
-                    .iter()
-                    .map(|a| (a - c).norm())
-                    .fold(f64::INFINITY, f64::min);
-                found.push((d, c, turn));
-            }
-        }
-        if !found.is_empty() {
-            break;
-        }
-    }
-    found.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let mut out: Vec<Release> = Vec::new();
-    for (_, c, turn) in found {
-        if out.len() >= ALTERNATIVES {
-            break;
-        }
-        if out
-            .iter()
-            .all(|r| (r.at.xy() - c).norm() >= ALTERNATIVES_APART)
-        {
-            out.push(Release {
-                at: Vector3::new(c.x, c.y, 0.0),
-                turn,
-                clear: true,
-            });
-        }
-    }
-    out
-}
-
 /// The turns of the hand [`release_spots`] tries for the held object of
 /// `label`, radians from how it hangs now: none; a quarter; an eighth
 /// either way (a banana longer than a square basket is wide, across its
@@ -613,63 +551,6 @@ fn release_turns(state: &EnvState, label: &str) -> Vec<f64> {
         }
     }
     turns
-}
-
-/// Nearer the base axis than this, metres, a top-down hand may not turn to
-/// every finger yaw ([`proact_model::reach`]: about 0.245 m at grasp
-/// heights): a container reaching in closer is asked spot by spot.
-const SURE_INNER: f64 = 0.30;
-
-/// Whether the hand reaches release spots in one container at the carry
-/// height ([`proact_model::reach::reachable`], the rule the scenario
-/// validator asks), each spot asked once for all of [`release_spots`]'s
-/// turns and margins. The reach at a height is the ring between two
-/// circles about the base axis (rotationally symmetric), so a container
-/// whose four corners are reached and which lies wholly beyond
-/// [`SURE_INNER`] is reached everywhere inside (a rectangle's farthest
-/// point from the axis is a corner): 16 IK solves instead of 4 for each of
-/// a few hundred spots (the place bench: 9.3 ms before). A container at
-/// the edge of the reach (generated G7-0282) is asked spot by spot.
-struct Reach {
-    carry: f64,
-    /// The container's rectangle, where every spot is known reached.
-    whole: Option<(Vector2<f64>, Vector2<f64>)>,
-    asked: std::cell::RefCell<std::collections::HashMap<[u64; 2], bool>>,
-}
-
-impl Reach {
-    fn new(target: &Container, carry: f64) -> Self {
-        let (lo, hi) = (
-            Vector2::new(target.min[0], target.min[1]),
-            Vector2::new(target.max[0], target.max[1]),
-        );
-        let nearest = Vector2::new(0.0f64.clamp(lo.x, hi.x), 0.0f64.clamp(lo.y, hi.y)).norm();
-        let corners = [(lo.x, lo.y), (lo.x, hi.y), (hi.x, lo.y), (hi.x, hi.y)];
-        let whole = (nearest >= SURE_INNER
-            && corners
-                .iter()
-                .all(|&(x, y)| proact_model::reach::reachable(x, y, carry)))
-        .then_some((lo, hi));
-        Self {
-            carry,
-            whole,
-            asked: Default::default(),
-        }
-    }
-
-    fn at(&self, c: &Vector2<f64>) -> bool {
-        if let Some((lo, hi)) = &self.whole
-            && (lo.x..=hi.x).contains(&c.x)
-            && (lo.y..=hi.y).contains(&c.y)
-        {
-            return true;
-        }
-        *self
-            .asked
-            .borrow_mut()
-            .entry([c.x.to_bits(), c.y.to_bits()])
-            .or_insert_with(|| proact_model::reach::reachable(c.x, c.y, self.carry))
-    }
 }
 
 /// Where to let go of a held object: the spot its centre lands on, and
@@ -959,6 +840,8 @@ pub fn hang_of(label: &str) -> f64 {
     (2.0 * h - 0.03).max(h)
 }
 
+mod away;
+mod reach;
 mod view;
 
 #[cfg(all(test, feature = "sim"))]
