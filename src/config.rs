@@ -5,7 +5,9 @@
 use proact_cloud::PlannerConfig;
 use proact_cloud::config::PlannerRaw;
 use proact_edge::EdgeConfig;
-use proact_edge::config::{EdgeFile, EdgeRaw, McapRaw, MotionRaw, PerceptionRaw, Ros2Raw, SimRaw};
+use proact_edge::config::{
+    EdgeFile, EdgeRaw, McapRaw, ModelRaw, MotionRaw, PerceptionRaw, Ros2Raw, SimRaw,
+};
 use proact_runtime::{ConfigDoc, ConfigError, ZenohRaw};
 use serde::Deserialize;
 
@@ -18,6 +20,7 @@ struct ProactFile {
     edge: EdgeRaw,
     perception: PerceptionRaw,
     motion: MotionRaw,
+    model: ModelRaw,
     sim: SimRaw,
     ros2: Ros2Raw,
     mcap: McapRaw,
@@ -43,6 +46,7 @@ impl ProactConfig {
                     edge: f.edge,
                     perception: f.perception,
                     motion: f.motion,
+                    model: f.model,
                     sim: f.sim,
                     ros2: f.ros2,
                     mcap: f.mcap,

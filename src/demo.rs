@@ -407,6 +407,8 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                 scenario.name,
                 if o.success {
                     "goal reached"
+                } else if o.contacts > 0 {
+                    "FAILED: the robot touched the world where it must not (contacts below)"
                 } else if o.plan_completed {
                     "plan completed; the goal assigns no containers, so whether it is met \
                      cannot be checked"
@@ -441,6 +443,16 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                 "  motion {:.1} s, longest action {:.1} s",
                 o.action_s, o.longest_action_s
             );
+            if o.contacts == 0 {
+                println!("  contacts 0 (the robot touched nothing it should not)");
+            } else {
+                let pairs: Vec<String> = o
+                    .contact_pairs
+                    .iter()
+                    .map(|(p, n)| format!("{p} ×{n}"))
+                    .collect();
+                println!("  contacts {}: {}", o.contacts, pairs.join(", "));
+            }
             println!(
                 "  simulated {:.1} s in {:.1} s wall ({:.1}x real time)",
                 o.time_s,

@@ -18,7 +18,7 @@ use proact_edge::EdgeConfig;
 use proact_edge::perception::augment::{self, Encoding};
 use proact_edge::perception::estimator::{Estimator, Proprioception};
 use proact_edge::sim::camera::SimCamera;
-use proact_model::panda;
+use proact_model::arm;
 use proact_protocol::{EnvState, encode};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
@@ -57,7 +57,7 @@ pub fn run(
     loop {
         sensor.capture(&world);
         let robot = Proprioception {
-            tcp: panda::tcp(&world.q),
+            tcp: arm::tcp(&world.q),
             grasped: world.held().is_some(),
         };
         est.step(&sensor.view(), &robot, world.time)
@@ -194,7 +194,7 @@ pub fn run_mcap(
     // The arm is not in the recording's camera topics: perception treats
     // the hand as empty and out of the way.
     let robot = Proprioception {
-        tcp: panda::tcp(&panda::READY),
+        tcp: arm::tcp(&arm::ready()),
         grasped: false,
     };
     let mut frames = 0u64;

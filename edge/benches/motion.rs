@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::collision::{Hand, Scene};
 use proact_edge::monitor::{Moment, Monitor, MonitorMode};
 use proact_edge::motion::{Planner, hang_of};
-use proact_model::{ik, panda};
+use proact_model::{arm, ik};
 use proact_protocol::RobotId;
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
@@ -25,7 +25,7 @@ fn bench(c: &mut Criterion) {
     // IK from the current configuration to a pose 2 cm away (a waypoint)
     // and to a pose across the table (a cold solve).
     let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-    let here = panda::tcp(&w.q).translation.vector;
+    let here = arm::tcp(&w.q).translation.vector;
     let near = Isometry3::from_parts(
         Translation3::from(here + Vector3::new(0.02, 0.0, 0.0)),
         down,
@@ -66,7 +66,7 @@ fn bench(c: &mut Criterion) {
     held.gripper.holding = Some(cube);
     held.objects[0].location = proact_protocol::Location::Gripper;
     // Where the pick left it: 3 cm of it between the fingertips.
-    let tcp = panda::tcp(&pick.end).translation.vector;
+    let tcp = arm::tcp(&pick.end).translation.vector;
     held.objects[0].pose.p = [tcp.x, tcp.y, tcp.z + 0.03 - 0.025];
     let bin = state.containers[0].clone();
     c.bench_function("place motion plan with collision checks", |b| {
@@ -158,7 +158,7 @@ fn bench(c: &mut Criterion) {
     }
     let scene = Scene::from_state(&state, &[]);
     c.bench_function("collision check of one configuration", |b| {
-        b.iter(|| black_box(scene.collision(&w.q, Hand::OPEN)))
+        b.iter(|| black_box(scene.collision(&w.q, Hand::open())))
     });
 
     c.bench_function("monitor tick (continuous, 4 objects)", |b| {

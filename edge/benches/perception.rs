@@ -15,7 +15,7 @@ use proact_edge::perception::mask::Mask;
 use proact_edge::perception::pose::{self, IcpParams, Model};
 use proact_edge::perception::segment::{ErrorModel, FrameView, Segmenter, SimSegmenter, SimTruth};
 use proact_model::camera::Camera;
-use proact_model::{objects, panda};
+use proact_model::{arm, objects};
 use proact_protocol::RobotId;
 use proact_sim::render::{Frame, Instance, Renderer};
 use proact_sim::scenario::Scenario;
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
         }),
     };
     let robot = Proprioception {
-        tcp: panda::tcp(&world.q),
+        tcp: arm::tcp(&world.q),
         grasped: false,
     };
     let containers = world.truth(&RobotId::new("r1").expect("id"), 0).containers;

@@ -25,8 +25,10 @@ use nalgebra::{Isometry3, Point3};
 use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
 use parry3d::math::{Pose, Rot3, Vector};
 use parry3d::query;
-use parry3d::shape::{Capsule, ConvexPolyhedron, Cuboid, Shape};
-use proact_model::panda::{self, Joints};
+use parry3d::shape::{Capsule, ConvexPolyhedron, Cuboid, Shape, SharedShape};
+use proact_model::arm::{self, DOF, Joints};
+use proact_model::robot::Role;
+use proact_model::robot::collide::PartShape;
 use proact_protocol::{EnvState, Location, ObjectId};
 use std::collections::HashMap;
 use std::sync::{Arc, OnceLock};
@@ -170,7 +172,9 @@ pub enum Hand<'a> {
 
 impl Hand<'_> {
     /// Empty, the fingers as far apart as they go.
-    pub const OPEN: Hand<'static> = Hand::Open(2.0 * panda::FINGER_MAX);
+    pub fn open() -> Hand<'static> {
+        Hand::Open(arm::max_opening())
+    }
 
     fn held(&self) -> Option<&Held> {
         match self {
@@ -182,14 +186,34 @@ impl Hand<'_> {
     /// The distance between the fingers, metres.
     pub fn opening(&self) -> f64 {
         match self {
-            Hand::Open(w) => w.clamp(0.0, 2.0 * panda::FINGER_MAX),
-            Hand::Holding(h) => h.across().min(2.0 * panda::FINGER_MAX),
+            Hand::Open(w) => w.clamp(0.0, arm::max_opening()),
+            Hand::Holding(h) => h.across().min(arm::max_opening()),
         }
     }
 }
 
-/// How thick a finger is in the finger box, beyond the opening, metres.
-pub const FINGER_THICKNESS: f64 = 0.005;
+/// How far a finger reaches beyond the inner face it closes with, across
+/// the opening, metres (from the robot description): what a 2-D finger
+/// footprint adds to half the opening.
+pub fn finger_thickness() -> f64 {
+    static T: OnceLock<f64> = OnceLock::new();
+    *T.get_or_init(|| {
+        let r = arm::robot();
+        let (_, hi) = r.bounds_in_tcp(|role| role == Role::Finger, r.max_opening());
+        hi[1] - r.finger_max
+    })
+}
+
+/// The hand body's and the fingers' collision shapes from the robot
+/// description, built once.
+fn hand_shapes() -> &'static [PartShape] {
+    static S: OnceLock<Vec<PartShape>> = OnceLock::new();
+    S.get_or_init(|| {
+        proact_model::robot::collide::shapes(arm::robot(), |r| {
+            matches!(r, Role::Hand | Role::Finger)
+        })
+    })
+}
 
 /// The obstacles of one planning problem.
 #[derive(Debug, Clone, Default)]
@@ -371,7 +395,7 @@ impl Scene {
     /// space, as the trajectory passes) wherever a joint frame would
     /// otherwise move more than [`RESOLUTION`] between two checks.
     pub fn collision_between(&self, a: &Joints, b: &Joints, hand: Hand) -> Option<String> {
-        let (fa, fb) = (panda::link_frames(a), panda::link_frames(b));
+        let (fa, fb) = (arm::link_frames(a), arm::link_frames(b));
         let moved = fa
             .iter()
             .zip(&fb)
@@ -398,7 +422,7 @@ impl Scene {
     /// on it: the hand closed on it and has not lifted it yet).
     pub fn held_on_table(&self, q: &Joints, hand: Hand) -> bool {
         hand.held()
-            .is_some_and(|h| self.box_on_table(&(panda::tcp(q) * h.in_tcp), h.half))
+            .is_some_and(|h| self.box_on_table(&(arm::tcp(q) * h.in_tcp), h.half))
     }
 
     /// Whether a box of half extents `half` at `at` touches the table (an
@@ -439,12 +463,12 @@ impl Scene {
     /// what it touches.
     fn first_hit(&self, q: &Joints, hand: Hand) -> Option<(&'static str, usize)> {
         let held = hand.held();
-        let frames = panda::link_frames(q);
-        let tcp = panda::tcp(q);
+        let frames = arm::link_frames(q);
+        let tcp = arm::tcp(q);
         // Links 3 to 7 and the wrist as capsules between neighbouring frame
         // origins, thinner towards the hand (the base links stand on the
         // table and never come near anything).
-        let mut parts: Vec<(&'static str, Pose, Box<dyn Shape>)> = Vec::with_capacity(9);
+        let mut parts: Vec<(&'static str, Pose, SharedShape)> = Vec::with_capacity(16);
         for i in 2..frames.len() - 1 {
             let a: Point3<f64> = frames[i].translation.vector.into();
             let b: Point3<f64> = frames[i + 1].translation.vector.into();
@@ -453,25 +477,27 @@ impl Scene {
                 Vector::new(b.x as f32, b.y as f32, b.z as f32),
                 LINK_RADII[i - 2] as f32,
             );
-            parts.push((LINK_NAMES[i - 2], Pose::IDENTITY, Box::new(cap)));
+            parts.push((LINK_NAMES[i - 2], Pose::IDENTITY, SharedShape::new(cap)));
         }
-        // The fingers: 2 cm wide, 4.4 cm long above the TCP, across the
-        // opening plus their thickness (9 cm when fully open).
-        let fingers = tcp * Isometry3::translation(0.0, 0.0, -0.022);
-        parts.push((
-            "the fingers",
-            pose(&fingers),
-            Box::new(cuboid([
-                0.01,
-                hand.opening() / 2.0 + FINGER_THICKNESS,
-                0.022,
-            ])),
-        ));
+        // The hand body and the fingers, `hand.opening()` apart, as the
+        // robot description has them.
+        let robot = arm::robot();
+        let mut anchors = [Isometry3::identity(); DOF + 1];
+        anchors[1..].copy_from_slice(&frames[..DOF]);
+        for hs in hand_shapes() {
+            let at = robot.part_pose(&robot.parts[hs.part], &anchors, hand.opening()) * hs.local;
+            let name = if hs.role == Role::Finger {
+                "the fingers"
+            } else {
+                "the hand"
+            };
+            parts.push((name, pose(&at), hs.shape.clone()));
+        }
         if let Some(h) = held {
             parts.push((
                 "the held object",
                 pose(&(tcp * h.in_tcp)),
-                Box::new(cuboid(h.half)),
+                SharedShape::new(cuboid(h.half)),
             ));
         }
         let margin = self.link_margin as f32;
@@ -554,13 +580,13 @@ mod tests {
     fn a_forearm_through_a_mug_is_a_collision_and_a_ball_beyond_the_margin_is_not() {
         // Issue 16: links were checked against the table and containers
         // only; a forearm sweeping through a mug passed.
-        let q = panda::READY;
-        let frames = panda::link_frames(&q);
+        let q = arm::ready();
+        let frames = arm::link_frames(&q);
         // Halfway along link 4 (between the frames of joints 4 and 5).
         let mid = (frames[3].translation.vector + frames[4].translation.vector) / 2.0;
         let st = one("mug", [mid.x, mid.y, mid.z]);
         let hit = Scene::from_state(&st, &[])
-            .collision(&q, Hand::OPEN)
+            .collision(&q, Hand::open())
             .expect("the forearm is inside the mug");
         assert!(hit.starts_with("link") && hit.contains("(mug)"), "{hit}");
         // Beside the link, beyond its radius and the margin from the
@@ -569,7 +595,7 @@ mod tests {
         let n = axis.cross(&nalgebra::Vector3::z()).normalize();
         let beside = |gap: f64| {
             let c = mid + n * (LINK_RADII[1] + 0.0365 + gap);
-            Scene::from_state(&one("baseball", [c.x, c.y, c.z]), &[]).collision(&q, Hand::OPEN)
+            Scene::from_state(&one("baseball", [c.x, c.y, c.z]), &[]).collision(&q, Hand::open())
         };
         assert_eq!(beside(LINK_MARGIN + 0.003), None);
         assert!(beside(LINK_MARGIN - 0.004).is_some(), "within the margin");
@@ -579,21 +605,21 @@ mod tests {
     fn no_obstacle_passes_unseen_between_two_checked_configurations() {
         // A joint-space step that carries link 7 across a cube between
         // two clear configurations: both ends clear, the way between not.
-        let a = panda::READY;
+        let a = arm::ready();
         let mut b = a;
         b[0] += 0.9;
-        let fa = panda::link_frames(&a);
-        let fb = panda::link_frames(&b);
+        let fa = arm::link_frames(&a);
+        let fb = arm::link_frames(&b);
         let halfway: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * 0.5);
-        let m = panda::link_frames(&halfway)[6].translation.vector;
+        let m = arm::link_frames(&halfway)[6].translation.vector;
         let st = one("cube", [m.x, m.y, m.z]);
         let scene = Scene::from_state(&st, &[]);
-        assert_eq!(scene.collision(&a, Hand::OPEN), None);
-        assert_eq!(scene.collision(&b, Hand::OPEN), None);
+        assert_eq!(scene.collision(&a, Hand::open()), None);
+        assert_eq!(scene.collision(&b, Hand::open()), None);
         let moved = (fa[6].translation.vector - fb[6].translation.vector).norm();
         assert!(moved > 0.2, "a long step: {moved}");
         let hit = scene
-            .collision_between(&a, &b, Hand::OPEN)
+            .collision_between(&a, &b, Hand::open())
             .expect("the cube lies on the way");
         assert!(hit.contains("(cube)"), "{hit}");
     }
@@ -602,7 +628,7 @@ mod tests {
     fn the_ready_pose_is_free_and_a_hand_in_a_basket_wall_is_not() {
         let (w, st) = s1();
         let scene = Scene::from_state(&st, &[]);
-        assert_eq!(scene.collision(&w.q, Hand::OPEN), None);
+        assert_eq!(scene.collision(&w.q, Hand::open()), None);
         // Fingers down at the red basket's near wall, 5 cm above the table.
         let c = &st.containers[0];
         let wall_x = c.min[0] + WALL / 2.0;
@@ -614,7 +640,7 @@ mod tests {
             ),
         );
         let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
-        let hit = scene.collision(&q, Hand::OPEN).expect("collides");
+        let hit = scene.collision(&q, Hand::open()).expect("collides");
         assert!(hit.contains("red_basket"), "{hit}");
         // An object in the way.
         let o = &st.objects[0];
@@ -625,13 +651,13 @@ mod tests {
         let q = proact_model::ik::solve(&target, &w.q).expect("reachable");
         assert!(
             scene
-                .collision(&q, Hand::OPEN)
+                .collision(&q, Hand::open())
                 .expect("collides")
                 .contains(&format!("object {}", o.id))
         );
         let without = Scene::from_state(&st, &[o.id]);
         assert_eq!(
-            without.collision(&q, Hand::OPEN),
+            without.collision(&q, Hand::open()),
             None,
             "the object being picked is ignored"
         );

@@ -285,10 +285,32 @@ impl EdgeRaw {
 mod perception;
 pub use perception::{OnnxRaw, PerceptionRaw, SegmenterKind, SimSegRaw};
 
+/// `[model]`, stage one: the robot description (contract §11).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelRaw {
+    /// `"fr3"`, `"panda"` or a URDF path (relative to the config file).
+    pub robot: String,
+    /// `package://NAME/…` → `DIR` (relative to the config file).
+    pub urdf_packages: std::collections::BTreeMap<String, String>,
+}
+
+impl Default for ModelRaw {
+    fn default() -> Self {
+        Self {
+            robot: "fr3".into(),
+            urdf_packages: std::collections::BTreeMap::new(),
+        }
+    }
+}
+
 /// `[sim]`, stage one.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimRaw {
+    /// The robot description the contact judge uses (contract §12); the
+    /// planner's (`model.robot`) when absent.
+    pub robot: Option<String>,
     pub tick_hz: f64,
     pub realtime: bool,
     pub seed: u64,
@@ -299,6 +321,7 @@ pub struct SimRaw {
 impl Default for SimRaw {
     fn default() -> Self {
         Self {
+            robot: None,
             tick_hz: 30.0,
             realtime: false,
             seed: 0,
@@ -407,6 +430,7 @@ pub struct EdgeFile {
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
     pub motion: MotionRaw,
+    pub model: ModelRaw,
     pub sim: SimRaw,
     pub ros2: Ros2Raw,
     pub mcap: McapRaw,
@@ -421,9 +445,37 @@ pub struct EdgeConfig {
     pub edge: EdgeRaw,
     pub perception: PerceptionRaw,
     pub motion: MotionRaw,
+    pub model: ModelRaw,
     pub sim: SimRaw,
+    /// The robot the contact judge uses (`sim.robot`, else `model.robot`).
+    pub sim_robot: std::sync::Arc<proact_model::robot::Robot>,
     pub ros2: Ros2Raw,
     pub mcap: McapRaw,
+}
+
+/// Loads the description `key` names (a shipped name or a URDF path
+/// relative to the config file), resolving `package://` through
+/// `model.urdf_packages`.
+fn load_robot(
+    c: &Checker,
+    key: &str,
+    spec: &str,
+    packages: &std::collections::BTreeMap<String, String>,
+) -> Result<proact_model::robot::Robot, ConfigError> {
+    let base = c.doc().base_dir(key);
+    let packages = packages
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                c.doc()
+                    .base_dir(&format!("model.urdf_packages.{k}"))
+                    .join(v),
+            )
+        })
+        .collect();
+    proact_model::robot::Robot::load(spec, &base, &packages)
+        .map_err(|e| c.fail(key, format!("a robot description that loads; {e}")))
 }
 
 impl EdgeConfig {
@@ -442,11 +494,24 @@ impl EdgeConfig {
             edge,
             perception,
             motion,
+            model,
             sim,
             ros2,
             mcap,
         } = file;
         let c = Checker::new(doc);
+        // The planner's robot is the process's (proact_model::arm): chosen
+        // here, where the configuration that names it is read.
+        let planner_robot = load_robot(&c, "model.robot", &model.robot, &model.urdf_packages)?;
+        for n in &planner_robot.notes {
+            tracing::warn!("model.robot: {n}");
+        }
+        let sim_robot = match &sim.robot {
+            None => planner_robot.clone(),
+            Some(spec) => load_robot(&c, "sim.robot", spec, &model.urdf_packages)?,
+        };
+        proact_model::arm::select(planner_robot)
+            .map_err(|e| c.fail("model.robot", e.to_string()))?;
         ros2.check(&c)?;
         match (edge.driver, edge.camera) {
             (DriverKind::Sim, CameraKind::Sim)
@@ -602,7 +667,9 @@ impl EdgeConfig {
             edge,
             perception,
             motion,
+            model,
             sim,
+            sim_robot: std::sync::Arc::new(sim_robot),
             ros2,
             mcap,
         })

@@ -13,7 +13,7 @@
 
 use std::sync::Arc;
 
-use proact_model::panda::{self, DOF, DQ_MAX, Joints};
+use proact_model::arm::{self, DOF, Joints};
 
 use crate::motion::{Grip, JointPath};
 
@@ -166,7 +166,7 @@ impl LimitGuard {
         // The waypoints themselves (sampling holds the spline at the limits,
         // so a waypoint outside them would not show in the samples).
         for q in &path.points {
-            if let Some((joint, value, min, max)) = panda::limit_violation(q) {
+            if let Some((joint, value, min, max)) = arm::limit_violation(q) {
                 return Err(DriverError::JointLimit {
                     joint,
                     value,
@@ -189,7 +189,7 @@ impl LimitGuard {
         for k in 0..=n {
             let t = (k as f64 * CHECK_DT).min(d);
             let q = path.at(t).0;
-            if let Some((joint, value, min, max)) = panda::limit_violation(&q) {
+            if let Some((joint, value, min, max)) = arm::limit_violation(&q) {
                 return Err(DriverError::JointLimit {
                     joint,
                     value,
@@ -201,11 +201,11 @@ impl LimitGuard {
             if dt > 1e-9 {
                 for j in 0..DOF {
                     let speed = (q[j] - last[j]).abs() / dt;
-                    if speed > DQ_MAX[j] * VELOCITY_SLACK {
+                    if speed > arm::limits().dq_max[j] * VELOCITY_SLACK {
                         return Err(DriverError::Velocity {
                             joint: j,
                             speed,
-                            limit: DQ_MAX[j],
+                            limit: arm::limits().dq_max[j],
                         });
                     }
                 }
@@ -225,7 +225,7 @@ mod tests {
     #[test]
     fn the_guard_refuses_limit_breaking_trajectories_and_passes_the_rest() {
         let mut guard = LimitGuard::default();
-        let q0 = panda::READY;
+        let q0 = arm::ready();
         let mut q1 = q0;
         q1[0] += 0.3;
         let ok = JointPath::timed(vec![q0, q1], 0.5);

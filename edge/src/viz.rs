@@ -25,8 +25,8 @@ use foxglove::messages::{
 };
 use foxglove::{Channel, Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
 use nalgebra::Isometry3;
+use proact_model::arm;
 use proact_model::objects::{self, Shape};
-use proact_model::panda;
 use proact_protocol::{EnvState, Event, Plan, PlanReply, PlanRequest, RobotId};
 
 use crate::agent::Agent;
@@ -335,8 +335,8 @@ impl Viz {
         }
 
         let q = *agent.joints();
-        let frames = panda::link_frames(&q);
-        let tcp = panda::tcp(&q);
+        let frames = arm::link_frames(&q);
+        let tcp = arm::tcp(&q);
         let mut arm = entity("arm".into());
         let mut pts = vec![Point3 {
             x: 0.0,

@@ -12,7 +12,7 @@ use proact_edge::perception::pose::{self, Model};
 use proact_edge::perception::segment::{
     Detection, ErrorModel, FrameView, SegmentError, Segmenter, SimSegmenter,
 };
-use proact_model::{objects, panda};
+use proact_model::{arm, objects};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::{Fired, World};
 use rig::{Cmd, Rig, line, pick_place, scenario, watch_still};
@@ -561,7 +561,7 @@ at = "white_basket"
         Vector3::new(0.6561, 0.3725, 0.30),
     );
     let mut place = Vec::new();
-    let lifted = panda::tcp(&q).translation.vector;
+    let lifted = arm::tcp(&q).translation.vector;
     line(&mut q, lifted, over, &mut place);
     line(&mut q, over, low, &mut place);
     place.push(Cmd::Open);
@@ -628,7 +628,7 @@ yaw_deg = 89
     let pose = proact_edge::isometry(&box_.pose);
     let up = pose.rotation * Vector3::z();
     assert!(up.z.abs() > 0.98, "tilted: {box_:?}");
-    let tcp = panda::tcp(&rig.world.q).translation.vector;
+    let tcp = arm::tcp(&rig.world.q).translation.vector;
     let local = pose.inverse() * Point3::from(tcp);
     let half = objects::object("sugar_box")
         .expect("kind")

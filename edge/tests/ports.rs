@@ -19,8 +19,8 @@ use proact_edge::perception::estimator::EstimatorParams;
 use proact_edge::perception::segment::{Detection, FrameView, SegmentError, Segmenter};
 use proact_edge::runner::{self, Clock, HardwareCell, Pacing, Until};
 use proact_model::Workcell;
+use proact_model::arm::{self, DOF, Joints};
 use proact_model::camera::Camera;
-use proact_model::panda::{self, DDQ_MAX, DOF, Joints};
 use proact_protocol::{
     Action, EnvState, Event, EventBody, Goal, Gripper, Location, Object, PlanReply, PlanRequest,
     Pose, RobotId, Strategy, V1,
@@ -102,7 +102,7 @@ impl FakeArm {
         Self {
             clock,
             faults,
-            rest: panda::READY,
+            rest: arm::ready(),
             path: None,
             grip: None,
             grip_read: true,
@@ -509,12 +509,12 @@ fn a_gripper_that_closes_on_nothing_fails_the_pick() {
     // failure is reported: the re-observation sees the spot.
     assert_eq!(log.grips, vec![Grip::Close, Grip::Open]);
     let last = log.followed.last().expect("moved");
-    let top = panda::tcp(last.1.points.last().expect("points"));
+    let top = arm::tcp(last.1.points.last().expect("points"));
     let low = log
         .followed
         .iter()
         .flat_map(|p| p.1.points.iter())
-        .map(|q| panda::tcp(q).translation.vector.z)
+        .map(|q| arm::tcp(q).translation.vector.z)
         .fold(f64::INFINITY, f64::min);
     let top = top.translation.vector.z;
     assert!(top > low + 0.1, "rose from {low} to {top}");
@@ -577,9 +577,9 @@ fn a_scene_change_mid_motion_stops_the_arm_within_its_deceleration_limit() {
         for j in 0..DOF {
             let acc = (a[j] - 2.0 * b[j] + c[j]) / (h * h);
             assert!(
-                acc.abs() <= DDQ_MAX[j] * 1.05,
+                acc.abs() <= arm::limits().ddq_max[j] * 1.05,
                 "joint {j} decelerates at {acc:.2} rad/s² (limit {})",
-                DDQ_MAX[j]
+                arm::limits().ddq_max[j]
             );
         }
         k += 1.0;
@@ -614,8 +614,8 @@ fn a_workcell_driven_agent_runs_its_plan_to_the_end_on_fake_ports() {
                     let q = log
                         .followed
                         .last()
-                        .map_or(panda::READY, |(t0, p)| p.at(now - t0).0);
-                    let tcp = panda::tcp(&q).translation.vector;
+                        .map_or(arm::ready(), |(t0, p)| p.at(now - t0).0);
+                    let tcp = arm::tcp(&q).translation.vector;
                     // Its bottom `hang_of` below the TCP; a 5 cm cube.
                     let hang = proact_edge::motion::hang_of("cube");
                     cube.pose.p = [tcp.x, tcp.y, tcp.z - hang + 0.025];

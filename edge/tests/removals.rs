@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::perception::estimator::{EstimatorParams, Seen};
 use proact_edge::perception::segment::ErrorModel;
-use proact_model::{objects, panda};
+use proact_model::{arm, objects};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::Fired;
 use rig::{Cmd, Rig, line, pick_place, place_only, scenario};
@@ -182,7 +182,7 @@ fn an_object_hidden_by_the_hand_for_longer_than_the_timeout_is_kept() {
     // The TCP is between the fingertips; the hand body is ~8 cm above it.
     let shield = ball + (eye - ball).normalize() * 0.18 - Vector3::new(0.0, 0.0, 0.08);
     let mut cmds = Vec::new();
-    let from = panda::tcp(&q).translation.vector;
+    let from = arm::tcp(&q).translation.vector;
     line(&mut q, from, shield, &mut cmds);
     rig.run(&cmds, 1);
     rig.idle(45);
@@ -373,7 +373,7 @@ at = [0.6, 0.3]
         // and the hand stays there, over the spot.
         let mut q = rig.world.q;
         let mut down = Vec::new();
-        let start = panda::tcp(&q).translation.vector;
+        let start = arm::tcp(&q).translation.vector;
         let low = spot + Vector3::new(0.0, 0.0, 0.03);
         line(&mut q, start, low, &mut down);
         rig.run(&down, 1);

@@ -14,7 +14,7 @@ use proact_edge::driver::{DriverError, GripStatus, MotionStatus, RobotDriver};
 use proact_edge::motion::{Grip, JointPath};
 use proact_edge::ros2::Ros2Driver;
 use proact_edge::runner::SystemClock;
-use proact_model::panda::READY;
+use proact_model::arm;
 use proact_ros2::keys::Qos;
 use proact_ros2::msg::{
     FollowJointTrajectory, FollowJointTrajectoryResult, GetResultResponse, Grasp, GripperResult,
@@ -66,7 +66,7 @@ fn fake_robot(node: Arc<Node>, robot: Arc<Robot>) -> std::thread::JoinHandle<()>
                         frame_id: String::new(),
                     },
                     name: names.clone(),
-                    position: READY.to_vec(),
+                    position: arm::ready().to_vec(),
                     velocity: vec![0.0; 7],
                     effort: vec![],
                 })
@@ -187,16 +187,16 @@ fn setup() -> Setup {
 }
 
 fn short_path() -> Arc<JointPath> {
-    let mut end = READY;
+    let mut end = arm::ready();
     end[0] += 0.05;
-    Arc::new(JointPath::timed(vec![READY, end], 0.5))
+    Arc::new(JointPath::timed(vec![arm::ready(), end], 0.5))
 }
 
 #[test]
 fn trajectory_and_grasp_goals_run_to_their_results() {
     let mut s = setup();
     let js = s.driver.joint_state().expect("fresh");
-    assert_eq!(js.q, READY);
+    assert_eq!(js.q, arm::ready());
     let path = short_path();
     s.driver.follow(path.clone()).expect("follow");
     let mut following = false;
@@ -214,7 +214,7 @@ fn trajectory_and_grasp_goals_run_to_their_results() {
     assert_eq!(sent.joint_names, names);
     let last = sent.points.last().expect("points");
     assert!((last.time_from_start.as_secs_f64() - path.duration()).abs() < 1e-6);
-    assert!((last.positions[0] - (READY[0] + 0.05)).abs() < 1e-9);
+    assert!((last.positions[0] - (arm::ready()[0] + 0.05)).abs() < 1e-9);
     assert!(
         sent.points
             .windows(2)

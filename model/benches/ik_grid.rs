@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use proact_model::{ik, panda, reach};
+use proact_model::{arm, ik, reach};
 
 fn main() {
     let poses: Vec<_> = reach::grasp_grid(0.03, 0.04)
@@ -22,17 +22,19 @@ fn main() {
     let mut unsolved = 0;
     for _ in 0..5 {
         for &(x, y, z, yaw) in &poses {
-            let mut seed = panda::READY;
-            seed[0] = y.atan2(x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
+            let mut seed = arm::ready();
+            seed[0] = y
+                .atan2(x)
+                .clamp(arm::limits().q_min[0], arm::limits().q_max[0]);
             // As the motion planner does: the way round that turns the
             // wrist least from the seed's first.
-            let x_axis = panda::tcp(&seed).rotation * nalgebra::Vector3::x();
+            let x_axis = arm::tcp(&seed).rotation * nalgebra::Vector3::x();
             let hand = x_axis.y.atan2(x_axis.x);
             let mut ways = [yaw, yaw + std::f64::consts::PI];
             ways.sort_by(|a, b| {
-                panda::wrap(a - hand)
+                arm::wrap(a - hand)
                     .abs()
-                    .total_cmp(&panda::wrap(b - hand).abs())
+                    .total_cmp(&arm::wrap(b - hand).abs())
             });
             let t0 = Instant::now();
             let ok = ways

@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Matrix6, SMatrix, Vector3, Vector6};
 
-use crate::panda::{self, DOF, Joints, Q_MAX, Q_MIN};
+use crate::arm::{self, DOF, Joints};
 
 /// Position tolerance of a solution, metres.
 pub const POSITION_TOLERANCE: f64 = 1e-4;
@@ -30,8 +30,8 @@ pub struct NoSolution {
 
 /// The geometric Jacobian of the TCP (rows: linear x y z, angular x y z).
 pub fn jacobian(q: &Joints) -> SMatrix<f64, 6, DOF> {
-    let frames = panda::link_frames(q);
-    let tcp = frames[DOF] * panda::tcp_from_flange();
+    let frames = arm::link_frames(q);
+    let tcp = frames[DOF] * arm::tcp_from_flange();
     let p = tcp.translation.vector;
     let mut j = SMatrix::<f64, 6, DOF>::zeros();
     for i in 0..DOF {
@@ -69,12 +69,14 @@ const RESTARTS: [[f64; DOF]; 4] = [
 /// cannot reach (joint 7 near a limit, the arm folded under itself).
 fn facing(target: &Isometry3<f64>) -> impl Iterator<Item = Joints> {
     let p = target.translation.vector;
-    let base = p.y.atan2(p.x).clamp(Q_MIN[0], Q_MAX[0]);
-    [(panda::READY[3], panda::READY[5]), (-2.7, 2.5), (-3.0, 3.0)]
+    let base =
+        p.y.atan2(p.x)
+            .clamp(arm::limits().q_min[0], arm::limits().q_max[0]);
+    [(arm::ready()[3], arm::ready()[5]), (-2.7, 2.5), (-3.0, 3.0)]
         .into_iter()
         .flat_map(move |(elbow, wrist)| {
             WRIST_TURNS.into_iter().map(move |w| {
-                let mut q = panda::READY;
+                let mut q = arm::ready();
                 q[0] = base;
                 q[3] = elbow;
                 q[5] = wrist;
@@ -107,7 +109,7 @@ pub fn solve(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolutio
             }
             q
         })
-        .chain(std::iter::once(panda::READY));
+        .chain(std::iter::once(arm::ready()));
     let keep_closest = |e: NoSolution, closest: &mut NoSolution| {
         if e.position_error + e.orientation_error
             < closest.position_error + closest.orientation_error
@@ -155,7 +157,7 @@ pub fn solutions(target: &Isometry3<f64>, seed: &Joints) -> Vec<Joints> {
     });
     let starts = std::iter::once(*seed)
         .chain(restarts)
-        .chain(std::iter::once(panda::READY))
+        .chain(std::iter::once(arm::ready()))
         .chain(facing(target));
     let mut found: Vec<(f64, Joints)> = Vec::new();
     for start in starts {
@@ -183,7 +185,7 @@ fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> 
     // on it by 1 % since is stuck (against a limit, at a singularity).
     let mut mark = f64::INFINITY;
     for it in 0..MAX_ITERATIONS {
-        let e = pose_error(target, &panda::tcp(&q));
+        let e = pose_error(target, &arm::tcp(&q));
         let (ep, eo) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
         if ep + eo < best.0 + best.1 {
             best = (ep, eo);
@@ -201,7 +203,8 @@ fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> 
         // A joint pinned at a limit cannot help: take it out of this step.
         let g = j.transpose() * e;
         for i in 0..DOF {
-            let pinned = (q[i] <= Q_MIN[i] && g[i] < 0.0) || (q[i] >= Q_MAX[i] && g[i] > 0.0);
+            let pinned = (q[i] <= arm::limits().q_min[i] && g[i] < 0.0)
+                || (q[i] >= arm::limits().q_max[i] && g[i] > 0.0);
             if pinned {
                 j.column_mut(i).fill(0.0);
             }
@@ -227,7 +230,7 @@ fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> 
 
 fn clamp(mut q: Joints) -> Joints {
     for i in 0..DOF {
-        q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
+        q[i] = q[i].clamp(arm::limits().q_min[i], arm::limits().q_max[i]);
     }
     q
 }
@@ -238,12 +241,12 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::panda::READY;
+    use crate::arm;
 
     fn within_limits() -> impl Strategy<Value = Joints> {
         let margin = 0.15;
         let ranges: Vec<_> = (0..DOF)
-            .map(|i| (Q_MIN[i] + margin)..(Q_MAX[i] - margin))
+            .map(|i| (arm::limits().q_min[i] + margin)..(arm::limits().q_max[i] - margin))
             .collect();
         ranges.prop_map(|v| {
             let mut q = [0.0; DOF];
@@ -259,16 +262,16 @@ mod tests {
         /// configuration with the same TCP pose.
         #[test]
         fn fk_of_ik_round_trips(q in within_limits(), noise in prop::array::uniform7(-0.25f64..0.25)) {
-            let target = panda::tcp(&q);
+            let target = arm::tcp(&q);
             let mut seed = q;
             for i in 0..DOF {
                 seed[i] += noise[i];
             }
             let found = solve(&target, &seed).expect("reachable pose");
-            let e = pose_error(&target, &panda::tcp(&found));
+            let e = pose_error(&target, &arm::tcp(&found));
             prop_assert!(e.fixed_rows::<3>(0).norm() < POSITION_TOLERANCE);
             prop_assert!(e.fixed_rows::<3>(3).norm() < ORIENTATION_TOLERANCE);
-            prop_assert_eq!(panda::limit_violation(&found), None);
+            prop_assert_eq!(arm::limit_violation(&found), None);
         }
     }
 
@@ -282,9 +285,10 @@ mod tests {
             (0.45, 0.40, 0.20),
         ] {
             let target = Isometry3::from_parts(Translation3::new(x, y, z), down);
-            let q = solve(&target, &READY).unwrap_or_else(|e| panic!("({x}, {y}, {z}): {e}"));
+            let q =
+                solve(&target, &arm::ready()).unwrap_or_else(|e| panic!("({x}, {y}, {z}): {e}"));
             assert!(
-                (panda::tcp(&q).translation.vector - Vector3::new(x, y, z)).norm()
+                (arm::tcp(&q).translation.vector - Vector3::new(x, y, z)).norm()
                     < POSITION_TOLERANCE
             );
         }
@@ -294,26 +298,30 @@ mod tests {
     fn solutions_are_distinct_reach_the_pose_and_start_nearest_the_seed() {
         let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let target = Isometry3::from_parts(Translation3::new(0.5, 0.2, 0.1), down);
-        let all = solutions(&target, &READY);
+        let all = solutions(&target, &arm::ready());
         assert!(all.len() >= 2, "{} solutions", all.len());
-        let dist = |q: &Joints| (0..DOF).map(|i| (q[i] - READY[i]).powi(2)).sum::<f64>();
+        let dist = |q: &Joints| {
+            (0..DOF)
+                .map(|i| (q[i] - arm::ready()[i]).powi(2))
+                .sum::<f64>()
+        };
         for (k, q) in all.iter().enumerate() {
-            let e = pose_error(&target, &panda::tcp(q));
+            let e = pose_error(&target, &arm::tcp(q));
             assert!(e.fixed_rows::<3>(0).norm() < POSITION_TOLERANCE);
             assert!(e.fixed_rows::<3>(3).norm() < ORIENTATION_TOLERANCE);
-            assert_eq!(panda::limit_violation(q), None);
+            assert_eq!(arm::limit_violation(q), None);
             for p in &all[..k] {
                 assert!((0..DOF).any(|i| (p[i] - q[i]).abs() > DISTINCT));
                 assert!(dist(p) <= dist(q));
             }
         }
-        assert!(solutions(&Isometry3::translation(1.5, 0.0, 0.3), &READY).is_empty());
+        assert!(solutions(&Isometry3::translation(1.5, 0.0, 0.3), &arm::ready()).is_empty());
     }
 
     #[test]
     fn out_of_reach_is_refused() {
         let target = Isometry3::translation(1.5, 0.0, 0.3);
-        let e = solve(&target, &READY).expect_err("beyond reach");
+        let e = solve(&target, &arm::ready()).expect_err("beyond reach");
         assert!(e.position_error > 0.4, "{e}");
     }
 
@@ -325,7 +333,7 @@ mod tests {
         for i in 0..DOF {
             let mut qp = q;
             qp[i] += h;
-            let d = pose_error(&panda::tcp(&qp), &panda::tcp(&q)) / h;
+            let d = pose_error(&arm::tcp(&qp), &arm::tcp(&q)) / h;
             for r in 0..6 {
                 assert!(
                     (d[r] - j[(r, i)]).abs() < 1e-4,

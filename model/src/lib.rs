@@ -5,8 +5,12 @@
 //! both build on it; it imports no simulator code.
 //!
 //! Layout:
-//! - [`panda`]: the Panda/FR3's official modified-DH kinematics, joint
-//!   limits, the ready pose, the TCP;
+//! - [`robot`]: a robot description from a URDF — the arm's chain, its
+//!   limits, the hand, the fingers and every link's collision geometry; the
+//!   shipped FR3 and Panda descriptions;
+//! - [`arm`]: the description this process drives (`model.robot`) and its
+//!   kinematics: link frames, flange, TCP, limits, the ready pose;
+//! - [`meshfile`]: triangle meshes from STL, OBJ and PLY files;
 //! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`camera`]: the pinhole RGB-D camera model and its extrinsics;
 //! - [`mesh`]: triangle meshes generated in code (box, sphere, cylinder,
@@ -21,13 +25,15 @@
 //!   and table of a site — and the file/line/field errors shared with
 //!   scenario files.
 
+pub mod arm;
 pub mod camera;
 pub mod ik;
 pub mod mesh;
+pub mod meshfile;
 pub mod objects;
-pub mod panda;
 pub mod pose;
 pub mod reach;
+pub mod robot;
 pub mod table;
 pub mod workcell;
 

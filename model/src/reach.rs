@@ -16,7 +16,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::objects::ObjectKind;
-use crate::{ik, panda};
+use crate::{arm, ik};
 
 /// Clearance the motion planner keeps above the tallest thing when it
 /// carries (the edge's `motion.clearance` default).
@@ -60,9 +60,11 @@ pub const RULE_YAWS: [f64; 4] = [
 /// across any yaw (each of [`RULE_YAWS`], either way round): whatever way
 /// an object there turns, some grasp of it can be reached.
 pub fn reachable(x: f64, y: f64, z: f64) -> bool {
-    let mut seed = panda::READY;
+    let mut seed = arm::ready();
     // Face the point: the search starts on the right side of the arm.
-    seed[0] = y.atan2(x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
+    seed[0] = y
+        .atan2(x)
+        .clamp(arm::limits().q_min[0], arm::limits().q_max[0]);
     RULE_YAWS.iter().all(|&yaw| {
         [yaw, yaw + std::f64::consts::PI]
             .iter()

@@ -8,7 +8,7 @@
 //! Speed is a benchmark (`cargo bench -p proact-model --bench ik_grid`:
 //! per-pose percentiles), not asserted here.
 
-use proact_model::{ik, panda, reach};
+use proact_model::{arm, ik, reach};
 
 #[test]
 fn every_reachable_grasp_pose_on_the_usable_table_is_solved() {
@@ -19,18 +19,19 @@ fn every_reachable_grasp_pose_on_the_usable_table_is_solved() {
             continue;
         }
         tried += 1;
-        let mut seed = panda::READY;
-        seed[0] = y.atan2(x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
+        let mut seed = arm::ready();
+        seed[0] = y
+            .atan2(x)
+            .clamp(arm::limits().q_min[0], arm::limits().q_max[0]);
         let solved = [yaw, yaw + std::f64::consts::PI].iter().any(|&a| {
             let target = reach::top_down(x, y, z, a);
             match ik::solve(&target, &seed) {
                 Ok(q) => {
                     // A solution is a solution: within the limits and on
                     // the pose.
-                    let inside = (0..panda::DOF)
-                        .all(|j| (panda::Q_MIN[j]..=panda::Q_MAX[j]).contains(&q[j]));
-                    let err =
-                        (panda::tcp(&q).translation.vector - target.translation.vector).norm();
+                    let inside = (0..arm::DOF)
+                        .all(|j| (arm::limits().q_min[j]..=arm::limits().q_max[j]).contains(&q[j]));
+                    let err = (arm::tcp(&q).translation.vector - target.translation.vector).norm();
                     inside && err <= ik::POSITION_TOLERANCE * 1.01
                 }
                 Err(_) => false,

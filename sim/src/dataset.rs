@@ -30,7 +30,7 @@ use nalgebra::Point3;
 
 use proact_model::camera::Camera;
 use proact_model::objects::{self, OBJECTS};
-use proact_model::{ik, panda, reach};
+use proact_model::{arm, ik, reach};
 
 use crate::generate;
 use crate::render::{Frame, Instance, Renderer};
@@ -129,7 +129,7 @@ pub fn sample_with(seed: u64, index: u32, options: Options) -> Result<Sample, Sc
         let y = lerp(&mut rng, -0.45, 0.45);
         let z = lerp(&mut rng, 0.06, 0.42);
         let yaw = lerp(&mut rng, -std::f64::consts::PI, std::f64::consts::PI);
-        if let Ok(q) = ik::solve(&reach::top_down(x, y, z, yaw), &panda::READY) {
+        if let Ok(q) = ik::solve(&reach::top_down(x, y, z, yaw), &arm::ready()) {
             world.set_joints(q);
         }
     }

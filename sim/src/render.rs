@@ -12,9 +12,9 @@ use std::collections::HashMap;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use crate::world::World;
+use proact_model::arm::{self, DOF};
 use proact_model::camera::Camera;
 use proact_model::mesh::{self, Mesh};
-use proact_model::panda::{self, DOF};
 
 /// What a pixel shows, as stored in the instance buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -361,7 +361,7 @@ impl Renderer {
     }
 
     fn draw_arm(&mut self, world: &World, frame: &mut Frame) {
-        let frames = panda::link_frames(&world.q);
+        let frames = arm::link_frames(&world.q);
         let link = std::mem::replace(&mut self.link, Mesh::empty());
         // The base column, then one cylinder between consecutive joint origins.
         let mut prev = Point3::origin();
@@ -392,12 +392,12 @@ impl Renderer {
         }
         self.link = link;
         // The hand and two fingers, in the TCP frame.
-        let tcp = panda::tcp(&world.q);
+        let tcp = arm::tcp(&world.q);
         let hand = std::mem::replace(&mut self.hand, Mesh::empty());
         let finger = std::mem::replace(&mut self.finger, Mesh::empty());
         let hand_pose = tcp * Isometry3::translation(0.0, 0.0, -0.075);
         self.draw(&hand, &hand_pose, ARM_COLOR, Instance::Gripper, frame);
-        let half = (world.gripper_width / 2.0).clamp(0.0, panda::FINGER_MAX) + 0.006;
+        let half = (world.gripper_width / 2.0).clamp(0.0, arm::finger_max()) + 0.006;
         for s in [-1.0, 1.0] {
             let pose = tcp * Isometry3::translation(0.0, s * half, -0.02);
             self.draw(&finger, &pose, JOINT_COLOR, Instance::Gripper, frame);

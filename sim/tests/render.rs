@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use proact_model::arm;
 use proact_model::camera::Camera;
 use proact_model::ik;
-use proact_model::panda;
 use proact_sim::render::{Frame, Instance, Renderer};
 use proact_sim::scenario::Scenario;
 use proact_sim::world::World;
@@ -89,7 +89,7 @@ fn an_object_under_the_gripper_is_occluded() {
     let mut w = one_cube();
     let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
     let above = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.12), down);
-    let q = ik::solve(&above, &panda::READY).expect("reachable");
+    let q = ik::solve(&above, &arm::ready()).expect("reachable");
     w.set_joints(q);
     let cam = top_down(0.8);
     let f = render(&w, cam);

@@ -40,6 +40,11 @@ pub struct ScenarioResult {
     pub missed_detections: f64,
     /// Mean Φ reports per trial that concern nothing that happened.
     pub false_detections: f64,
+    /// Mean contacts per trial the simulator's judge counted (contract
+    /// §12): a trial with any failed.
+    pub contacts: f64,
+    /// Contacts over all trials by `robot part/world part`.
+    pub contact_pairs: std::collections::BTreeMap<String, u32>,
     pub detection_latency_ms: Option<Latency>,
     /// Plan level: why trials failed, counted by kind (`unknown_id`,
     /// `unknown_container`, `malformed`, `prose`, `inconsistent`, an error
@@ -200,6 +205,14 @@ pub(crate) fn summarise(name: &str, level: Level, ts: &[&Trial]) -> ScenarioResu
         longest_action_s: round2(ts.iter().map(|t| t.longest_action_s).fold(0.0, f64::max)),
         missed_detections: round2(mean(ts.iter().map(|t| f64::from(t.missed_detections)))),
         false_detections: round2(mean(ts.iter().map(|t| f64::from(t.false_detections)))),
+        contacts: round2(mean(ts.iter().map(|t| f64::from(t.contacts)))),
+        contact_pairs: ts.iter().flat_map(|t| &t.contact_pairs).fold(
+            std::collections::BTreeMap::new(),
+            |mut m, (pair, n)| {
+                *m.entry(pair.clone()).or_insert(0) += n;
+                m
+            },
+        ),
         detection_latency_ms,
         plan_failures: ts.iter().filter_map(|t| t.plan_failure).fold(
             std::collections::BTreeMap::new(),
@@ -450,6 +463,8 @@ mod tests {
             "missed_detections",
             "false_detections",
             "observer_failed",
+            "contacts",
+            "contact_pairs",
         ] {
             assert!(json.get(key).is_some(), "{key}: {json}");
         }

@@ -31,6 +31,9 @@ pub(crate) struct Trial {
     pub(crate) simulated_s: f64,
     pub(crate) motion_s: f64,
     pub(crate) longest_action_s: f64,
+    /// Contacts the judge counted, by pair.
+    pub(crate) contacts: u32,
+    pub(crate) contact_pairs: std::collections::BTreeMap<String, u32>,
     /// Plan level: why the plan under test did not reach the goal
     /// ([`failure_kind`]).
     pub(crate) plan_failure: Option<&'static str>,
@@ -54,6 +57,8 @@ impl Trial {
             simulated_s: o.time_s,
             motion_s: o.action_s,
             longest_action_s: o.longest_action_s,
+            contacts: o.contacts,
+            contact_pairs: o.contact_pairs.clone(),
             ..Self::default()
         }
     }
@@ -83,7 +88,10 @@ impl Ctx<'_> {
         cfg.strategy = strategy;
         cfg.monitor = watch.mode;
         cfg.relevance_filter = watch.relevance;
-        let rig = RigConfig { seed, ..self.rig };
+        let rig = RigConfig {
+            seed,
+            ..self.rig.clone()
+        };
         let segmenter = self
             .config
             .edge
@@ -96,7 +104,14 @@ impl Ctx<'_> {
     /// The perfect observer's run of scenario `index`.
     pub(crate) fn oracle(&self, index: usize, scenario: &Scenario) -> Option<&Observed> {
         self.oracle[index]
-            .get_or_init(|| observe(self.agent.clone(), self.rig, scenario, &self.builtin))
+            .get_or_init(|| {
+                observe(
+                    self.agent.clone(),
+                    self.rig.clone(),
+                    scenario,
+                    &self.builtin,
+                )
+            })
             .as_ref()
     }
 

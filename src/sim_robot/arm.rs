@@ -7,7 +7,7 @@
 //! moves faster than the velocity limits or starts away from the arm is
 //! aborted, not followed.
 
-use proact_model::panda::{DOF, DQ_MAX, Joints, Q_MAX, Q_MIN};
+use proact_model::arm::{self, DOF, Joints};
 use proact_ros2::msg::JointTrajectory;
 
 /// A trajectory the controller refuses outright (the goal is rejected).
@@ -131,21 +131,23 @@ impl Follower {
         }
         for (k, q) in self.q.iter().enumerate() {
             for j in 0..DOF {
-                if q[j] < Q_MIN[j] - POSITION_SLACK || q[j] > Q_MAX[j] + POSITION_SLACK {
+                if q[j] < arm::limits().q_min[j] - POSITION_SLACK
+                    || q[j] > arm::limits().q_max[j] + POSITION_SLACK
+                {
                     return Err(format!(
                         "point {k}: joint {} at {:.4} rad is outside [{:.4}, {:.4}] \
                          (joint position limits violation)",
                         j + 1,
                         q[j],
-                        Q_MIN[j],
-                        Q_MAX[j]
+                        arm::limits().q_min[j],
+                        arm::limits().q_max[j]
                     ));
                 }
             }
         }
         for k in 1..self.q.len() {
             let h = self.times[k] - self.times[k - 1];
-            for (j, limit) in DQ_MAX.iter().enumerate() {
+            for (j, limit) in arm::limits().dq_max.iter().enumerate() {
                 let v = (self.q[k][j] - self.q[k - 1][j]).abs() / h;
                 if v > limit * VELOCITY_SLACK {
                     return Err(format!(
@@ -211,7 +213,7 @@ impl Follower {
 
 #[cfg(test)]
 mod tests {
-    use proact_model::panda::READY;
+    use proact_model::arm;
     use proact_ros2::msg::{JointTrajectoryPoint, Time};
 
     use super::*;
@@ -238,7 +240,7 @@ mod tests {
     }
 
     fn moved(j: usize, by: f64) -> Joints {
-        let mut q = READY;
+        let mut q = arm::ready();
         q[j] += by;
         q
     }
@@ -246,18 +248,18 @@ mod tests {
     #[test]
     fn a_trajectory_is_followed_through_its_points_in_any_joint_order() {
         let end = moved(0, 0.5);
-        let mut g = goal(vec![point(READY, None, 0.0), point(end, None, 1.0)]);
+        let mut g = goal(vec![point(arm::ready(), None, 0.0), point(end, None, 1.0)]);
         // The goal lists the joints backwards.
         g.joint_names.reverse();
         for p in &mut g.points {
             p.positions.reverse();
         }
-        let f = Follower::new(&g, &names(), &READY)
+        let f = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect("followed");
         assert_eq!(f.duration(), 1.0);
         let (q, v) = f.at(0.5);
-        assert!((q[0] - (READY[0] + 0.25)).abs() < 1e-12, "{q:?}");
+        assert!((q[0] - (arm::ready()[0] + 0.25)).abs() < 1e-12, "{q:?}");
         assert!((v[0] - 0.5).abs() < 1e-12);
         assert_eq!(f.at(2.0).0, end);
     }
@@ -269,11 +271,11 @@ mod tests {
         let mut v = [0.0; DOF];
         v[1] = 0.4;
         let g = goal(vec![
-            point(READY, Some([0.0; DOF]), 0.0),
+            point(arm::ready(), Some([0.0; DOF]), 0.0),
             point(mid, Some(v), 0.5),
             point(end, Some([0.0; DOF]), 1.0),
         ]);
-        let f = Follower::new(&g, &names(), &READY)
+        let f = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect("followed");
         let (q, dq) = f.at(0.5);
@@ -290,27 +292,30 @@ mod tests {
     fn a_first_point_after_zero_is_reached_from_where_the_arm_is() {
         let end = moved(3, 0.2);
         let g = goal(vec![point(end, None, 1.0)]);
-        let f = Follower::new(&g, &names(), &READY)
+        let f = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect("followed");
-        assert_eq!(f.at(0.0).0, READY);
-        assert!((f.at(0.5).0[3] - (READY[3] + 0.1)).abs() < 1e-12);
+        assert_eq!(f.at(0.0).0, arm::ready());
+        assert!((f.at(0.5).0[3] - (arm::ready()[3] + 0.1)).abs() < 1e-12);
     }
 
     #[test]
     fn malformed_goals_are_rejected_naming_what_is_wrong() {
-        let mut g = goal(vec![point(READY, None, 0.0)]);
+        let mut g = goal(vec![point(arm::ready(), None, 0.0)]);
         g.joint_names[2] = "panda_joint3".into();
-        let e = Follower::new(&g, &names(), &READY).expect_err("rejected");
+        let e = Follower::new(&g, &names(), &arm::ready()).expect_err("rejected");
         assert!(e.0.contains("fr3_joint3"), "{e}");
-        let e = Follower::new(&goal(vec![]), &names(), &READY).expect_err("rejected");
+        let e = Follower::new(&goal(vec![]), &names(), &arm::ready()).expect_err("rejected");
         assert!(e.0.contains("no points"), "{e}");
-        let g = goal(vec![point(READY, None, 0.5), point(READY, None, 0.5)]);
-        let e = Follower::new(&g, &names(), &READY).expect_err("rejected");
+        let g = goal(vec![
+            point(arm::ready(), None, 0.5),
+            point(arm::ready(), None, 0.5),
+        ]);
+        let e = Follower::new(&g, &names(), &arm::ready()).expect_err("rejected");
         assert!(e.0.contains("does not increase"), "{e}");
-        let mut g = goal(vec![point(READY, None, 0.0)]);
+        let mut g = goal(vec![point(arm::ready(), None, 0.0)]);
         g.points[0].positions.pop();
-        let e = Follower::new(&g, &names(), &READY).expect_err("rejected");
+        let e = Follower::new(&g, &names(), &arm::ready()).expect_err("rejected");
         assert!(e.0.contains("6 positions for 7 joints"), "{e}");
     }
 
@@ -318,25 +323,25 @@ mod tests {
     fn the_robot_aborts_what_breaks_its_limits() {
         // Starts away from the arm.
         let g = goal(vec![point(moved(0, 0.2), None, 0.0)]);
-        let why = Follower::new(&g, &names(), &READY)
+        let why = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect_err("aborted");
         assert!(why.contains("starts 0.200 rad away"), "{why}");
         // Too fast: 1 rad in 0.1 s.
         let g = goal(vec![
-            point(READY, None, 0.0),
+            point(arm::ready(), None, 0.0),
             point(moved(0, 1.0), None, 0.1),
         ]);
-        let why = Follower::new(&g, &names(), &READY)
+        let why = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect_err("aborted");
         assert!(why.contains("velocity"), "{why}");
         // Outside joint 4's range (it is at most -0.0698).
         let g = goal(vec![
-            point(READY, None, 0.0),
+            point(arm::ready(), None, 0.0),
             point(moved(3, 3.0), None, 10.0),
         ]);
-        let why = Follower::new(&g, &names(), &READY)
+        let why = Follower::new(&g, &names(), &arm::ready())
             .expect("accepted")
             .expect_err("aborted");
         assert!(why.contains("joint 4"), "{why}");

@@ -30,8 +30,8 @@ use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
 use proact_edge::config::Ros2Raw;
+use proact_model::arm::{self as kinematics, DOF, Joints};
 use proact_model::camera::Camera;
-use proact_model::panda::{self, DOF, Joints};
 use proact_protocol::{Event, EventBody, Goal, KeySpace, RobotId};
 use proact_ros2::keys::Qos;
 use proact_ros2::msg::{
@@ -611,7 +611,7 @@ impl SimRobot {
             hand_changed = true;
             match r {
                 Ok(ServerRequest::Goal { id, goal, reply }) => {
-                    let ok = (0.0..=2.0 * panda::FINGER_MAX).contains(&goal.width)
+                    let ok = (0.0..=kinematics::max_opening()).contains(&goal.width)
                         && goal.speed > 0.0
                         && goal.force > 0.0
                         && goal.epsilon_inner >= 0.0
@@ -648,7 +648,7 @@ impl SimRobot {
             match r {
                 Ok(ServerRequest::Goal { id, goal, reply }) => {
                     let ok =
-                        (0.0..=2.0 * panda::FINGER_MAX).contains(&goal.width) && goal.speed > 0.0;
+                        (0.0..=kinematics::max_opening()).contains(&goal.width) && goal.speed > 0.0;
                     reply.send(&SendGoalResponse {
                         accepted: ok,
                         stamp: Time::now(),

@@ -672,10 +672,10 @@ impl Agent {
     /// unless it is there already or holds something. Returns whether a
     /// move began.
     fn begin_park(&mut self, io: &mut Io<'_>, state: &EnvState) -> bool {
-        let ready = proact_model::panda::tcp(&proact_model::panda::READY)
+        let ready = proact_model::arm::tcp(&proact_model::arm::ready())
             .translation
             .vector;
-        let tcp = proact_model::panda::tcp(&self.joints).translation.vector;
+        let tcp = proact_model::arm::tcp(&self.joints).translation.vector;
         if state.gripper.holding.is_some() || (tcp - ready).norm() < PARKED_WITHIN_M {
             return false;
         }
@@ -757,7 +757,7 @@ mod tests {
     /// Running segment `segment` of a move, `grip`, move (`sent`: its
     /// command has gone to the robot).
     fn running(grip: Grip, segment: usize, sent: bool) -> Exec {
-        let q = proact_model::panda::READY;
+        let q = proact_model::arm::ready();
         let mut b = q;
         b[0] += 0.1;
         let path = || Segment::Move(JointPath::timed(vec![q, b], 1.0));

@@ -27,8 +27,8 @@ mod request;
 mod startup;
 
 use proact_model::Workcell;
+use proact_model::arm::{self, Joints};
 use proact_model::camera::Camera;
-use proact_model::panda::{self, Joints};
 use proact_protocol::{
     Action, ActionFailure, Disturbance, EnvState, Event, EventBody, Goal, Plan, PlanReply,
     PlanRequest, Reason, RobotId, Strategy, V1,
@@ -313,7 +313,7 @@ impl Agent {
             now: 0.0,
             started: 0.0,
             action_since: None,
-            joints: panda::READY,
+            joints: arm::ready(),
             driver_fault: None,
             blocked: None,
             doubt_since: None,
@@ -498,7 +498,7 @@ impl Agent {
             }
         }
         let robot = Proprioception {
-            tcp: panda::tcp(&self.joints),
+            tcp: arm::tcp(&self.joints),
             grasped: io.driver.grasped(),
         };
         let stamp = self.now_ms();
@@ -514,7 +514,7 @@ impl Agent {
                 // The arm as it was when the frame was taken.
                 let robot = match io.driver.state_at(f.stamp_s) {
                     Some((q, grasped)) => Proprioception {
-                        tcp: panda::tcp(&q),
+                        tcp: arm::tcp(&q),
                         grasped,
                     },
                     None => robot,

@@ -40,6 +40,11 @@ pub struct Outcome {
     pub plan_completed: bool,
     /// Replans the relevance filter saved.
     pub filtered: u32,
+    /// Contacts of the robot with the world that began (scored by a rig's
+    /// contact judge, contract §12); any fails the episode.
+    pub contacts: u32,
+    /// The same by `robot part/world part`.
+    pub contact_pairs: std::collections::BTreeMap<String, u32>,
     /// The plan length of the first adopted plan.
     pub first_plan_len: u32,
 }

@@ -4,12 +4,12 @@
 //! grasp.
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use proact_model::arm::{self, Joints};
 use proact_model::ik;
-use proact_model::panda::{self, Joints};
 use proact_protocol::{EnvState, ObjectId};
 
 use super::MotionError;
-use super::planner::{PRESHAPE_MARGIN, Planner, down, half_height, max_step};
+use super::planner::{Aim, PRESHAPE_MARGIN, Planner, down, half_height, max_step};
 use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
 use crate::collision::{Hand, Held, Scene};
 
@@ -18,18 +18,33 @@ use crate::collision::{Hand, Held, Scene};
 /// metres.
 const OVER_STEP: f64 = 0.04;
 
-/// How far below an object's top the fingertips go, metres: the usual
-/// grasp, then a shallower one for when the hand cannot go that low (the
-/// wrist would touch the wall of a basket the object stands beside, a
-/// neighbour stands in the way low down). The Franka Hand's finger pads
-/// are about 2 cm long.
-pub const GRASP_DEPTHS: [f64; 2] = [0.03, 0.018];
+/// How far below an object's top the TCP (the middle of the finger pads)
+/// goes, metres, never below its centre: the usual grasp, then shallower
+/// ones for when the hand cannot go that low (the hand body or the fingers
+/// would touch the wall of a basket the object stands beside, a neighbour
+/// stands in the way low down, a tilted approach's lower finger would
+/// reach the floor). The Franka Hand's finger pads are about 2 cm long:
+/// at 1 cm they still hold the object's upper 2 cm.
+pub const GRASP_DEPTHS: [f64; 3] = [0.03, 0.018, 0.01];
+
+/// The approach tilts tried, radians, when no straight-down grasp is free:
+/// the finger axis leaning out of the horizontal so that the end of the
+/// hand body over a nearby wall rises above its rim (the Franka Hand is
+/// 20.4 cm long along the finger axis; in a basket's corner a level hand
+/// low enough to grasp meets a wall at every yaw). Within the 30° the
+/// joint-space moves allow.
+pub const GRASP_TILTS: [f64; 4] = [
+    20.0 * std::f64::consts::PI / 180.0,
+    -20.0 * std::f64::consts::PI / 180.0,
+    30.0 * std::f64::consts::PI / 180.0,
+    -30.0 * std::f64::consts::PI / 180.0,
+];
 
 /// What a pick's attempts share.
 struct Pick<'a> {
     q0: Joints,
     start: Vector3<f64>,
-    yaw0: f64,
+    aim0: Aim,
     transit: f64,
     name: String,
     scene: &'a Scene,
@@ -50,9 +65,9 @@ struct Pick<'a> {
 struct Memo {
     /// The rise ([`Risen`]).
     rise: Option<Result<Risen, MotionError>>,
-    /// Yaw, point over the object, and the travel there: the joints at its
+    /// Aim, point over the object, and the travel there: the joints at its
     /// end and its segments.
-    travels: Vec<(f64, Vector3<f64>, TravelResult)>,
+    travels: Vec<(Aim, Vector3<f64>, TravelResult)>,
 }
 
 type TravelResult = Result<(Joints, Vec<Segment>), MotionError>;
@@ -61,17 +76,19 @@ type TravelResult = Result<(Joints, Vec<Segment>), MotionError>;
 /// and whether that is checked against the rise scene.
 type Risen = (Joints, Vec<Segment>, Vector3<f64>, bool);
 
-/// A way (yaw, pre-shaped opening, grasp point, point over it) whose
+/// A way (aim, pre-shaped opening, grasp point, point over it) whose
 /// fingers hit something on the way down.
-type FingerHit = (f64, Option<f64>, Vector3<f64>, Vector3<f64>);
+type FingerHit = (Aim, Option<f64>, Vector3<f64>, Vector3<f64>);
 
-/// One way to pick: the finger yaw, the pre-shaped opening (none: fully
-/// open), where the fingertips close (the object's centre line, or off it
-/// along the faces the fingers close on), the point above that the descent
-/// starts from, and whether the descent is planned from the grasp up.
+/// One way to pick: the finger yaw and the approach's tilt, the
+/// pre-shaped opening (none: fully open), where the fingertips close (the
+/// object's centre line, or off it along the faces the fingers close on),
+/// the point above that the descent starts from, and whether the descent
+/// is planned from the grasp up.
 #[derive(Debug, Clone, Copy)]
 struct Way {
     yaw: f64,
+    tilt: f64,
     preshape: Option<f64>,
     grasp: Vector3<f64>,
     over: Vector3<f64>,
@@ -99,6 +116,15 @@ fn keep_telling(kept: &mut Option<MotionError>, e: MotionError) {
     }
 }
 
+impl Way {
+    fn aim(&self) -> Aim {
+        Aim {
+            yaw: self.yaw,
+            tilt: self.tilt,
+        }
+    }
+}
+
 impl Planner {
     /// Finger yaws to try for an object of orientation `q` and `label`,
     /// the ones that turn the wrist least from `current` first: across its
@@ -112,7 +138,7 @@ impl Planner {
                 .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
                 .collect(),
             _ => {
-                let fits_x = kind.is_some_and(|k| k.size()[0] <= 2.0 * panda::FINGER_MAX - 0.005);
+                let fits_x = kind.is_some_and(|k| k.size()[0] <= arm::max_opening() - 0.005);
                 let mut v = vec![0.0, std::f64::consts::PI];
                 if fits_x {
                     v.extend([std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2]);
@@ -122,7 +148,7 @@ impl Planner {
         };
         let mut yaws: Vec<f64> = steps
             .into_iter()
-            .map(|d| current + panda::wrap(yaw + d - current))
+            .map(|d| current + arm::wrap(yaw + d - current))
             .collect();
         yaws.sort_by(|a, b| (a - current).abs().total_cmp(&(b - current).abs()));
         yaws
@@ -136,7 +162,7 @@ impl Planner {
         let across = down(Vector3::zeros(), yaw).rotation * Vector3::y();
         let w =
             crate::collision::extent_along(&obj.rotation, half, &across) + 2.0 * PRESHAPE_MARGIN;
-        (w < Hand::OPEN.opening() - 0.004).then_some(w)
+        (w < Hand::open().opening() - 0.004).then_some(w)
     }
 
     /// Pick `object` from where `state` says it is: the grasps that turn
@@ -211,7 +237,8 @@ impl Planner {
         let h = half_height(&o.label);
         let hang = grasp.z - (c.z - h);
         let transit = self.transit(state, hang);
-        let yaw0 = Self::tcp_yaw(q0);
+        let aim0 = Aim::of(q0);
+        let yaw0 = aim0.yaw;
         let name = format!("object {object}");
         let scene = self.scene(state, &[object]);
         let half = crate::collision::half_extents(&o.label);
@@ -236,14 +263,14 @@ impl Planner {
         };
         // Stopped part way down to something (a replan mid-motion): rising
         // straight up out of it is the way out.
-        let (rise_scene, left) = scene.leaving(q0, Hand::OPEN);
+        let (rise_scene, left) = scene.leaving(q0, Hand::open());
         if !left.is_empty() {
             tracing::debug!("rising from {}: not checked against them", left.join(", "));
         }
         let pick = Pick {
             q0: *q0,
-            start: panda::tcp(q0).translation.vector,
-            yaw0,
+            start: arm::tcp(q0).translation.vector,
+            aim0,
             transit,
             name,
             scene: &scene,
@@ -273,16 +300,22 @@ impl Planner {
                 .min(MAX_OFF_CENTRE);
             if s < 0.005 { vec![] } else { vec![s, -s] }
         };
-        let ways: Vec<(f64, Option<f64>, f64)> = open
+        let level: Vec<(f64, Option<f64>, f64)> = open
             .chain(narrow)
             .flat_map(|(y, w)| shifts(y).into_iter().map(move |s| (y, w, s)))
             .collect();
+        // Straight down first; tilted only where no level way is free.
+        let ways: Vec<(f64, Option<f64>, f64, f64)> = std::iter::once(0.0)
+            .chain(GRASP_TILTS)
+            .flat_map(|t| level.iter().map(move |&(y, w, s)| (y, w, s, t)))
+            .collect();
         let mut finger_hits: Vec<FingerHit> = Vec::new();
-        for (yaw, preshape, shift) in ways {
+        for (yaw, preshape, shift, tilt) in ways {
+            let aim = Aim { yaw, tilt };
             let at = Vector3::new(c.x + shift * yaw.cos(), c.y + shift * yaw.sin(), grasp.z);
             let mut z = transit;
             while z > lowest + OVER_STEP
-                && ik::solve(&down(Vector3::new(at.x, at.y, z), yaw), q0).is_err()
+                && ik::solve(&aim.frame(Vector3::new(at.x, at.y, z)), q0).is_err()
             {
                 z -= OVER_STEP;
             }
@@ -296,10 +329,13 @@ impl Planner {
             if over.z > lowest + 0.01 {
                 overs.push(Vector3::new(at.x, at.y, lowest));
             }
-            // The fingers are the same turned half a turn: where they hit
-            // something on the way down at one yaw, they do at the other.
-            let twin_hit = finger_hits.iter().any(|(y, w, a, o)| {
-                (panda::wrap(yaw - y).abs() - std::f64::consts::PI).abs() < 1e-9
+            // The hand is the same turned half a turn about its own axis
+            // (yaw half a turn on, the tilt the other way): where its
+            // fingers hit something on the way down at one, they do at the
+            // other.
+            let twin_hit = finger_hits.iter().any(|(h, w, a, o)| {
+                (arm::wrap(yaw - h.yaw).abs() - std::f64::consts::PI).abs() < 1e-9
+                    && (tilt + h.tilt).abs() < 1e-9
                     && match (w, preshape) {
                         (None, None) => true,
                         (Some(a), Some(b)) => (a - b).abs() < 1e-9,
@@ -315,6 +351,7 @@ impl Planner {
                 for backwards in [false, true] {
                     let way = Way {
                         yaw,
+                        tilt,
                         preshape,
                         grasp: at,
                         over,
@@ -324,12 +361,13 @@ impl Planner {
                         Ok(motion) => return Ok(motion),
                         Err(e) => {
                             tracing::trace!(
-                                "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, opening \
-                                 {preshape:?}, {:.3} m off centre, from {:.3} m, {}: {e}",
+                                "pick {object} at ({:.3}, {:.3}, {:.3}): yaw {:.0}°, tilt {:.0}°, \
+                                 opening {preshape:?}, {:.3} m off centre, from {:.3} m, {}: {e}",
                                 c.x,
                                 c.y,
                                 c.z,
                                 yaw.to_degrees(),
+                                tilt.to_degrees(),
                                 shift,
                                 over.z,
                                 if backwards { "backwards" } else { "forwards" }
@@ -356,7 +394,7 @@ impl Planner {
                             keep_telling(&mut first_error, e);
                             if !ik_failed && !on_the_way {
                                 if fingers_down && !backwards {
-                                    finger_hits.push((yaw, preshape, at, over));
+                                    finger_hits.push((aim, preshape, at, over));
                                 }
                                 break 'overs;
                             }
@@ -383,8 +421,8 @@ impl Planner {
                         &mut segments,
                         p.start,
                         up,
-                        p.yaw0,
-                        Hand::OPEN,
+                        p.aim0,
+                        Hand::open(),
                         (p.scene, p.rise_scene),
                     )
                     .map(|(from, free)| (q, segments, from, std::ptr::eq(free.0, p.rise_scene)));
@@ -399,10 +437,10 @@ impl Planner {
             } else {
                 p.scene
             },
-            Hand::OPEN,
+            Hand::open(),
         );
         let down_name = format!("down to {}", p.name);
-        let descending = (p.scene, way.preshape.map_or(Hand::OPEN, Hand::Open));
+        let descending = (p.scene, way.preshape.map_or(Hand::open(), Hand::Open));
         let (travel, descent) = if way.backwards {
             let (travel, descent) =
                 self.approach_backwards(&mut q, from, way, p, &down_name, free, descending)?;
@@ -413,7 +451,7 @@ impl Planner {
                 .borrow()
                 .travels
                 .iter()
-                .find(|t| t.0 == way.yaw && t.1 == way.over)
+                .find(|t| t.0 == way.aim() && t.1 == way.over)
                 .map(|t| t.2.clone());
             let planned = match known {
                 Some(t) => t,
@@ -425,14 +463,20 @@ impl Planner {
                     p.memo
                         .borrow_mut()
                         .travels
-                        .push((way.yaw, way.over, t.clone()));
+                        .push((way.aim(), way.over, t.clone()));
                     t
                 }
             };
             let (there, travel) = planned?;
             q = there;
             let descent = self.line(
-                &mut q, way.over, way.grasp, way.yaw, way.yaw, &down_name, descending,
+                &mut q,
+                way.over,
+                way.grasp,
+                way.aim(),
+                way.aim(),
+                &down_name,
+                descending,
             )?;
             (travel, descent)
         };
@@ -446,14 +490,14 @@ impl Planner {
         segments.push(Segment::Grip(Grip::Close));
         let held = Held {
             half: p.half,
-            in_tcp: panda::tcp(&q).inverse() * p.obj_pose,
+            in_tcp: arm::tcp(&q).inverse() * p.obj_pose,
         };
         segments.push(self.line(
             &mut q,
             way.grasp,
             way.over,
-            way.yaw,
-            way.yaw,
+            way.aim(),
+            way.aim(),
             &format!("lift {}", p.name),
             (p.lift_scene, Hand::Holding(&held)),
         )?);
@@ -474,21 +518,27 @@ impl Planner {
     ) -> Result<Vec<Segment>, MotionError> {
         let over_name = format!("over {}", p.name);
         let high = Vector3::new(way.over.x, way.over.y, p.transit);
-        if way.over.z < p.transit - 0.01 && ik::solve(&down(high, way.yaw), q).is_ok() {
-            let across = self.travel(q, from, high, p.yaw0, way.yaw, &over_name, free)?;
+        if way.over.z < p.transit - 0.01 && ik::solve(&way.aim().frame(high), q).is_ok() {
+            let across = self.travel(q, from, high, p.aim0, way.aim(), &over_name, free)?;
             let lower = self.travel(
                 q,
                 high,
                 way.over,
-                way.yaw,
-                way.yaw,
+                way.aim(),
+                way.aim(),
                 &format!("lower over {}", p.name),
                 free,
             )?;
             Ok(vec![across, lower])
         } else {
             Ok(vec![self.travel(
-                q, from, way.over, p.yaw0, way.yaw, &over_name, free,
+                q,
+                from,
+                way.over,
+                p.aim0,
+                way.aim(),
+                &over_name,
+                free,
             )?])
         }
     }
@@ -514,7 +564,7 @@ impl Planner {
             from.z.min(way.over.z) - self.params.clearance * 0.5,
             from.z.max(way.over.z),
         );
-        for at_grasp in ik::solutions(&down(way.grasp, way.yaw), q) {
+        for at_grasp in ik::solutions(&way.aim().frame(way.grasp), q) {
             // The line up checks each configuration after its first: the
             // grasp itself is checked here (a link of one of the arm's
             // configurations there can stand in a tall neighbour).
@@ -527,7 +577,13 @@ impl Planner {
             }
             let mut top = at_grasp;
             let mut up = match self.line_points(
-                &mut top, way.grasp, way.over, way.yaw, way.yaw, down_name, descending,
+                &mut top,
+                way.grasp,
+                way.over,
+                way.aim(),
+                way.aim(),
+                down_name,
+                descending,
             ) {
                 Ok(points) => points,
                 Err(e) => {
@@ -541,8 +597,8 @@ impl Planner {
                 &mut there,
                 from,
                 way.over,
-                p.yaw0,
-                way.yaw,
+                p.aim0,
+                way.aim(),
                 &format!("over {}", p.name),
                 free,
             ) {

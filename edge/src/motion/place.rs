@@ -5,12 +5,12 @@
 //! not the arm's links above them).
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use proact_model::panda::{self, Joints};
+use proact_model::arm::{self, Joints};
 use proact_protocol::{Container, EnvState, Location, ObjectId};
 
 use super::MotionError;
 use super::placement::{ALTERNATIVES_APART, Release, release_spots, release_spots_away};
-use super::planner::{MAX_HANG_ASIDE, Planner, half_height};
+use super::planner::{Aim, MAX_HANG_ASIDE, Planner, half_height};
 use super::trajectory::{Grip, Motion, Segment};
 use crate::collision::{Hand, Held, Scene, WALL};
 
@@ -22,7 +22,7 @@ pub const RELEASE_CHECK_RADIUS: f64 = 0.3;
 
 /// What every spot's place motion shares: the held object as it hangs in
 /// the hand, the scenes checked (the rise's less what the hand already
-/// touches), the release and transit heights, where the TCP starts and its yaw, the top
+/// touches), the release and transit heights, where the TCP starts and where it points, the top
 /// of the rise, and where the object hangs beside the TCP.
 struct Placing {
     held: Option<Held>,
@@ -31,7 +31,7 @@ struct Placing {
     release: f64,
     transit: f64,
     start: Vector3<f64>,
-    yaw: f64,
+    aim: Aim,
     up: Vector3<f64>,
     beside: Vector3<f64>,
 }
@@ -63,7 +63,7 @@ impl Planner {
         let held_obj = state.gripper.holding.and_then(|id| state.object(id));
         let held = held_obj.map(|o| Held {
             half: crate::collision::half_extents(label),
-            in_tcp: panda::tcp(q0).inverse() * crate::isometry(&o.pose),
+            in_tcp: arm::tcp(q0).inverse() * crate::isometry(&o.pose),
         });
         // A shallower grasp (see `pick::GRASP_DEPTHS`) leaves the object hanging
         // lower than `hang` says: its box's bottom in the TCP frame (z
@@ -85,8 +85,10 @@ impl Planner {
             .map(|o| o.pose.p[2] + half_height(&o.label))
             .fold(target.max[2], f64::max);
         let release = inside_top + hang + self.params.clearance * 0.5;
-        let start = panda::tcp(q0).translation.vector;
-        let yaw = Self::tcp_yaw(q0);
+        let start = arm::tcp(q0).translation.vector;
+        // Where the hand points now (a tilted grasp's tilt too): the rise
+        // keeps it, the travel turns it level.
+        let aim = Aim::of(q0);
         let up = Vector3::new(start.x, start.y, transit.max(start.z));
         // Where the object hangs beside the TCP (a grasp off its centre),
         // horizontally, in the world at the wrist's yaw now: the hand goes
@@ -100,7 +102,7 @@ impl Planner {
                 Vector3::zeros()
             }
         });
-        let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
+        let hand = held.as_ref().map_or(Hand::open(), Hand::Holding);
         // A place right after a pick stopped during its lift (generated
         // G7-0580: the goal changed back with the apple still inside the
         // basket it came from): rising out of that container is the rest
@@ -122,7 +124,7 @@ impl Planner {
             release,
             transit,
             start,
-            yaw,
+            aim,
             up,
             beside,
         };
@@ -241,13 +243,14 @@ impl Planner {
             release,
             transit,
             start,
-            yaw,
+            aim,
             up,
             beside,
         } = p;
-        let (release, transit, start, yaw, up, beside) =
-            (*release, *transit, *start, *yaw, *up, *beside);
-        let hand = held.as_ref().map_or(Hand::OPEN, Hand::Holding);
+        let (release, transit, start, aim, up, beside) =
+            (*release, *transit, *start, *aim, *up, *beside);
+        let yaw = aim.yaw;
+        let hand = held.as_ref().map_or(Hand::open(), Hand::Holding);
         let name = target.id.as_str();
         // The gripper is symmetric: the hand turns on the way by the turn
         // the release spot was chosen for (a quarter, where the object
@@ -274,7 +277,7 @@ impl Planner {
                     &mut segments,
                     start,
                     up,
-                    yaw,
+                    aim,
                     hand,
                     (scene, rise_scene),
                 )?;
@@ -282,8 +285,8 @@ impl Planner {
                     &mut q,
                     from,
                     over,
-                    yaw,
-                    to_yaw,
+                    aim,
+                    Aim::level(to_yaw),
                     &format!("over {name}"),
                     carrying,
                 )?);
@@ -291,8 +294,8 @@ impl Planner {
                     &mut q,
                     over,
                     low,
-                    to_yaw,
-                    to_yaw,
+                    Aim::level(to_yaw),
+                    Aim::level(to_yaw),
                     &format!("down into {name}"),
                     (scene, hand),
                 )?);
@@ -301,10 +304,10 @@ impl Planner {
                     &mut q,
                     low,
                     over,
-                    to_yaw,
-                    to_yaw,
+                    Aim::level(to_yaw),
+                    Aim::level(to_yaw),
                     &format!("retreat from {name}"),
-                    (scene, Hand::OPEN),
+                    (scene, Hand::open()),
                 )?);
                 Ok::<_, MotionError>(segments)
             })();

@@ -4,8 +4,8 @@
 //! the perceived scene.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use proact_model::arm::{self, DOF, Joints};
 use proact_model::ik;
-use proact_model::panda::{self, DOF, Joints};
 use proact_protocol::EnvState;
 
 use super::trajectory::{JointPath, MAX_JOINT_STEP, Motion, Segment};
@@ -52,13 +52,66 @@ const MAX_TILT: f64 = 30.0 * std::f64::consts::PI / 180.0;
 /// room for the wrist to swing over from one IK branch to another.
 const HIGH_TILT: f64 = 60.0 * std::f64::consts::PI / 180.0;
 
+/// Where the hand points: the fingers closing across `yaw` (the TCP's x
+/// axis turned `yaw` about the vertical), the approach tilted `tilt` from
+/// straight down about that x axis — the finger axis leaning out of the
+/// horizontal, so that one end of the hand body rises (over a basket's
+/// wall) and the other comes down.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aim {
+    pub yaw: f64,
+    pub tilt: f64,
+}
+
+impl Aim {
+    /// Pointing straight down.
+    pub fn level(yaw: f64) -> Self {
+        Self { yaw, tilt: 0.0 }
+    }
+
+    /// The TCP frame at `p`.
+    pub fn frame(self, p: Vector3<f64>) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw)
+                * UnitQuaternion::from_axis_angle(
+                    &Vector3::x_axis(),
+                    std::f64::consts::PI + self.tilt,
+                ),
+        )
+    }
+
+    /// The aim of the TCP at `q` (its x axis taken as level).
+    pub fn of(q: &Joints) -> Self {
+        let r = arm::tcp(q).rotation;
+        let x = r * Vector3::x();
+        let y = r * Vector3::y();
+        Self {
+            yaw: x.y.atan2(x.x),
+            tilt: (-y.z).clamp(-1.0, 1.0).asin(),
+        }
+    }
+
+    /// The aim `f` of the way from `self` to `to` (the yaw the short way
+    /// round).
+    pub fn lerp(self, to: Aim, f: f64) -> Self {
+        Self {
+            yaw: self.yaw + arm::wrap(to.yaw - self.yaw) * f,
+            tilt: self.tilt + (to.tilt - self.tilt) * f,
+        }
+    }
+
+    /// The larger of the yaw and the tilt turn from `self` to `to`, radians.
+    pub fn turn_to(self, to: Aim) -> f64 {
+        arm::wrap(to.yaw - self.yaw)
+            .abs()
+            .max((to.tilt - self.tilt).abs())
+    }
+}
+
 /// The TCP pointing down, fingers closing across `yaw`.
 pub(super) fn down(p: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(p),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-    )
+    Aim::level(yaw).frame(p)
 }
 
 /// The planner of pick and place motions.
@@ -122,12 +175,12 @@ impl Planner {
         q: &mut Joints,
         from: Vector3<f64>,
         to: Vector3<f64>,
-        yaw0: f64,
-        yaw1: f64,
+        aim0: Aim,
+        aim1: Aim,
         what: &str,
         check: (&Scene, Hand),
     ) -> Result<Segment, MotionError> {
-        let points = self.line_points(q, from, to, yaw0, yaw1, what, check)?;
+        let points = self.line_points(q, from, to, aim0, aim1, what, check)?;
         Ok(Segment::Move(JointPath::timed(
             points,
             self.params.speed_scale,
@@ -141,14 +194,13 @@ impl Planner {
         q: &mut Joints,
         from: Vector3<f64>,
         to: Vector3<f64>,
-        yaw0: f64,
-        yaw1: f64,
+        aim0: Aim,
+        aim1: Aim,
         what: &str,
         check: (&Scene, Hand),
     ) -> Result<Vec<Joints>, MotionError> {
-        let dyaw = panda::wrap(yaw1 - yaw0);
         let n = ((to - from).norm() / self.params.waypoint_step)
-            .max(dyaw.abs() / 3f64.to_radians())
+            .max(aim0.turn_to(aim1) / 3f64.to_radians())
             .ceil()
             .max(1.0) as usize;
         let mut points = Vec::with_capacity(n + 1);
@@ -156,7 +208,7 @@ impl Planner {
         for k in 1..=n {
             let f = k as f64 / n as f64;
             let p = from + (to - from) * f;
-            let target = down(p, yaw0 + dyaw * f);
+            let target = aim0.lerp(aim1, f).frame(p);
             let next = ik::solve(&target, q).map_err(|source| MotionError::Unreachable {
                 what: what.to_owned(),
                 source,
@@ -169,13 +221,14 @@ impl Planner {
                 // it in halved steps, each seeded by the last, before
                 // calling it a jump.
                 let g = (k - 1) as f64 / n as f64;
-                let a = (from + (to - from) * g, yaw0 + dyaw * g);
-                steps = Self::bisect(q, a, (p, yaw0 + dyaw * f), BISECTIONS).ok_or_else(|| {
-                    MotionError::Discontinuous {
-                        what: what.to_owned(),
-                        jump,
-                    }
-                })?;
+                let a = (from + (to - from) * g, aim0.lerp(aim1, g));
+                steps =
+                    Self::bisect(q, a, (p, aim0.lerp(aim1, f)), BISECTIONS).ok_or_else(|| {
+                        MotionError::Discontinuous {
+                            what: what.to_owned(),
+                            jump,
+                        }
+                    })?;
             }
             for next in steps {
                 if let Some(hit) = check.0.collision_between(q, &next, check.1) {
@@ -197,18 +250,18 @@ impl Planner {
     /// the finest step jumps (a branch change, not a steep stretch).
     fn bisect(
         q: &Joints,
-        a: (Vector3<f64>, f64),
-        b: (Vector3<f64>, f64),
+        a: (Vector3<f64>, Aim),
+        b: (Vector3<f64>, Aim),
         depth: u32,
     ) -> Option<Vec<Joints>> {
-        let end = ik::solve(&down(b.0, b.1), q).ok()?;
+        let end = ik::solve(&b.1.frame(b.0), q).ok()?;
         if max_step(&end, q) <= MAX_JOINT_STEP {
             return Some(vec![end]);
         }
         if depth == 0 {
             return None;
         }
-        let mid = ((a.0 + b.0) / 2.0, a.1 + (b.1 - a.1) / 2.0);
+        let mid = ((a.0 + b.0) / 2.0, a.1.lerp(b.1, 0.5));
         let mut left = Self::bisect(q, a, mid, depth - 1)?;
         let at_mid = *left.last()?;
         left.extend(Self::bisect(&at_mid, mid, b, depth - 1)?);
@@ -230,7 +283,7 @@ impl Planner {
         segments: &mut Vec<Segment>,
         start: Vector3<f64>,
         up: Vector3<f64>,
-        yaw: f64,
+        aim: Aim,
         hand: Hand<'s>,
         scenes: (&'s Scene, &'s Scene),
     ) -> Result<(Vector3<f64>, (&'s Scene, Hand<'s>)), MotionError> {
@@ -254,8 +307,8 @@ impl Planner {
             q,
             start,
             up,
-            yaw,
-            yaw,
+            aim,
+            aim,
             "rise to transit height",
             (straight_up, hand),
         ) {
@@ -275,8 +328,8 @@ impl Planner {
                         q,
                         start,
                         top,
-                        yaw,
-                        yaw,
+                        aim,
+                        aim,
                         "rise to transit height",
                         (straight_up, hand),
                     ) {
@@ -308,13 +361,13 @@ impl Planner {
         q: &mut Joints,
         from: Vector3<f64>,
         to: Vector3<f64>,
-        yaw0: f64,
-        yaw1: f64,
+        aim0: Aim,
+        aim1: Aim,
         what: &str,
         check: (&Scene, Hand),
     ) -> Result<Segment, MotionError> {
         let q0 = *q;
-        let line_error = match self.line(q, from, to, yaw0, yaw1, what, check) {
+        let line_error = match self.line(q, from, to, aim0, aim1, what, check) {
             Ok(seg) => return Ok(seg),
             Err(
                 e @ (MotionError::Discontinuous { .. }
@@ -324,9 +377,11 @@ impl Planner {
             Err(e) => return Err(e),
         };
         *q = q0;
-        let target = down(to, yaw1);
-        let mut facing = panda::READY;
-        facing[0] = to.y.atan2(to.x).clamp(panda::Q_MIN[0], panda::Q_MAX[0]);
+        let target = aim1.frame(to);
+        let mut facing = arm::ready();
+        facing[0] =
+            to.y.atan2(to.x)
+                .clamp(arm::limits().q_min[0], arm::limits().q_max[0]);
         let heights = (
             from.z.min(to.z) - self.params.clearance * 0.5,
             from.z.max(to.z),
@@ -364,7 +419,7 @@ impl Planner {
         for k in 1..=n {
             let f = k as f64 / n as f64;
             let q: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f);
-            let tcp = panda::tcp(&q);
+            let tcp = arm::tcp(&q);
             let pointing = tcp.rotation * Vector3::z();
             let z = tcp.translation.vector.z;
             let tilt = if z >= high { HIGH_TILT } else { MAX_TILT };
@@ -381,12 +436,6 @@ impl Planner {
         Some(points)
     }
 
-    pub(super) fn tcp_yaw(q: &Joints) -> f64 {
-        let t = panda::tcp(q);
-        let x = t.rotation * Vector3::x();
-        x.y.atan2(x.x)
-    }
-
     /// A straight TCP move to `to`, pointing down, keeping the wrist's yaw,
     /// checked against `scene` (with `held` attached).
     pub fn move_to(
@@ -398,10 +447,10 @@ impl Planner {
         held: Option<&Held>,
     ) -> Result<Motion, MotionError> {
         let mut q = *q0;
-        let start = panda::tcp(q0).translation.vector;
-        let yaw = Self::tcp_yaw(q0);
-        let hand = held.map_or(Hand::OPEN, Hand::Holding);
-        let seg = self.line(&mut q, start, to, yaw, yaw, what, (scene, hand))?;
+        let start = arm::tcp(q0).translation.vector;
+        let aim = Aim::of(q0);
+        let hand = held.map_or(Hand::open(), Hand::Holding);
+        let seg = self.line(&mut q, start, to, aim, aim, what, (scene, hand))?;
         Ok(Motion {
             segments: vec![seg],
             end: q,

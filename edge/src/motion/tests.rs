@@ -4,13 +4,14 @@
 use super::*;
 use crate::collision::Scene;
 use nalgebra::{Isometry3, Vector3};
-use proact_model::panda::{self, DDDQ_MAX, DDQ_MAX, DOF, DQ_MAX, Joints};
+use planner::Aim;
+use proact_model::arm::{self, DOF, Joints};
 use proact_model::pose::pose_of as model_pose;
 use proact_protocol::EnvState;
 
 #[test]
 fn a_stop_decelerates_within_the_limit() {
-    let q0 = panda::READY;
+    let q0 = arm::ready();
     let mut q1 = q0;
     q1[0] += 1.0;
     q1[3] += 0.5;
@@ -112,7 +113,7 @@ fn a_mug_close_in_front_of_the_base_is_picked_from_over_either_basket() {
     let planner = Planner::default();
     for (x, y) in [(0.6, -0.367), (0.633, 0.376), (0.45, 0.0)] {
         let over = planner::down(Vector3::new(x, y, 0.35), 0.3);
-        let q0 = ik::solve(&over, &panda::READY).expect("start");
+        let q0 = ik::solve(&over, &arm::ready()).expect("start");
         let pick = planner
             .pick(&q0, &state, 99)
             .unwrap_or_else(|e| panic!("from over ({x}, {y}): {e}"));
@@ -149,7 +150,7 @@ fn no_link_passes_through_a_tall_bottle_beside_the_object_picked() {
                 on_table(1, "cube", [cx, cy, 0.025]),
                 on_table(2, "mustard_bottle", bottle),
             ];
-            let Ok(m) = Planner::default().pick(&panda::READY, &state, 1) else {
+            let Ok(m) = Planner::default().pick(&arm::ready(), &state, 1) else {
                 continue;
             };
             planned += 1;
@@ -200,7 +201,7 @@ fn a_neighbour_perceived_millimetres_in_the_fingers_way_is_passed_only_with_pose
         }
         state
     };
-    let q = panda::READY;
+    let q = arm::ready();
     let plain = Planner::default();
     let tolerant = plain.tolerant();
     assert_eq!(tolerant.params.pose_tolerance, 0.004);
@@ -270,7 +271,7 @@ fn a_cube_grasped_close_in_front_of_the_base_is_carried_over_a_basket_wall_besid
     let scene = Scene::from_state(&state, &[2]);
     let held = crate::collision::Held {
         half: crate::collision::half_extents("cube"),
-        in_tcp: panda::tcp(&q).inverse() * crate::isometry(&state.objects[1].pose),
+        in_tcp: arm::tcp(&q).inverse() * crate::isometry(&state.objects[1].pose),
     };
     for seg in &m.segments {
         match seg {
@@ -280,7 +281,7 @@ fn a_cube_grasped_close_in_front_of_the_base_is_carried_over_a_basket_wall_besid
                         scene.collision(p, crate::collision::Hand::Holding(&held)),
                         None,
                         "at {:?}",
-                        panda::tcp(p).translation.vector
+                        arm::tcp(p).translation.vector
                     );
                 }
             }
@@ -318,7 +319,7 @@ fn a_place_from_a_pick_stopped_right_after_the_grasp_lifts_the_object_off_the_ta
     let Some(Segment::Move(first)) = m.segments.first() else {
         panic!("a move first");
     };
-    let (a, b) = (panda::tcp(&first.points[0]), panda::tcp(&first.points[1]));
+    let (a, b) = (arm::tcp(&first.points[0]), arm::tcp(&first.points[1]));
     assert!(b.translation.z > a.translation.z, "up, off the table");
 }
 
@@ -350,7 +351,7 @@ fn a_place_from_a_pick_stopped_during_its_lift_rises_out_of_the_basket_it_came_f
     let Some(Segment::Move(first)) = m.segments.first() else {
         panic!("a move first");
     };
-    let (a, b) = (panda::tcp(&first.points[0]), panda::tcp(&first.points[1]));
+    let (a, b) = (arm::tcp(&first.points[0]), arm::tcp(&first.points[1]));
     assert!(b.translation.z > a.translation.z, "up, out of the basket");
 }
 
@@ -449,14 +450,14 @@ fn pick_and_place_motions_stay_within_the_joint_limits() {
                     // velocity, acceleration and jerk limits.
                     let v = (qs[k][j] - qs[k - 1][j]) / dt;
                     assert!(
-                        v.abs() <= DQ_MAX[j] * scale * 1.001,
+                        v.abs() <= arm::limits().dq_max[j] * scale * 1.001,
                         "{}: joint {j} at {v}",
                         o.label
                     );
                     if k >= 2 {
                         let a = (qs[k][j] - 2.0 * qs[k - 1][j] + qs[k - 2][j]) / (dt * dt);
                         assert!(
-                            a.abs() <= DDQ_MAX[j] * scale * 1.001,
+                            a.abs() <= arm::limits().ddq_max[j] * scale * 1.001,
                             "{}: joint {j} accelerates at {a}",
                             o.label
                         );
@@ -466,14 +467,14 @@ fn pick_and_place_motions_stay_within_the_joint_limits() {
                             - qs[k - 3][j])
                             / (dt * dt * dt);
                         assert!(
-                            jerk.abs() <= DDDQ_MAX[j] * scale * 1.001,
+                            jerk.abs() <= arm::limits().dddq_max[j] * scale * 1.001,
                             "{}: joint {j} jerks at {jerk}",
                             o.label
                         );
                     }
                 }
                 assert!(
-                    panda::limit_violation(&qs[k]).is_none(),
+                    arm::limit_violation(&qs[k]).is_none(),
                     "{}: inside the joint limits",
                     o.label
                 );
@@ -501,8 +502,8 @@ fn a_transit_from_a_folded_over_branch_swings_the_wrist_over_up_high() {
     let a: Joints = [-2.4085, -0.9439, 2.6708, -0.7857, 0.3780, 1.6668, -2.0361];
     let b: Joints = [-0.1985, 0.3656, -0.7182, -1.4902, 0.2421, 1.7652, -0.2302];
     let (from, to) = (
-        panda::tcp(&a).translation.vector,
-        panda::tcp(&b).translation.vector,
+        arm::tcp(&a).translation.vector,
+        arm::tcp(&b).translation.vector,
     );
     let mut q = a;
     let planner = Planner::default();
@@ -511,23 +512,23 @@ fn a_transit_from_a_folded_over_branch_swings_the_wrist_over_up_high() {
             &mut q,
             from,
             to,
-            Planner::tcp_yaw(&a),
-            Planner::tcp_yaw(&b),
+            Aim::of(&a),
+            Aim::of(&b),
             "over the basket",
-            (&scene, crate::collision::Hand::OPEN),
+            (&scene, crate::collision::Hand::open()),
         )
         .expect("a way over")
     else {
         panic!("a move");
     };
-    assert!((panda::tcp(&q).translation.vector - to).norm() < 1e-3);
+    assert!((arm::tcp(&q).translation.vector - to).norm() < 1e-3);
     let low = from.z.min(to.z) - planner.params.clearance * 0.5;
     for p in &path.points {
-        let t = panda::tcp(p);
+        let t = arm::tcp(p);
         let tilt = (t.rotation * Vector3::z()).dot(&-Vector3::z()).acos();
         assert!(t.translation.vector.z >= low - 1e-9);
         assert!(tilt <= 60f64.to_radians() + 1e-9, "{}°", tilt.to_degrees());
-        assert!(scene.collision(p, crate::collision::Hand::OPEN).is_none());
+        assert!(scene.collision(p, crate::collision::Hand::open()).is_none());
     }
 }
 
@@ -593,7 +594,7 @@ fn a_cube_beside_a_tall_basket_wall_is_grasped_higher_up() {
             Segment::Move(p) => Some(p),
             _ => None,
         })
-        .flat_map(|p| p.points.iter().map(|q| panda::tcp(q).translation.z))
+        .flat_map(|p| p.points.iter().map(|q| arm::tcp(q).translation.z))
         .fold(f64::INFINITY, f64::min);
     let top = 2.0 * planner::half_height("cube");
     assert!(
@@ -633,9 +634,7 @@ fn a_cube_turned_against_a_basket_wall_is_grasped_off_its_centre() {
     let m = planner
         .pick(&w.q, &state, state.objects[0].id)
         .expect("picked off its centre");
-    let tcp = panda::tcp(&at_grip(&w.q, &m, Grip::Close))
-        .translation
-        .vector;
+    let tcp = arm::tcp(&at_grip(&w.q, &m, Grip::Close)).translation.vector;
     let c = Vector3::from(state.objects[0].pose.p);
     let off = (tcp - c).xy();
     assert!(
@@ -646,7 +645,7 @@ fn a_cube_turned_against_a_basket_wall_is_grasped_off_its_centre() {
     assert!(off.y < 0.0, "away from the wall (at larger y): {off:?}");
     // Along the faces the fingers close on: across them (the hand's
     // y) the grasp stays centred.
-    let across = panda::tcp(&at_grip(&w.q, &m, Grip::Close)).rotation * Vector3::y();
+    let across = arm::tcp(&at_grip(&w.q, &m, Grip::Close)).rotation * Vector3::y();
     assert!(off.dot(&across.xy()).abs() < 1e-6, "{off:?} vs {across:?}");
 }
 
@@ -659,7 +658,7 @@ fn an_object_held_beside_the_tcp_lands_where_a_centred_one_would() {
     let planner = Planner::default();
     let id = state.objects[0].id;
     let pick = planner.pick(&w.q, &state, id).expect("pick plans");
-    let tcp = panda::tcp(&pick.end);
+    let tcp = arm::tcp(&pick.end);
     let landing = |state: &EnvState| {
         let place = planner
             .place(
@@ -670,7 +669,7 @@ fn an_object_held_beside_the_tcp_lands_where_a_centred_one_would() {
                 &state.containers[1],
             )
             .expect("place plans");
-        let at_open = panda::tcp(&at_grip(&pick.end, &place, Grip::Open));
+        let at_open = arm::tcp(&at_grip(&pick.end, &place, Grip::Open));
         let held = crate::isometry(&state.objects[0].pose);
         (at_open * (tcp.inverse() * held)).translation.vector
     };
@@ -715,12 +714,12 @@ fn a_box_lifted_low_far_out_rises_as_high_as_it_can_before_crossing_a_wall() {
     let scene = Scene::from_state(&state, &[state.objects[0].id]);
     let held = crate::collision::Held {
         half: crate::collision::half_extents("sugar_box"),
-        in_tcp: panda::tcp(&q0).inverse() * crate::isometry(&state.objects[0].pose),
+        in_tcp: arm::tcp(&q0).inverse() * crate::isometry(&state.objects[0].pose),
     };
     let hand = crate::collision::Hand::Holding(&held);
-    let start = panda::tcp(&q0).translation.vector;
+    let start = arm::tcp(&q0).translation.vector;
     let up = Vector3::new(start.x, start.y, 0.393);
-    let yaw = Planner::tcp_yaw(&q0);
+    let yaw = Aim::of(&q0);
     let mut q = q0;
     assert!(
         planner
@@ -742,7 +741,7 @@ fn a_box_lifted_low_far_out_rises_as_high_as_it_can_before_crossing_a_wall() {
         .expect("rises");
     assert!(from.z > start.z + 0.03, "rose to {:.3} m", from.z);
     assert_eq!(segments.len(), 1);
-    assert!((panda::tcp(&q).translation.vector - from).norm() < 1e-3);
+    assert!((arm::tcp(&q).translation.vector - from).norm() < 1e-3);
     // From up there the box crosses the wall into the basket.
     let target = state.containers[0].clone();
     planner

@@ -7,7 +7,8 @@
 //! (docs/perception.md).
 
 use nalgebra::Point3;
-use proact_model::panda;
+use proact_model::arm;
+use proact_model::robot::Role;
 use proact_protocol::Container;
 
 use crate::perception::estimator::Proprioception;
@@ -20,15 +21,22 @@ pub const ON_SHARE: f64 = 0.6;
 /// quite where the container's bounds say) a point still lies on it.
 pub const ON_WALL_M: f64 = 0.006;
 
-/// The Franka hand in the TCP frame (z towards the fingertips, y along
-/// the fingers' travel): its body from the flange (10.34 cm above the TCP)
-/// to the fingers' base (4.5 cm above), 6.3 × 20.4 cm across, and the
-/// fingers below it, with [`ON_HAND_M`] to spare.
-const HAND_BODY: ([f64; 3], [f64; 3]) = ([-0.0315, -0.102, -0.1034], [0.0315, 0.102, -0.045]);
-const FINGERS: ([f64; 3], [f64; 3]) = (
-    [-0.01, -panda::FINGER_MAX - 0.01, -0.045],
-    [0.01, panda::FINGER_MAX + 0.01, 0.0],
-);
+/// The hand in the TCP frame (z towards the fingertips, y along the
+/// fingers' travel), from the robot description: the bounds of its body,
+/// and of the fingers opened wide, with [`ON_HAND_M`] to spare.
+fn hand_body() -> ([f64; 3], [f64; 3]) {
+    static B: std::sync::LazyLock<([f64; 3], [f64; 3])> = std::sync::LazyLock::new(|| {
+        arm::robot().bounds_in_tcp(|r| r == Role::Hand, arm::max_opening())
+    });
+    *B
+}
+
+fn fingers() -> ([f64; 3], [f64; 3]) {
+    static B: std::sync::LazyLock<([f64; 3], [f64; 3])> = std::sync::LazyLock::new(|| {
+        arm::robot().bounds_in_tcp(|r| r == Role::Finger, arm::max_opening())
+    });
+    *B
+}
 /// How far outside the hand's boxes a point still lies on it.
 pub const ON_HAND_M: f64 = 0.01;
 
@@ -47,7 +55,7 @@ pub fn on_the_hand(points: &[Point3<f64>], robot: &Proprioception) -> bool {
         .iter()
         .filter(|p| {
             let q = to_tcp * **p;
-            within(&q, HAND_BODY) || !robot.grasped && within(&q, FINGERS)
+            within(&q, hand_body()) || !robot.grasped && within(&q, fingers())
         })
         .count();
     on as f64 >= ON_SHARE * points.len() as f64

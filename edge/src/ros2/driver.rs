@@ -11,7 +11,7 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use proact_model::panda::{DOF, Joints};
+use proact_model::arm::{DOF, Joints};
 use proact_ros2::keys::Qos;
 use proact_ros2::msg::{
     Action, FollowJointTrajectory, FollowJointTrajectoryGoal, FollowJointTrajectoryResult,

@@ -22,13 +22,16 @@ use crate::perception::segment::Segmenter;
 use crate::runner::Cell;
 
 /// What the simulation adds to the agent's settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RigConfig {
     /// A camera frame every this many ticks.
     pub camera_every: u32,
     /// Depth noise of the simulated camera, metres (σ).
     pub depth_noise_m: f64,
     pub seed: u64,
+    /// The robot geometry the contact judge uses (`sim.robot`); the
+    /// planner's when `None`.
+    pub judge_robot: Option<std::sync::Arc<proact_model::robot::Robot>>,
 }
 
 impl RigConfig {
@@ -38,6 +41,8 @@ impl RigConfig {
             camera_every: ((tick_hz / cfg.sim.camera.fps.max(1e-3)).round() as u32).max(1),
             depth_noise_m: cfg.sim.depth_noise_m,
             seed: cfg.sim.seed,
+            judge_robot: (*cfg.sim_robot != *proact_model::arm::robot())
+                .then(|| cfg.sim_robot.clone()),
         }
     }
 }
@@ -48,6 +53,7 @@ impl Default for RigConfig {
             camera_every: 2,
             depth_noise_m: 0.0,
             seed: 0,
+            judge_robot: None,
         }
     }
 }
@@ -117,8 +123,12 @@ impl SimRig {
         let workcell: Workcell = scenario.workcell();
         let mut agent = Agent::new(cfg.clone(), &workcell, segmenter);
         agent.set_goal(scenario.goal.clone());
+        let mut world = World::new(scenario, cfg.tick_hz);
+        if let Some(r) = &rig.judge_robot {
+            world.judge_with((**r).clone());
+        }
         Self {
-            world: World::new(scenario, cfg.tick_hz),
+            world,
             arm: SimArm::default(),
             camera: SimCamera::new(*agent.camera(), rig.depth_noise_m, rig.seed),
             agent,
@@ -156,7 +166,7 @@ impl SimRig {
     /// segmenter (an ONNX session or a noisy detector stays as configured).
     pub fn next_episode(self, scenario: &Scenario) -> Self {
         let ground_truth = self.ground_truth;
-        let (cfg, rig) = (self.cfg.clone(), self.rig);
+        let (cfg, rig) = (self.cfg.clone(), self.rig.clone());
         let segmenter = self.agent.into_segmenter();
         let mut next = Self::new(cfg, rig, scenario, segmenter);
         next.ground_truth = ground_truth;
@@ -203,6 +213,18 @@ impl SimRig {
             tracing::debug!("Φ never reported {m}");
         }
         o.false_detections = ledger.false_reports;
+        let contacts = self.world.contacts();
+        o.contacts = contacts.contacts;
+        o.contact_pairs.clone_from(&contacts.pairs);
+        if let Some((at, pair, depth)) = &contacts.first {
+            tracing::debug!(
+                "first contact at {at:.2} s: {pair}, {:.1} mm deep",
+                depth * 1e3
+            );
+        }
+        // A robot that touched the world where it should not has failed,
+        // whatever the scene ended as.
+        o.success &= o.contacts == 0;
         o
     }
 
@@ -246,6 +268,7 @@ impl SimRig {
                 .fired(self.world.time, &f, &self.before, &self.world);
         }
         self.arm.advance(&mut self.world, 1.0 / self.cfg.tick_hz);
+        self.world.judge_contacts();
         self.tick += 1;
         if self.ground_truth || self.tick.is_multiple_of(u64::from(self.rig.camera_every)) {
             self.capture();

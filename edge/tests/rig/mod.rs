@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_edge::perception::estimator::{Estimator, EstimatorParams, Proprioception, Seen};
 use proact_edge::perception::segment::{ErrorModel, FrameView, Segmenter, SimSegmenter, SimTruth};
 use proact_model::camera::Camera;
-use proact_model::{ik, panda};
+use proact_model::{arm, ik};
 use proact_protocol::{Location, RobotId};
 use proact_sim::render::{Frame, Renderer};
 use proact_sim::scenario::Scenario;
@@ -28,7 +28,7 @@ pub fn scenario(name: &str) -> Scenario {
 /// One tick of a scripted arm: joints, or a gripper command.
 #[derive(Debug, Clone, Copy)]
 pub enum Cmd {
-    Move(panda::Joints),
+    Move(arm::Joints),
     Close,
     Open,
 }
@@ -41,7 +41,7 @@ pub fn down(p: Vector3<f64>) -> Isometry3<f64> {
 }
 
 /// Straight TCP lines at 1 cm per tick, IK at every point.
-pub fn line(q: &mut panda::Joints, from: Vector3<f64>, to: Vector3<f64>, out: &mut Vec<Cmd>) {
+pub fn line(q: &mut arm::Joints, from: Vector3<f64>, to: Vector3<f64>, out: &mut Vec<Cmd>) {
     let n = ((to - from).norm() / 0.01).ceil().max(1.0) as usize;
     for k in 1..=n {
         let p = from + (to - from) * (k as f64 / n as f64);
@@ -52,11 +52,11 @@ pub fn line(q: &mut panda::Joints, from: Vector3<f64>, to: Vector3<f64>, out: &m
 
 /// Pick the object at `obj` (its centre) and place it above `bin`.
 pub fn pick_place(
-    q: &mut panda::Joints,
+    q: &mut arm::Joints,
     obj: Vector3<f64>,
     bin: Vector3<f64>,
 ) -> (Vec<Cmd>, Vec<Cmd>) {
-    let start = panda::tcp(q).translation.vector;
+    let start = arm::tcp(q).translation.vector;
     let mut pick = Vec::new();
     let above = Vector3::new(obj.x, obj.y, obj.z + 0.15);
     line(q, start, above, &mut pick);
@@ -74,8 +74,8 @@ pub fn pick_place(
     (pick, place)
 }
 
-pub fn place_only(q: &mut panda::Joints, bin: Vector3<f64>) -> Vec<Cmd> {
-    let start = panda::tcp(q).translation.vector;
+pub fn place_only(q: &mut arm::Joints, bin: Vector3<f64>) -> Vec<Cmd> {
+    let start = arm::tcp(q).translation.vector;
     let mut place = Vec::new();
     let over = Vector3::new(bin.x, bin.y, 0.32);
     line(q, start, over, &mut place);
@@ -106,7 +106,7 @@ pub struct Rig {
     /// paired with joint states of uneven age); the arm states of the last
     /// ticks, newest last.
     pub lag: usize,
-    pub arm: std::collections::VecDeque<(panda::Joints, bool)>,
+    pub arm: std::collections::VecDeque<(arm::Joints, bool)>,
     pub held_log: std::collections::VecDeque<Option<u32>>,
 }
 
@@ -190,7 +190,7 @@ impl Rig {
             self.arm.len() - 1
         };
         let robot = Proprioception {
-            tcp: panda::tcp(&self.arm[paired].0),
+            tcp: arm::tcp(&self.arm[paired].0),
             grasped: self.world.held().is_some(),
         };
         let report = self
@@ -351,7 +351,7 @@ pub fn watch_still_with<S: Segmenter>(
         .map(|o| (o.uid, o.kind.label))
         .collect();
     let robot = Proprioception {
-        tcp: panda::tcp(&world.q),
+        tcp: arm::tcp(&world.q),
         grasped: false,
     };
     for k in 0..frames {

@@ -635,7 +635,7 @@ fn basket_floor(b: &Basket) -> f64 {
 
 /// What the Franka hand can hold across: the object's narrow side.
 fn fits_gripper(kind: &ObjectKind) -> bool {
-    kind.size()[1] < 2.0 * proact_model::panda::FINGER_MAX - 0.005
+    kind.size()[1] < 2.0 * proact_model::arm::finger_max() - 0.005
 }
 
 fn table_circles(objects: &[Obj]) -> Vec<(f64, f64, f64)> {

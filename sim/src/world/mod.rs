@@ -12,9 +12,18 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proact_protocol::{ContainerId, EnvState, Goal, Gripper, Location, Object, RobotId, V1};
 
 use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget, Scenario, When};
+use proact_model::arm::{self, Joints};
 use proact_model::objects::ObjectKind;
-use proact_model::panda::{self, Joints};
 use proact_model::reach;
+
+use crate::contact::{ContactLog, Judge};
+
+/// A judge with the process's robot, its shapes built once.
+fn default_judge() -> Judge {
+    static J: std::sync::LazyLock<Judge> =
+        std::sync::LazyLock::new(|| Judge::new(arm::robot().clone()));
+    J.clone()
+}
 
 /// How far from an object's centre fully open fingers reach (half the
 /// 8 cm opening, the 5 mm finger, 1 cm to spare), metres.
@@ -86,6 +95,9 @@ pub struct World {
     pub tick_hz: f64,
     /// The action being executed (counting from 1) and its progress 0–1.
     action: Option<(u32, f64)>,
+    /// The contact judge (contract §12), with the planner's robot unless
+    /// [`World::judge_with`] says otherwise.
+    judge: Judge,
 }
 
 fn yaw(a: f64) -> UnitQuaternion<f64> {
@@ -125,8 +137,8 @@ impl World {
             present: vec![true; scenario.containers.len()],
             objects: Vec::new(),
             goal: scenario.goal.clone(),
-            q: panda::READY,
-            gripper_width: 2.0 * panda::FINGER_MAX,
+            q: arm::ready(),
+            gripper_width: arm::max_opening(),
             held: None,
             disturbances: scenario
                 .disturbances
@@ -138,6 +150,7 @@ impl World {
             tick: 0,
             tick_hz,
             action: None,
+            judge: default_judge(),
         };
         for spec in &scenario.objects {
             w.spawn(spec);
@@ -191,11 +204,11 @@ impl World {
                 }
             }
             Placement::Gripper => {
-                let tcp = panda::tcp(&self.q);
+                let tcp = arm::tcp(&self.q);
                 // Held upright, centred between the fingertips.
                 let pose = Isometry3::from_parts(tcp.translation, yaw(spec.yaw));
                 self.held = Some((uid, tcp.inverse() * pose));
-                self.gripper_width = spec.kind.size()[1].min(2.0 * panda::FINGER_MAX);
+                self.gripper_width = spec.kind.size()[1].min(arm::max_opening());
                 (pose, Where::Held)
             }
         };
@@ -266,7 +279,7 @@ impl World {
     /// which landed on it and hid it for good).
     fn roomiest_slot(&self, i: usize, kind: &ObjectKind) -> (f64, f64) {
         let c = &self.containers[i];
-        let tcp = panda::tcp(&self.q).translation.vector;
+        let tcp = arm::tcp(&self.q).translation.vector;
         let over = (0..2).all(|k| (tcp[k] - c.center[k]).abs() <= c.size[k] / 2.0);
         let hand = over.then(|| {
             let r = self
@@ -373,23 +386,22 @@ impl World {
     pub fn set_joints(&mut self, q: Joints) {
         self.q = q;
         if let Some((uid, offset)) = self.held {
-            let pose = panda::tcp(&q) * offset;
+            let pose = arm::tcp(&q) * offset;
             if let Some(o) = self.objects.iter_mut().find(|o| o.uid == uid) {
                 o.pose = pose;
             }
         }
     }
 
-    /// Closes the gripper: grasps the object between the fingers, if any.
-    /// Returns its uid.
-    pub fn close_gripper(&mut self) -> Option<u32> {
+    /// The object a gripper closing now would take: the nearest whose
+    /// centre is within [`GRASP_RADIUS`] of the TCP across and within its
+    /// half height (and 2 cm) along.
+    pub fn grasp_candidate(&self) -> Option<u32> {
         if self.held.is_some() {
-            return self.held();
+            return None;
         }
-        let tcp = panda::tcp(&self.q);
-        let p = tcp.translation.vector;
-        let grasped = self
-            .objects
+        let p = arm::tcp(&self.q).translation.vector;
+        self.objects
             .iter()
             .filter(|o| o.at != Where::Held)
             .filter(|o| {
@@ -402,11 +414,24 @@ impl World {
                 let db = (b.pose.translation.vector - p).norm();
                 da.total_cmp(&db)
             })
+            .map(|o| o.uid)
+    }
+
+    /// Closes the gripper: grasps the object between the fingers, if any.
+    /// Returns its uid.
+    pub fn close_gripper(&mut self) -> Option<u32> {
+        if self.held.is_some() {
+            return self.held();
+        }
+        let tcp = arm::tcp(&self.q);
+        let grasped = self
+            .grasp_candidate()
+            .and_then(|u| self.object(u))
             .map(|o| (o.uid, o.pose, o.kind.size()[1]));
         match grasped {
             Some((uid, pose, width)) => {
                 self.held = Some((uid, tcp.inverse() * pose));
-                self.gripper_width = width.min(2.0 * panda::FINGER_MAX);
+                self.gripper_width = width.min(arm::max_opening());
                 if let Some(o) = self.objects.iter_mut().find(|o| o.uid == uid) {
                     o.at = Where::Held;
                 }
@@ -423,14 +448,14 @@ impl World {
     /// nothing: what was held is released as by [`World::open_gripper`].
     pub fn open_gripper_to(&mut self, width: f64) -> Option<(u32, Where)> {
         let released = self.open_gripper();
-        self.gripper_width = width.clamp(0.0, 2.0 * panda::FINGER_MAX);
+        self.gripper_width = width.clamp(0.0, arm::max_opening());
         released
     }
 
     /// Opens the gripper: the held object drops and settles into the
     /// container below it, or onto the table. Returns its uid and where.
     pub fn open_gripper(&mut self) -> Option<(u32, Where)> {
-        self.gripper_width = 2.0 * panda::FINGER_MAX;
+        self.gripper_width = arm::max_opening();
         let (uid, _) = self.held.take()?;
         let idx = self.objects.iter().position(|o| o.uid == uid)?;
         let (p, kind) = (
@@ -454,6 +479,23 @@ impl World {
         o.pose = Isometry3::from_parts(Translation3::new(p.x, p.y, z), yaw(heading));
         o.at = at;
         Some((uid, at))
+    }
+
+    /// Judges the robot's contacts with the world as it is now (the
+    /// simulator calls it every tick, after the arm moved).
+    pub fn judge_contacts(&mut self) {
+        let now = self.judge.penetrations(self);
+        self.judge.record(now, self.time);
+    }
+
+    /// What the contact judge has seen.
+    pub fn contacts(&self) -> &ContactLog {
+        self.judge.log()
+    }
+
+    /// Judges contacts with `robot`'s geometry (`sim.robot`) from now on.
+    pub fn judge_with(&mut self, robot: proact_model::robot::Robot) {
+        self.judge = Judge::new(robot);
     }
 
     /// The executor reports the action it is in (from 1) and its progress,

@@ -14,7 +14,7 @@ use nalgebra::{Vector2, Vector3};
 use proact_protocol::{Container, EnvState};
 
 use super::planner::{Planner, half_height};
-use crate::collision::{FINGER_THICKNESS, WALL, extent_along, half_extents};
+use crate::collision::{WALL, extent_along, finger_thickness, half_extents};
 use reach::Reach;
 use view::HIDDEN_STEP;
 
@@ -153,7 +153,7 @@ impl Item {
         let top = c.z + extent_along(rot, half, &Vector3::z()) / 2.0;
         let h = half_height(label);
         let grasp_z = (c.z + h - 0.03).max(c.z);
-        let open = 2.0 * proact_model::panda::FINGER_MAX;
+        let open = 2.0 * proact_model::arm::finger_max();
         let yaws = Planner::grasp_yaws(rot, label, 0.0)
             .into_iter()
             .map(|y| {
@@ -163,7 +163,12 @@ impl Item {
             .collect();
         // The capsule's lower end is a half ball around the flange.
         let r = crate::collision::LINK_RADII[4];
-        let above = grasp_z + proact_model::panda::TCP_OFFSET - rim;
+        let above = grasp_z
+            + proact_model::arm::tcp_from_flange()
+                .translation
+                .vector
+                .norm()
+            - rim;
         let wrist = if above <= 0.0 {
             r
         } else {
@@ -192,7 +197,7 @@ impl Item {
         Rect::along(
             self.foot.c,
             u,
-            [FINGER_HALF_WIDTH, opening / 2.0 + FINGER_THICKNESS],
+            [FINGER_HALF_WIDTH, opening / 2.0 + finger_thickness()],
         )
         .grown(self.gap)
     }

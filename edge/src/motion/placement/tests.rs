@@ -2,11 +2,12 @@ use nalgebra::UnitQuaternion;
 use proact_protocol::{Location, Object, Pose};
 
 use super::*;
+use crate::motion::planner::Aim;
 use crate::motion::{Grip, Planner};
 
 /// S1's true state with its objects gone and its first basket resized
 /// to `size` around `centre`.
-fn empty_basket(centre: [f64; 2], size: [f64; 3]) -> (proact_model::panda::Joints, EnvState) {
+fn empty_basket(centre: [f64; 2], size: [f64; 3]) -> (proact_model::arm::Joints, EnvState) {
     let (w, mut state) = crate::motion::tests::s1();
     state.objects.clear();
     state.containers.truncate(1);
@@ -62,8 +63,8 @@ fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
 
 /// An object `label` held between the fingers at the TCP of `q`
 /// (thin across them), turned `yaw_deg`.
-fn hold(state: &mut EnvState, q: &proact_model::panda::Joints, id: u32, label: &str, yaw_deg: f64) {
-    let tcp = proact_model::panda::tcp(q).translation.vector;
+fn hold(state: &mut EnvState, q: &proact_model::arm::Joints, id: u32, label: &str, yaw_deg: f64) {
+    let tcp = proact_model::arm::tcp(q).translation.vector;
     state.objects.push(Object {
         id,
         label: label.into(),
@@ -92,9 +93,9 @@ fn let_go(state: &mut EnvState, target: &Container, spot: &Release, yaw_deg: f64
 
 /// How far the hand has turned about the vertical from `q` when `m`
 /// opens the gripper, radians.
-fn turn_at_release(q: &proact_model::panda::Joints, m: &crate::motion::Motion) -> f64 {
+fn turn_at_release(q: &proact_model::arm::Joints, m: &crate::motion::Motion) -> f64 {
     let at_open = crate::motion::tests::at_grip(q, m, Grip::Open);
-    proact_model::panda::wrap(Planner::tcp_yaw(&at_open) - Planner::tcp_yaw(q))
+    proact_model::arm::wrap(Aim::of(&at_open).yaw - Aim::of(q).yaw)
 }
 
 #[test]
@@ -185,7 +186,7 @@ fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
         .expect("places");
     let turned = turn_at_release(&q, &m);
     assert!(
-        (proact_model::panda::wrap(2.0 * (turned - spot.turn))).abs() < 0.04,
+        (proact_model::arm::wrap(2.0 * (turned - spot.turn))).abs() < 0.04,
         "the hand turned {:.1}° (or half a turn more), not {:.1}°",
         turned.to_degrees(),
         spot.turn.to_degrees()
@@ -216,7 +217,7 @@ fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
     }
     hold(&mut state, &q, 3, "banana", -70.0);
     let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
-    let lies = proact_model::panda::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
+    let lies = proact_model::arm::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
     assert!(
         lies.abs() < 1e-6,
         "lies at {:.1}° (turned {:.1}°)",
@@ -390,7 +391,7 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
     let m = planner
         .place(&q, &state, "cube", hang_of("cube"), &target)
         .expect("place plans");
-    let at_open = proact_model::panda::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
+    let at_open = proact_model::arm::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
     let landed = Release {
         at: Vector3::new(at_open.translation.x, at_open.translation.y, 0.0),
         turn: turn_at_release(&q, &m),

@@ -39,7 +39,7 @@
 
 use std::sync::{Arc, OnceLock};
 
-use proact_model::panda::{self, DDDQ_MAX, DDQ_MAX, DOF, DQ_MAX, Joints};
+use proact_model::arm::{self, DOF, Joints};
 
 #[cfg(test)]
 mod tests;
@@ -331,7 +331,7 @@ impl JointPath {
             .into_iter()
             .map(|q| {
                 std::array::from_fn(|j| {
-                    let (lo, hi) = (panda::Q_MIN[j], panda::Q_MAX[j]);
+                    let (lo, hi) = (arm::limits().q_min[j], arm::limits().q_max[j]);
                     if q[j] < lo && q[j] > lo - LIMIT_SNAP {
                         lo
                     } else if q[j] > hi && q[j] < hi + LIMIT_SNAP {
@@ -380,8 +380,8 @@ impl JointPath {
         if n < 2 || !moves {
             return timing;
         }
-        let v: Joints = std::array::from_fn(|j| DQ_MAX[j] * scale * MARGIN);
-        let a: Joints = std::array::from_fn(|j| DDQ_MAX[j] * scale * MARGIN);
+        let v: Joints = std::array::from_fn(|j| arm::limits().dq_max[j] * scale * MARGIN);
+        let a: Joints = std::array::from_fn(|j| arm::limits().ddq_max[j] * scale * MARGIN);
         let intervals = n - 1;
         let m = intervals * GRID;
         let ds = 1.0 / GRID as f64;
@@ -405,8 +405,8 @@ impl JointPath {
                 [left, right, mid].map(|(_, d, e)| Row::new(&d, &e, &v, &a))
             })
             .collect();
-        let limit: Joints = std::array::from_fn(|j| DDQ_MAX[j] * scale);
-        let speed: Joints = std::array::from_fn(|j| DQ_MAX[j] * scale);
+        let limit: Joints = std::array::from_fn(|j| arm::limits().ddq_max[j] * scale);
+        let speed: Joints = std::array::from_fn(|j| arm::limits().dq_max[j] * scale);
         let mut caps = vec![X_CAP; m + 1];
         let spans: Vec<Span> = (0..m)
             .map(|g| Span::new([&rows[g][1], &rows[g][2], &rows[g + 1][0]], ds))
@@ -446,7 +446,7 @@ impl JointPath {
         timing.grid = Arc::new(Grid { rows, beta, v, a });
         timing.pieces = pieces;
         timing.window = (0..DOF)
-            .map(|j| 2.0 * DDQ_MAX[j] / DDDQ_MAX[j])
+            .map(|j| 2.0 * arm::limits().ddq_max[j] / arm::limits().dddq_max[j])
             .fold(0.0, f64::max);
         timing
     }
@@ -484,7 +484,7 @@ impl JointPath {
     fn eval_in(&self, i: usize, f: f64) -> (Joints, Joints, Joints) {
         let n = self.points.len();
         if n == 0 {
-            return (panda::READY, [0.0; DOF], [0.0; DOF]);
+            return (arm::ready(), [0.0; DOF], [0.0; DOF]);
         }
         if n == 1 {
             return (self.points[0], [0.0; DOF], [0.0; DOF]);
@@ -543,7 +543,7 @@ impl JointPath {
     /// the limit there (every waypoint itself is inside).
     pub fn sample_s(&self, s: f64) -> Joints {
         let q = self.eval(s).0;
-        std::array::from_fn(|j| q[j].clamp(panda::Q_MIN[j], panda::Q_MAX[j]))
+        std::array::from_fn(|j| q[j].clamp(arm::limits().q_min[j], arm::limits().q_max[j]))
     }
 
     /// Raw time at which the raw profile comes to rest.
@@ -612,7 +612,7 @@ impl JointPath {
         }
         // A mean of configurations within the limits is within them; the
         // rounding of the weights can put it an ulp outside.
-        std::array::from_fn(|j| (sum[j] / w).clamp(panda::Q_MIN[j], panda::Q_MAX[j]))
+        std::array::from_fn(|j| (sum[j] / w).clamp(arm::limits().q_min[j], arm::limits().q_max[j]))
     }
 
     /// Seconds the trajectory takes, to rest at its end.

@@ -14,7 +14,7 @@ impl Lcg {
 }
 
 fn mid() -> Joints {
-    std::array::from_fn(|j| (panda::Q_MIN[j] + panda::Q_MAX[j]) / 2.0)
+    std::array::from_fn(|j| (arm::limits().q_min[j] + arm::limits().q_max[j]) / 2.0)
 }
 
 /// `n + 1` evenly spaced waypoints on the joint-space line `a` → `b`.
@@ -44,15 +44,15 @@ fn assert_within_limits(path: &JointPath, scale: f64, what: &str) {
     for k in 0..steps {
         for j in 0..DOF {
             let v = (q[k + 1][j] - q[k][j]) / h;
-            worst[0] = worst[0].max(v.abs() / (DQ_MAX[j] * scale));
+            worst[0] = worst[0].max(v.abs() / (arm::limits().dq_max[j] * scale));
             if k >= 1 {
                 let a = (q[k + 1][j] - 2.0 * q[k][j] + q[k - 1][j]) / (h * h);
-                worst[1] = worst[1].max(a.abs() / (DDQ_MAX[j] * scale));
+                worst[1] = worst[1].max(a.abs() / (arm::limits().ddq_max[j] * scale));
             }
             if k >= 2 {
                 let jerk =
                     (q[k + 1][j] - 3.0 * q[k][j] + 3.0 * q[k - 1][j] - q[k - 2][j]) / (h * h * h);
-                worst[2] = worst[2].max(jerk.abs() / (DDDQ_MAX[j] * scale));
+                worst[2] = worst[2].max(jerk.abs() / (arm::limits().dddq_max[j] * scale));
             }
         }
     }
@@ -86,12 +86,12 @@ fn double_s(dist: f64, v: f64, a: f64, j: f64) -> f64 {
 #[test]
 fn waypoints_an_ulp_past_a_limit_are_on_it_and_further_ones_are_kept() {
     let (mut q, mut far) = (mid(), mid());
-    q[6] = panda::Q_MIN[6] - 1e-13;
-    far[6] = panda::Q_MIN[6] - 1e-3;
+    q[6] = arm::limits().q_min[6] - 1e-13;
+    far[6] = arm::limits().q_min[6] - 1e-3;
     let p = JointPath::timed(vec![mid(), q, far], 1.0);
-    assert_eq!(p.points[1][6], panda::Q_MIN[6]);
-    assert_eq!(panda::limit_violation(&p.points[1]), None);
-    assert_eq!(p.points[2][6], panda::Q_MIN[6] - 1e-3);
+    assert_eq!(p.points[1][6], arm::limits().q_min[6]);
+    assert_eq!(arm::limit_violation(&p.points[1]), None);
+    assert_eq!(p.points[2][6], arm::limits().q_min[6] - 1e-3);
 }
 
 #[test]
@@ -151,7 +151,7 @@ fn trajectories_keep_velocity_acceleration_and_jerk_within_the_limits() {
             .map(|i| {
                 let u = i as f64 / n as f64;
                 std::array::from_fn(|j| {
-                    let span = (panda::Q_MAX[j] - panda::Q_MIN[j]) / 4.0;
+                    let span = (arm::limits().q_max[j] - arm::limits().q_min[j]) / 4.0;
                     m[j] + span.min(amp[j])
                         * ((freq[j] * u * std::f64::consts::TAU + phase[j]).sin() - phase[j].sin())
                 })
@@ -202,15 +202,15 @@ fn assert_within_limits_from(path: &JointPath, stop: &JointPath, t: f64, scale: 
             let jerk =
                 (qs[k + 1][j] - 3.0 * qs[k][j] + 3.0 * qs[k - 1][j] - qs[k - 2][j]) / (h * h * h);
             assert!(
-                v.abs() <= DQ_MAX[j] * scale * (1.0 + 1e-3),
+                v.abs() <= arm::limits().dq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {v} rad/s"
             );
             assert!(
-                a.abs() <= DDQ_MAX[j] * scale * (1.0 + 1e-3),
+                a.abs() <= arm::limits().ddq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {a} rad/s²"
             );
             assert!(
-                jerk.abs() <= DDDQ_MAX[j] * scale * (1.0 + 1e-3),
+                jerk.abs() <= arm::limits().dddq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {jerk} rad/s³"
             );
         }
@@ -234,9 +234,9 @@ fn point_to_point_moves_take_within_a_fifth_of_the_time_optimal_bound() {
         let path = JointPath::timed(line(a, b, n), scale);
         let best = double_s(
             dist,
-            DQ_MAX[joint] * scale,
-            DDQ_MAX[joint] * scale,
-            DDDQ_MAX[joint] * scale,
+            arm::limits().dq_max[joint] * scale,
+            arm::limits().ddq_max[joint] * scale,
+            arm::limits().dddq_max[joint] * scale,
         );
         let took = path.duration();
         assert!(
@@ -254,9 +254,9 @@ fn point_to_point_moves_take_within_a_fifth_of_the_time_optimal_bound() {
         .map(|j| {
             double_s(
                 (b[j] - a[j]).abs(),
-                DQ_MAX[j] * scale,
-                DDQ_MAX[j] * scale,
-                DDDQ_MAX[j] * scale,
+                arm::limits().dq_max[j] * scale,
+                arm::limits().ddq_max[j] * scale,
+                arm::limits().dddq_max[j] * scale,
             )
         })
         .fold(0.0, f64::max);
@@ -276,7 +276,11 @@ fn a_stop_from_full_speed_takes_the_jerk_limited_time() {
     let path = JointPath::timed(line(a, b, 15), scale);
     let t = path.duration() / 2.0;
     let v = path.state(t).dq[0];
-    let (vmax, amax, jmax) = (DQ_MAX[0] * scale, DDQ_MAX[0] * scale, DDDQ_MAX[0] * scale);
+    let (vmax, amax, jmax) = (
+        arm::limits().dq_max[0] * scale,
+        arm::limits().ddq_max[0] * scale,
+        arm::limits().dddq_max[0] * scale,
+    );
     assert!(v >= vmax * 0.97, "cruising at {v}, the limit {vmax}");
     let stop = path.stopping_from(t);
     // The fastest stop from v within the limits: v / a + a / j.
@@ -311,7 +315,7 @@ fn a_sharp_spot_slows_only_its_own_stretch() {
         .map(|k| path.state(k as f64 * 1e-3).dq[0])
         .fold(0.0, f64::max);
     assert!(
-        fastest >= DQ_MAX[0] * scale * 0.97,
+        fastest >= arm::limits().dq_max[0] * scale * 0.97,
         "the line tops out at {fastest} rad/s"
     );
     assert_within_limits(&path, scale, "wiggle");
@@ -338,7 +342,7 @@ fn stopping_a_stop_or_a_finished_path_is_at_rest() {
 fn the_controllable_bound_is_the_largest_x_with_an_admissible_u() {
     // Newton's method on the concave gap against every pair of lines.
     let mut rng = Lcg(11);
-    let (v, a): (Joints, Joints) = (DQ_MAX, DDQ_MAX);
+    let (v, a): (Joints, Joints) = (arm::limits().dq_max, arm::limits().ddq_max);
     for _ in 0..500 {
         let mut row = || {
             let d: Joints = std::array::from_fn(|_| rng.next() * 2.0 - 1.0);
