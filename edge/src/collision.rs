@@ -215,6 +215,22 @@ fn hand_shapes() -> &'static [PartShape] {
     })
 }
 
+/// What of the hand the checks see.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HandModel {
+    /// The body and both fingers as the robot description has them.
+    #[default]
+    Described,
+    /// The fingers only, as one thin plate either side 4.4 cm up from the
+    /// TCP, and no hand body: the fallback of `motion.hand_fallback` where
+    /// no way clears the described hand (a layout no real hand picks
+    /// cleanly; the simulator's contact judge sees what it touches).
+    FingersOnly,
+}
+
+/// How thick a finger is in the [`HandModel::FingersOnly`] plates, metres.
+const PLATE_THICKNESS: f64 = 0.005;
+
 /// The obstacles of one planning problem.
 #[derive(Debug, Clone, Default)]
 pub struct Scene {
@@ -227,6 +243,8 @@ pub struct Scene {
     off_table: bool,
     /// How far the links keep from objects' hulls, metres.
     link_margin: f64,
+    /// What of the hand is checked.
+    hand_model: HandModel,
 }
 
 /// Half extents of a library object (a 5 cm cube for unknown labels).
@@ -312,6 +330,7 @@ impl Scene {
             lifting_from: None,
             off_table: false,
             link_margin: LINK_MARGIN,
+            hand_model: HandModel::Described,
         }
     }
 
@@ -341,6 +360,14 @@ impl Scene {
     pub fn with_link_margin(&self, margin: f64) -> Self {
         Self {
             link_margin: margin.max(0.0),
+            ..self.clone()
+        }
+    }
+
+    /// The same scene checked with `model` of the hand.
+    pub fn with_hand_model(&self, model: HandModel) -> Self {
+        Self {
+            hand_model: model,
             ..self.clone()
         }
     }
@@ -385,6 +412,7 @@ impl Scene {
                 lifting_from: self.lifting_from.clone(),
                 off_table: self.off_table,
                 link_margin: self.link_margin,
+                hand_model: self.hand_model,
             },
             cleared,
         )
@@ -481,17 +509,34 @@ impl Scene {
         }
         // The hand body and the fingers, `hand.opening()` apart, as the
         // robot description has them.
-        let robot = arm::robot();
-        let mut anchors = [Isometry3::identity(); DOF + 1];
-        anchors[1..].copy_from_slice(&frames[..DOF]);
-        for hs in hand_shapes() {
-            let at = robot.part_pose(&robot.parts[hs.part], &anchors, hand.opening()) * hs.local;
-            let name = if hs.role == Role::Finger {
-                "the fingers"
-            } else {
-                "the hand"
-            };
-            parts.push((name, pose(&at), hs.shape.clone()));
+        match self.hand_model {
+            HandModel::Described => {
+                let robot = arm::robot();
+                let mut anchors = [Isometry3::identity(); DOF + 1];
+                anchors[1..].copy_from_slice(&frames[..DOF]);
+                for hs in hand_shapes() {
+                    let at =
+                        robot.part_pose(&robot.parts[hs.part], &anchors, hand.opening()) * hs.local;
+                    let name = if hs.role == Role::Finger {
+                        "the fingers"
+                    } else {
+                        "the hand"
+                    };
+                    parts.push((name, pose(&at), hs.shape.clone()));
+                }
+            }
+            HandModel::FingersOnly => {
+                let fingers = tcp * Isometry3::translation(0.0, 0.0, -0.022);
+                parts.push((
+                    "the fingers",
+                    pose(&fingers),
+                    SharedShape::new(cuboid([
+                        0.01,
+                        hand.opening() / 2.0 + PLATE_THICKNESS,
+                        0.022,
+                    ])),
+                ));
+            }
         }
         if let Some(h) = held {
             parts.push((

@@ -396,6 +396,9 @@ pub struct MotionRaw {
     /// How far the links keep from a perceived object's convex hull,
     /// metres, [0, 0.05].
     pub link_margin_m: f64,
+    /// Where no way clears the described hand body, plan with the
+    /// fingers alone instead of refusing (`MotionParams::hand_fallback`).
+    pub hand_fallback: bool,
 }
 
 impl Default for MotionRaw {
@@ -405,6 +408,7 @@ impl Default for MotionRaw {
             speed_scale: d.speed_scale,
             pose_tolerance_m: d.pose_tolerance,
             link_margin_m: d.link_margin,
+            hand_fallback: d.hand_fallback,
         }
     }
 }
@@ -416,6 +420,7 @@ impl MotionRaw {
             speed_scale: self.speed_scale,
             pose_tolerance: self.pose_tolerance_m,
             link_margin: self.link_margin_m,
+            hand_fallback: self.hand_fallback,
             ..Default::default()
         }
     }

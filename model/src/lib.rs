@@ -11,6 +11,8 @@
 //! - [`arm`]: the description this process drives (`model.robot`) and its
 //!   kinematics: link frames, flange, TCP, limits, the ready pose;
 //! - [`meshfile`]: triangle meshes from STL, OBJ and PLY files;
+//! - [`grasp`]: grasp poses (finger yaws, approach tilts, heights) and
+//!   whether the description's hand fits around an object in a container;
 //! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`camera`]: the pinhole RGB-D camera model and its extrinsics;
 //! - [`mesh`]: triangle meshes generated in code (box, sphere, cylinder,
@@ -27,6 +29,7 @@
 
 pub mod arm;
 pub mod camera;
+pub mod grasp;
 pub mod ik;
 pub mod mesh;
 pub mod meshfile;

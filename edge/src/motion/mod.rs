@@ -59,6 +59,12 @@ pub struct MotionParams {
     /// does not (`placement::release_spots`). `None`: not weighed. The
     /// agent sets it from its work cell's camera.
     pub camera_eye: Option<[f64; 3]>,
+    /// Where no way clears the hand body and fingers of the robot
+    /// description, plan with the fingers alone
+    /// ([`HandModel::FingersOnly`](crate::collision::HandModel)) rather
+    /// than refuse: a transitional mode for layouts no real hand picks
+    /// cleanly (the simulator's contact judge reports what it touches).
+    pub hand_fallback: bool,
 }
 
 impl Default for MotionParams {
@@ -71,6 +77,7 @@ impl Default for MotionParams {
             pose_tolerance: 0.004,
             link_margin: crate::collision::LINK_MARGIN,
             camera_eye: None,
+            hand_fallback: true,
         }
     }
 }

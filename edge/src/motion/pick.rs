@@ -18,27 +18,8 @@ use crate::collision::{Hand, Held, Scene};
 /// metres.
 const OVER_STEP: f64 = 0.04;
 
-/// How far below an object's top the TCP (the middle of the finger pads)
-/// goes, metres, never below its centre: the usual grasp, then shallower
-/// ones for when the hand cannot go that low (the hand body or the fingers
-/// would touch the wall of a basket the object stands beside, a neighbour
-/// stands in the way low down, a tilted approach's lower finger would
-/// reach the floor). The Franka Hand's finger pads are about 2 cm long:
-/// at 1 cm they still hold the object's upper 2 cm.
-pub const GRASP_DEPTHS: [f64; 3] = [0.03, 0.018, 0.01];
-
-/// The approach tilts tried, radians, when no straight-down grasp is free:
-/// the finger axis leaning out of the horizontal so that the end of the
-/// hand body over a nearby wall rises above its rim (the Franka Hand is
-/// 20.4 cm long along the finger axis; in a basket's corner a level hand
-/// low enough to grasp meets a wall at every yaw). Within the 30° the
-/// joint-space moves allow.
-pub const GRASP_TILTS: [f64; 4] = [
-    20.0 * std::f64::consts::PI / 180.0,
-    -20.0 * std::f64::consts::PI / 180.0,
-    30.0 * std::f64::consts::PI / 180.0,
-    -30.0 * std::f64::consts::PI / 180.0,
-];
+/// How far below an object's top the TCP goes ([`proact_model::grasp::DEPTHS`]).
+pub const GRASP_DEPTHS: [f64; 4] = proact_model::grasp::DEPTHS;
 
 /// What a pick's attempts share.
 struct Pick<'a> {
@@ -132,19 +113,10 @@ impl Planner {
     /// between the fingers, and every 45° for a ball.
     pub(super) fn grasp_yaws(object: &UnitQuaternion<f64>, label: &str, current: f64) -> Vec<f64> {
         let (_, _, yaw) = object.euler_angles();
-        let kind = proact_model::objects::object(label);
-        let steps: Vec<f64> = match kind.map(|k| k.shape) {
-            Some(proact_model::objects::Shape::Sphere { .. }) => (0..8)
-                .map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4)
-                .collect(),
-            _ => {
-                let fits_x = kind.is_some_and(|k| k.size()[0] <= arm::max_opening() - 0.005);
-                let mut v = vec![0.0, std::f64::consts::PI];
-                if fits_x {
-                    v.extend([std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2]);
-                }
-                v
-            }
+        // An unknown label is taken for a box that does not fit across.
+        let steps: Vec<f64> = match proact_model::objects::object(label) {
+            Some(k) => proact_model::grasp::yaws(k, 0.0, arm::max_opening()),
+            None => vec![0.0, std::f64::consts::PI],
         };
         let mut yaws: Vec<f64> = steps
             .into_iter()
@@ -175,6 +147,18 @@ impl Planner {
     /// All of that with the fingertips 3 cm below the object's top, then,
     /// if none works, 1.8 cm ([`GRASP_DEPTHS`]).
     pub fn pick(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        object: ObjectId,
+    ) -> Result<Motion, MotionError> {
+        self.with_fallback(&format!("pick {object}"), |p| {
+            p.pick_once(q0, state, object)
+        })
+    }
+
+    /// [`Planner::pick`] with this planner's model of the hand.
+    fn pick_once(
         &self,
         q0: &Joints,
         state: &EnvState,
@@ -305,8 +289,8 @@ impl Planner {
             .flat_map(|(y, w)| shifts(y).into_iter().map(move |s| (y, w, s)))
             .collect();
         // Straight down first; tilted only where no level way is free.
-        let ways: Vec<(f64, Option<f64>, f64, f64)> = std::iter::once(0.0)
-            .chain(GRASP_TILTS)
+        let ways: Vec<(f64, Option<f64>, f64, f64)> = proact_model::grasp::TILTS
+            .into_iter()
             .flat_map(|t| level.iter().map(move |&(y, w, s)| (y, w, s, t)))
             .collect();
         let mut finger_hits: Vec<FingerHit> = Vec::new();

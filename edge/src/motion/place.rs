@@ -60,6 +60,20 @@ impl Planner {
         hang: f64,
         target: &Container,
     ) -> Result<Motion, MotionError> {
+        self.with_fallback(&format!("place into {}", target.id), |p| {
+            p.place_once(q0, state, label, hang, target)
+        })
+    }
+
+    /// [`Planner::place`] with this planner's model of the hand.
+    fn place_once(
+        &self,
+        q0: &Joints,
+        state: &EnvState,
+        label: &str,
+        hang: f64,
+        target: &Container,
+    ) -> Result<Motion, MotionError> {
         let held_obj = state.gripper.holding.and_then(|id| state.object(id));
         let held = held_obj.map(|o| Held {
             half: crate::collision::half_extents(label),

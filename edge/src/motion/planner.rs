@@ -3,24 +3,21 @@
 //! transit heights that clear everything known, collision checks against
 //! the perceived scene.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use proact_model::arm::{self, DOF, Joints};
 use proact_model::ik;
 use proact_protocol::EnvState;
 
 use super::trajectory::{JointPath, MAX_JOINT_STEP, Motion, Segment};
 use super::{MotionError, MotionParams};
-use crate::collision::{Hand, Held, Scene};
+use crate::collision::{Hand, HandModel, Held, Scene};
 
 /// Half heights of library objects by label (0.05 m for unknown labels).
 pub(crate) fn half_height(label: &str) -> f64 {
     proact_model::objects::object(label).map_or(0.05, |k| k.size()[2] / 2.0)
 }
 
-/// Room left on each side of an object between pre-shaped fingers,
-/// metres: more than the pose error of a clean estimate and the stroke
-/// the grasp needs to centre it.
-pub const PRESHAPE_MARGIN: f64 = 0.012;
+pub use proact_model::grasp::PRESHAPE_MARGIN;
 
 /// How far beside the TCP a held object's centre is trusted to hang (a
 /// grasp off its centre, see `pick::MAX_OFF_CENTRE`), metres: farther is
@@ -71,14 +68,7 @@ impl Aim {
 
     /// The TCP frame at `p`.
     pub fn frame(self, p: Vector3<f64>) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(p),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw)
-                * UnitQuaternion::from_axis_angle(
-                    &Vector3::x_axis(),
-                    std::f64::consts::PI + self.tilt,
-                ),
-        )
+        proact_model::grasp::tcp_frame(p, self.yaw, self.tilt)
     }
 
     /// The aim of the TCP at `q` (its x axis taken as level).
@@ -121,6 +111,8 @@ pub struct Planner {
     /// How far into a perceived object's box a plan may go, metres
     /// ([`Planner::tolerant`]); 0 for every first try.
     object_slack: f64,
+    /// What of the hand its checks see.
+    hand: HandModel,
 }
 
 impl Planner {
@@ -128,6 +120,7 @@ impl Planner {
         Self {
             params,
             object_slack: 0.0,
+            hand: HandModel::Described,
         }
     }
 
@@ -142,9 +135,46 @@ impl Planner {
         }
     }
 
+    /// The same planner checking the fingers alone, no hand body
+    /// ([`MotionParams::hand_fallback`]).
+    pub fn fingers_only(&self) -> Self {
+        Self {
+            hand: HandModel::FingersOnly,
+            ..*self
+        }
+    }
+
+    /// `plan` with this planner; where it fails and
+    /// [`MotionParams::hand_fallback`] is on, with [`Planner::fingers_only`]
+    /// (warned: the hand body may touch what it could not clear).
+    pub(super) fn with_fallback<T>(
+        &self,
+        what: &str,
+        plan: impl Fn(&Planner) -> Result<T, MotionError>,
+    ) -> Result<T, MotionError> {
+        let first = plan(self);
+        match first {
+            Err(e) if self.params.hand_fallback && self.hand == HandModel::Described => {
+                match plan(&self.fingers_only()) {
+                    Ok(t) => {
+                        tracing::warn!(
+                            "{what}: no way clears the hand body ({e}); planned with the \
+                             fingers alone (motion.hand_fallback): the hand may touch it"
+                        );
+                        Ok(t)
+                    }
+                    Err(_) => Err(e),
+                }
+            }
+            other => other,
+        }
+    }
+
     /// The scene of `state` without `ignore`, with this planner's slack.
     pub(super) fn scene(&self, state: &EnvState, ignore: &[proact_protocol::ObjectId]) -> Scene {
-        let scene = Scene::from_state(state, ignore).with_link_margin(self.params.link_margin);
+        let scene = Scene::from_state(state, ignore)
+            .with_link_margin(self.params.link_margin)
+            .with_hand_model(self.hand);
         if self.object_slack > 0.0 {
             scene.with_object_slack(self.object_slack)
         } else {

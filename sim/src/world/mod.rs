@@ -14,7 +14,7 @@ use proact_protocol::{ContainerId, EnvState, Goal, Gripper, Location, Object, Ro
 use crate::scenario::{Change, ContainerSpec, ObjectSpec, Placement, RemoveTarget, Scenario, When};
 use proact_model::arm::{self, Joints};
 use proact_model::objects::ObjectKind;
-use proact_model::reach;
+use proact_model::{grasp, reach};
 
 use crate::contact::{ContactLog, Judge};
 
@@ -182,9 +182,9 @@ impl World {
                 let (x, y) = match rule {
                     Slot::Next => {
                         let n = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
-                        self.slot(i, n)
+                        self.slot(i, n, spec.kind, spec.yaw)
                     }
-                    Slot::Roomiest => self.roomiest_slot(i, spec.kind),
+                    Slot::Roomiest => self.roomiest_slot(i, spec.kind, spec.yaw),
                 };
                 if self.present.get(i).copied().unwrap_or(false) {
                     let floor = self.containers[i].kind.wall;
@@ -230,15 +230,23 @@ impl World {
     /// there. A person laying out the scene puts things where the robot
     /// can take them; the validator accepting a scenario whose objects the
     /// arm cannot reach would be a promise broken (G7-0248: a tennis ball
-    /// in the far corner of a basket 0.83 m out).
-    fn slot(&self, i: usize, n: usize) -> (f64, f64) {
+    /// in the far corner of a basket 0.83 m out). And never into a wall:
+    /// an object longer than that room (a banana) stands in as far as its
+    /// footprint at its heading needs.
+    fn slot(&self, i: usize, n: usize, kind: &ObjectKind, yaw: f64) -> (f64, f64) {
         let c = &self.containers[i];
-        let room = |size: f64| {
+        let [sx, sy, _] = kind.size();
+        let (s, co) = yaw.sin_cos();
+        let foot = [
+            (sx * co.abs() + sy * s.abs()) / 2.0,
+            (sx * s.abs() + sy * co.abs()) / 2.0,
+        ];
+        let room = |size: f64, half: f64| {
             (size / 4.0)
-                .min(size / 2.0 - c.kind.wall - FINGER_ROOM)
+                .min(size / 2.0 - c.kind.wall - FINGER_ROOM.max(half))
                 .max(0.0)
         };
-        let (dx, dy) = (room(c.size[0]), room(c.size[1]));
+        let (dx, dy) = (room(c.size[0], foot[0]), room(c.size[1], foot[1]));
         let offsets: [(f64, f64); SLOTS] = [(-dx, -dy), (dx, dy), (-dx, dy), (dx, -dy), (0.0, 0.0)];
         let (ox, oy) = offsets[n % SLOTS];
         let at = |step: u32| {
@@ -277,7 +285,7 @@ impl World {
     /// room there as if already put down (generated G2-0086: a baseball
     /// put into a basket where the hand was letting go of a sugar box,
     /// which landed on it and hid it for good).
-    fn roomiest_slot(&self, i: usize, kind: &ObjectKind) -> (f64, f64) {
+    fn roomiest_slot(&self, i: usize, kind: &ObjectKind, yaw: f64) -> (f64, f64) {
         let c = &self.containers[i];
         let tcp = arm::tcp(&self.q).translation.vector;
         let over = (0..2).all(|k| (tcp[k] - c.center[k]).abs() <= c.size[k] / 2.0);
@@ -306,9 +314,9 @@ impl World {
         // From the next slot in order (where the scenario's generator
         // expects it, in the camera's view), the first among equals.
         let next = self.objects.iter().filter(|o| o.at == Where::In(i)).count();
-        let mut best = (self.slot(i, next), f64::NEG_INFINITY);
+        let mut best = (self.slot(i, next, kind, yaw), f64::NEG_INFINITY);
         for k in 0..SLOTS {
-            let at = self.slot(i, next + k);
+            let at = self.slot(i, next + k, kind, yaw);
             let free = room_by(at, &|k: &ObjectKind| k.footprint_radius());
             if free > best.1 + 1e-9 {
                 best = (at, free);
@@ -316,8 +324,13 @@ impl World {
         }
         let mut best = (best.0, fits(best.0));
         let r = kind.outline_radius();
+        // Among the spots with room, the one with the most where the
+        // robot's hand closes on it clear of the walls
+        // ([`World::hand_fits`]): a person does not push a ball into a
+        // corner no fingers get down beside.
+        let mut pickable: Option<((f64, f64), f64)> = None;
         for margin in [c.kind.wall + FINGER_ROOM, c.kind.wall + r] {
-            if best.1 >= 0.0 {
+            if best.1 >= 0.0 || pickable.is_some() {
                 break;
             }
             let reach = |size: f64| (size / 2.0 - margin).max(0.0);
@@ -330,13 +343,35 @@ impl World {
                         c.center[1] + ay * (f64::from(b) / n - 1.0),
                     );
                     let free = fits(at);
-                    if free > best.1 + 1e-9 && self.within_reach(i, at) {
+                    if !self.within_reach(i, at) {
+                        continue;
+                    }
+                    if free >= 0.0
+                        && pickable.is_none_or(|(_, f)| free > f + 1e-9)
+                        && self.hand_fits(i, at, kind, yaw)
+                    {
+                        pickable = Some((at, free));
+                    }
+                    if free > best.1 + 1e-9 {
                         best = (at, free);
                     }
                 }
             }
         }
-        best.0
+        pickable.map_or(best.0, |(at, _)| at)
+    }
+
+    /// Whether the robot's hand (body and fingers, from its description)
+    /// closes on an object of `kind` standing at `(x, y)` in container `i`
+    /// at heading `yaw` clear of the container's floor and walls, straight
+    /// down or tilted ([`grasp::fits_in_container`]).
+    fn hand_fits(&self, i: usize, (x, y): (f64, f64), kind: &ObjectKind, yaw: f64) -> bool {
+        let c = &self.containers[i];
+        let pose = Isometry3::from_parts(
+            Translation3::new(x, y, c.kind.wall + kind.size()[2] / 2.0),
+            self::yaw(yaw),
+        );
+        grasp::fits_in_container(arm::robot(), kind, &pose, c.center, c.size, c.kind.wall)
     }
 
     /// Adds an object into container `i` as a person would (the roomiest
@@ -350,7 +385,7 @@ impl World {
     ) -> Option<u32> {
         let c = self.containers.get(i)?;
         let id = c.id.clone();
-        let (x, y) = self.roomiest_slot(i, kind);
+        let (x, y) = self.roomiest_slot(i, kind, yaw_rad);
         let r = kind.outline_radius();
         let (hx, hy) = (c.size[0] / 2.0 - c.kind.wall, c.size[1] / 2.0 - c.kind.wall);
         let inside =

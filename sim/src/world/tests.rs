@@ -228,7 +228,9 @@ fn an_object_added_to_a_basket_goes_where_there_is_room() {
     // The robot has put the cube down where the next slot in order is
     // (not where slot 0 is): the ball goes to the opposite corner, not
     // onto the cube.
-    let (x, y) = w.slot(red, 1);
+    let cube_kind = proact_model::objects::object("cube").expect("cube");
+    let ball_kind = proact_model::objects::object("baseball").expect("baseball");
+    let (x, y) = w.slot(red, 1, cube_kind, 0.0);
     let cube = w
         .objects
         .iter_mut()
@@ -240,7 +242,7 @@ fn an_object_added_to_a_basket_goes_where_there_is_room() {
     w.set_action(1, 0.5);
     assert_eq!(w.tick().len(), 1, "the ball is added");
     let ball = w.objects.last().expect("ball").pose.translation.vector;
-    let (x0, y0) = w.slot(red, 0);
+    let (x0, y0) = w.slot(red, 0, ball_kind, 0.0);
     assert!(
         (ball.x - x0).abs() < 1e-9 && (ball.y - y0).abs() < 1e-9,
         "{ball:?} is not at slot 0 ({x0}, {y0})"
@@ -253,7 +255,8 @@ fn an_object_added_to_a_basket_keeps_clear_of_the_hand_over_it() {
     // of a sugar box, which landed on it and hid it for good.
     let (mut w, red) = s1_adding_a_baseball_to_the_red_basket();
     // An empty basket: the ball would go to slot 0, where the hand is.
-    let (x0, y0) = w.slot(red, 0);
+    let ball_kind = proact_model::objects::object("baseball").expect("baseball");
+    let (x0, y0) = w.slot(red, 0, ball_kind, 0.0);
     let rim = w.containers[red].size[2];
     move_tcp(&mut w, down_at(x0, y0, rim + 0.1));
     w.set_action(1, 0.5);
