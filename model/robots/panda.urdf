@@ -4,9 +4,10 @@
      parameters as URDF joint origins), joint limits (position, velocity,
      acceleration and jerk: URDF 1.2 <limit> attributes), and the hand's and
      fingers' published dimensions. Links are collision primitives: each arm
-     link's capsule as a cylinder with two spheres; the hand body a box
-     20.4 cm along the finger axis (y), 6.3 cm across (x), from the flange
-     down to where the fingers come out (5.84 cm); each finger four boxes.
+     link's capsule as a cylinder with two spheres; the hand body two boxes
+     with the bounds of Franka's collision mesh of the hand: 20.4 cm along the
+     finger axis (y), 6.3 cm across (x) for the first 2 cm below the flange,
+     4.2 cm across from there down to 6.6 cm; each finger four boxes.
      No visual meshes: ProAct renders what it checks. -->
 <robot name="panda" version="1.2">
   <link name="panda_link0">
@@ -202,8 +203,12 @@
   </joint>
   <link name="panda_hand">
     <collision>
-      <origin xyz="0 0 0.0292" rpy="0 0 0"/>
-      <geometry><box size="0.063 0.204 0.0584"/></geometry>
+      <origin xyz="0 0 0.01" rpy="0 0 0"/>
+      <geometry><box size="0.063 0.204 0.02"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.043" rpy="0 0 0"/>
+      <geometry><box size="0.042 0.204 0.046"/></geometry>
     </collision>
   </link>
   <joint name="panda_hand_joint" type="fixed">

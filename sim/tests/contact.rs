@@ -66,40 +66,36 @@ fn the_hand_driven_into_a_basket_wall_is_a_contact() {
 #[test]
 fn fingers_on_the_object_they_grasp_and_hold_are_no_contact() {
     let mut w = world("S6");
-    // the cube in red_basket
-    let cube = w
+    // the tennis ball on the table
+    let ball = w
         .objects
         .iter()
-        .find(|o| o.kind.label == "cube")
-        .expect("cube")
+        .find(|o| o.kind.label == "tennis_ball")
+        .expect("ball")
         .clone();
-    let c = cube.pose.translation.vector;
-    // Fingers along the basket's long side, down around the cube.
+    let c = ball.pose.translation.vector;
     move_to(&mut w, &down([c.x, c.y, 0.25], false));
     move_to(&mut w, &down([c.x, c.y, c.z], false));
-    assert_eq!(w.grasp_candidate(), Some(cube.uid));
-    assert_eq!(w.close_gripper(), Some(cube.uid));
+    assert_eq!(w.grasp_candidate(), Some(ball.uid));
+    assert_eq!(w.close_gripper(), Some(ball.uid));
     w.judge_contacts();
-    // Lifted out, carried over the table: nothing touched.
+    // Lifted, carried over the table: nothing touched.
     move_to(&mut w, &down([c.x, c.y, 0.25], false));
     move_to(&mut w, &down([0.5, 0.0, 0.25], false));
     assert_eq!(w.contacts().contacts, 0, "{:?}", w.contacts());
-    // Lowered onto the table and let go: the table is what it is put on.
-    move_to(
-        &mut w,
-        &down([0.5, 0.0, cube.kind.size()[2] / 2.0 + 0.0005], false),
-    );
+    // Lowered onto the table: the table is what it is put on.
+    move_to(&mut w, &down([0.5, 0.0, c.z + 0.0005], false));
     assert_eq!(w.contacts().contacts, 0, "{:?}", w.contacts());
-    // Carried through the white basket's wall: the held cube is part of
+    // Carried through the white basket's wall: the held ball is part of
     // the robot now.
     let white = w.containers[1].clone();
     let wall_y = white.center[1] + white.size[1] / 2.0;
-    move_to(&mut w, &down([white.center[0], wall_y, 0.05], false));
+    move_to(&mut w, &down([white.center[0], wall_y, 0.06], true));
     let log = w.contacts();
     assert!(
         log.pairs
             .keys()
-            .any(|p| p.starts_with("held/cube/white_basket")),
+            .any(|p| p.starts_with("held/tennis_ball/white_basket")),
         "{log:?}"
     );
 }

@@ -158,7 +158,7 @@ impl Planner {
     }
 
     /// [`Planner::pick`] with this planner's model of the hand.
-    fn pick_once(
+    pub(super) fn pick_once(
         &self,
         q0: &Joints,
         state: &EnvState,

@@ -368,8 +368,11 @@ impl Planner {
         let Some(after) = released(state, target, held, spot) else {
             return Vec::new();
         };
+        // Pickable as this planner sees the hand, without falling back to
+        // the fingers alone: a release that leaves an object to a pick the
+        // real hand cannot make cleanly spoils it.
         let mut spoiled = Vec::new();
-        if self.pick(q, &after, held).is_err() {
+        if self.pick_once(q, &after, held).is_err() {
             spoiled.push(held);
         }
         let mut before = after.clone();
@@ -379,8 +382,8 @@ impl Planner {
             if o.id == held || o.location == Location::Gripper || d > RELEASE_CHECK_RADIUS {
                 continue;
             }
-            if let Err(e) = self.pick(q, &after, o.id) {
-                let was = self.pick(q, &before, o.id);
+            if let Err(e) = self.pick_once(q, &after, o.id) {
+                let was = self.pick_once(q, &before, o.id);
                 tracing::trace!(
                     "released at ({:.3}, {:.3}), object {} cannot be picked ({e}); before: {}",
                     spot.at.x,

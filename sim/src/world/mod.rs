@@ -232,7 +232,9 @@ impl World {
     /// arm cannot reach would be a promise broken (G7-0248: a tennis ball
     /// in the far corner of a basket 0.83 m out). And never into a wall:
     /// an object longer than that room (a banana) stands in as far as its
-    /// footprint at its heading needs.
+    /// footprint at its heading needs. Nor where the robot's hand cannot
+    /// close on it clear of the walls ([`World::hand_fits`]): the spot is
+    /// pulled in until it can, as for the reach.
     fn slot(&self, i: usize, n: usize, kind: &ObjectKind, yaw: f64) -> (f64, f64) {
         let c = &self.containers[i];
         let [sx, sy, _] = kind.size();
@@ -255,7 +257,7 @@ impl World {
         };
         (0..REACH_STEPS)
             .map(at)
-            .find(|&p| self.within_reach(i, p))
+            .find(|&p| self.within_reach(i, p) && self.hand_fits(i, p, kind, yaw))
             .unwrap_or_else(|| at(REACH_STEPS))
     }
 
