@@ -452,6 +452,11 @@ pub fn command(config: &ProactConfig, args: Args) -> std::process::ExitCode {
                     .map(|(p, n)| format!("{p} ×{n}"))
                     .collect();
                 println!("  contacts {}: {}", o.contacts, pairs.join(", "));
+                if o.success {
+                    println!(
+                        "  (not counted as a failure: sim.contacts_fail = false; docs/cell.md)"
+                    );
+                }
             }
             println!(
                 "  simulated {:.1} s in {:.1} s wall ({:.1}x real time)",

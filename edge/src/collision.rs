@@ -205,14 +205,12 @@ pub fn finger_thickness() -> f64 {
 }
 
 /// The hand body's and the fingers' collision shapes from the robot
-/// description, built once.
+/// description, built once: the hand's own shapes (its body narrows
+/// towards the fingers), each finger as the convex hull of its shapes (a
+/// few millimetres more than its notch, one test instead of four).
 fn hand_shapes() -> &'static [PartShape] {
     static S: OnceLock<Vec<PartShape>> = OnceLock::new();
-    S.get_or_init(|| {
-        proact_model::robot::collide::shapes(arm::robot(), |r| {
-            matches!(r, Role::Hand | Role::Finger)
-        })
-    })
+    S.get_or_init(|| proact_model::robot::collide::hand(arm::robot()))
 }
 
 /// What of the hand the checks see.
@@ -509,11 +507,34 @@ impl Scene {
         }
         // The hand body and the fingers, `hand.opening()` apart, as the
         // robot description has them.
+        self.push_hand(&mut parts, &frames[DOF - 1], &tcp, hand);
+        if let Some(h) = held {
+            parts.push((
+                "the held object",
+                pose(&(tcp * h.in_tcp)),
+                SharedShape::new(cuboid(h.half)),
+            ));
+        }
+        self.hit(&parts)
+    }
+
+    /// The hand body and fingers (or the plates of
+    /// [`HandModel::FingersOnly`]), `hand.opening()` apart, with link 7 at
+    /// `link7` and the TCP at `tcp`.
+    fn push_hand(
+        &self,
+        parts: &mut Vec<(&'static str, Pose, SharedShape)>,
+        link7: &Isometry3<f64>,
+        tcp: &Isometry3<f64>,
+        hand: Hand,
+    ) {
         match self.hand_model {
             HandModel::Described => {
                 let robot = arm::robot();
+                // The hand's parts are fixed to link 7 (the description
+                // says so): only that anchor counts.
                 let mut anchors = [Isometry3::identity(); DOF + 1];
-                anchors[1..].copy_from_slice(&frames[..DOF]);
+                anchors[DOF] = *link7;
                 for hs in hand_shapes() {
                     let at =
                         robot.part_pose(&robot.parts[hs.part], &anchors, hand.opening()) * hs.local;
@@ -538,17 +559,30 @@ impl Scene {
                 ));
             }
         }
-        if let Some(h) = held {
-            parts.push((
-                "the held object",
-                pose(&(tcp * h.in_tcp)),
-                SharedShape::new(cuboid(h.half)),
-            ));
-        }
+    }
+
+    /// What the hand at TCP pose `tcp` (with `hand`'s opening; no held
+    /// object) touches, if anything: a grasp pose's first test, before any
+    /// motion to it is planned.
+    pub fn hand_hit(&self, tcp: &Isometry3<f64>, hand: Hand) -> Option<String> {
+        static LINK7_IN_TCP: OnceLock<Isometry3<f64>> = OnceLock::new();
+        let l7 = LINK7_IN_TCP.get_or_init(|| {
+            let r = arm::robot();
+            r.tcp(&r.ready).inverse() * r.link_frames(&r.ready)[DOF - 1]
+        });
+        let mut parts = Vec::with_capacity(8);
+        self.push_hand(&mut parts, &(tcp * l7), tcp, Hand::Open(hand.opening()));
+        self.hit(&parts)
+            .map(|(part, k)| format!("{part} would hit {}", self.obstacles[k].what))
+    }
+
+    /// The first of `parts` that touches something, and the index of what
+    /// it touches.
+    fn hit(&self, parts: &[(&'static str, Pose, SharedShape)]) -> Option<(&'static str, usize)> {
         let margin = self.link_margin as f32;
-        for (name, p, shape) in &parts {
+        for &(name, ref p, ref shape) in parts {
             let is_link = name.starts_with("link");
-            let is_held = *name == "the held object";
+            let is_held = name == "the held object";
             let part_box = shape.compute_aabb(p);
             for (k, ob) in self.obstacles.iter().enumerate() {
                 // The links against an object: its hull, the margin kept

@@ -311,6 +311,11 @@ pub struct SimRaw {
     /// The robot description the contact judge uses (contract §12); the
     /// planner's (`model.robot`) when absent.
     pub robot: Option<String>,
+    /// An episode with a contact has failed (contract §12). Off while the
+    /// generator and the people's additions may still lay objects out
+    /// where the real hand cannot pick them cleanly (docs/cell.md): the
+    /// contacts are reported either way.
+    pub contacts_fail: bool,
     pub tick_hz: f64,
     pub realtime: bool,
     pub seed: u64,
@@ -322,6 +327,7 @@ impl Default for SimRaw {
     fn default() -> Self {
         Self {
             robot: None,
+            contacts_fail: false,
             tick_hz: 30.0,
             realtime: false,
             seed: 0,

@@ -14,12 +14,13 @@
 //! fingers, the end of the body over the wall rising above its rim.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use parry3d::bounding_volume::BoundingVolume as _;
 use parry3d::query;
 use parry3d::shape::SharedShape;
 
 use crate::objects::{ObjectKind, Shape};
 use crate::robot::collide::{self, PartShape};
-use crate::robot::{DOF, Robot, Role};
+use crate::robot::{DOF, Robot};
 
 /// How far below an object's top the TCP (the middle of the finger pads)
 /// goes, metres, never below its centre: the usual grasp, then shallower
@@ -149,14 +150,37 @@ pub fn fits_in_container(
     size: [f64; 3],
     wall: f64,
 ) -> bool {
-    let shapes = collide::shapes(robot, |r| matches!(r, Role::Hand | Role::Finger));
-    let boxes: Vec<(parry3d::math::Pose, SharedShape)> = container_boxes(center, size, wall)
+    fits_with(robot, kind, pose, (center, size, wall), &TILTS)
+}
+
+/// [`fits_in_container`] trying only `tilts`.
+fn fits_with(
+    robot: &Robot,
+    kind: &ObjectKind,
+    pose: &Isometry3<f64>,
+    (center, size, wall): ([f64; 2], [f64; 3], f64),
+    tilts: &[f64],
+) -> bool {
+    static PROCESS: std::sync::OnceLock<Vec<PartShape>> = std::sync::OnceLock::new();
+    let own;
+    let shapes: &[PartShape] = if std::ptr::eq(robot, crate::arm::robot()) {
+        PROCESS.get_or_init(|| collide::hand(robot))
+    } else {
+        own = collide::hand(robot);
+        &own
+    };
+    // Boxes of the container, with their bounds for a first test.
+    let boxes: Vec<(
+        parry3d::math::Pose,
+        SharedShape,
+        parry3d::bounding_volume::Aabb,
+    )> = container_boxes(center, size, wall)
         .iter()
         .map(|(p, h)| {
-            (
-                collide::pose(p),
-                SharedShape::cuboid(h[0] as f32, h[1] as f32, h[2] as f32),
-            )
+            let pose = collide::pose(p);
+            let shape = SharedShape::cuboid(h[0] as f32, h[1] as f32, h[2] as f32);
+            let aabb = shape.compute_aabb(&pose);
+            (pose, shape, aabb)
         })
         .collect();
     let (_, _, heading) = pose.rotation.euler_angles();
@@ -168,19 +192,19 @@ pub fn fits_in_container(
             .map(|k| 2.0 * half[k] * (pose.rotation * Vector3::ith(k, 1.0)).dot(&across).abs())
             .sum();
         let opening = (extent + 2.0 * PRESHAPE_MARGIN).min(robot.max_opening());
-        for tilt in TILTS {
+        for &tilt in tilts {
             for z in heights(c.z, half[2]) {
                 let tcp = tcp_frame(Vector3::new(c.x, c.y, z), yaw, tilt);
-                let clear = hand_at(robot, &shapes, &tcp, opening)
-                    .iter()
-                    .all(|(at, s)| {
-                        let p = collide::pose(at);
-                        boxes.iter().all(|(bp, b)| {
-                            !query::intersection_test(&p, s.as_ref(), bp, b.as_ref())
+                let clear = hand_at(robot, shapes, &tcp, opening).iter().all(|(at, s)| {
+                    let p = collide::pose(at);
+                    let aabb = s.compute_aabb(&p);
+                    boxes.iter().all(|(bp, b, bb)| {
+                        !aabb.intersects(bb)
+                            || !query::intersection_test(&p, s.as_ref(), bp, b.as_ref())
                                 .map(|r| r.intersecting)
                                 .unwrap_or(false)
-                        })
-                    });
+                    })
+                });
                 if clear {
                     return true;
                 }
@@ -188,4 +212,61 @@ pub fn fits_in_container(
         }
     }
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::object;
+
+    const BASKET: ([f64; 2], [f64; 3], f64) = ([0.5, 0.0], [0.26, 0.22, 0.10], 0.008);
+
+    /// The kind standing on the basket's floor at `(dx, dy)` from its
+    /// centre, heading `yaw`.
+    fn at(kind: &ObjectKind, dx: f64, dy: f64, yaw: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(0.5 + dx, dy, BASKET.2 + kind.size()[2] / 2.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        )
+    }
+
+    fn fits(name: &str, dx: f64, dy: f64, yaw: f64, tilts: &[f64]) -> bool {
+        let k = object(name).expect("kind");
+        fits_with(Robot::fr3(), k, &at(k, dx, dy, yaw), BASKET, tilts)
+    }
+
+    #[test]
+    fn what_a_franka_hand_picks_in_a_basket() {
+        let level = [0.0];
+        // Straight down, a cube fits only near the centre line along the
+        // basket's length: the 20.4 cm body inside the 24.4 × 20.4 cm floor.
+        assert!(fits("cube", 0.0, 0.0, 0.0, &level));
+        assert!(fits("cube", 0.015, 0.0, 0.0, &level));
+        assert!(!fits("cube", 0.04, 0.0, 0.0, &level));
+        // A corner slot (5.7 cm and 5.5 cm from the walls): tilted only.
+        assert!(!fits("cube", 0.065, 0.047, 0.0, &level));
+        assert!(fits("cube", 0.065, 0.047, 0.0, &TILTS));
+        assert!(fits("tennis_ball", 0.06, 0.04, 0.0, &TILTS));
+        // 6.5 cm from a wall (the case): tilted.
+        assert!(fits("cube", 0.057, 0.0, 0.0, &TILTS));
+        // Touching a wall: nothing gets down beside it.
+        assert!(!fits("cube", 0.122 - 0.025, 0.0, 0.0, &TILTS));
+        // A banana along the long wall, 5.5 cm off it: tilted, grasped high.
+        assert!(!fits("banana", 0.0, 0.047, 0.0, &level));
+        assert!(fits("banana", 0.0, 0.047, 0.0, &TILTS));
+    }
+
+    #[test]
+    fn grasp_heights_stay_above_the_centre_and_each_is_tried_once() {
+        let near = |a: Vec<f64>, b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12)
+        };
+        assert!(near(heights(0.033, 0.025), &[0.033, 0.040, 0.048, 0.053]));
+        // A low object: the deeper grasps would go below its centre.
+        assert!(
+            near(heights(0.01, 0.01), &[0.01, 0.015]),
+            "{:?}",
+            heights(0.01, 0.01)
+        );
+    }
 }

@@ -331,6 +331,19 @@ impl Planner {
             if twin_hit {
                 continue;
             }
+            // The hand at the grasp itself first: where its body or fingers
+            // touch a wall or a neighbour there, no way down to it does.
+            let opening = preshape.map_or(Hand::open(), Hand::Open);
+            if let Some(hit) = scene.hand_hit(&aim.frame(at), opening) {
+                keep_telling(
+                    &mut first_error,
+                    MotionError::Collision {
+                        what: format!("down to {}", pick.name),
+                        hit,
+                    },
+                );
+                continue;
+            }
             'overs: for over in overs {
                 for backwards in [false, true] {
                     let way = Way {

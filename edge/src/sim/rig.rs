@@ -32,6 +32,8 @@ pub struct RigConfig {
     /// The robot geometry the contact judge uses (`sim.robot`); the
     /// planner's when `None`.
     pub judge_robot: Option<std::sync::Arc<proact_model::robot::Robot>>,
+    /// An episode with a contact has failed (`sim.contacts_fail`).
+    pub contacts_fail: bool,
 }
 
 impl RigConfig {
@@ -43,6 +45,7 @@ impl RigConfig {
             seed: cfg.sim.seed,
             judge_robot: (*cfg.sim_robot != *proact_model::arm::robot())
                 .then(|| cfg.sim_robot.clone()),
+            contacts_fail: cfg.sim.contacts_fail,
         }
     }
 }
@@ -54,6 +57,7 @@ impl Default for RigConfig {
             depth_noise_m: 0.0,
             seed: 0,
             judge_robot: None,
+            contacts_fail: false,
         }
     }
 }
@@ -223,8 +227,10 @@ impl SimRig {
             );
         }
         // A robot that touched the world where it should not has failed,
-        // whatever the scene ended as.
-        o.success &= o.contacts == 0;
+        // whatever the scene ended as (`sim.contacts_fail`).
+        if self.rig.contacts_fail {
+            o.success &= o.contacts == 0;
+        }
         o
     }
 

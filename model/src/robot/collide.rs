@@ -91,3 +91,39 @@ pub fn shapes(robot: &Robot, which: impl Fn(Role) -> bool) -> Vec<PartShape> {
     }
     out
 }
+
+/// One convex hull per part whose role `which` accepts, of all its
+/// shapes (in the part's frame): coarser than [`shapes`] where a part is
+/// not convex — never smaller — and one test instead of several.
+pub fn hulls(robot: &Robot, which: impl Fn(Role) -> bool) -> Vec<PartShape> {
+    let mut out = Vec::new();
+    for (k, p) in robot.parts.iter().enumerate() {
+        if !which(p.role) {
+            continue;
+        }
+        let points: Vec<Vector> = p
+            .shapes
+            .iter()
+            .flat_map(|(local, s)| s.corners().into_iter().map(move |c| local * c))
+            .map(|c| Vector::new(c.x as f32, c.y as f32, c.z as f32))
+            .collect();
+        if let Some(shape) = SharedShape::convex_hull(&points) {
+            out.push(PartShape {
+                part: k,
+                role: p.role,
+                local: Isometry3::identity(),
+                shape,
+            });
+        }
+    }
+    out
+}
+
+/// The hand as the planner checks it: the hand body's own shapes (it
+/// narrows towards the fingers) and each finger as the convex hull of its
+/// shapes (a few millimetres more than its notch).
+pub fn hand(robot: &Robot) -> Vec<PartShape> {
+    let mut v = shapes(robot, |r| r == Role::Hand);
+    v.extend(hulls(robot, |r| r == Role::Finger));
+    v
+}
