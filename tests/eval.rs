@@ -126,6 +126,33 @@ fn scenarios_of(r: &Value) -> Vec<(String, Value)> {
 }
 
 #[test]
+fn with_the_described_hand_the_seven_scenarios_succeed_touching_nothing() {
+    // The planner checking the robot description's hand body and fingers
+    // (Franka's), tilting away from basket walls where it must; the
+    // simulator's contact judge with the same hand sees no contact, and
+    // counts contacts as failures.
+    let dir = scenarios();
+    let dir = dir.to_str().expect("utf-8 path");
+    let (v, _) = eval(&[
+        "--scenarios",
+        dir,
+        "--trials",
+        "1",
+        "--set",
+        "motion.hand=described",
+        "--set",
+        "motion.hand_fallback=false",
+        "--set",
+        "sim.contacts_fail=true",
+    ]);
+    for (name, s) in &scenarios_of(&v) {
+        assert_eq!(s["success_rate"], 100.0, "{name}: {s}");
+        assert_eq!(s["efficiency"], 100.0, "{name}: {s}");
+        assert_eq!(s["contacts"], 0.0, "{name}: {}", s["contact_pairs"]);
+    }
+}
+
+#[test]
 fn the_seven_scenarios_succeed_at_full_efficiency_at_both_levels() {
     let dir = scenarios();
     let dir = dir.to_str().expect("utf-8 path");

@@ -213,16 +213,20 @@ fn hand_shapes() -> &'static [PartShape] {
     S.get_or_init(|| proact_model::robot::collide::hand(arm::robot()))
 }
 
-/// What of the hand the checks see.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What of the hand the checks see (`motion.hand`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 pub enum HandModel {
-    /// The body and both fingers as the robot description has them.
-    #[default]
+    /// The body and both fingers as the robot description has them
+    /// (`"described"`).
+    #[serde(rename = "described")]
     Described,
     /// The fingers only, as one thin plate either side 4.4 cm up from the
-    /// TCP, and no hand body: the fallback of `motion.hand_fallback` where
-    /// no way clears the described hand (a layout no real hand picks
-    /// cleanly; the simulator's contact judge sees what it touches).
+    /// TCP, and no hand body (`"fingers"`): the default while generated
+    /// layouts and people's additions may put objects where the real hand
+    /// cannot pick them cleanly, and the fallback of `motion.hand_fallback`;
+    /// the simulator's contact judge reports what the hand touches.
+    #[default]
+    #[serde(rename = "fingers")]
     FingersOnly,
 }
 

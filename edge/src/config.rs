@@ -405,6 +405,9 @@ pub struct MotionRaw {
     /// Where no way clears the described hand body, plan with the
     /// fingers alone instead of refusing (`MotionParams::hand_fallback`).
     pub hand_fallback: bool,
+    /// What of the hand the motion planner checks: `"fingers"` (default)
+    /// or `"described"` (the robot description's body and fingers).
+    pub hand: crate::collision::HandModel,
 }
 
 impl Default for MotionRaw {
@@ -415,6 +418,7 @@ impl Default for MotionRaw {
             pose_tolerance_m: d.pose_tolerance,
             link_margin_m: d.link_margin,
             hand_fallback: d.hand_fallback,
+            hand: d.hand,
         }
     }
 }
@@ -427,6 +431,7 @@ impl MotionRaw {
             pose_tolerance: self.pose_tolerance_m,
             link_margin: self.link_margin_m,
             hand_fallback: self.hand_fallback,
+            hand: self.hand,
             ..Default::default()
         }
     }

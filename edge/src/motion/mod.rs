@@ -65,6 +65,8 @@ pub struct MotionParams {
     /// than refuse: a transitional mode for layouts no real hand picks
     /// cleanly (the simulator's contact judge reports what it touches).
     pub hand_fallback: bool,
+    /// What of the hand the checks see.
+    pub hand: crate::collision::HandModel,
 }
 
 impl Default for MotionParams {
@@ -78,6 +80,7 @@ impl Default for MotionParams {
             link_margin: crate::collision::LINK_MARGIN,
             camera_eye: None,
             hand_fallback: true,
+            hand: crate::collision::HandModel::default(),
         }
     }
 }

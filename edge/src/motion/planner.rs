@@ -120,7 +120,7 @@ impl Planner {
         Self {
             params,
             object_slack: 0.0,
-            hand: HandModel::Described,
+            hand: params.hand,
         }
     }
 

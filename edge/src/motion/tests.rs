@@ -845,3 +845,75 @@ fn a_path_through_a_basket_wall_is_rejected() {
             .is_ok()
     );
 }
+
+/// `motion` played on `w` (the true world) at 100 Hz, gripper commands
+/// and all, the contact judge watching every sample.
+fn play_judged(w: &mut proact_sim::world::World, motion: &Motion) {
+    for seg in &motion.segments {
+        match seg {
+            Segment::Move(path) => {
+                let n = (path.duration() * 100.0).ceil().max(1.0) as usize;
+                for k in 0..=n {
+                    let (q, _) = path.at(path.duration() * k as f64 / n as f64);
+                    w.set_joints(q);
+                    w.judge_contacts();
+                }
+            }
+            Segment::Grip(Grip::Close) => {
+                w.close_gripper();
+            }
+            Segment::Grip(Grip::Open) => {
+                w.open_gripper();
+            }
+            Segment::Grip(Grip::Preshape { mm }) => {
+                w.open_gripper_to(f64::from(*mm) / 1e3);
+            }
+        }
+        w.judge_contacts();
+    }
+}
+
+#[test]
+fn a_cube_6_5_cm_from_a_basket_wall_is_picked_tilted_with_no_contact() {
+    // The Franka Hand's body is 20.4 cm long and its lowest part 3.74 cm
+    // above the TCP: grasping a 5 cm cube off a 10 cm basket's floor, a
+    // level hand's body is below the rim and reaches past the wall 6.5 cm
+    // from the cube, at every yaw. A tilted approach lifts that end over
+    // the wall.
+    let (mut w, _) = s1();
+    w.objects.truncate(1);
+    let c = w.containers[0].clone();
+    let face = c.center[0] + c.size[0] / 2.0 - c.kind.wall;
+    let cube = proact_model::objects::object("cube").expect("cube");
+    let o = &mut w.objects[0];
+    o.kind = cube;
+    o.at = proact_sim::world::Where::In(0);
+    o.pose = Isometry3::translation(face - 0.065, c.center[1], c.kind.wall + 0.025);
+    let uid = o.uid;
+    let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
+    let id = state.objects[0].id;
+    let strict = Planner::new(MotionParams {
+        hand: crate::collision::HandModel::Described,
+        hand_fallback: false,
+        ..MotionParams::default()
+    });
+    let motion = strict.pick(&w.q, &state, id).expect("picked");
+    // The hand at the grasp leans out of the horizontal.
+    let close = motion
+        .segments
+        .iter()
+        .position(|s| matches!(s, Segment::Grip(Grip::Close)))
+        .expect("a grasp");
+    let Segment::Move(down) = &motion.segments[close - 1] else {
+        panic!("a descent before the grasp")
+    };
+    let at_grasp = down.at(down.duration()).0;
+    assert!(
+        Aim::of(&at_grasp).tilt.abs() > 0.1,
+        "{:?}",
+        Aim::of(&at_grasp)
+    );
+    play_judged(&mut w, &motion);
+    assert_eq!(w.held(), Some(uid));
+    assert_eq!(w.contacts().contacts, 0, "{:?}", w.contacts());
+}

@@ -785,3 +785,53 @@ fn an_object_taken_from_the_hand_during_the_lift_is_not_carried_on_to_its_place(
     });
     assert!(failed, "{kinds:?}");
 }
+
+/// A robot whose hand body is `across` metres thick across the fingers
+/// (the shipped FR3's is 6.3 cm): what a judge with another hand sees.
+fn fr3_with_hand_across(across: f64) -> proact_model::robot::Robot {
+    let mut r = proact_model::robot::Robot::fr3().clone();
+    for p in r.parts.iter_mut().filter(|p| p.name == "hand") {
+        for (_, s) in &mut p.shapes {
+            if let proact_model::robot::Shape::Cuboid { half } = s {
+                half.x = across / 2.0;
+            }
+        }
+    }
+    r
+}
+
+#[test]
+fn the_contact_judge_fails_an_episode_whose_hand_touches_a_basket() {
+    // S6: the planner's own hand (the shipped FR3) picks the cube out of the
+    // red basket with no contact. Judged with a hand 30 cm across, the same
+    // motions drive it into the basket's walls: contacts are counted, and
+    // with sim.contacts_fail the episode has failed.
+    let s6 = scenario("S6");
+    let mut cfg = config(MonitorMode::Continuous);
+    cfg.motion.hand = proact_edge::collision::HandModel::Described;
+    let clean = rig(cfg.clone(), &s6).run(&mut Instant::default());
+    assert!(clean.success, "{clean:?}");
+    assert_eq!(clean.contacts, 0, "{:?}", clean.contact_pairs);
+    let judged = |fail: bool| {
+        let rc = RigConfig {
+            judge_robot: Some(std::sync::Arc::new(fr3_with_hand_across(0.30))),
+            contacts_fail: fail,
+            ..RigConfig::default()
+        };
+        SimRig::new(cfg.clone(), rc, &s6, SimRig::perfect_detector(0)).run(&mut Instant::default())
+    };
+    let reported = judged(false);
+    assert!(reported.contacts > 0, "{reported:?}");
+    assert!(
+        reported
+            .contact_pairs
+            .keys()
+            .any(|p| p.starts_with("hand/")),
+        "{:?}",
+        reported.contact_pairs
+    );
+    assert!(reported.success, "contacts reported, not failing");
+    let failed = judged(true);
+    assert_eq!(failed.contacts, reported.contacts);
+    assert!(!failed.success, "a contact fails the episode");
+}
