@@ -28,6 +28,16 @@ fn a_stop_decelerates_within_the_limit() {
     assert!(end[0] < q1[0], "stops before the end");
 }
 
+
+/// Makes this test process's arm the Panda: for regression data recorded
+/// on the Panda description (its joint angles are outside the FR3's
+/// limits, or at the Panda's). One process per test (`cargo nextest`,
+/// `scripts/test.sh`) lets a test choose its arm.
+fn on_the_panda() {
+    arm::select(proact_model::robot::Robot::panda().clone())
+        .expect("a test choosing its arm runs in a process of its own (cargo nextest)");
+}
+
 /// S1's initial world and its true state.
 /// S1's world and its true state (shared with `placement`'s tests).
 pub(super) fn s1() -> (proact_sim::world::World, EnvState) {
@@ -297,7 +307,8 @@ fn a_place_from_a_pick_stopped_right_after_the_grasp_lifts_the_object_off_the_ta
     // stopped the pick of a baseball 25 cm in front of the base as the
     // fingers closed; the ball still stood on the table in the hand and
     // the place's straight rise was refused ("the held object would hit
-    // the table") four times.
+    // the table") four times. Recorded on the Panda.
+    on_the_panda();
     let state: EnvState = serde_json::from_str(
         r#"{"v":1,"robot":"r1","seq":184,"stamp_ms":12133,"objects":[{"id":1,"label":"mug","pose":{"p":[0.5866110184836066,-0.4630156388950267,0.0480000501102866],"q":[-0.0002913128208538383,-0.00023384019811321596,-0.5365725707219595,0.8438540968700872]},"location":"red_basket","confidence":0.9210864},{"id":2,"label":"baseball","pose":{"p":[0.25304747542462863,-0.026046378561671253,0.0482195659294577],"q":[-0.07928715740616346,-0.15462105896947106,0.019697502180148093,0.9845902107991277]},"location":"gripper","confidence":0.91935354},{"id":3,"label":"sugar_box","pose":{"p":[0.4079618895754017,-0.09608324375797603,0.08745979500004723],"q":[-0.0009727595608577777,-0.0006382509886798845,-0.8387609950286725,0.5444985212037076]},"location":"table","confidence":0.9210807},{"id":5,"label":"mustard_bottle","pose":{"p":[0.6449851258281402,-0.16701752942358095,0.09497455118044547],"q":[0.00048378340324829294,0.00006506930296753738,0.9401276392460075,-0.34082221706533855]},"location":"table","confidence":0.92268264}],"containers":[{"id":"red_basket","label":"basket","min":[0.41050000000000003,-0.56,0.0],"max":[0.6575,-0.366,0.087]},{"id":"white_basket","label":"basket","min":[0.21750000000000003,0.308,0.0],"max":[0.4545,0.546,0.09]}],"gripper":{"holding":2}}"#,
     )
@@ -694,7 +705,9 @@ fn a_box_lifted_low_far_out_rises_as_high_as_it_can_before_crossing_a_wall() {
     // joint 7 at its limit: the lift ended at 0.2 m, the box's bottom
     // below the rim. The line up to transit height could not be
     // followed, and the travel into the basket, starting down there,
-    // swept the box through the wall on every try.
+    // swept the box through the wall on every try. Recorded on the Panda
+    // (its joint 7 limit).
+    on_the_panda();
     let (_, mut state) = beside_a_basket(
         [0.441, 0.388],
         [0.227, 0.212, 0.096],
