@@ -192,18 +192,6 @@ impl Hand<'_> {
     }
 }
 
-/// How far a finger reaches beyond the inner face it closes with, across
-/// the opening, metres (from the robot description): what a 2-D finger
-/// footprint adds to half the opening.
-pub fn finger_thickness() -> f64 {
-    static T: OnceLock<f64> = OnceLock::new();
-    *T.get_or_init(|| {
-        let r = arm::robot();
-        let (_, hi) = r.bounds_in_tcp(|role| role == Role::Finger, r.max_opening());
-        hi[1] - r.finger_max
-    })
-}
-
 /// The hand body's and the fingers' collision shapes from the robot
 /// description, built once: the hand's own shapes (its body narrows
 /// towards the fingers), each finger as the convex hull of its shapes (a
@@ -230,8 +218,10 @@ pub enum HandModel {
     FingersOnly,
 }
 
-/// How thick a finger is in the [`HandModel::FingersOnly`] plates, metres.
-const PLATE_THICKNESS: f64 = 0.005;
+/// How thick a finger is in the [`HandModel::FingersOnly`] plates, metres
+/// (and in the 2-D finger footprints release spots are ranked by; the
+/// motion planned to the best spots checks the hand the planner checks).
+pub const PLATE_THICKNESS: f64 = 0.005;
 
 /// The obstacles of one planning problem.
 #[derive(Debug, Clone, Default)]

@@ -11,7 +11,7 @@ use proact_protocol::{EnvState, ObjectId};
 use super::MotionError;
 use super::planner::{Aim, PRESHAPE_MARGIN, Planner, down, half_height, max_step};
 use super::trajectory::{Grip, JointPath, MAX_JOINT_STEP, Motion, Segment};
-use crate::collision::{Hand, Held, Scene};
+use crate::collision::{Hand, HandModel, Held, Scene};
 
 /// How far the "over" point above an object is lowered at a time when the
 /// hand cannot point down there at transit height (far out, a tall load),
@@ -182,7 +182,14 @@ impl Planner {
                 break;
             }
             let mut tried = f64::NAN;
-            for depth in GRASP_DEPTHS {
+            // The shallower grasps are for the hand body: its lowest part
+            // over a wall's rim, a tilted approach's lower finger over the
+            // floor. Checking the fingers alone, the usual two.
+            let depths = match self.hand {
+                HandModel::Described => &GRASP_DEPTHS[..],
+                HandModel::FingersOnly => &GRASP_DEPTHS[..2],
+            };
+            for &depth in depths {
                 // Fingertips `depth` below the top (not below the centre).
                 let grasp = Vector3::new(c.x, c.y, (c.z + h - depth).max(c.z));
                 if grasp.z == tried {
@@ -289,8 +296,15 @@ impl Planner {
             .flat_map(|(y, w)| shifts(y).into_iter().map(move |s| (y, w, s)))
             .collect();
         // Straight down first; tilted only where no level way is free.
-        let ways: Vec<(f64, Option<f64>, f64, f64)> = proact_model::grasp::TILTS
-            .into_iter()
+        // Tilting lifts the hand body over a wall: checking the fingers
+        // alone, straight down only.
+        let tilts = match self.hand {
+            HandModel::Described => &proact_model::grasp::TILTS[..],
+            HandModel::FingersOnly => &proact_model::grasp::TILTS[..1],
+        };
+        let ways: Vec<(f64, Option<f64>, f64, f64)> = tilts
+            .iter()
+            .copied()
             .flat_map(|t| level.iter().map(move |&(y, w, s)| (y, w, s, t)))
             .collect();
         let mut finger_hits: Vec<FingerHit> = Vec::new();

@@ -112,7 +112,7 @@ pub struct Planner {
     /// ([`Planner::tolerant`]); 0 for every first try.
     object_slack: f64,
     /// What of the hand its checks see.
-    hand: HandModel,
+    pub(super) hand: HandModel,
 }
 
 impl Planner {

@@ -28,7 +28,6 @@ fn a_stop_decelerates_within_the_limit() {
     assert!(end[0] < q1[0], "stops before the end");
 }
 
-
 /// Makes this test process's arm the Panda: for regression data recorded
 /// on the Panda description (its joint angles are outside the FR3's
 /// limits, or at the Panda's). One process per test (`cargo nextest`,

@@ -14,7 +14,7 @@ use nalgebra::{Vector2, Vector3};
 use proact_protocol::{Container, EnvState};
 
 use super::planner::{Planner, half_height};
-use crate::collision::{WALL, extent_along, finger_thickness, half_extents};
+use crate::collision::{PLATE_THICKNESS, WALL, extent_along, half_extents};
 use reach::Reach;
 use view::HIDDEN_STEP;
 
@@ -197,7 +197,7 @@ impl Item {
         Rect::along(
             self.foot.c,
             u,
-            [FINGER_HALF_WIDTH, opening / 2.0 + finger_thickness()],
+            [FINGER_HALF_WIDTH, opening / 2.0 + PLATE_THICKNESS],
         )
         .grown(self.gap)
     }
