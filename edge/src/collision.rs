@@ -322,7 +322,7 @@ impl Scene {
             lifting_from: None,
             off_table: false,
             link_margin: LINK_MARGIN,
-            hand_model: HandModel::Described,
+            hand_model: HandModel::default(),
         }
     }
 

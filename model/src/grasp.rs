@@ -238,22 +238,29 @@ mod tests {
     #[test]
     fn what_a_franka_hand_picks_in_a_basket() {
         let level = [0.0];
-        // Straight down, a cube fits only near the centre line along the
-        // basket's length: the 20.4 cm body inside the 24.4 × 20.4 cm floor.
-        assert!(fits("cube", 0.0, 0.0, 0.0, &level));
-        assert!(fits("cube", 0.015, 0.0, 0.0, &level));
-        assert!(!fits("cube", 0.04, 0.0, 0.0, &level));
-        // A corner slot (5.7 cm and 5.5 cm from the walls): tilted only.
-        assert!(!fits("cube", 0.065, 0.047, 0.0, &level));
+        // On the basket's centre lines a cube is picked straight down: the
+        // fingers closing across the basket, the 20.4 cm body spans the
+        // 20.4 cm between its long walls.
+        for d in [0.0, 0.04, 0.08] {
+            assert!(fits("cube", d, 0.0, 0.0, &level), "{d}");
+            assert!(fits("cube", 0.0, d, 0.0, &level), "{d}");
+        }
+        // Towards a corner, straight down only 2 cm each way off the
+        // centre; tilted out to 7 cm (the corner slot, 6.5 and 4.7 cm).
+        assert!(fits("cube", 0.02, 0.02, 0.0, &level));
+        assert!(!fits("cube", 0.03, 0.03, 0.0, &level));
         assert!(fits("cube", 0.065, 0.047, 0.0, &TILTS));
-        assert!(fits("tennis_ball", 0.06, 0.04, 0.0, &TILTS));
-        // 6.5 cm from a wall (the case): tilted.
-        assert!(fits("cube", 0.057, 0.0, 0.0, &TILTS));
-        // Touching a wall: nothing gets down beside it.
-        assert!(!fits("cube", 0.122 - 0.025, 0.0, 0.0, &TILTS));
-        // A banana along the long wall, 5.5 cm off it: tilted, grasped high.
-        assert!(!fits("banana", 0.0, 0.047, 0.0, &level));
-        assert!(fits("banana", 0.0, 0.047, 0.0, &TILTS));
+        assert!(fits("cube", 0.07, 0.07, 0.0, &TILTS));
+        assert!(!fits("cube", 0.08, 0.08, 0.0, &TILTS));
+        // A banana lying along the long walls: on the centre line straight
+        // down; 3 to 4 cm off it (6 to 7 cm from the wall) tilted; not
+        // 1 to 2 cm off it, nor 5.5 cm from the wall.
+        assert!(fits("banana", 0.0, 0.0, 0.0, &level));
+        assert!(!fits("banana", 0.0, 0.03, 0.0, &level));
+        assert!(fits("banana", 0.0, 0.03, 0.0, &TILTS));
+        assert!(fits("banana", 0.0, 0.04, 0.0, &TILTS));
+        assert!(!fits("banana", 0.0, 0.015, 0.0, &TILTS));
+        assert!(!fits("banana", 0.0, 0.047, 0.0, &TILTS));
     }
 
     #[test]

@@ -229,8 +229,9 @@ fn search(target: &Isometry3<f64>, seed: &Joints) -> Result<Joints, NoSolution> 
 }
 
 fn clamp(mut q: Joints) -> Joints {
-    for i in 0..DOF {
-        q[i] = q[i].clamp(arm::limits().q_min[i], arm::limits().q_max[i]);
+    let l = arm::limits();
+    for (i, v) in q.iter_mut().enumerate() {
+        *v = v.clamp(l.q_min[i], l.q_max[i]);
     }
     q
 }

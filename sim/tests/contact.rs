@@ -74,17 +74,17 @@ fn fingers_on_the_object_they_grasp_and_hold_are_no_contact() {
         .expect("ball")
         .clone();
     let c = ball.pose.translation.vector;
-    move_to(&mut w, &down([c.x, c.y, 0.25], false));
-    move_to(&mut w, &down([c.x, c.y, c.z], false));
+    move_to(&mut w, &down([c.x, c.y, 0.25], true));
+    move_to(&mut w, &down([c.x, c.y, c.z], true));
     assert_eq!(w.grasp_candidate(), Some(ball.uid));
     assert_eq!(w.close_gripper(), Some(ball.uid));
     w.judge_contacts();
     // Lifted, carried over the table: nothing touched.
-    move_to(&mut w, &down([c.x, c.y, 0.25], false));
-    move_to(&mut w, &down([0.5, 0.0, 0.25], false));
+    move_to(&mut w, &down([c.x, c.y, 0.25], true));
+    move_to(&mut w, &down([0.30, 0.15, 0.25], true));
     assert_eq!(w.contacts().contacts, 0, "{:?}", w.contacts());
-    // Lowered onto the table: the table is what it is put on.
-    move_to(&mut w, &down([0.5, 0.0, c.z + 0.0005], false));
+    // Lowered onto a free spot of the table: the table is what it is put on.
+    move_to(&mut w, &down([0.30, 0.15, c.z + 0.0005], true));
     assert_eq!(w.contacts().contacts, 0, "{:?}", w.contacts());
     // Carried through the white basket's wall: the held ball is part of
     // the robot now.

@@ -130,17 +130,16 @@ impl Follower {
             }
         }
         for (k, q) in self.q.iter().enumerate() {
-            for j in 0..DOF {
-                if q[j] < arm::limits().q_min[j] - POSITION_SLACK
-                    || q[j] > arm::limits().q_max[j] + POSITION_SLACK
-                {
+            let lim = arm::limits();
+            for (j, &qj) in q.iter().enumerate() {
+                if qj < lim.q_min[j] - POSITION_SLACK || qj > lim.q_max[j] + POSITION_SLACK {
                     return Err(format!(
                         "point {k}: joint {} at {:.4} rad is outside [{:.4}, {:.4}] \
                          (joint position limits violation)",
                         j + 1,
-                        q[j],
-                        arm::limits().q_min[j],
-                        arm::limits().q_max[j]
+                        qj,
+                        lim.q_min[j],
+                        lim.q_max[j]
                     ));
                 }
             }

@@ -455,19 +455,22 @@ fn pick_and_place_motions_stay_within_the_joint_limits() {
             let steps = (path.duration() / dt).ceil() as usize;
             let qs: Vec<Joints> = (0..=steps).map(|k| path.at(k as f64 * dt).0).collect();
             for k in 1..qs.len() {
+                let lim = arm::limits();
+                // Joint j indexes the samples and three limit arrays.
+                #[allow(clippy::needless_range_loop)]
                 for j in 0..DOF {
                     // Finite differences at 1 kHz within the scaled
                     // velocity, acceleration and jerk limits.
                     let v = (qs[k][j] - qs[k - 1][j]) / dt;
                     assert!(
-                        v.abs() <= arm::limits().dq_max[j] * scale * 1.001,
+                        v.abs() <= lim.dq_max[j] * scale * 1.001,
                         "{}: joint {j} at {v}",
                         o.label
                     );
                     if k >= 2 {
                         let a = (qs[k][j] - 2.0 * qs[k - 1][j] + qs[k - 2][j]) / (dt * dt);
                         assert!(
-                            a.abs() <= arm::limits().ddq_max[j] * scale * 1.001,
+                            a.abs() <= lim.ddq_max[j] * scale * 1.001,
                             "{}: joint {j} accelerates at {a}",
                             o.label
                         );
@@ -477,7 +480,7 @@ fn pick_and_place_motions_stay_within_the_joint_limits() {
                             - qs[k - 3][j])
                             / (dt * dt * dt);
                         assert!(
-                            jerk.abs() <= arm::limits().dddq_max[j] * scale * 1.001,
+                            jerk.abs() <= lim.dddq_max[j] * scale * 1.001,
                             "{}: joint {j} jerks at {jerk}",
                             o.label
                         );

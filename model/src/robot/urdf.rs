@@ -101,7 +101,7 @@ fn shape(ctx: &Ctx, element: &str, g: &urdf_rs::Geometry) -> Result<Shape, Robot
             }
         }
         urdf_rs::Geometry::Capsule { radius, length } => {
-            if !positive(*radius) || !(length.is_finite() && *length >= 0.0) {
+            if !(positive(*radius) && length.is_finite() && *length >= 0.0) {
                 return Err(bad("capsule radius and length"));
             }
             Shape::Capsule {

@@ -42,17 +42,20 @@ fn assert_within_limits(path: &JointPath, scale: f64, what: &str) {
     assert!(end.dq.iter().all(|v| v.abs() < 1e-9), "{what}: not at rest");
     let mut worst = [0.0f64; 3];
     for k in 0..steps {
+        let lim = arm::limits();
+        // Joint j indexes the samples and three limit arrays.
+        #[allow(clippy::needless_range_loop)]
         for j in 0..DOF {
             let v = (q[k + 1][j] - q[k][j]) / h;
-            worst[0] = worst[0].max(v.abs() / (arm::limits().dq_max[j] * scale));
+            worst[0] = worst[0].max(v.abs() / (lim.dq_max[j] * scale));
             if k >= 1 {
                 let a = (q[k + 1][j] - 2.0 * q[k][j] + q[k - 1][j]) / (h * h);
-                worst[1] = worst[1].max(a.abs() / (arm::limits().ddq_max[j] * scale));
+                worst[1] = worst[1].max(a.abs() / (lim.ddq_max[j] * scale));
             }
             if k >= 2 {
                 let jerk =
                     (q[k + 1][j] - 3.0 * q[k][j] + 3.0 * q[k - 1][j] - q[k - 2][j]) / (h * h * h);
-                worst[2] = worst[2].max(jerk.abs() / (arm::limits().dddq_max[j] * scale));
+                worst[2] = worst[2].max(jerk.abs() / (lim.dddq_max[j] * scale));
             }
         }
     }
@@ -196,21 +199,24 @@ fn assert_within_limits_from(path: &JointPath, stop: &JointPath, t: f64, scale: 
     let steps = (d / h).ceil() as usize + 3;
     let qs: Vec<Joints> = (0..=steps).map(|k| q(k as f64 * h)).collect();
     for k in 2..steps {
+        let lim = arm::limits();
+        // Joint j indexes the samples and three limit arrays.
+        #[allow(clippy::needless_range_loop)]
         for j in 0..DOF {
             let v = (qs[k + 1][j] - qs[k][j]) / h;
             let a = (qs[k + 1][j] - 2.0 * qs[k][j] + qs[k - 1][j]) / (h * h);
             let jerk =
                 (qs[k + 1][j] - 3.0 * qs[k][j] + 3.0 * qs[k - 1][j] - qs[k - 2][j]) / (h * h * h);
             assert!(
-                v.abs() <= arm::limits().dq_max[j] * scale * (1.0 + 1e-3),
+                v.abs() <= lim.dq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {v} rad/s"
             );
             assert!(
-                a.abs() <= arm::limits().ddq_max[j] * scale * (1.0 + 1e-3),
+                a.abs() <= lim.ddq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {a} rad/s²"
             );
             assert!(
-                jerk.abs() <= arm::limits().dddq_max[j] * scale * (1.0 + 1e-3),
+                jerk.abs() <= lim.dddq_max[j] * scale * (1.0 + 1e-3),
                 "{what}: joint {j} at {jerk} rad/s³"
             );
         }
