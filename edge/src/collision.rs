@@ -93,12 +93,7 @@ fn hull(label: &str) -> Option<Arc<ConvexPolyhedron>> {
             proact_model::objects::OBJECTS
                 .iter()
                 .filter_map(|k| {
-                    let points: Vec<Vector> = k
-                        .mesh()
-                        .vertices
-                        .iter()
-                        .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
-                        .collect();
+                    let points = proact_model::robot::collide::points(&k.mesh().vertices);
                     ConvexPolyhedron::from_convex_hull(&points).map(|h| (k.label, Arc::new(h)))
                 })
                 .collect()

@@ -18,11 +18,11 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::Isometry3;
 use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
-use parry3d::math::{Pose, Vector};
+use parry3d::math::Pose;
 use parry3d::query;
 use parry3d::shape::SharedShape;
 use proact_model::objects::ObjectKind;
-use proact_model::robot::collide::{PartShape, pose, shapes};
+use proact_model::robot::collide::{self, PartShape, pose, shapes};
 use proact_model::robot::{Robot, Role};
 
 use crate::world::{Where, World};
@@ -42,13 +42,7 @@ fn hull(kind: &ObjectKind) -> Option<SharedShape> {
     if let Some((_, h)) = hulls.iter().find(|(l, _)| *l == kind.label) {
         return Some(h.clone());
     }
-    let pts: Vec<Vector> = kind
-        .mesh()
-        .vertices
-        .iter()
-        .map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32))
-        .collect();
-    let h = SharedShape::convex_hull(&pts)?;
+    let h = SharedShape::convex_hull(&collide::points(&kind.mesh().vertices))?;
     hulls.push((kind.label, h.clone()));
     Some(h)
 }

@@ -17,6 +17,15 @@ pub fn pose(iso: &Isometry3<f64>) -> Pose {
     )
 }
 
+/// Points as parry's single-precision vectors (a mesh's vertices for its
+/// convex hull).
+pub fn points(points: &[nalgebra::Point3<f64>]) -> Vec<Vector> {
+    points
+        .iter()
+        .map(|p| Vector::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect()
+}
+
 /// The parry shape of `s` and the turn from its frame to the shape's
 /// (parry's cylinder stands along y, URDF's along z). `None` for a convex
 /// hull parry cannot build.
@@ -42,12 +51,8 @@ pub fn shape(s: &Shape) -> Option<(Isometry3<f64>, SharedShape)> {
             SharedShape::capsule_z(*half_height as f32, *radius as f32),
         ),
         Shape::Sphere { radius } => (Isometry3::identity(), SharedShape::ball(*radius as f32)),
-        Shape::Convex { points } => {
-            let pts: Vec<Vector> = points
-                .iter()
-                .map(|p| Vector::new(p.x as f32, p.y as f32, p.z as f32))
-                .collect();
-            (Isometry3::identity(), SharedShape::convex_hull(&pts)?)
+        Shape::Convex { points: p } => {
+            (Isometry3::identity(), SharedShape::convex_hull(&points(p))?)
         }
     })
 }

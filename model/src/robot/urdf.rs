@@ -328,26 +328,25 @@ pub(super) fn build(
         limits.q_min[i] = l.lower;
         limits.q_max[i] = l.upper;
         limits.dq_max[i] = l.velocity;
-        limits.ddq_max[i] = if l.acceleration.is_infinite() {
-            notes.push(format!(
-                "{el}: no acceleration limit; assuming {DEFAULT_ACCELERATION} rad/s²"
-            ));
-            DEFAULT_ACCELERATION
-        } else if positive(l.acceleration) {
-            l.acceleration
-        } else {
-            return Err(ctx.err(&el, "limit acceleration must be positive"));
+        // URDF 1.2's acceleration and jerk: an absent one is assumed (and
+        // noted), a given one must be usable.
+        let mut derived = |value: f64, what: &str, unit: &str, default: f64| {
+            if value.is_infinite() {
+                notes.push(format!("{el}: no {what} limit; assuming {default} {unit}"));
+                Ok(default)
+            } else if positive(value) {
+                Ok(value)
+            } else {
+                Err(ctx.err(&el, format!("limit {what} must be positive")))
+            }
         };
-        limits.dddq_max[i] = if l.jerk.is_infinite() {
-            notes.push(format!(
-                "{el}: no jerk limit; assuming {DEFAULT_JERK} rad/s³"
-            ));
-            DEFAULT_JERK
-        } else if positive(l.jerk) {
-            l.jerk
-        } else {
-            return Err(ctx.err(&el, "limit jerk must be positive"));
-        };
+        limits.ddq_max[i] = derived(
+            l.acceleration,
+            "acceleration",
+            "rad/s²",
+            DEFAULT_ACCELERATION,
+        )?;
+        limits.dddq_max[i] = derived(l.jerk, "jerk", "rad/s³", DEFAULT_JERK)?;
         names[i] = j.name.clone();
         i += 1;
         anchor_of.insert(j.child.link.as_str(), (i, Isometry3::identity()));
