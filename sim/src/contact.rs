@@ -21,6 +21,7 @@ use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
 use parry3d::math::Pose;
 use parry3d::query;
 use parry3d::shape::SharedShape;
+use proact_model::grasp;
 use proact_model::objects::ObjectKind;
 use proact_model::robot::collide::{self, PartShape, pose, shapes};
 use proact_model::robot::{Robot, Role};
@@ -155,49 +156,27 @@ impl Judge {
         let opening = world.gripper_width;
         let grasped = world.grasp_candidate();
         let held = world.held();
-        // The world's parts.
-        let mut parts: Vec<(WorldPart, String, Pose, SharedShape)> = Vec::new();
+        // The world's parts, named by what they belong to.
+        let mut parts: Vec<(WorldPart, &str, Pose, SharedShape)> = Vec::new();
         let (tp, ts) = table();
-        parts.push((WorldPart::Table, "table".into(), tp, ts));
+        parts.push((WorldPart::Table, "table", tp, ts));
         for (i, c) in world.containers.iter().enumerate() {
             if !world.present.get(i).copied().unwrap_or(false) {
                 continue;
             }
-            let (cx, cy) = (c.center[0], c.center[1]);
-            let [sx, sy, sz] = c.size;
-            let w = c.kind.wall;
-            let boxes = [
-                (
-                    WorldPart::Floor(i),
-                    [cx, cy, w / 2.0],
-                    [sx / 2.0, sy / 2.0, w / 2.0],
-                ),
-                (
-                    WorldPart::Wall(i),
-                    [cx - sx / 2.0 + w / 2.0, cy, sz / 2.0],
-                    [w / 2.0, sy / 2.0, sz / 2.0],
-                ),
-                (
-                    WorldPart::Wall(i),
-                    [cx + sx / 2.0 - w / 2.0, cy, sz / 2.0],
-                    [w / 2.0, sy / 2.0, sz / 2.0],
-                ),
-                (
-                    WorldPart::Wall(i),
-                    [cx, cy - sy / 2.0 + w / 2.0, sz / 2.0],
-                    [sx / 2.0, w / 2.0, sz / 2.0],
-                ),
-                (
-                    WorldPart::Wall(i),
-                    [cx, cy + sy / 2.0 - w / 2.0, sz / 2.0],
-                    [sx / 2.0, w / 2.0, sz / 2.0],
-                ),
-            ];
-            for (what, p, h) in boxes {
+            // The floor first, then the four walls.
+            for (k, (at, h)) in grasp::container_boxes(c.center, c.size, c.kind.wall)
+                .iter()
+                .enumerate()
+            {
                 parts.push((
-                    what,
-                    c.id.to_string(),
-                    pose(&Isometry3::translation(p[0], p[1], p[2])),
+                    if k == 0 {
+                        WorldPart::Floor(i)
+                    } else {
+                        WorldPart::Wall(i)
+                    },
+                    c.id.as_str(),
+                    pose(at),
                     SharedShape::cuboid(h[0] as f32, h[1] as f32, h[2] as f32),
                 ));
             }
@@ -206,14 +185,9 @@ impl Judge {
         for o in &world.objects {
             let Some(h) = hull(o.kind) else { continue };
             if o.at == Where::Held {
-                held_shape = Some((o.uid, format!("held/{}", o.kind.label), pose(&o.pose), h));
+                held_shape = Some((o.kind.label, pose(&o.pose), h));
             } else {
-                parts.push((
-                    WorldPart::Object(o.uid),
-                    o.kind.label.to_owned(),
-                    pose(&o.pose),
-                    h,
-                ));
+                parts.push((WorldPart::Object(o.uid), o.kind.label, pose(&o.pose), h));
             }
         }
         let aabbs: Vec<Aabb> = parts.iter().map(|(_, _, p, s)| s.compute_aabb(p)).collect();
@@ -233,9 +207,11 @@ impl Judge {
                 .map_or(WorldPart::Table, WorldPart::Floor)
         });
         let mut out: BTreeMap<String, f64> = BTreeMap::new();
-        let mut record = |name: String, d: f64| {
+        // Named only once deep enough: most pairs that get this far touch
+        // by less.
+        let mut record = |pair: &dyn Fn() -> String, d: f64| {
             if d > PENETRATION_M {
-                let e = out.entry(name).or_insert(0.0);
+                let e = out.entry(pair()).or_insert(0.0);
                 *e = e.max(d);
             }
         };
@@ -256,18 +232,18 @@ impl Judge {
                     continue;
                 }
                 record(
-                    format!("{}/{name}", part.name),
+                    &|| format!("{}/{name}", part.name),
                     depth(&at, &s.shape, p, shape),
                 );
             }
         }
-        if let Some((_, hname, hp, hs)) = &held_shape {
+        if let Some((label, hp, hs)) = &held_shape {
             let aabb = hs.compute_aabb(hp);
             for (k, (what, name, p, shape)) in parts.iter().enumerate() {
                 if Some(*what) == below || !aabb.intersects(&aabbs[k]) {
                     continue;
                 }
-                record(format!("{hname}/{name}"), depth(hp, hs, p, shape));
+                record(&|| format!("held/{label}/{name}"), depth(hp, hs, p, shape));
             }
         }
         out
