@@ -33,7 +33,7 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
     if goal.assign.is_none() {
         return Err(BuiltinError::NoAssignment(goal.text.clone()));
     }
-    let target = |o: &Object| goal.target_for_label(&o.label).cloned();
+    let target = |o: &Object| goal.target_for_object(&o.label, o.category()).cloned();
     let misplaced = |o: &Object| match (target(o), &o.location) {
         (Some(t), Location::Container(c)) => *c != t,
         (Some(_), _) => true,
@@ -51,7 +51,9 @@ pub fn plan(state: &EnvState, goal: &Goal) -> Result<Vec<Action>, BuiltinError> 
         .filter(|o| o.location != Location::Gripper && misplaced(o))
         .collect();
     to_move.sort_by_key(|o| (o.location == Location::Table, o.id));
-    let to_move = motion_order(state, to_move, |o| goal.target_for_label(&o.label));
+    let to_move = motion_order(state, to_move, |o| {
+        goal.target_for_object(&o.label, o.category())
+    });
 
     if let Some(h) = held {
         match target(h) {

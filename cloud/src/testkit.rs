@@ -334,6 +334,7 @@ pub mod fixtures {
                         c => Location::Container(cid(c)),
                     },
                     confidence: 0.95,
+                    category: None,
                 })
                 .collect(),
             containers: vec![

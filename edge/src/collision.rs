@@ -30,7 +30,6 @@ use proact_model::arm::{self, DOF, Joints};
 use proact_model::robot::Role;
 use proact_model::robot::collide::PartShape;
 use proact_protocol::{EnvState, Location, ObjectId};
-use std::collections::HashMap;
 use std::sync::{Arc, OnceLock};
 
 /// Radii of the capsules standing for links 3–7 and the wrist (link 7 to
@@ -85,21 +84,9 @@ struct Obstacle {
 }
 
 /// The convex hull of a library object's CAD mesh, in its own frame, by
-/// label; built once.
+/// label (built once, by the kind).
 fn hull(label: &str) -> Option<Arc<ConvexPolyhedron>> {
-    static HULLS: OnceLock<HashMap<&'static str, Arc<ConvexPolyhedron>>> = OnceLock::new();
-    HULLS
-        .get_or_init(|| {
-            proact_model::objects::OBJECTS
-                .iter()
-                .filter_map(|k| {
-                    let points = proact_model::robot::collide::points(&k.mesh().vertices);
-                    ConvexPolyhedron::from_convex_hull(&points).map(|h| (k.label, Arc::new(h)))
-                })
-                .collect()
-        })
-        .get(label)
-        .cloned()
+    proact_model::objects::object(label)?.hull()
 }
 
 impl Obstacle {
@@ -245,7 +232,7 @@ pub fn half_extents(label: &str) -> [f64; 3] {
 pub fn box_pose(label: &str, pose: &proact_protocol::Pose) -> Isometry3<f64> {
     let iso = crate::isometry(pose);
     let ball = proact_model::objects::object(label)
-        .is_some_and(|k| matches!(k.shape, proact_model::objects::Shape::Sphere { .. }));
+        .is_some_and(|k| k.symmetry == proact_model::objects::Symmetry::Sphere);
     if ball {
         Isometry3::from_parts(iso.translation, nalgebra::UnitQuaternion::identity())
     } else {

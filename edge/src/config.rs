@@ -293,6 +293,9 @@ pub struct ModelRaw {
     pub robot: String,
     /// `package://NAME/…` → `DIR` (relative to the config file).
     pub urdf_packages: std::collections::BTreeMap<String, String>,
+    /// Object library files (relative to the config file) added to the
+    /// built-in one.
+    pub object_libraries: Vec<String>,
 }
 
 impl Default for ModelRaw {
@@ -300,6 +303,7 @@ impl Default for ModelRaw {
         Self {
             robot: "fr3".into(),
             urdf_packages: std::collections::BTreeMap::new(),
+            object_libraries: Vec::new(),
         }
     }
 }
@@ -528,6 +532,17 @@ impl EdgeConfig {
         };
         proact_model::arm::select(planner_robot)
             .map_err(|e| c.fail("model.robot", e.to_string()))?;
+        // The site's object kinds join the process's registry (every
+        // consumer reads them from there).
+        let base = c.doc().base_dir("model.object_libraries");
+        for lib in &model.object_libraries {
+            proact_model::objects::load_library(&base.join(lib)).map_err(|e| {
+                c.fail(
+                    "model.object_libraries",
+                    format!("object libraries that load; {e}"),
+                )
+            })?;
+        }
         ros2.check(&c)?;
         match (edge.driver, edge.camera) {
             (DriverKind::Sim, CameraKind::Sim)

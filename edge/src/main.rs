@@ -433,5 +433,6 @@ fn empty_cell(w: &Workcell) -> proact_sim::scenario::Scenario {
         containers: w.containers.clone(),
         objects: Vec::new(),
         disturbances: Vec::new(),
+        libraries: Vec::new(),
     }
 }

@@ -190,7 +190,7 @@ pub fn relevant(d: &Disturbance, remaining: &[Action], state: &EnvState, goal: &
     match d.kind {
         DisturbanceKind::GoalChanged => true,
         DisturbanceKind::ObjectAdded => match d.object.and_then(|id| state.object(id)) {
-            Some(o) => match goal.target_for_label(&o.label) {
+            Some(o) => match goal.target_for_object(&o.label, o.category()) {
                 Some(target) => o.location.container() != Some(target),
                 None => false,
             },

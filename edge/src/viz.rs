@@ -19,14 +19,14 @@
 use std::sync::Arc;
 
 use foxglove::messages::{
-    Color, CompressedImage, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
-    ImageAnnotations, LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion,
-    SceneEntity, SceneUpdate, SpherePrimitive, TextAnnotation, TextPrimitive, Timestamp, Vector3,
+    Color, CompressedImage, CubePrimitive, FrameTransform, FrameTransforms, ImageAnnotations,
+    LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion, SceneEntity, SceneUpdate,
+    TextAnnotation, TextPrimitive, Timestamp, TriangleListPrimitive, Vector3,
 };
 use foxglove::{Channel, Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
 use nalgebra::Isometry3;
 use proact_model::arm;
-use proact_model::objects::{self, Shape};
+use proact_model::objects;
 use proact_protocol::{EnvState, Event, Plan, PlanReply, PlanRequest, RobotId};
 
 use crate::agent::Agent;
@@ -304,22 +304,25 @@ impl Viz {
             let col = Some(rgba(color[0], color[1], color[2], 1.0));
             let mut e = entity(format!("object/{}", o.id));
             let size = kind.map_or([0.05; 3], |k| k.size());
-            match kind.map(|k| k.shape) {
-                Some(Shape::Sphere { radius }) => e.spheres.push(SpherePrimitive {
+            match kind {
+                // The library's mesh, as the camera sees it.
+                Some(k) => e.triangles.push(TriangleListPrimitive {
                     pose: Some(pose(&iso)),
-                    size: Some(v3(2.0 * radius, 2.0 * radius, 2.0 * radius)),
+                    points: k
+                        .mesh()
+                        .vertices
+                        .iter()
+                        .map(|v| Point3 {
+                            x: v.x,
+                            y: v.y,
+                            z: v.z,
+                        })
+                        .collect(),
                     color: col,
+                    colors: Vec::new(),
+                    indices: k.mesh().triangles.iter().flatten().copied().collect(),
                 }),
-                Some(Shape::Cylinder { .. } | Shape::Mug { .. }) => {
-                    e.cylinders.push(CylinderPrimitive {
-                        pose: Some(pose(&iso)),
-                        size: Some(v3(size[0], size[1], size[2])),
-                        bottom_scale: 1.0,
-                        top_scale: 1.0,
-                        color: col,
-                    });
-                }
-                _ => e.cubes.push(CubePrimitive {
+                None => e.cubes.push(CubePrimitive {
                     pose: Some(pose(&iso)),
                     size: Some(v3(size[0], size[1], size[2])),
                     color: col,

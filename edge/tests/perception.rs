@@ -219,7 +219,7 @@ fn poses_on_rendered_frames_are_within_a_centimetre_and_ten_degrees() {
             );
             worst_p = worst_p.max(dp);
             if let Some(dr) = dr
-                && !truth.kind.symmetric
+                && !truth.kind.symmetric()
             {
                 assert!(
                     dr.to_degrees() <= 10.0,

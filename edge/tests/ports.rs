@@ -278,6 +278,7 @@ fn object(id: u32, label: &str, p: [f64; 3]) -> Object {
         },
         location: Location::Table,
         confidence: 1.0,
+        category: None,
     }
 }
 

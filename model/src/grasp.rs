@@ -18,7 +18,7 @@ use parry3d::bounding_volume::BoundingVolume as _;
 use parry3d::query;
 use parry3d::shape::SharedShape;
 
-use crate::objects::{ObjectKind, Shape};
+use crate::objects::{ObjectKind, Symmetry};
 use crate::robot::collide::{self, PartShape};
 use crate::robot::{DOF, Robot};
 
@@ -76,11 +76,13 @@ pub fn heights(cz: f64, h: f64) -> Vec<f64> {
 /// The finger yaws of a grasp of `kind` at heading `yaw` (its rotation
 /// about the vertical): across its y side (two, half a turn apart), across
 /// its x side too where that fits between fingers `max_opening` apart, and
-/// every 45° for a ball.
+/// every 45° for a shape round in plan (a ball, a can).
 pub fn yaws(kind: &ObjectKind, yaw: f64, max_opening: f64) -> Vec<f64> {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    match kind.shape {
-        Shape::Sphere { .. } => (0..8).map(|k| yaw + f64::from(k) * FRAC_PI_4).collect(),
+    match kind.symmetry {
+        Symmetry::Sphere | Symmetry::Cylinder => {
+            (0..8).map(|k| yaw + f64::from(k) * FRAC_PI_4).collect()
+        }
         _ => {
             let mut v = vec![yaw, yaw + PI];
             if kind.size()[0] <= max_opening - 0.005 {

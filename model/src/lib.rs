@@ -15,10 +15,10 @@
 //!   whether the description's hand fits around an object in a container;
 //! - [`ik`]: damped-least-squares inverse kinematics within the limits;
 //! - [`camera`]: the pinhole RGB-D camera model and its extrinsics;
-//! - [`mesh`]: triangle meshes generated in code (box, sphere, cylinder,
-//!   banana, mug, basket) — the CAD models pose estimation fits;
-//! - [`objects`]: the object and container libraries (sizes, shapes,
-//!   colours, categories);
+//! - [`mesh`]: triangle meshes and the primitives fixtures are drawn with
+//!   (box, sphere, cylinder, basket);
+//! - [`objects`]: the object libraries (kinds from TOML files and meshes:
+//!   the built-in eight and a site's own) and the container kinds;
 //! - [`table`]: the table top the robot stands at;
 //! - [`reach`]: where a top-down hand reaches, at the height objects are
 //!   carried at (what the scenario validator checks);

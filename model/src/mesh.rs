@@ -1,8 +1,9 @@
-//! Triangle meshes generated in code: the objects' shapes for the renderer
-//! and the "CAD library" that model-based pose estimation samples from.
+//! Triangle meshes and the primitives ProAct draws its own fixtures with
+//! (boxes, cylinders, spheres, baskets). Objects' meshes come from library
+//! files ([`crate::objects::library`]).
 //!
-//! Every mesh is in its object frame: x forward, y left, z up, origin at the
-//! centre of the object's bounding box, outward-facing counter-clockwise
+//! A mesh in an object frame: x forward, y left, z up, origin at the centre
+//! of the object's bounding box, outward-facing counter-clockwise
 //! triangles.
 
 use std::f64::consts::{PI, TAU};
@@ -242,66 +243,6 @@ pub fn cylinder(r: f64, h: f64, segments: u32) -> Mesh {
     m
 }
 
-/// A banana: a tube swept along a circular arc in the xy plane, thickest in
-/// the middle and tapering to its ends, `length` along its chord.
-pub fn banana(length: f64, thickness: f64, bend: f64) -> Mesh {
-    let (n_len, n_around) = (24usize, 12usize);
-    // Arc of angle `bend` whose chord is `length`.
-    let radius = length / 2.0 / (bend / 2.0).sin();
-    let mut m = Mesh::new();
-    let mut rings: Vec<Vec<u32>> = Vec::new();
-    let mut centres = Vec::new();
-    for i in 0..=n_len {
-        let t = i as f64 / n_len as f64;
-        let a = -bend / 2.0 + bend * t;
-        // Centre line, sagging towards -y; tangent along +x at the middle.
-        let c = Point3::new(
-            radius * a.sin(),
-            radius * (1.0 - a.cos()) - radius * (1.0 - (bend / 2.0).cos()),
-            0.0,
-        );
-        let tangent = Vector3::new(a.cos(), a.sin(), 0.0);
-        let normal = Vector3::new(-a.sin(), a.cos(), 0.0);
-        let binormal = tangent.cross(&normal);
-        let rr = thickness / 2.0 * (1.0 - (2.0 * t - 1.0).powi(4)).max(0.08);
-        let ring: Vec<u32> = (0..n_around)
-            .map(|j| {
-                let th = TAU * j as f64 / n_around as f64;
-                m.vertex(c + (normal * th.cos() + binormal * th.sin()) * rr)
-            })
-            .collect();
-        rings.push(ring);
-        centres.push(c);
-    }
-    for w in rings.windows(2) {
-        for j in 0..n_around {
-            let k = (j + 1) % n_around;
-            m.quad(w[0][j], w[0][k], w[1][k], w[1][j]);
-        }
-    }
-    let start = m.vertex(centres[0]);
-    let end = m.vertex(centres[n_len]);
-    for j in 0..n_around {
-        let k = (j + 1) % n_around;
-        m.triangles.push([start, rings[0][k], rings[0][j]]);
-        m.triangles.push([end, rings[n_len][j], rings[n_len][k]]);
-    }
-    // Centre the bounding box on the origin.
-    let (lo, hi) = m.bounds();
-    let mid = (lo.coords + hi.coords) / 2.0;
-    m.translated(-mid)
-}
-
-/// A mug: a cylinder with a box handle on +x.
-pub fn mug(r: f64, h: f64) -> Mesh {
-    let mut m = cylinder(r, h, 24);
-    let handle = cuboid([0.025, 0.012, h * 0.6]).translated(Vector3::new(r + 0.010, 0.0, 0.0));
-    m.append(&handle);
-    let (lo, hi) = m.bounds();
-    let mid = (lo.coords + hi.coords) / 2.0;
-    m.translated(-mid)
-}
-
 /// An open basket: a floor and four walls of `wall` thickness, outer size
 /// `size`, origin at the centre of its footprint on the floor's underside
 /// (so a basket at height 0 stands on the table).
@@ -349,20 +290,13 @@ mod tests {
             PI * 0.04f64.powi(2) * 0.08,
             0.01
         ));
-        assert!(banana(0.19, 0.036, 1.2).volume() > 0.0, "outward oriented");
     }
 
     #[test]
     fn bounds_are_centred_and_sized() {
-        let (lo, hi) = banana(0.19, 0.036, 1.2).bounds();
-        assert!(((lo.coords + hi.coords) / 2.0).norm() < 1e-9);
-        assert!(
-            (hi.x - lo.x - 0.19).abs() < 0.01,
-            "chord ≈ length: {}",
-            hi.x - lo.x
-        );
         let (lo, hi) = sphere(0.03, 12).bounds();
         assert!((hi.z - lo.z - 0.06).abs() < 1e-9);
+        assert!(((lo.coords + hi.coords) / 2.0).norm() < 1e-9);
     }
 
     #[test]

@@ -26,10 +26,16 @@ pub enum MeshError {
 /// Reads the mesh at `path`.
 pub fn load(path: &Path) -> Result<Mesh, MeshError> {
     let shown = path.display().to_string();
-    let read = |e: std::io::Error| MeshError::Read {
+    let bytes = std::fs::read(path).map_err(|e| MeshError::Read {
         path: shown.clone(),
         message: e.to_string(),
-    };
+    })?;
+    parse(&bytes, path)
+}
+
+/// Parses `bytes` as the mesh file `path` (its extension names the format).
+pub fn parse(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
+    let shown = path.display().to_string();
     let parse = |message: String| MeshError::Parse {
         path: shown.clone(),
         message,
@@ -40,8 +46,8 @@ pub fn load(path: &Path) -> Result<Mesh, MeshError> {
         .map(str::to_ascii_lowercase);
     let mesh = match ext.as_deref() {
         Some("stl") => {
-            let mut f = std::fs::File::open(path).map_err(read)?;
-            let m = stl_io::read_stl(&mut f).map_err(|e| parse(e.to_string()))?;
+            let m = stl_io::read_stl(&mut std::io::Cursor::new(bytes))
+                .map_err(|e| parse(e.to_string()))?;
             Mesh {
                 vertices: m
                     .vertices
@@ -56,9 +62,8 @@ pub fn load(path: &Path) -> Result<Mesh, MeshError> {
             }
         }
         Some("obj") => {
-            let f = std::fs::File::open(path).map_err(read)?;
             let (models, _) = tobj::load_obj_buf(
-                &mut BufReader::new(f),
+                &mut BufReader::new(bytes),
                 &tobj::GPU_LOAD_OPTIONS,
                 // Materials are not geometry: none are read.
                 |_| Err(tobj::LoadError::OpenFileFailed),
@@ -82,10 +87,7 @@ pub fn load(path: &Path) -> Result<Mesh, MeshError> {
             }
             out
         }
-        Some("ply") => {
-            let f = std::fs::File::open(path).map_err(read)?;
-            ply(&mut BufReader::new(f)).map_err(parse)?
-        }
+        Some("ply") => ply(&mut BufReader::new(bytes)).map_err(parse)?,
         _ => return Err(MeshError::Format { path: shown }),
     };
     let n = mesh.vertices.len();

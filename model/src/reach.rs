@@ -79,7 +79,7 @@ pub fn reachable(x: f64, y: f64, z: f64) -> bool {
 /// [`RULE_YAWS`]: the IK coverage test's and benchmark's grid.
 pub fn grasp_grid(dx: f64, dy: f64) -> Vec<(f64, f64, f64, f64)> {
     use crate::table::{X_RANGE, Y_RANGE};
-    let r = crate::objects::OBJECTS
+    let r = crate::objects::kinds()
         .iter()
         .map(|k| k.footprint_radius())
         .fold(f64::INFINITY, f64::min);

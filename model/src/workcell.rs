@@ -342,6 +342,7 @@ impl Workcell {
     pub fn parse(text: &str, path: &Path) -> Result<Self, FileError> {
         let cx = TomlCtx { file: path, text };
         let raw: RawWorkcell = toml::from_str(text).map_err(|e| cx.toml_error(&e))?;
+        objects::library::load_listed(&cx, &raw.libraries)?;
         let containers = parse_containers(&cx, &raw.container)?;
         if containers.is_empty() {
             return Err(FileError {
@@ -389,6 +390,8 @@ struct RawWorkcell {
     camera: Option<Spanned<RawCamera>>,
     #[serde(default)]
     table: Option<Spanned<RawTable>>,
+    #[serde(default)]
+    libraries: Vec<Spanned<String>>,
     // A scenario file's other keys: accepted, not read here.
     #[serde(default, rename = "description")]
     _description: Option<toml::Value>,

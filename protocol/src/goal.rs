@@ -53,10 +53,21 @@ impl Goal {
     /// label itself, else for its catalog category, else `"*"`. `None`: the
     /// goal does not constrain the object.
     pub fn target_for_label(&self, label: &str) -> Option<&ContainerId> {
+        self.target_for_object(label, None)
+    }
+
+    /// As [`Goal::target_for_label`] for an object whose category is
+    /// known (a site's own kinds are in no catalog: the edge reports their
+    /// category with them); `None` looks the label up in the catalog.
+    pub fn target_for_object(&self, label: &str, category: Option<&str>) -> Option<&ContainerId> {
         let assign = self.assign.as_ref()?;
         assign
             .get(label)
-            .or_else(|| category_of(label).and_then(|c| assign.get(c)))
+            .or_else(|| {
+                category
+                    .or_else(|| category_of(label))
+                    .and_then(|c| assign.get(c))
+            })
             .or_else(|| assign.get(ANY_CATEGORY))
     }
 }
@@ -78,11 +89,11 @@ pub enum Verdict {
 }
 
 impl Goal {
-    /// The verdict on `objects`, each as (label, the container it is in;
-    /// `None` on the table or in the gripper).
+    /// The verdict on `objects`, each as (label, category where known, the
+    /// container it is in; `None` on the table or in the gripper).
     pub fn verdict<'a>(
         &self,
-        objects: impl IntoIterator<Item = (&'a str, Option<&'a ContainerId>)>,
+        objects: impl IntoIterator<Item = (&'a str, Option<&'a str>, Option<&'a ContainerId>)>,
     ) -> Verdict {
         let Some(assign) = &self.assign else {
             return Verdict::CannotJudge;
@@ -91,8 +102,10 @@ impl Goal {
         if assign.is_empty() && objects.peek().is_some() {
             return Verdict::CannotJudge;
         }
-        let met =
-            objects.all(|(label, at)| self.target_for_label(label).is_none_or(|t| at == Some(t)));
+        let met = objects.all(|(label, category, at)| {
+            self.target_for_object(label, category)
+                .is_none_or(|t| at == Some(t))
+        });
         if met {
             Verdict::Reached
         } else {
@@ -133,19 +146,37 @@ mod verdict_tests {
         let red = ContainerId::new("red_basket").expect("id");
         let white = ContainerId::new("white_basket").expect("id");
         let mut goal = Goal::new("Shapes to red.");
-        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        assert_eq!(
+            goal.verdict([("cube", None, Some(&red))]),
+            Verdict::CannotJudge
+        );
         assert_eq!(goal.verdict(std::iter::empty()), Verdict::CannotJudge);
         goal.assign = Some(BTreeMap::new());
-        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::CannotJudge);
+        assert_eq!(
+            goal.verdict([("cube", None, Some(&red))]),
+            Verdict::CannotJudge
+        );
         // Nothing to do, and nothing to judge it on: done.
         assert_eq!(goal.verdict(std::iter::empty()), Verdict::Reached);
         goal.assign = Some(BTreeMap::from([("shape".to_owned(), red.clone())]));
-        assert_eq!(goal.verdict([("cube", Some(&red))]), Verdict::Reached);
-        assert_eq!(goal.verdict([("cube", Some(&white))]), Verdict::NotReached);
-        assert_eq!(goal.verdict([("cube", None)]), Verdict::NotReached);
+        assert_eq!(goal.verdict([("cube", None, Some(&red))]), Verdict::Reached);
+        assert_eq!(
+            goal.verdict([("cube", None, Some(&white))]),
+            Verdict::NotReached
+        );
+        assert_eq!(goal.verdict([("cube", None, None)]), Verdict::NotReached);
+        // A category the edge reports wins over the catalog's.
+        assert_eq!(
+            goal.verdict([("lab_brick", Some("shape"), Some(&red))]),
+            Verdict::Reached
+        );
+        assert_eq!(
+            goal.verdict([("lab_brick", Some("shape"), None)]),
+            Verdict::NotReached
+        );
         // The banana (food) is not constrained by this goal.
         assert_eq!(
-            goal.verdict([("cube", Some(&red)), ("banana", None)]),
+            goal.verdict([("cube", None, Some(&red)), ("banana", None, None)]),
             Verdict::Reached
         );
         assert_eq!(goal.verdict(std::iter::empty()), Verdict::Reached);

@@ -98,6 +98,18 @@ pub struct Object {
     /// Detection confidence in `[0, 1]`.
     #[schemars(range(min = 0.0, max = 1.0))]
     pub confidence: f32,
+    /// The label's category in the edge's object library (`"food"`), what
+    /// goals' `assign` keys name; absent: the catalog's (contract §4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(length(min = 1, max = 64))]
+    pub category: Option<String>,
+}
+
+impl Object {
+    /// The category the edge reported, if any.
+    pub fn category(&self) -> Option<&str> {
+        self.category.as_deref()
+    }
 }
 
 /// A container with its axis-aligned bounds in the robot base frame.
@@ -159,6 +171,9 @@ pub(crate) fn label(at: Path<'_>, s: &str) -> Result<(), Invalid> {
 impl Validate for Object {
     fn validate_at(&self, at: Path<'_>) -> Result<(), Invalid> {
         label(at.field("label"), &self.label)?;
+        if let Some(c) = &self.category {
+            label(at.field("category"), c)?;
+        }
         self.pose.validate_at(at.field("pose"))?;
         let c = f64::from(self.confidence);
         if !(0.0..=1.0).contains(&c) {

@@ -73,6 +73,7 @@ fn env_state() {
                     pose: Pose::at([0.35, 0.05, 0.033]),
                     location: Location::Table,
                     confidence: 0.93,
+                    category: None,
                 },
                 Object {
                     id: 2,
@@ -83,6 +84,7 @@ fn env_state() {
                     },
                     location: Location::Gripper,
                     confidence: 0.88,
+                    category: None,
                 },
                 Object {
                     id: 3,
@@ -90,6 +92,7 @@ fn env_state() {
                     pose: Pose::at([0.45, 0.4, 0.055]),
                     location: Location::Container(cid("red_basket")),
                     confidence: 1.0,
+                    category: None,
                 },
             ],
             containers: baskets(),

@@ -79,6 +79,7 @@ fn env_state() -> impl Strategy<Value = EnvState> {
                         c => Location::Container(ContainerId::new(c).expect("valid")),
                     },
                     confidence,
+                    category: (i % 3 == 2).then(|| "lab_kind".to_owned()),
                 })
                 .collect();
             let holding = match objects.first_mut() {

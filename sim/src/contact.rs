@@ -14,7 +14,7 @@
 //! separates again.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use nalgebra::Isometry3;
 use parry3d::bounding_volume::{Aabb, BoundingVolume as _};
@@ -23,7 +23,7 @@ use parry3d::query;
 use parry3d::shape::SharedShape;
 use proact_model::grasp;
 use proact_model::objects::ObjectKind;
-use proact_model::robot::collide::{self, PartShape, pose, shapes};
+use proact_model::robot::collide::{PartShape, pose, shapes};
 use proact_model::robot::{Robot, Role};
 
 use crate::world::{Where, World};
@@ -36,16 +36,9 @@ pub const PENETRATION_M: f64 = 0.001;
 const TABLE_HALF: [f64; 3] = [1.2, 1.2, 0.025];
 const TABLE_CENTRE: [f64; 3] = [0.4, 0.0, -0.025];
 
-/// The hull of an object kind's mesh, built once per kind.
+/// The hull of an object kind's mesh (built once, by the kind).
 fn hull(kind: &ObjectKind) -> Option<SharedShape> {
-    static HULLS: Mutex<Vec<(&'static str, SharedShape)>> = Mutex::new(Vec::new());
-    let mut hulls = HULLS.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, h)) = hulls.iter().find(|(l, _)| *l == kind.label) {
-        return Some(h.clone());
-    }
-    let h = SharedShape::convex_hull(&collide::points(&kind.mesh().vertices))?;
-    hulls.push((kind.label, h.clone()));
-    Some(h)
+    kind.hull().map(|h| SharedShape(h))
 }
 
 /// What the judge has seen in an episode.

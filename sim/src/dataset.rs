@@ -19,7 +19,7 @@
 //!   gain, offset, pixel noise), and seeded depth noise;
 //! - every object visible in at least [`MIN_LABEL_PX`] pixels labelled with
 //!   its kind (the class index is the kind's place in
-//!   [`proact_model::objects::OBJECTS`]), its mask exactly as the renderer
+//!   [`proact_model::objects::kinds`]), its mask exactly as the renderer
 //!   drew it and a polygon around its largest connected part.
 //!
 //! Objects smaller on screen than [`MIN_LABEL_PX`] are left unlabelled:
@@ -29,7 +29,7 @@
 use nalgebra::Point3;
 
 use proact_model::camera::Camera;
-use proact_model::objects::{self, OBJECTS};
+use proact_model::objects;
 use proact_model::{arm, ik, reach};
 
 use crate::generate;
@@ -117,7 +117,8 @@ pub fn sample_with(seed: u64, index: u32, options: Options) -> Result<Sample, Sc
         let mut fill = fastrand::Rng::with_seed(mix ^ 0xF111_C0F7_0000_0000);
         for i in 0..world.containers.len() {
             for _ in 0..fill.usize(0..=3) {
-                let kind = &OBJECTS[fill.usize(..OBJECTS.len())];
+                let kinds = objects::kinds();
+                let kind = kinds[fill.usize(..kinds.len())];
                 let yaw = lerp(&mut fill, -std::f64::consts::PI, std::f64::consts::PI);
                 world.add_if_room(i, kind, yaw);
             }
@@ -221,7 +222,9 @@ fn label(world: &World, frame: &Frame) -> Vec<Labelled> {
         .filter(|(_, px)| px.len() >= MIN_LABEL_PX)
         .filter_map(|(uid, pixels)| {
             let kind = world.object(uid)?.kind;
-            let class = OBJECTS.iter().position(|k| k.label == kind.label)?;
+            let class = objects::kinds()
+                .iter()
+                .position(|k| k.label == kind.label)?;
             let polygon = outline(&pixels, w, h);
             if polygon.len() < 3 {
                 return None;

@@ -175,7 +175,6 @@ pub struct Renderer {
     /// Standard deviation of the depth noise, metres (0: none).
     pub depth_noise: f64,
     seed: u64,
-    object_meshes: HashMap<&'static str, Mesh>,
     container_meshes: Vec<Mesh>,
     table: Mesh,
     link: Mesh,
@@ -215,7 +214,6 @@ impl Renderer {
             camera,
             depth_noise,
             seed,
-            object_meshes: HashMap::new(),
             container_meshes: Vec::new(),
             // The table top: 1.4 × 1.8 m, top face at z = 0.
             table: mesh::cuboid([1.4, 1.8, 0.04]).translated(Vector3::new(0.55, 0.0, -0.02)),
@@ -292,12 +290,13 @@ impl Renderer {
         self.dirty = None;
 
         for o in &world.objects {
-            let m = self
-                .object_meshes
-                .remove(o.kind.label)
-                .unwrap_or_else(|| o.kind.mesh());
-            self.draw(&m, &o.pose, o.kind.color, Instance::Object(o.uid), frame);
-            self.object_meshes.insert(o.kind.label, m);
+            self.draw(
+                o.kind.mesh(),
+                &o.pose,
+                o.kind.color,
+                Instance::Object(o.uid),
+                frame,
+            );
         }
 
         self.draw_arm(world, frame);

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 
-use proact_protocol::{ContainerId, Goal, V1, catalog};
+use proact_protocol::{ContainerId, Goal, V1};
 use serde::Deserialize;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use toml::Spanned;
@@ -84,6 +84,8 @@ pub struct Scenario {
     pub containers: Vec<ContainerSpec>,
     pub objects: Vec<ObjectSpec>,
     pub disturbances: Vec<Disturbance>,
+    /// The object library files it names (their kinds are in the registry).
+    pub libraries: Vec<std::path::PathBuf>,
 }
 
 // ---- stage one: the file as written ----
@@ -101,6 +103,9 @@ struct RawScenario {
     object: Vec<Spanned<RawObject>>,
     #[serde(default)]
     disturbance: Vec<Spanned<RawDisturbance>>,
+    /// Object library files (relative to this file) its kinds come from.
+    #[serde(default)]
+    libraries: Vec<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -206,6 +211,7 @@ impl Scenario {
         if raw.name.get_ref().trim().is_empty() {
             return Err(cx.err(raw.name.span(), "name", "is empty"));
         }
+        let libraries = objects::library::load_listed(&cx, &raw.libraries)?;
 
         let containers = parse_containers(&cx, &raw.container)?;
 
@@ -415,6 +421,7 @@ impl Scenario {
             containers,
             objects,
             disturbances,
+            libraries,
         })
     }
 }
@@ -508,12 +515,15 @@ fn parse_goal(
             for (key, target) in a.get_ref() {
                 let known_key = key == "*"
                     || objects::object(key).is_some()
-                    || catalog::LABELS.iter().any(|(_, c)| c == key);
+                    || objects::categories().contains(&key.as_str());
                 if !known_key {
                     return Err(cx.err(
                         a.span(),
                         format!("{field}.assign.{key}"),
-                        format!("{key:?} is not a category (shape, food), an object kind or \"*\""),
+                        format!(
+                            "{key:?} is not a category ({}), an object kind or \"*\"",
+                            objects::categories().join(", ")
+                        ),
                     ));
                 }
                 let id = containers
@@ -734,7 +744,7 @@ impl Scenario {
             let open: Vec<&str> = labels
                 .iter()
                 .copied()
-                .filter(|l| goal.target_for_label(l).is_none())
+                .filter(|l| goal.target_for_object(l, objects::category_of(l)).is_none())
                 .collect();
             if !open.is_empty() {
                 return Err(format!(

@@ -326,7 +326,7 @@ pub(crate) fn failure_kind(
     }
     let target = |id| {
         let o = req.state.object(id)?;
-        req.goal.target_for_label(&o.label)
+        req.goal.target_for_object(&o.label, o.category())
     };
     let wrong = reply.plan.iter().any(|a| match a {
         proact_protocol::Action::Place { object, target: t } => {
@@ -340,7 +340,7 @@ pub(crate) fn failure_kind(
     let left = req.state.objects.iter().any(|o| {
         let misplaced = req
             .goal
-            .target_for_label(&o.label)
+            .target_for_object(&o.label, o.category())
             .is_some_and(|t| o.location.container() != Some(t));
         misplaced && !reply.plan.iter().any(|a| a.object() == o.id)
     });

@@ -729,7 +729,7 @@ impl Agent {
             state
                 .objects
                 .iter()
-                .map(|o| (o.label.as_str(), o.location.container())),
+                .map(|o| (o.label.as_str(), o.category(), o.location.container())),
         )
     }
 

@@ -171,8 +171,7 @@ impl Planner {
             .ok_or(MotionError::UnknownObject(object))?;
         let c = Vector3::from(o.pose.p);
         let h = half_height(&o.label);
-        let boxy = proact_model::objects::object(&o.label)
-            .is_some_and(|k| matches!(k.shape, proact_model::objects::Shape::Box(_)));
+        let boxy = proact_model::objects::object(&o.label).is_some_and(|k| k.boxy());
         let mut first_error = None;
         // Centred grasps at both depths first; then, for a box, grasps off
         // its centre along the faces the fingers close on (a wall or a

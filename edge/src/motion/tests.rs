@@ -59,6 +59,7 @@ fn on_table(id: u32, label: &str, p: [f64; 3]) -> proact_protocol::Object {
         },
         location: proact_protocol::Location::Table,
         confidence: 1.0,
+        category: None,
     }
 }
 
@@ -93,6 +94,7 @@ fn a_ball_perceived_tilted_is_still_picked() {
         },
         location: proact_protocol::Location::Table,
         confidence: 1.0,
+        category: None,
     });
     Planner::default()
         .pick(&w.q, &state, 99)
@@ -118,6 +120,7 @@ fn a_mug_close_in_front_of_the_base_is_picked_from_over_either_basket() {
         },
         location: proact_protocol::Location::Table,
         confidence: 1.0,
+        category: None,
     });
     let planner = Planner::default();
     for (x, y) in [(0.6, -0.367), (0.633, 0.376), (0.45, 0.0)] {
@@ -260,6 +263,7 @@ fn a_cube_grasped_close_in_front_of_the_base_is_carried_over_a_basket_wall_besid
         pose: yawed([0.4162, -0.2114, 0.033], 2.204),
         location: proact_protocol::Location::Container(target.id.clone()),
         confidence: 1.0,
+        category: None,
     });
     state.objects.push(proact_protocol::Object {
         id: 2,
@@ -267,6 +271,7 @@ fn a_cube_grasped_close_in_front_of_the_base_is_carried_over_a_basket_wall_besid
         pose: yawed([0.239, -0.017, 0.0252], 0.436),
         location: proact_protocol::Location::Gripper,
         confidence: 1.0,
+        category: None,
     });
     state.gripper.holding = Some(2);
     let q: Joints = [
@@ -404,6 +409,7 @@ fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
         },
         location: proact_protocol::Location::Table,
         confidence: 1.0,
+        category: None,
     };
     state.objects = vec![sugar(1, 0.0), sugar(2, 0.065)];
     let planner = Planner::default();

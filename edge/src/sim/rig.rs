@@ -410,7 +410,11 @@ impl SimRig {
         let Some(o) = self.world.object(uid) else {
             return Some(None);
         };
-        let target = self.world.goal.target_for_label(o.kind.label).cloned();
+        let target = self
+            .world
+            .goal
+            .target_for_object(o.kind.label, Some(o.kind.category))
+            .cloned();
         let wasted = match action {
             Action::Pick { .. } => {
                 let in_target = matches!(o.at, Where::In(i) if Some(&self.world.containers[i].id) == target.as_ref());

@@ -28,9 +28,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use proact_model::camera::Camera;
-use proact_model::objects::{self, OBJECTS, ObjectKind};
+use proact_model::objects::{self, ObjectKind};
 use proact_model::{reach, table};
-use proact_protocol::catalog;
 
 use crate::render::{Frame, Renderer};
 use crate::scenario::{self, Scenario, ScenarioError};
@@ -230,7 +229,10 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
     let mut objects: Vec<Obj> = Vec::new();
     let mut in_gripper = false;
     for _ in 0..n {
-        let kind = &OBJECTS[rng.usize(..OBJECTS.len())];
+        let kind = {
+            let kinds = objects::kinds();
+            kinds[rng.usize(..kinds.len())]
+        };
         let roll = rng.f64();
         let at = if roll < 0.12 && !in_gripper && fits_gripper(kind) {
             in_gripper = true;
@@ -291,7 +293,10 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
             .collect();
         let change = match rng.usize(0..10) {
             0..=3 => {
-                let kind = &OBJECTS[rng.usize(..OBJECTS.len())];
+                let kind = {
+                    let kinds = objects::kinds();
+                    kinds[rng.usize(..kinds.len())]
+                };
                 let at = if rng.f64() < 0.25 {
                     At::In(live[rng.usize(..live.len())])
                 } else {
@@ -505,11 +510,14 @@ fn table_spot(
 /// height of the thing itself.
 fn reachable(x: f64, y: f64, height: f64) -> bool {
     let floor = objects::container("basket").map_or(0.0, |k| k.wall);
-    let highest = OBJECTS
+    let highest = objects::kinds()
         .iter()
         .map(|k| k.size()[2] + floor)
         .fold(MAX_BASKET_HEIGHT, f64::max);
-    let longest = OBJECTS.iter().map(reach::hang).fold(0.0, f64::max);
+    let longest = objects::kinds()
+        .into_iter()
+        .map(reach::hang)
+        .fold(0.0, f64::max);
     let carry = reach::carry_height(highest, longest);
     // Beyond the reach at carrying height (0.74 m) nothing needs asking.
     x.hypot(y) <= 0.75
@@ -548,14 +556,22 @@ fn draw_goal(rng: &mut fastrand::Rng, baskets: &[Basket], removed: &[usize]) -> 
             } else {
                 a
             };
-            vec![(catalog::SHAPE.into(), a), (catalog::FOOD.into(), b)]
+            // The categories split between two baskets.
+            objects::categories()
+                .iter()
+                .enumerate()
+                .map(|(i, c)| ((*c).to_owned(), if i % 2 == 0 { a } else { b }))
+                .collect()
         }
         _ => {
-            let mut v: Assign = vec![
-                (catalog::SHAPE.into(), pick(rng)),
-                (catalog::FOOD.into(), pick(rng)),
-            ];
-            let kind = &OBJECTS[rng.usize(..OBJECTS.len())];
+            let mut v: Assign = objects::categories()
+                .iter()
+                .map(|c| ((*c).to_owned(), pick(rng)))
+                .collect();
+            let kind = {
+                let kinds = objects::kinds();
+                kinds[rng.usize(..kinds.len())]
+            };
             v.push((kind.label.into(), pick(rng)));
             v
         }
@@ -563,11 +579,10 @@ fn draw_goal(rng: &mut fastrand::Rng, baskets: &[Basket], removed: &[usize]) -> 
 }
 
 fn target(assign: &Assign, kind: &ObjectKind) -> Option<usize> {
-    let cat = catalog::category_of(kind.label);
     assign
         .iter()
         .find(|(k, _)| k == kind.label)
-        .or_else(|| assign.iter().find(|(k, _)| Some(k.as_str()) == cat))
+        .or_else(|| assign.iter().find(|(k, _)| k == kind.category))
         .or_else(|| assign.iter().find(|(k, _)| k == "*"))
         .map(|(_, b)| *b)
 }
@@ -683,6 +698,15 @@ fn write(
         plural(baskets.len(), "basket", "baskets"),
         plural(changes.len(), "disturbance", "disturbances")
     );
+    // A site's own kinds: the files they come from (read where this
+    // file is replayed).
+    let libraries: Vec<String> = objects::library_files()
+        .iter()
+        .map(|p| format!("{:?}", p.display().to_string()))
+        .collect();
+    if !libraries.is_empty() {
+        let _ = writeln!(s, "libraries = [{}]", libraries.join(", "));
+    }
     let _ = writeln!(s, "goal = {}", goal_toml(goal, baskets));
     for b in baskets {
         let _ = writeln!(
@@ -744,7 +768,7 @@ fn goal_toml(assign: &Assign, baskets: &[Basket]) -> String {
         .map(|(k, b)| {
             let what = match k.as_str() {
                 "*" => "everything".to_owned(),
-                c if c == catalog::SHAPE || c == catalog::FOOD => format!("the {c} items"),
+                c if objects::categories().contains(&c) => format!("the {c} items"),
                 l => format!("every {l}"),
             };
             format!("{what} into the {}", baskets[*b].id)

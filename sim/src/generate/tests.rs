@@ -1,6 +1,7 @@
 use super::*;
 
 use crate::scenario::{Change as C, Placement, RemoveTarget, Scenario, When as W};
+use proact_protocol::catalog;
 
 /// A goal change or an add that names a basket some disturbance removes.
 fn uses_a_removed_basket(s: &Scenario) -> Option<String> {
@@ -113,7 +114,11 @@ fn every_draw_is_valid_and_the_draws_span_the_space() {
             }
         }
     }
-    assert_eq!(kinds.len(), OBJECTS.len(), "every kind: {kinds:?}");
+    assert_eq!(
+        kinds.len(),
+        objects::builtin().len(),
+        "every kind: {kinds:?}"
+    );
     assert_eq!(counts, (2..=10).collect(), "2 to 10 objects");
     assert!(
         dist_counts.iter().all(|n| *n > 0),

@@ -623,7 +623,9 @@ impl World {
     /// Where object `o` is out of place: its target container, if the goal
     /// assigns it one it is not in.
     fn wanted_elsewhere(&self, o: &SimObject) -> Option<&str> {
-        let target = self.goal.target_for_label(o.kind.label)?;
+        let target = self
+            .goal
+            .target_for_object(o.kind.label, Some(o.kind.category))?;
         match o.at {
             Where::In(i) if self.containers[i].id == *target => None,
             _ => Some(target.as_str()),
@@ -667,7 +669,7 @@ impl World {
                 Where::In(i) => self.containers.get(i).map(|c| &c.id),
                 Where::Table | Where::Held => None,
             };
-            (o.kind.label, at)
+            (o.kind.label, Some(o.kind.category), at)
         }))
     }
 
@@ -691,6 +693,7 @@ impl World {
                         Where::In(i) => Location::Container(self.containers[i].id.clone()),
                     },
                     confidence: 1.0,
+                    category: o.kind.reported_category(),
                 })
                 .collect(),
             containers: self

@@ -40,6 +40,7 @@ fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
             pose: pose([0.4, 0.0, 0.3], yaw),
             location: Location::Gripper,
             confidence: 1.0,
+            category: None,
         });
         state.gripper.holding = Some(id);
         let spot = release_spots(&state, &target, label, 0.3, None)[0];
@@ -71,6 +72,7 @@ fn hold(state: &mut EnvState, q: &proact_model::arm::Joints, id: u32, label: &st
         pose: pose([tcp.x, tcp.y, tcp.z], yaw_deg),
         location: Location::Gripper,
         confidence: 1.0,
+        category: None,
     });
     state.gripper.holding = Some(id);
 }
@@ -213,6 +215,7 @@ fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
             pose: pose([x, 0.525, WALL + half_height("baseball")], 0.0),
             location: Location::Container(target.id.clone()),
             confidence: 1.0,
+            category: None,
         });
     }
     hold(&mut state, &q, 3, "banana", -70.0);
@@ -249,6 +252,7 @@ fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         pose: pose([0.4, 0.0, 0.3], 0.0),
         location: Location::Gripper,
         confidence: 1.0,
+        category: None,
     });
     state.gripper.holding = Some(1);
     let at = release_spots(&state, &target, "tennis_ball", 0.3, None)[0].at;
@@ -367,6 +371,7 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
         pose: pose([0.526, -0.281, WALL + half_height("mustard_bottle")], 22.0),
         location: Location::Container(target.id.clone()),
         confidence: 1.0,
+        category: None,
     });
     hold(&mut state, &q, 2, "tennis_ball", 0.0);
     let first = release_spots(&state, &target, "tennis_ball", 0.3, None)[0];
@@ -460,6 +465,7 @@ fn a_tall_object_is_released_where_it_hides_the_least_from_the_camera() {
         pose: pose([0.40, 0.0, WALL + 0.025], 0.0),
         location: Location::Container(target.id.clone()),
         confidence: 1.0,
+        category: None,
     });
     state.objects.push(Object {
         id: 2,
@@ -467,6 +473,7 @@ fn a_tall_object_is_released_where_it_hides_the_least_from_the_camera() {
         pose: pose([0.4, 0.3, 0.3], 0.0),
         location: Location::Gripper,
         confidence: 1.0,
+        category: None,
     });
     state.gripper.holding = Some(2);
     let eye = Vector3::new(1.2, 0.0, 0.95);
@@ -502,6 +509,7 @@ fn a_small_object_is_released_where_the_camera_sees_it_over_the_walls() {
         pose: pose([0.262, -0.196, WALL + half_height("mug")], 0.0),
         location: Location::Container(target.id.clone()),
         confidence: 1.0,
+        category: None,
     });
     state.objects.push(Object {
         id: 2,
@@ -509,6 +517,7 @@ fn a_small_object_is_released_where_the_camera_sees_it_over_the_walls() {
         pose: pose([0.4, 0.3, 0.3], 34.0),
         location: Location::Gripper,
         confidence: 1.0,
+        category: None,
     });
     state.gripper.holding = Some(2);
     let eye = Vector3::new(1.2, 0.0, 0.95);

@@ -750,6 +750,8 @@ impl<S: Segmenter> Estimator<S> {
                 pose: proact_model::pose_of(&tr.pose),
                 location: self.location(tr),
                 confidence: tr.confidence(),
+                category: proact_model::objects::object(tr.label())
+                    .and_then(|k| k.reported_category()),
             })
             .collect();
         objects.sort_by_key(|o| o.id);

@@ -81,44 +81,69 @@ impl Grid {
     }
 }
 
-/// The library's models, built once per process and shared.
+/// The models of every kind the process knows, built once per kind and
+/// shared; kinds a library adds later are built when first asked for.
 pub fn library() -> &'static std::collections::HashMap<String, Model> {
-    static LIBRARY: std::sync::OnceLock<std::collections::HashMap<String, Model>> =
-        std::sync::OnceLock::new();
-    LIBRARY.get_or_init(|| {
-        // Building a model (samples, k-d tree, nearest-sample grid,
-        // symmetries) takes ~0.1 s; the models are built on all cores.
-        let kinds = proact_model::objects::OBJECTS;
-        let workers = std::thread::available_parallelism()
-            .map_or(1, |n| n.get())
-            .min(kinds.len())
-            .max(1);
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..workers)
-                .map(|_| {
-                    scope.spawn(|| {
-                        let mut out = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            let Some(k) = kinds.get(i) else {
-                                return out;
-                            };
-                            out.push((k.label.to_owned(), Model::of(k)));
-                        }
-                    })
+    type Library = std::collections::HashMap<String, Model>;
+    static LIBRARY: std::sync::RwLock<Option<&'static Library>> = std::sync::RwLock::new(None);
+    let known = proact_model::objects::count();
+    if let Some(lib) = *LIBRARY.read().unwrap_or_else(|e| e.into_inner())
+        && lib.len() == known
+    {
+        return lib;
+    }
+    let mut slot = LIBRARY.write().unwrap_or_else(|e| e.into_inner());
+    let old = *slot;
+    if let Some(lib) = old
+        && lib.len() == known
+    {
+        return lib;
+    }
+    let kinds: Vec<_> = proact_model::objects::kinds()
+        .into_iter()
+        .filter(|k| old.is_none_or(|l| !l.contains_key(k.label)))
+        .collect();
+    let mut all: Library = old.cloned().unwrap_or_default();
+    all.extend(build(&kinds));
+    // Leaked once per growth of the registry (libraries are read at
+    // start-up): every caller may keep the reference.
+    let lib: &'static Library = Box::leak(Box::new(all));
+    *slot = Some(lib);
+    lib
+}
+
+/// The models of `kinds`, built on all cores (a model's samples, k-d tree,
+/// nearest-sample grid and symmetries take ~0.1 s).
+fn build(kinds: &[&'static ObjectKind]) -> Vec<(String, Model)> {
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(kinds.len())
+        .max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(k) = kinds.get(i) else {
+                            return out;
+                        };
+                        out.push((k.label.to_owned(), Model::of(k)));
+                    }
                 })
-                .collect();
-            let mut all = std::collections::HashMap::new();
-            for h in handles {
-                match h.join() {
-                    Ok(models) => all.extend(models),
-                    // A panic while building a model is a bug; surface it.
-                    Err(p) => std::panic::resume_unwind(p),
-                }
+            })
+            .collect();
+        let mut all = Vec::new();
+        for h in handles {
+            match h.join() {
+                Ok(models) => all.extend(models),
+                // A panic while building a model is a bug; surface it.
+                Err(p) => std::panic::resume_unwind(p),
             }
-            all
-        })
+        }
+        all
     })
 }
 
@@ -167,7 +192,7 @@ impl Model {
             .clamp(MODEL_POINTS.0, MODEL_POINTS.1);
         let (points, normals) = mesh.sample_surface_with_normals(n).into_iter().unzip();
         let size = kind.size();
-        let rotation_free = matches!(kind.shape, proact_model::objects::Shape::Sphere { .. });
+        let rotation_free = kind.symmetry == proact_model::objects::Symmetry::Sphere;
         let spacing = (area / n as f64).sqrt();
         let mut model = Self::new(kind.label, points, normals, size, rotation_free, spacing);
         // Symmetries are decided on a denser sampling than ICP needs.
