@@ -522,3 +522,59 @@ fn dataset_writes_a_yolo_seg_folder_whose_labels_match_its_masks() {
         .expect("runs");
     assert_eq!(again.status.code(), Some(2));
 }
+
+#[test]
+fn a_bad_object_library_exits_2_naming_the_file_line_and_field() {
+    let dir = tempfile::tempdir().expect("dir");
+    let lib = dir.path().join("objects.toml");
+    std::fs::write(
+        &lib,
+        "[[kind]]\nname = \"lab_can\"\ncategory = \"food\"\nmesh = \"missing.stl\"\n",
+    )
+    .expect("write");
+    // From the configuration, for any command.
+    let out = proact()
+        .args(["config", "--set"])
+        .arg(format!(
+            "model.object_libraries=[{:?}]",
+            lib.display().to_string()
+        ))
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("model.object_libraries")
+            && err.contains("objects.toml:4: kind[1].mesh")
+            && err.contains("missing.stl"),
+        "{err}"
+    );
+    // From a scenario that names it.
+    let scenario = dir.path().join("site.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"x\"\nlibraries = [\"objects.toml\"]\ngoal = { text = \"t\", assign = { \"*\" = \"b\" } }\n\
+         [[container]]\nid = \"b\"\nkind = \"basket\"\ncenter = [0.45, 0.40]\n",
+    )
+    .expect("write");
+    let out = proact()
+        .args(["render", "--scenario"])
+        .arg(&scenario)
+        .args(["--out", "/tmp/never"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("objects.toml:4: kind[1].mesh"), "{err}");
+    // A library file that is not there: the scenario's line.
+    std::fs::remove_file(&lib).expect("rm");
+    let out = proact()
+        .args(["render", "--scenario"])
+        .arg(&scenario)
+        .args(["--out", "/tmp/never"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("site.toml:2: libraries[1]"), "{err}");
+}
