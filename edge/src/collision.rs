@@ -81,6 +81,9 @@ struct Obstacle {
     /// An object's convex hull (object frame) and its pose: what the
     /// links are checked against.
     hull: Option<(Pose, Arc<ConvexPolyhedron>, Aabb)>,
+    /// The object being grasped: the fingers close on it, the hand body
+    /// and the links must not touch its hull.
+    grasped: bool,
 }
 
 /// The convex hull of a library object's CAD mesh, in its own frame, by
@@ -90,6 +93,23 @@ fn hull(label: &str) -> Option<Arc<ConvexPolyhedron>> {
 }
 
 impl Obstacle {
+    /// A perceived object: its box at its pose, and its hull.
+    fn of_object(o: &proact_protocol::Object) -> Self {
+        let mut ob = Obstacle::new(
+            format!("object {} ({})", o.id, o.label),
+            pose(&box_pose(&o.label, &o.pose)),
+            cuboid(half_extents(&o.label)),
+            true,
+            None,
+        );
+        ob.hull = hull(&o.label).map(|h| {
+            let at = pose(&crate::isometry(&o.pose));
+            let aabb = h.compute_aabb(&at);
+            (at, h, aabb)
+        });
+        ob
+    }
+
     /// The table: the one obstacle that is neither an object nor part of a
     /// container.
     fn is_table(&self) -> bool {
@@ -113,6 +133,7 @@ impl Obstacle {
             wall: false,
             aabb,
             hull: None,
+            grasped: false,
         }
     }
 }
@@ -183,19 +204,32 @@ fn hand_shapes() -> &'static [PartShape] {
     S.get_or_init(|| proact_model::robot::collide::hand(arm::robot()))
 }
 
+/// The description's collision shapes of arm links 3 to 7 (the base
+/// links stand on the table and never come near anything), built once.
+fn link_shapes() -> &'static [PartShape] {
+    static S: OnceLock<Vec<PartShape>> = OnceLock::new();
+    S.get_or_init(|| {
+        proact_model::robot::collide::shapes(
+            arm::robot(),
+            |r| matches!(r, Role::Link(i) if (3..=DOF).contains(&i)),
+        )
+    })
+}
+
 /// What of the hand the checks see (`motion.hand`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 pub enum HandModel {
-    /// The body and both fingers as the robot description has them
-    /// (`"described"`).
+    /// The body and both fingers as the robot description has them, its
+    /// links 3 to 7 as it shapes them, and the grasped object's hull kept
+    /// clear of all but the fingers (`"described"`, the default).
+    #[default]
     #[serde(rename = "described")]
     Described,
     /// The fingers only, as one thin plate either side 4.4 cm up from the
-    /// TCP, and no hand body (`"fingers"`): the default while generated
-    /// layouts and people's additions may put objects where the real hand
-    /// cannot pick them cleanly, and the fallback of `motion.hand_fallback`;
-    /// the simulator's contact judge reports what the hand touches.
-    #[default]
+    /// TCP, no hand body, and the links as the planner's own capsules
+    /// between the joint frames (`"fingers"`): the fallback of
+    /// `motion.hand_fallback` where no way clears the real hand; the
+    /// simulator's contact judge reports what the hand then touches.
     #[serde(rename = "fingers")]
     FingersOnly,
 }
@@ -285,19 +319,7 @@ impl Scene {
             if ignore.contains(&o.id) || o.location == Location::Gripper {
                 continue;
             }
-            let mut ob = Obstacle::new(
-                format!("object {} ({})", o.id, o.label),
-                pose(&box_pose(&o.label, &o.pose)),
-                cuboid(half_extents(&o.label)),
-                true,
-                None,
-            );
-            ob.hull = hull(&o.label).map(|h| {
-                let at = pose(&crate::isometry(&o.pose));
-                let aabb = h.compute_aabb(&at);
-                (at, h, aabb)
-            });
-            obstacles.push(ob);
+            obstacles.push(Obstacle::of_object(o));
         }
         Self {
             obstacles,
@@ -306,6 +328,21 @@ impl Scene {
             link_margin: LINK_MARGIN,
             hand_model: HandModel::default(),
         }
+    }
+
+    /// The same scene with `o`, the object a pick closes on, for the hand
+    /// body and the links to keep clear of (its hull, as the contact judge
+    /// sees it): only the fingers may touch it. With the described hand
+    /// only; the fingers-only model has no body to check.
+    pub fn with_grasped(&self, o: &proact_protocol::Object) -> Self {
+        let mut out = self.clone();
+        if self.hand_model == HandModel::Described {
+            out.obstacles.push(Obstacle {
+                grasped: true,
+                ..Obstacle::of_object(o)
+            });
+        }
+        out
     }
 
     /// The same scene with every perceived object's box `slack` metres
@@ -471,15 +508,30 @@ impl Scene {
         // origins, thinner towards the hand (the base links stand on the
         // table and never come near anything).
         let mut parts: Vec<(&'static str, Pose, SharedShape)> = Vec::with_capacity(16);
-        for i in 2..frames.len() - 1 {
-            let a: Point3<f64> = frames[i].translation.vector.into();
-            let b: Point3<f64> = frames[i + 1].translation.vector.into();
-            let cap = Capsule::new(
-                Vector::new(a.x as f32, a.y as f32, a.z as f32),
-                Vector::new(b.x as f32, b.y as f32, b.z as f32),
-                LINK_RADII[i - 2] as f32,
-            );
-            parts.push((LINK_NAMES[i - 2], Pose::IDENTITY, SharedShape::new(cap)));
+        match self.hand_model {
+            // The description's links 3 to 7, as it shapes them.
+            HandModel::Described => {
+                let robot = arm::robot();
+                let anchors = robot.anchors(q);
+                for s in link_shapes() {
+                    let Role::Link(i) = s.role else { continue };
+                    let at =
+                        robot.part_pose(&robot.parts[s.part], &anchors, hand.opening()) * s.local;
+                    parts.push((LINK_NAMES[i - 3], pose(&at), s.shape.clone()));
+                }
+            }
+            HandModel::FingersOnly => {
+                for i in 2..frames.len() - 1 {
+                    let a: Point3<f64> = frames[i].translation.vector.into();
+                    let b: Point3<f64> = frames[i + 1].translation.vector.into();
+                    let cap = Capsule::new(
+                        Vector::new(a.x as f32, a.y as f32, a.z as f32),
+                        Vector::new(b.x as f32, b.y as f32, b.z as f32),
+                        LINK_RADII[i - 2] as f32,
+                    );
+                    parts.push((LINK_NAMES[i - 2], Pose::IDENTITY, SharedShape::new(cap)));
+                }
+            }
         }
         // The hand body and the fingers, `hand.opening()` apart, as the
         // robot description has them.
@@ -561,6 +613,23 @@ impl Scene {
             let is_held = name == "the held object";
             let part_box = shape.compute_aabb(p);
             for (k, ob) in self.obstacles.iter().enumerate() {
+                // The object being grasped: the fingers close on it; the
+                // hand body and the links against its hull.
+                if ob.grasped {
+                    let Some((at, h, aabb)) = &ob.hull else {
+                        continue;
+                    };
+                    if name == "the fingers" || !part_box.intersects(aabb) {
+                        continue;
+                    }
+                    let hit = query::intersection_test(p, shape.as_ref(), at, h.as_ref())
+                        .map(|r| r.intersecting)
+                        .unwrap_or(false);
+                    if hit {
+                        return Some((name, k));
+                    }
+                    continue;
+                }
                 // The links against an object: its hull, the margin kept
                 // (a wrist passing a few millimetres from a tall
                 // neighbour's box corner is common in a crowded basket and
@@ -640,7 +709,9 @@ mod tests {
         // Halfway along link 4 (between the frames of joints 4 and 5).
         let mid = (frames[3].translation.vector + frames[4].translation.vector) / 2.0;
         let st = one("mug", [mid.x, mid.y, mid.z]);
+        // The planner's own capsules (`motion.hand = "fingers"`).
         let hit = Scene::from_state(&st, &[])
+            .with_hand_model(HandModel::FingersOnly)
             .collision(&q, Hand::open())
             .expect("the forearm is inside the mug");
         assert!(hit.starts_with("link") && hit.contains("(mug)"), "{hit}");
@@ -650,10 +721,36 @@ mod tests {
         let n = axis.cross(&nalgebra::Vector3::z()).normalize();
         let beside = |gap: f64| {
             let c = mid + n * (LINK_RADII[1] + 0.0365 + gap);
-            Scene::from_state(&one("baseball", [c.x, c.y, c.z]), &[]).collision(&q, Hand::open())
+            Scene::from_state(&one("baseball", [c.x, c.y, c.z]), &[])
+                .with_hand_model(HandModel::FingersOnly)
+                .collision(&q, Hand::open())
         };
         assert_eq!(beside(LINK_MARGIN + 0.003), None);
         assert!(beside(LINK_MARGIN - 0.004).is_some(), "within the margin");
+    }
+
+    #[test]
+    fn the_described_links_are_the_descriptions_shapes() {
+        // FR3 link 7 has a second capsule 6 cm out along its x axis (the
+        // flange's side); the planner's own capsule runs along the joint
+        // axis. A ball against that side is hit by the described links
+        // and not by the capsules.
+        let q = arm::ready();
+        let l7 = arm::link_frames(&q)[DOF - 1];
+        let c = l7 * Point3::new(0.06 + 0.03 + 0.0365 - 0.004, 0.0, 0.082);
+        let st = one("baseball", [c.x, c.y, c.z]);
+        let scene = Scene::from_state(&st, &[]);
+        let hit = scene
+            .with_hand_model(HandModel::Described)
+            .collision(&q, Hand::open())
+            .expect("the described link 7 touches the ball");
+        assert!(hit.starts_with("link 7"), "{hit}");
+        assert_eq!(
+            scene
+                .with_hand_model(HandModel::FingersOnly)
+                .collision(&q, Hand::open()),
+            None
+        );
     }
 
     #[test]
@@ -668,7 +765,7 @@ mod tests {
         let halfway: Joints = std::array::from_fn(|j| a[j] + (b[j] - a[j]) * 0.5);
         let m = arm::link_frames(&halfway)[6].translation.vector;
         let st = one("cube", [m.x, m.y, m.z]);
-        let scene = Scene::from_state(&st, &[]);
+        let scene = Scene::from_state(&st, &[]).with_hand_model(HandModel::FingersOnly);
         assert_eq!(scene.collision(&a, Hand::open()), None);
         assert_eq!(scene.collision(&b, Hand::open()), None);
         let moved = (fa[6].translation.vector - fb[6].translation.vector).norm();
@@ -681,8 +778,10 @@ mod tests {
 
     #[test]
     fn the_ready_pose_is_free_and_a_hand_in_a_basket_wall_is_not() {
+        // The fingers-only plate (between the fingers: an object centred
+        // on the TCP is in it).
         let (w, st) = s1();
-        let scene = Scene::from_state(&st, &[]);
+        let scene = Scene::from_state(&st, &[]).with_hand_model(HandModel::FingersOnly);
         assert_eq!(scene.collision(&w.q, Hand::open()), None);
         // Fingers down at the red basket's near wall, 5 cm above the table.
         let c = &st.containers[0];
@@ -710,7 +809,7 @@ mod tests {
                 .expect("collides")
                 .contains(&format!("object {}", o.id))
         );
-        let without = Scene::from_state(&st, &[o.id]);
+        let without = Scene::from_state(&st, &[o.id]).with_hand_model(HandModel::FingersOnly);
         assert_eq!(
             without.collision(&q, Hand::open()),
             None,

@@ -409,8 +409,8 @@ pub struct MotionRaw {
     /// Where no way clears the described hand body, plan with the
     /// fingers alone instead of refusing (`MotionParams::hand_fallback`).
     pub hand_fallback: bool,
-    /// What of the hand the motion planner checks: `"fingers"` (default)
-    /// or `"described"` (the robot description's body and fingers).
+    /// What of the hand the motion planner checks: `"described"` (default:
+    /// the robot description's body, fingers and links) or `"fingers"`.
     pub hand: crate::collision::HandModel,
 }
 

@@ -230,10 +230,12 @@ impl Planner {
         let aim0 = Aim::of(q0);
         let yaw0 = aim0.yaw;
         let name = format!("object {object}");
-        let scene = self.scene(state, &[object]);
+        let base = self.scene(state, &[object]);
+        // The way down: the object's hull for the hand body and the links.
+        let scene = base.with_grasped(o);
         let half = crate::collision::half_extents(&o.label);
         let obj_pose = crate::collision::box_pose(&o.label, &o.pose);
-        let (lift_scene, cleared) = scene
+        let (lift_scene, cleared) = base
             .lifting_out_of(o.location.container().map(|c| c.as_str()))
             .clearing(&obj_pose, half);
         if !cleared.is_empty() {
@@ -253,7 +255,7 @@ impl Planner {
         };
         // Stopped part way down to something (a replan mid-motion): rising
         // straight up out of it is the way out.
-        let (rise_scene, left) = scene.leaving(q0, Hand::open());
+        let (rise_scene, left) = base.leaving(q0, Hand::open());
         if !left.is_empty() {
             tracing::debug!("rising from {}: not checked against them", left.join(", "));
         }

@@ -2,7 +2,7 @@
 //! planned motions (shared helpers used by `placement`'s tests too).
 
 use super::*;
-use crate::collision::Scene;
+use crate::collision::{HandModel, Scene};
 use nalgebra::{Isometry3, Vector3};
 use planner::Aim;
 use proact_model::arm::{self, DOF, Joints};
@@ -412,7 +412,8 @@ fn a_tall_neighbour_beside_the_only_grasp_gets_a_narrow_pre_grasp_opening() {
         category: None,
     };
     state.objects = vec![sugar(1, 0.0), sugar(2, 0.065)];
-    let planner = Planner::default();
+    // The fingers-only model (`motion.hand = "fingers"`), what the fallback plans with.
+    let planner = Planner::default().fingers_only();
     let pick = planner.pick(&w.q, &state, 1).expect("a narrow grasp plans");
     let preshape: Vec<_> = pick
         .segments
@@ -603,7 +604,9 @@ fn a_cube_beside_a_tall_basket_wall_is_grasped_higher_up() {
         [0.589, -0.161],
         99.0,
     );
+    // The fingers-only model (`motion.hand = "fingers"`), what the fallback plans with.
     let m = Planner::default()
+        .fingers_only()
         .pick(&w.q, &state, state.objects[0].id)
         .expect("picked from higher up");
     let lowest = m
@@ -649,7 +652,8 @@ fn a_cube_turned_against_a_basket_wall_is_grasped_off_its_centre() {
         [0.562, -0.053],
         65.0,
     );
-    let planner = Planner::default();
+    // The fingers-only model (`motion.hand = "fingers"`), what the fallback plans with.
+    let planner = Planner::default().fingers_only();
     let m = planner
         .pick(&w.q, &state, state.objects[0].id)
         .expect("picked off its centre");
@@ -824,8 +828,9 @@ fn a_cube_close_in_front_of_the_base_is_come_down_to_from_over_it() {
 #[test]
 fn a_path_through_a_basket_wall_is_rejected() {
     let (w, state) = s1();
-    let planner = Planner::default();
-    let scene = Scene::from_state(&state, &[]);
+    // The fingers-only model (`motion.hand = "fingers"`), what the fallback plans with.
+    let planner = Planner::default().fingers_only();
+    let scene = Scene::from_state(&state, &[]).with_hand_model(HandModel::FingersOnly);
     let c = &state.containers[0];
     let (cx, cy) = ((c.min[0] + c.max[0]) / 2.0, (c.min[1] + c.max[1]) / 2.0);
     // Down into the basket: free.
@@ -914,7 +919,7 @@ fn a_cube_6_5_cm_from_a_basket_wall_is_picked_tilted_with_no_contact() {
     let state = w.truth(&proact_protocol::RobotId::new("r1").expect("id"), 0);
     let id = state.objects[0].id;
     let strict = Planner::new(MotionParams {
-        hand: crate::collision::HandModel::Described,
+        hand: HandModel::Described,
         hand_fallback: false,
         ..MotionParams::default()
     });

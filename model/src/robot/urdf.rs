@@ -482,6 +482,7 @@ pub(super) fn build(
             let el = format!("link {name} collision {}", k + 1);
             shapes.push((iso(&c.origin), shape(&ctx, &el, &c.geometry)?));
         }
+        let shapes = capsules(shapes);
         if shapes.is_empty() {
             continue;
         }
@@ -528,4 +529,48 @@ fn is_at_or_below(link: &str, hand: &str, parent_joint: &HashMap<&str, &urdf_rs:
             _ => return false,
         }
     }
+}
+
+/// A cylinder with a sphere of its radius on each end is a capsule (URDF
+/// has none, so descriptions write one so, as Franka's do): one shape, the
+/// same solid.
+fn capsules(mut shapes: Vec<(Isometry3<f64>, Shape)>) -> Vec<(Isometry3<f64>, Shape)> {
+    const TOL: f64 = 1e-6;
+    let mut k = 0;
+    while k < shapes.len() {
+        let (at, s) = &shapes[k];
+        let Shape::Cylinder {
+            radius,
+            half_height,
+        } = *s
+        else {
+            k += 1;
+            continue;
+        };
+        let at = *at;
+        let end = |sign: f64| at * Point3::new(0.0, 0.0, sign * half_height);
+        let cap = |sign: f64, shapes: &[(Isometry3<f64>, Shape)]| {
+            shapes.iter().position(|(p, s)| {
+                matches!(s, Shape::Sphere { radius: r } if (r - radius).abs() < TOL)
+                    && (p.translation.vector - end(sign).coords).norm() < TOL
+            })
+        };
+        match (cap(1.0, &shapes), cap(-1.0, &shapes)) {
+            (Some(a), Some(b)) if a != b => {
+                shapes[k] = (
+                    at,
+                    Shape::Capsule {
+                        radius,
+                        half_height,
+                    },
+                );
+                let (hi, lo) = (a.max(b), a.min(b));
+                shapes.remove(hi);
+                shapes.remove(lo);
+                k = 0;
+            }
+            _ => k += 1,
+        }
+    }
+    shapes
 }

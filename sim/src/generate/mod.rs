@@ -13,7 +13,10 @@
 //!   the basket's floor slots), or one in the gripper;
 //! - a goal that assigns every category (by category, by kind overriding its
 //!   category, or everything to one basket), and no basket asked to take
-//!   more than half its floor area in footprints;
+//!   more than half its floor area in footprints, nor an object its hand
+//!   cannot take out of it again ([`hand_can_pick`]: a 19 cm banana in a
+//!   basket 17 cm across inside, where the Franka Hand's 20.4 cm body
+//!   cannot go down beside it at any yaw, tilt or grasp height);
 //! - 0–4 disturbances of every kind (objects added on the table or into a
 //!   basket, removed by index or by kind, a basket removed with its contents
 //!   — followed by a goal that no longer names it —, goal changes), at a
@@ -27,9 +30,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use proact_model::camera::Camera;
 use proact_model::objects::{self, ObjectKind};
-use proact_model::{reach, table};
+use proact_model::{arm, grasp, reach, table};
 
 use crate::render::{Frame, Renderer};
 use crate::scenario::{self, Scenario, ScenarioError};
@@ -245,7 +249,7 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
                 .map(|o| (o.kind, o.yaw_deg))
                 .collect();
             let y = yaw(rng);
-            if slot_fits(&baskets[b], &inside, kind, y) {
+            if slot_fits(&baskets[b], &inside, kind, y) && hand_can_pick(&baskets[b], kind) {
                 objects.push(Obj {
                     kind,
                     at: At::In(b),
@@ -297,8 +301,14 @@ fn draw(rng: &mut fastrand::Rng, n: usize, name: &str, seed: u64, index: u32) ->
                     let kinds = objects::kinds();
                     kinds[rng.usize(..kinds.len())]
                 };
-                let at = if rng.f64() < 0.25 {
-                    At::In(live[rng.usize(..live.len())])
+                let into = if rng.f64() < 0.25 {
+                    Some(live[rng.usize(..live.len())])
+                } else {
+                    None
+                };
+                // Into a basket the hand can take it out of again.
+                let at = if let Some(b) = into.filter(|&b| hand_can_pick(&baskets[b], kind)) {
+                    At::In(b)
                 } else {
                     At::Table(table_spot(rng, kind, &baskets, &occupied)?)
                 };
@@ -593,8 +603,8 @@ fn fits(assign: &Assign, baskets: &[Basket], kinds: &[&'static ObjectKind]) -> b
     let mut load = vec![0.0; baskets.len()];
     for k in kinds {
         match target(assign, k) {
-            Some(b) => load[b] += footprint(k),
-            None => return false,
+            Some(b) if hand_can_pick(&baskets[b], k) => load[b] += footprint(k),
+            _ => return false,
         }
     }
     load.iter()
@@ -638,6 +648,25 @@ fn slot_fits(b: &Basket, inside: &[(&ObjectKind, f64)], kind: &ObjectKind, yaw_d
     })
 }
 
+/// Whether the robot's hand can take `kind` out of basket `b` again: some
+/// grasp of [`grasp::fits_in_container`] (finger yaws, tilted approaches,
+/// grasp heights) with the object at the basket's centre — its roomiest
+/// spot — turned by one of four headings. Where none fits, no real hand
+/// picks it there, and a goal that may send it there (or a layout that
+/// starts it there) is not drawn.
+fn hand_can_pick(b: &Basket, kind: &ObjectKind) -> bool {
+    let wall = objects::container("basket").map_or(0.008, |k| k.wall);
+    let z = wall + kind.size()[2] / 2.0;
+    (0..4).any(|k| {
+        let heading = f64::from(k) * std::f64::consts::FRAC_PI_4;
+        let pose = Isometry3::from_parts(
+            Translation3::new(b.center[0], b.center[1], z),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, heading),
+        );
+        grasp::fits_in_container(arm::robot(), kind, &pose, b.center, b.size, wall)
+    })
+}
+
 fn footprint(kind: &ObjectKind) -> f64 {
     let s = kind.size();
     s[0] * s[1]
@@ -650,7 +679,7 @@ fn basket_floor(b: &Basket) -> f64 {
 
 /// What the Franka hand can hold across: the object's narrow side.
 fn fits_gripper(kind: &ObjectKind) -> bool {
-    kind.size()[1] < 2.0 * proact_model::arm::finger_max() - 0.005
+    kind.size()[1] < 2.0 * arm::finger_max() - 0.005
 }
 
 fn table_circles(objects: &[Obj]) -> Vec<(f64, f64, f64)> {
