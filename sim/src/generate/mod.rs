@@ -14,7 +14,7 @@
 //! - a goal that assigns every category (by category, by kind overriding its
 //!   category, or everything to one basket), and no basket asked to take
 //!   more than half its floor area in footprints, nor an object its hand
-//!   cannot take out of it again ([`hand_can_pick`]: a 19 cm banana in a
+//!   cannot take out of it again (`hand_can_pick`: a 19 cm banana in a
 //!   basket 17 cm across inside, where the Franka Hand's 20.4 cm body
 //!   cannot go down beside it at any yaw, tilt or grasp height);
 //! - 0–4 disturbances of every kind (objects added on the table or into a
