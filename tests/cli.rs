@@ -549,7 +549,17 @@ fn a_bad_object_library_exits_2_naming_the_file_line_and_field() {
             && err.contains("missing.stl"),
         "{err}"
     );
-    // From a scenario that names it.
+    // From a scenario that names it: refused with exit 2, stderr.
+    let render_refused = |scenario: &std::path::Path| {
+        let out = proact()
+            .args(["render", "--scenario"])
+            .arg(scenario)
+            .args(["--out", "/tmp/never"])
+            .output()
+            .expect("runs");
+        assert_eq!(out.status.code(), Some(2));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
     let scenario = dir.path().join("site.toml");
     std::fs::write(
         &scenario,
@@ -557,24 +567,10 @@ fn a_bad_object_library_exits_2_naming_the_file_line_and_field() {
          [[container]]\nid = \"b\"\nkind = \"basket\"\ncenter = [0.45, 0.40]\n",
     )
     .expect("write");
-    let out = proact()
-        .args(["render", "--scenario"])
-        .arg(&scenario)
-        .args(["--out", "/tmp/never"])
-        .output()
-        .expect("runs");
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = render_refused(&scenario);
     assert!(err.contains("objects.toml:4: kind[1].mesh"), "{err}");
     // A library file that is not there: the scenario's line.
     std::fs::remove_file(&lib).expect("rm");
-    let out = proact()
-        .args(["render", "--scenario"])
-        .arg(&scenario)
-        .args(["--out", "/tmp/never"])
-        .output()
-        .expect("runs");
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = render_refused(&scenario);
     assert!(err.contains("site.toml:2: libraries[1]"), "{err}");
 }

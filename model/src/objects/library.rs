@@ -336,12 +336,7 @@ pub fn load_library(path: &Path) -> Result<Vec<&'static ObjectKind>, FileError> 
     {
         let reg = registry().read().unwrap_or_else(|e| e.into_inner());
         if reg.files.contains(&canonical) {
-            return Ok(reg
-                .kinds
-                .iter()
-                .filter(|k| k.source == source)
-                .copied()
-                .collect());
+            return Ok(reg.kinds_from(&source));
         }
     }
     let dir: PathBuf = path.parent().map(Path::to_owned).unwrap_or_default();
@@ -350,12 +345,7 @@ pub fn load_library(path: &Path) -> Result<Vec<&'static ObjectKind>, FileError> 
     let mut reg = registry().write().unwrap_or_else(|e| e.into_inner());
     if reg.files.contains(&canonical) {
         // Read by another thread meanwhile.
-        return Ok(reg
-            .kinds
-            .iter()
-            .filter(|k| k.source == source)
-            .copied()
-            .collect());
+        return Ok(reg.kinds_from(&source));
     }
     for (p, line) in &parsed {
         if let Some(known) = reg.kinds.iter().find(|k| k.label == p.name) {

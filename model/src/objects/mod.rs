@@ -176,6 +176,17 @@ struct Registry {
     files: Vec<std::path::PathBuf>,
 }
 
+impl Registry {
+    /// The kinds read from the library file `source`.
+    fn kinds_from(&self, source: &str) -> Vec<&'static ObjectKind> {
+        self.kinds
+            .iter()
+            .filter(|k| k.source == source)
+            .copied()
+            .collect()
+    }
+}
+
 fn registry() -> &'static RwLock<Registry> {
     static REGISTRY: OnceLock<RwLock<Registry>> = OnceLock::new();
     REGISTRY.get_or_init(|| {
