@@ -35,8 +35,17 @@ fn proact() -> Command {
 /// `proact eval` at episode level, one trial, over the scenario files in
 /// `dir`: its JSON report and its stderr (the agents' reasons).
 fn eval(dir: &Path) -> (Value, String) {
+    eval_with(dir, &[])
+}
+
+/// [`eval`] with config overrides (`KEY=VALUE`, as `--set` takes them).
+fn eval_with(dir: &Path, sets: &[&str]) -> (Value, String) {
     let json = dir.join("eval.json");
-    let out = proact()
+    let mut cmd = proact();
+    for set in sets {
+        cmd.args(["--set", set]);
+    }
+    let out = cmd
         .args([
             "eval",
             "--level",
@@ -64,6 +73,11 @@ fn eval(dir: &Path) -> (Value, String) {
 /// [`eval`] over copies of the scenario files `names` of tests/data: its
 /// JSON report.
 fn eval_data(names: &[&str]) -> Value {
+    eval_data_with(names, &[])
+}
+
+/// [`eval_data`] with config overrides.
+fn eval_data_with(names: &[&str], sets: &[&str]) -> Value {
     let dir = tempfile::tempdir().expect("tempdir");
     for name in names {
         std::fs::copy(
@@ -72,7 +86,7 @@ fn eval_data(names: &[&str]) -> Value {
         )
         .expect("scenario copied");
     }
-    eval(dir.path()).0
+    eval_with(dir.path(), sets).0
 }
 
 #[test]
@@ -185,10 +199,15 @@ fn a_blocker_moved_aside_for_a_pick_the_truth_refuses_too_is_not_wasted() {
 /// the apple's grasps; the pick of the apple and of the ball itself were
 /// refused in turn and the ball was moved twice (2 wasted). A spot in a
 /// full container is now chosen for the objects it leaves pickable and
-/// checked by the motion planner's picks as a clear one is.
+/// checked by the motion planner's picks as a clear one is. Planned for
+/// the fingers alone (`motion.hand = "fingers"`), the model this case was
+/// found with: a real Franka Hand's 20.4 cm body fits the red basket (17.7
+/// cm across inside) only lying along it, and the four objects the goal
+/// puts there leave it no way down to some of them (with the described
+/// hand the scene fails, or touches them with the fallback).
 #[test]
 fn an_object_let_go_in_a_full_basket_leaves_the_others_pickable() {
-    let report = eval_data(&["G7-0547"]);
+    let report = eval_data_with(&["G7-0547"], &["motion.hand=fingers"]);
     let row = &report["scenarios"][0];
     assert_eq!(row["success_rate"].as_f64(), Some(100.0), "{row}");
     assert_eq!(row["wasted_actions"].as_f64(), Some(0.0), "{row}");

@@ -330,6 +330,47 @@ impl Scene {
         }
     }
 
+    /// A scene of one box, `half` extents at `at` (an object where it may
+    /// come to stand), for what the hand at a grasp touches of it alone
+    /// ([`Scene::hand_hit`]).
+    pub fn of_box(at: &Isometry3<f64>, half: [f64; 3]) -> Self {
+        Self {
+            obstacles: vec![Obstacle::new(
+                "the object let go there".into(),
+                pose(at),
+                cuboid(half),
+                true,
+                None,
+            )],
+            link_margin: LINK_MARGIN,
+            ..Self::default()
+        }
+    }
+
+    /// A scene of one object of `label` standing at `at`, as a pick that
+    /// closes on it sees it ([`Scene::with_grasped`]): its hull, which all
+    /// but the fingers keep clear of.
+    pub fn grasping(label: &str, at: &Isometry3<f64>) -> Self {
+        let mut ob = Obstacle::new(
+            format!("the {label} grasped"),
+            pose(at),
+            cuboid(half_extents(label)),
+            true,
+            None,
+        );
+        ob.grasped = true;
+        ob.hull = hull(label).map(|h| {
+            let p = pose(at);
+            let aabb = h.compute_aabb(&p);
+            (p, h, aabb)
+        });
+        Self {
+            obstacles: vec![ob],
+            link_margin: LINK_MARGIN,
+            ..Self::default()
+        }
+    }
+
     /// The same scene with `o`, the object a pick closes on, for the hand
     /// body and the links to keep clear of (its hull, as the contact judge
     /// sees it): only the fingers may touch it. With the described hand

@@ -84,7 +84,7 @@ pub const MAX_OFF_CENTRE: f64 = 0.02;
 
 /// How far inside the edge of the face the middle of an off-centre finger
 /// pad stays, metres: 1.5 cm of the 2 cm pad on the face.
-const PAD_INSIDE: f64 = 0.005;
+pub(super) const PAD_INSIDE: f64 = 0.005;
 
 /// Keeps the error a failed pick reports: the first, unless a later one
 /// names a perceived object in the way where it does not (a way blocked
@@ -130,7 +130,7 @@ impl Planner {
     /// half extents `half` at `obj`: its extent between the fingers plus
     /// [`PRESHAPE_MARGIN`] on each side, `None` when that is no narrower
     /// than fully open.
-    fn preshape(obj: &Isometry3<f64>, half: [f64; 3], yaw: f64) -> Option<f64> {
+    pub(super) fn preshape(obj: &Isometry3<f64>, half: [f64; 3], yaw: f64) -> Option<f64> {
         let across = down(Vector3::zeros(), yaw).rotation * Vector3::y();
         let w =
             crate::collision::extent_along(&obj.rotation, half, &across) + 2.0 * PRESHAPE_MARGIN;

@@ -1,15 +1,17 @@
 //! Placing: over a release spot in a container, down, open and back up,
 //! the spot checked with the pick planner itself: a release must not leave
-//! an object near it unpickable that was pickable before (the 2-D model of
-//! [`super::placement`] sees the fingers and the wrist around each object,
-//! not the arm's links above them).
+//! an object near it unpickable that was pickable before (the ranking of
+//! [`super::placement`] checks the hand at each grasp, not the arm's links
+//! above it, the line down or IK).
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use proact_model::arm::{self, Joints};
 use proact_protocol::{Container, EnvState, Location, ObjectId};
 
 use super::MotionError;
-use super::placement::{ALTERNATIVES_APART, Release, release_spots, release_spots_away};
+use super::placement::{
+    ALTERNATIVES_APART, Ask, Release, release_spots, release_spots_away, release_spots_turned,
+};
 use super::planner::{Aim, MAX_HANG_ASIDE, Planner, half_height};
 use super::trajectory::{Grip, Motion, Segment};
 use crate::collision::{Hand, Held, Scene, WALL};
@@ -51,7 +53,9 @@ impl Planner {
     /// a baseball let go against an apple that was to leave the basket).
     /// Where every spot spoils some, the one that spoils the fewest. A spot
     /// whose motion fails (not the rise, which no spot changes) gives way
-    /// to the next too.
+    /// to the next too. After the ranking's own turn of the hand, the best
+    /// spots at its other turns (`placement::release_spots_turned`), then
+    /// spots away from the spoiled objects.
     pub fn place(
         &self,
         q0: &Joints,
@@ -143,45 +147,72 @@ impl Planner {
             beside,
         };
         let eye = self.params.camera_eye.map(Vector3::from);
-        let spots = release_spots(state, target, label, transit, eye.as_ref());
-        let checked = spots.len() > 1 && held_obj.is_some();
+        let ask = Ask {
+            state,
+            target,
+            label,
+            hand: self.hand,
+        };
+        let spots = release_spots(&ask, transit, eye.as_ref());
+        let checked = held_obj.is_some();
         let mut first_error = None;
         let mut fallback: Option<(usize, Motion, Vec<ObjectId>)> = None;
-        for spot in &spots {
-            match self.place_at(q0, target, &placing, spot) {
-                Ok(m) => {
-                    let spoiled = if checked {
-                        self.spoiled_picks(&m.end, state, target, spot)
-                    } else {
-                        Vec::new()
-                    };
-                    if spoiled.is_empty() {
-                        return Ok(m);
+        // The spots of one list in order: the first whose motion plans
+        // and spoils no pick (`Ok(Some)`), none (`Ok(None)`, the one that
+        // spoils the fewest kept in `fallback`), or the rise's error (no
+        // spot changes the rise).
+        let mut try_spots = |spots: &[Release],
+                             fallback: &mut Option<(usize, Motion, Vec<ObjectId>)>|
+         -> Result<Option<Motion>, MotionError> {
+            for spot in spots {
+                match self.place_at(q0, target, &placing, spot) {
+                    Ok(m) => {
+                        let spoiled = if checked {
+                            self.spoiled_picks(&m.end, state, target, spot)
+                        } else {
+                            Vec::new()
+                        };
+                        if spoiled.is_empty() {
+                            return Ok(Some(m));
+                        }
+                        tracing::debug!(
+                            "release in {} at ({:.3}, {:.3}), the hand turned {:.0}°: would \
+                             leave objects {spoiled:?} unpickable; the next spot",
+                            target.id,
+                            spot.at.x,
+                            spot.at.y,
+                            spot.turn.to_degrees()
+                        );
+                        if fallback.as_ref().is_none_or(|(n, _, _)| spoiled.len() < *n) {
+                            *fallback = Some((spoiled.len(), m, spoiled));
+                        }
                     }
-                    tracing::debug!(
-                        "release in {} at ({:.3}, {:.3}): would leave objects {spoiled:?} \
-                         unpickable; the next spot",
-                        target.id,
-                        spot.at.x,
-                        spot.at.y
-                    );
-                    if fallback.as_ref().is_none_or(|(n, _, _)| spoiled.len() < *n) {
-                        fallback = Some((spoiled.len(), m, spoiled));
+                    Err(e) => {
+                        let rise = matches!(
+                            &e,
+                            MotionError::Collision { what, .. }
+                                | MotionError::Discontinuous { what, .. }
+                                | MotionError::Unreachable { what, .. }
+                                if what.starts_with("rise")
+                        );
+                        if rise {
+                            return Err(e);
+                        }
+                        first_error.get_or_insert(e);
                     }
                 }
-                Err(e) => {
-                    let rise = matches!(
-                        &e,
-                        MotionError::Collision { what, .. }
-                            | MotionError::Discontinuous { what, .. }
-                            | MotionError::Unreachable { what, .. }
-                            if what.starts_with("rise")
-                    );
-                    first_error.get_or_insert(e);
-                    if rise {
-                        break;
-                    }
-                }
+            }
+            Ok(None)
+        };
+        if let Some(m) = try_spots(&spots, &mut fallback)? {
+            return Ok(m);
+        }
+        // The 2-D ranking's turn left a pick to the 3-D check to refuse
+        // (the hand's body against a wall): the other turns' spots.
+        if checked {
+            let turned = release_spots_turned(&ask, transit, eye.as_ref(), spots[0].turn);
+            if let Some(m) = try_spots(&turned, &mut fallback)? {
+                return Ok(m);
             }
         }
         // Every spot offered spoils a pick (by the links, which the
@@ -207,7 +238,7 @@ impl Planner {
                     .any(|s| (s.at.xy() - at.xy()).norm() < ALTERNATIVES_APART)
             };
             let mut best: Option<(usize, Motion)> = None;
-            for spot in release_spots_away(state, target, label, transit, &away)
+            for spot in release_spots_away(&ask, transit, &away)
                 .iter()
                 .filter(|s| !tried(&s.at))
             {

@@ -1,10 +1,9 @@
 //! Release spots away from the picks every ranked spot spoils.
 
 use nalgebra::{Vector2, Vector3};
-use proact_protocol::{Container, EnvState};
 
 use super::reach::Reach;
-use super::{ALTERNATIVES, ALTERNATIVES_APART, Floor, Release, release_turns};
+use super::{ALTERNATIVES, ALTERNATIVES_APART, Ask, Floor, Release, release_turns};
 
 /// Release spots for when every spot
 /// [`release_spots`](super::release_spots) offered leaves a pick refused
@@ -16,13 +15,13 @@ use super::{ALTERNATIVES, ALTERNATIVES_APART, Floor, Release, release_turns};
 /// [`ALTERNATIVES`]. Generated G11-0078: a mustard bottle moved aside
 /// within a basket for a tennis ball whose pick it spoiled went back to the
 /// same spot, since all of the ranked spots were within 11 cm of the ball.
-pub(crate) fn release_spots_away(
-    state: &EnvState,
-    target: &Container,
-    label: &str,
-    carry: f64,
-    away: &[Vector2<f64>],
-) -> Vec<Release> {
+pub(crate) fn release_spots_away(ask: &Ask, carry: f64, away: &[Vector2<f64>]) -> Vec<Release> {
+    let &Ask {
+        state,
+        target,
+        label,
+        hand,
+    } = ask;
     if away.is_empty() {
         return Vec::new();
     }
@@ -32,11 +31,11 @@ pub(crate) fn release_spots_away(
     let reach = Reach::new(target, carry);
     let mut found: Vec<(f64, Vector2<f64>, f64)> = Vec::new();
     for scale in [1.0, 0.0] {
-        let floor = Floor::new(state, target, scale);
+        let floor = Floor::new(state, target, scale, hand);
         for &turn in &release_turns(state, label) {
             let rot = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
                 * held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
-            for s in floor.spots(&floor.item(label, &rot)) {
+            for s in floor.spots(&floor.item(label, &rot), true) {
                 let c = s.item.foot.c;
                 if s.clear.is_empty() || !reach.at(&c) {
                     continue;

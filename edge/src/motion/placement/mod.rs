@@ -1,24 +1,58 @@
 //! Where to release an object in a container, and how a held object hangs
 //! below the hand.
 //!
-//! A spot is chosen on the floor's footprint in two dimensions: objects as
-//! the rectangles their bounding boxes cover on the floor, the fingers of a
-//! later pick as the rectangle the finger box covers at the grasp (the same
-//! box [`crate::collision`] checks), the walls as thin rectangles. A spot
-//! is only as good as the picks it leaves possible: every object in the
-//! container, the new one included, must keep a grasp whose fingers clear
-//! its neighbours and the walls, and a small container must keep room for
-//! the next object (it fills from a corner rather than from its centre).
+//! Spots are candidates on a grid over the floor, where the object's
+//! footprint (the rectangle its box covers) clears the walls and the
+//! objects inside. A spot is only as good as the picks it leaves
+//! possible: every object in the container, the new one included, must
+//! keep a way down to it. With the hand's body modelled (the described
+//! hand, the default) that is the pick planner's own test of the hand at
+//! the grasp in 3-D — the description's body and fingers at every finger
+//! yaw, approach tilt, grasp height and (for a box) off-centre shift the
+//! planner tries, against the walls, the objects inside and anything
+//! beside the container — and something let go beside an object spoils it
+//! when it stands in the way of every one of its clear ways. With the
+//! fingers alone it is the 2-D finger box of a later pick (the box
+//! [`crate::collision`] checks) clear of the neighbours and the walls. A
+//! small container must also keep room for the next object (it fills from
+//! a corner rather than from its centre), counted with the finger boxes
+//! over the many pairs of spots. The arm reaching down (its links, IK, the
+//! line down) is the planner's to check on the spots ranked best
+//! (`Planner::spoiled_picks`).
 
 use nalgebra::{Vector2, Vector3};
 use proact_protocol::{Container, EnvState};
 
 use super::planner::{Planner, half_height};
-use crate::collision::{PLATE_THICKNESS, WALL, extent_along, half_extents};
+use crate::collision::{Hand, HandModel, PLATE_THICKNESS, Scene, WALL, extent_along, half_extents};
 use reach::Reach;
 use view::HIDDEN_STEP;
 
 pub(crate) use away::release_spots_away;
+
+/// What a release is asked for: the state, the container, the held
+/// object's label and the model of the hand whose later picks the spot
+/// must leave possible.
+#[derive(Clone, Copy)]
+pub(crate) struct Ask<'a> {
+    pub state: &'a EnvState,
+    pub target: &'a Container,
+    pub label: &'a str,
+    pub hand: HandModel,
+}
+
+impl<'a> Ask<'a> {
+    /// With the default model of the hand (the description's).
+    #[cfg(test)]
+    pub fn new(state: &'a EnvState, target: &'a Container, label: &'a str) -> Self {
+        Self {
+            state,
+            target,
+            label,
+            hand: HandModel::default(),
+        }
+    }
+}
 
 /// Candidate spots per side of the floor's grid.
 const GRID: usize = 9;
@@ -128,6 +162,46 @@ struct Item {
     wrist: f64,
     /// Room kept around the fingers and the wrist, metres.
     gap: f64,
+    /// Its box in 3-D: pose (its centre over the footprint's) and half
+    /// extents, and its half height (the grasp heights are below its top).
+    at: nalgebra::Isometry3<f64>,
+    half: [f64; 3],
+    h: f64,
+    /// Its box as a scene of its own, built when first asked: what the
+    /// hand at another object's grasp touches of it.
+    alone: std::cell::OnceCell<Scene>,
+    /// Its label, and its hull as the hand grasping it sees it (built when
+    /// first asked): the body keeps clear of it, a tilted approach too.
+    label: std::rc::Rc<str>,
+    held: std::cell::OnceCell<Scene>,
+}
+
+/// A grasp of an object as the release planner sees it: the finger box
+/// (the 2-D model's), and where the hand is checked in 3-D, the TCP frame
+/// and opening of a way down to it that the hand's body and fingers found
+/// clear ([`Item::clear_grasps`]).
+#[derive(Debug, Clone, Copy)]
+struct Grasp {
+    fingers: Rect,
+    way: Option<(nalgebra::Isometry3<f64>, f64)>,
+}
+
+impl Grasp {
+    /// Whether `by` standing where it is is in the way of this grasp of
+    /// `of`: of the hand at the grasp in 3-D where it was checked so,
+    /// otherwise of the finger box where `by` stands as high as the
+    /// fingers go.
+    fn blocked_by(&self, of: &Item, by: &Item) -> bool {
+        match self.way {
+            Some((tcp, opening)) => by.hand_hits(&tcp, opening),
+            None => self.blocked_2d(of, by),
+        }
+    }
+
+    /// [`Grasp::blocked_by`] by the finger box alone.
+    fn blocked_2d(&self, of: &Item, by: &Item) -> bool {
+        of.reaches_down_to(by.top) && self.fingers.overlaps(&by.foot)
+    }
 }
 
 impl Item {
@@ -181,14 +255,35 @@ impl Item {
             yaws,
             wrist,
             gap,
+            at: nalgebra::Isometry3::from_parts(c.into(), *rot),
+            half,
+            h,
+            alone: std::cell::OnceCell::new(),
+            label: label.into(),
+            held: std::cell::OnceCell::new(),
         }
     }
 
     fn moved_to(&self, c: Vector2<f64>) -> Self {
+        let mut at = self.at;
+        at.translation.x = c.x;
+        at.translation.y = c.y;
         Self {
             foot: Rect { c, ..self.foot },
+            at,
+            alone: std::cell::OnceCell::new(),
+            held: std::cell::OnceCell::new(),
             ..self.clone()
         }
+    }
+
+    /// Whether the hand at `tcp` with the fingers `opening` apart touches
+    /// this object's box.
+    fn hand_hits(&self, tcp: &nalgebra::Isometry3<f64>, opening: f64) -> bool {
+        self.alone
+            .get_or_init(|| Scene::of_box(&self.at, self.half))
+            .hand_hit(tcp, Hand::Open(opening))
+            .is_some()
     }
 
     /// The finger box of a pick of it across the yaw whose unit vector is
@@ -215,22 +310,92 @@ impl Item {
                 .all(|w| w.distance_to(&self.foot.c) >= self.wrist + self.gap)
     }
 
-    /// The finger boxes of its grasps whose fingers clear every rectangle
-    /// of `others` that stands as high as the fingers go, none when the
-    /// wrist would touch `walls`.
-    fn clear_grasps(&self, walls: &[Rect], others: &[(Rect, f64)]) -> Vec<Rect> {
+    /// Its grasps that nothing is in the way of, none when the wrist would
+    /// touch `walls`. With `scene` (the hand's body modelled): the ways
+    /// down the pick planner takes — each finger yaw, the fingers opened
+    /// just wider than the object, every approach tilt and grasp height
+    /// ([`proact_model::grasp`]) — whose hand (body and fingers, at the
+    /// grasp) touches nothing of `scene`, at most `keep` of them. Without:
+    /// the finger boxes clear of `walls` (as high as `rim`) and of every
+    /// rectangle of `others` (the objects about, each with its top) that
+    /// stands as high as the fingers go.
+    fn clear_grasps(
+        &self,
+        walls: &[Rect],
+        rim: f64,
+        others: &[(Rect, f64)],
+        scene: Option<&Scene>,
+        keep: usize,
+    ) -> Vec<Grasp> {
         if !self.wrist_clears(walls) {
             return Vec::new();
         }
-        self.yaws
-            .iter()
-            .map(|&(u, w)| self.fingers(u, w))
-            .filter(|f| {
-                others
-                    .iter()
-                    .all(|(r, top)| !self.reaches_down_to(*top) || !f.overlaps(r))
-            })
-            .collect()
+        let Some(scene) = scene else {
+            return self
+                .yaws
+                .iter()
+                .map(|&(u, w)| Grasp {
+                    fingers: self.fingers(u, w),
+                    way: None,
+                })
+                .filter(|g| {
+                    let apart =
+                        |r: &Rect, top: f64| !self.reaches_down_to(top) || !g.fingers.overlaps(r);
+                    walls.iter().all(|w| apart(w, rim))
+                        && others.iter().all(|(r, top)| apart(r, *top))
+                })
+                .collect();
+        };
+        let c = self.at.translation.vector;
+        let heights = proact_model::grasp::heights(c.z, self.h);
+        let mut out = Vec::new();
+        // On the centre line first, then, for a box, off it along the faces
+        // the fingers close on (`pick::MAX_OFF_CENTRE`), as the pick
+        // planner does.
+        let boxy = proact_model::objects::object(&self.label).is_some_and(|k| k.boxy());
+        for off_centre in [false, true] {
+            if off_centre && !boxy {
+                break;
+            }
+            for &tilt in &proact_model::grasp::TILTS {
+                for &(u, w) in self.yaws.iter() {
+                    let yaw = u.y.atan2(u.x);
+                    let opening = Planner::preshape(&self.at, self.half, yaw).unwrap_or(w);
+                    let shifts: &[f64] = if off_centre {
+                        let along = Vector3::new(u.x, u.y, 0.0);
+                        let s = (extent_along(&self.at.rotation, self.half, &along) / 2.0
+                            - super::pick::PAD_INSIDE)
+                            .min(super::pick::MAX_OFF_CENTRE);
+                        if s < 0.005 { &[] } else { &[s, -s] }
+                    } else {
+                        &[0.0]
+                    };
+                    for &shift in shifts {
+                        let p = Vector3::new(c.x + shift * u.x, c.y + shift * u.y, 0.0);
+                        for &z in &heights {
+                            let tcp =
+                                super::planner::Aim { yaw, tilt }.frame(Vector3::new(p.x, p.y, z));
+                            let hand = Hand::Open(opening);
+                            let own = self
+                                .held
+                                .get_or_init(|| Scene::grasping(&self.label, &self.at));
+                            if scene.hand_hit(&tcp, hand).is_none()
+                                && own.hand_hit(&tcp, hand).is_none()
+                            {
+                                out.push(Grasp {
+                                    fingers: self.fingers(u, w),
+                                    way: Some((tcp, opening)),
+                                });
+                                if out.len() >= keep {
+                                    return out;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
     }
 }
 
@@ -244,32 +409,52 @@ struct Floor {
     floor: f64,
     walls: [Rect; 4],
     inside: Vec<Item>,
-    /// The walls and the objects inside, each with how high it stands.
-    fixed: Vec<(Rect, f64)>,
+    /// The objects inside, each with how high it stands.
+    standing: Vec<(Rect, f64)>,
     /// Room kept between footprints ([`GAP`] scaled), and around the
     /// fingers ([`FINGER_GAP`] scaled), metres.
     gap: f64,
     finger_gap: f64,
+    /// With the hand's body modelled, the scenes its grasps are checked
+    /// against in 3-D.
+    scenes: Option<Scenes>,
 }
 
-/// A spot for an object and the finger boxes of its grasps there that
-/// clear the walls and the objects inside.
+/// The scenes [`Item::clear_grasps`] checks the hand against: everything
+/// but the held object (for where it is let go); the table and the
+/// containers alone (where it comes to rest on the others); and for each
+/// object inside, everything but it and the held one (for picking it).
+struct Scenes {
+    all: Scene,
+    fixtures: Scene,
+    without: Vec<Scene>,
+}
+
+/// A spot for an object and its grasps there that clear the walls and the
+/// objects inside.
 struct Spot {
     item: Item,
-    clear: Vec<Rect>,
+    clear: Vec<Grasp>,
 }
 
 impl Floor {
     /// The floor of `target`, its margins [`GAP`] and [`FINGER_GAP`] times
-    /// `scale`.
-    fn new(state: &EnvState, target: &Container, scale: f64) -> Self {
+    /// `scale`, its objects' grasps as `hand` models the hand: with the
+    /// description's body and fingers checked at each grasp in 3-D against
+    /// everything about ([`Scenes`]; the container's walls, the objects
+    /// inside and beside it, a neighbouring container), or by the finger
+    /// boxes alone.
+    fn new(state: &EnvState, target: &Container, scale: f64, hand: HandModel) -> Self {
         let (gap, finger_gap) = (GAP * scale, FINGER_GAP * scale);
         let (lo, hi) = (target.min, target.max);
         let rim = hi[2];
-        let inside: Vec<Item> = state
+        let in_target: Vec<&proact_protocol::Object> = state
             .objects
             .iter()
             .filter(|o| o.location.container() == Some(&target.id))
+            .collect();
+        let inside: Vec<Item> = in_target
+            .iter()
             .map(|o| {
                 let at = crate::collision::box_pose(&o.label, &o.pose);
                 Item::new(
@@ -281,6 +466,17 @@ impl Floor {
                 )
             })
             .collect();
+        let scenes = (hand == HandModel::Described).then(|| {
+            let every: Vec<_> = state.objects.iter().map(|o| o.id).collect();
+            Scenes {
+                all: Scene::from_state(state, &[]),
+                fixtures: Scene::from_state(state, &every),
+                without: in_target
+                    .iter()
+                    .map(|o| Scene::from_state(state, &[o.id]))
+                    .collect(),
+            }
+        });
         let (ilo, ihi) = (
             Vector2::new(lo[0] + WALL, lo[1] + WALL),
             Vector2::new(hi[0] - WALL, hi[1] - WALL),
@@ -306,11 +502,7 @@ impl Floor {
             ),
         ]
         .map(|(c, half)| Rect::new(c, 0.0, half));
-        let fixed = walls
-            .iter()
-            .map(|w| (*w, rim))
-            .chain(inside.iter().map(|o| (o.foot, o.top)))
-            .collect();
+        let standing = inside.iter().map(|o| (o.foot, o.top)).collect();
         Self {
             ilo,
             ihi,
@@ -318,9 +510,10 @@ impl Floor {
             floor: lo[2] + WALL,
             walls,
             inside,
-            fixed,
+            standing,
             gap,
             finger_gap,
+            scenes,
         }
     }
 
@@ -370,8 +563,12 @@ impl Floor {
             .collect()
     }
 
-    /// The spots of [`Floor::grid`] clear of the objects inside.
-    fn spots(&self, item: &Item) -> Vec<Spot> {
+    /// The spots of [`Floor::grid`] clear of the objects inside, each
+    /// with its grasps there: checked in 3-D where the hand's body is
+    /// modelled and `in_3d` asks for it (the object let go; not the
+    /// objects that may come next, weighed by their finger boxes).
+    fn spots(&self, item: &Item, in_3d: bool) -> Vec<Spot> {
+        let scene = self.scenes.as_ref().filter(|_| in_3d).map(|s| &s.all);
         self.grid(item)
             .into_iter()
             .filter(|s| {
@@ -379,10 +576,17 @@ impl Floor {
                 self.inside.iter().all(|o| !grown.overlaps(&o.foot))
             })
             .map(|item| Spot {
-                clear: item.clear_grasps(&self.walls, &self.fixed),
+                clear: item.clear_grasps(&self.walls, self.rim, &self.standing, scene, 1),
                 item,
             })
             .collect()
+    }
+
+    /// The grasps of `item` (standing on the others, or the floor) clear
+    /// of the walls alone.
+    fn wall_grasps(&self, item: &Item) -> Vec<Grasp> {
+        let scene = self.scenes.as_ref().map(|s| &s.fixtures);
+        item.clear_grasps(&self.walls, self.rim, &[], scene, 1)
     }
 
     /// How far `c` is from the objects inside (their footprints' outer
@@ -396,28 +600,36 @@ impl Floor {
         (r * 2e3).round() / 2e3
     }
 
-    /// The finger boxes of the grasps of each object inside that clear the
-    /// walls and the others.
-    fn inside_clear(&self) -> Vec<Vec<Rect>> {
+    /// The grasps of each object inside that clear the walls and the
+    /// others: all of them (in 3-D, every way the check finds clear), for
+    /// whether something let go beside it blocks them all.
+    fn inside_clear(&self) -> Vec<Vec<Grasp>> {
         (0..self.inside.len())
             .map(|i| {
                 let others: Vec<(Rect, f64)> = self
-                    .fixed
+                    .standing
                     .iter()
                     .enumerate()
-                    .filter(|&(k, _)| k != self.walls.len() + i)
+                    .filter(|&(k, _)| k != i)
                     .map(|(_, r)| *r)
                     .collect();
-                self.inside[i].clear_grasps(&self.walls, &others)
+                let scene = self.scenes.as_ref().map(|s| &s.without[i]);
+                self.inside[i].clear_grasps(&self.walls, self.rim, &others, scene, usize::MAX)
             })
             .collect()
     }
 }
 
-/// Whether `by` standing where it is leaves none of the grasps of `of`
-/// whose finger boxes are `clear`.
-fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
-    clear.is_empty() || (of.reaches_down_to(by.top) && clear.iter().all(|f| f.overlaps(&by.foot)))
+/// Whether `by` standing where it is leaves none of `clear`, the grasps
+/// of `of` (in 3-D where they were checked so, [`Grasp::blocked_by`]).
+fn blocks(by: &Item, of: &Item, clear: &[Grasp]) -> bool {
+    clear.is_empty() || clear.iter().all(|g| g.blocked_by(of, by))
+}
+
+/// [`blocks`] by the finger boxes alone: for the many pairs of spots the
+/// room left for what comes next is counted over.
+fn blocks_2d(by: &Item, of: &Item, clear: &[Grasp]) -> bool {
+    clear.is_empty() || clear.iter().all(|g| g.blocked_2d(of, by))
 }
 
 /// Where in `target` to release an object of `label` (the one in the
@@ -425,8 +637,9 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 /// its footprint fits between the walls and the objects already inside,
 ///
 /// 1. those that leave the most objects pickable — each of them, the new
-///    one included, keeps a grasp whose fingers (and wrist) clear the
-///    others and the walls;
+///    one included, keeps a way down whose hand clears the others and the
+///    walls (in 3-D with the hand's body modelled, by the finger boxes
+///    without; the wrist clear of the walls);
 /// 2. of those, with the work cell's camera at `eye`, the ones where the
 ///    camera sees the object's own top over the walls
 ///    ([`Floor::out_of_sight`]);
@@ -452,13 +665,13 @@ fn blocks(by: &Item, of: &Item, clear: &[Rect]) -> bool {
 /// spoil a pick the 2-D model does not see (a link of the arm against a
 /// tall neighbour, checked by the planner: [`Planner::spoiled_picks`]) or
 /// its motion fails.
-pub(crate) fn release_spots(
-    state: &EnvState,
-    target: &Container,
-    label: &str,
-    carry: f64,
-    eye: Option<&Vector3<f64>>,
-) -> Vec<Release> {
+pub(crate) fn release_spots(ask: &Ask, carry: f64, eye: Option<&Vector3<f64>>) -> Vec<Release> {
+    let &Ask {
+        state,
+        target,
+        label,
+        ..
+    } = ask;
     let (lo, hi) = (target.min, target.max);
     let centre = Vector3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, 0.0);
     // With the margins, then (a crowded container) without them: the
@@ -472,7 +685,7 @@ pub(crate) fn release_spots(
     let reach = Reach::new(target, carry);
     'scales: for scale in [1.0, 0.0] {
         for &turn in &turns {
-            let Some(c) = choose(state, target, label, &reach, eye, scale, turn) else {
+            let Some(c) = choose(ask, &reach, eye, scale, turn) else {
                 continue;
             };
             // A full container's spot (not clear) never ends the search:
@@ -519,6 +732,52 @@ pub(crate) fn release_spots(
         })
         .collect()
 }
+
+/// Release spots at the turns other than `except` (one of
+/// [`release_turns`]): for each, its best spot and the next of its ranking
+/// ([`TURNED_ALTERNATIVES`] at most), the turns that leave the most objects
+/// pickable first (the order [`release_turns`] gives among equals). For
+/// where every spot of [`release_spots`]'s own turn spoils a pick the 2-D
+/// model does not see: the hand's body against the walls, which leaves a
+/// long object in a basket only as wide as that body pickable lying along
+/// it, with the body across the other way.
+pub(crate) fn release_spots_turned(
+    ask: &Ask,
+    carry: f64,
+    eye: Option<&Vector3<f64>>,
+    except: f64,
+) -> Vec<Release> {
+    let reach = Reach::new(ask.target, carry);
+    let mut found: Vec<(usize, bool, f64, Choice)> = Vec::new();
+    for turn in release_turns(ask.state, ask.label) {
+        if (turn - except).abs() < 1e-9 {
+            continue;
+        }
+        let choice = [1.0, 0.0]
+            .into_iter()
+            .find_map(|scale| choose(ask, &reach, eye, scale, turn));
+        if let Some(c) = choice {
+            found.push((c.pickable, c.clear, turn, c));
+        }
+    }
+    // Stable: among equals, the order of the turns.
+    found.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)));
+    found
+        .into_iter()
+        .flat_map(|(_, clear, turn, c)| {
+            std::iter::once(c.at)
+                .chain(c.next.into_iter().take(TURNED_ALTERNATIVES))
+                .map(move |at| Release {
+                    at: Vector3::new(at.x, at.y, 0.0),
+                    turn,
+                    clear,
+                })
+        })
+        .collect()
+}
+
+/// Spots [`release_spots_turned`] offers after each turn's best one.
+const TURNED_ALTERNATIVES: usize = 2;
 
 /// The turns of the hand [`release_spots`] tries for the held object of
 /// `label`, radians from how it hangs now: none; a quarter; an eighth
@@ -613,25 +872,29 @@ fn apart(first: Vector2<f64>, ranked: impl Iterator<Item = Vector2<f64>>) -> Vec
 /// [`release_spots`]'s choice with the margins times `scale`; `None` when
 /// no spot is reachable.
 fn choose(
-    state: &EnvState,
-    target: &Container,
-    label: &str,
+    ask: &Ask,
     reach: &Reach,
     eye: Option<&Vector3<f64>>,
     scale: f64,
     turn: f64,
 ) -> Option<Choice> {
+    let &Ask {
+        state,
+        target,
+        label,
+        hand,
+    } = ask;
     let turned =
         |o: &proact_protocol::Object| crate::collision::box_pose(&o.label, &o.pose).rotation;
     let held = state.gripper.holding.and_then(|id| state.object(id));
     let rot = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
         * held.map_or_else(nalgebra::UnitQuaternion::identity, turned);
-    let floor = Floor::new(state, target, scale);
+    let floor = Floor::new(state, target, scale, hand);
     let new = floor.item(label, &rot);
     let mid = floor.mid();
     let total = floor.inside.len() + 1;
     let reachable = |c: &Vector2<f64>| reach.at(c);
-    let spots = floor.spots(&new);
+    let spots = floor.spots(&new, true);
     if spots.is_empty() {
         // Full: it will rest on the others. Where it leaves the most of
         // them pickable (generated G7-0547: a goal change sent a baseball
@@ -647,9 +910,7 @@ fn choose(
                 // Itself, by its grasps clear of the walls (it rests
                 // against the others: generated G11-0050, an apple let go
                 // against a basket's wall, where no finger yaw cleared it).
-                let own = !s
-                    .clear_grasps(&floor.walls, &floor.fixed[..floor.walls.len()])
-                    .is_empty();
+                let own = !floor.wall_grasps(s).is_empty();
                 let pickable = usize::from(own)
                     + floor
                         .inside
@@ -717,7 +978,7 @@ fn choose(
     // and was dropped onto the banana, which could not be picked again).
     let probes: Vec<Spot> = kinds
         .iter()
-        .flat_map(|(l, r)| floor.spots(&floor.item(l, r)))
+        .flat_map(|(l, r)| floor.spots(&floor.item(l, r), false))
         .filter(|p| !p.clear.is_empty() && reachable(&p.item.foot.c))
         .collect();
     let inside_clear = floor.inside_clear();
@@ -748,13 +1009,17 @@ fn choose(
             let capacity = if s.clear.is_empty() {
                 0
             } else {
+                // Weighed by the finger boxes of all its grasps.
+                let fingers =
+                    s.item
+                        .clear_grasps(&floor.walls, floor.rim, &floor.standing, None, usize::MAX);
                 probes
                     .iter()
                     .filter(|p| {
                         (p.item.foot.c - at).norm() > 1e-9
                             && !p.item.foot.grown(floor.gap).overlaps(&s.item.foot)
-                            && !blocks(&s.item, &p.item, &p.clear)
-                            && !blocks(&p.item, &s.item, &s.clear)
+                            && !blocks_2d(&s.item, &p.item, &p.clear)
+                            && !blocks_2d(&p.item, &s.item, &fingers)
                     })
                     .count()
             };

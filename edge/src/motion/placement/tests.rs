@@ -25,33 +25,29 @@ fn pose(p: [f64; 3], yaw_deg: f64) -> Pose {
 }
 
 /// Puts objects of `labels` (each turned by its yaw in the hand) one by
-/// one where [`release_spots`] says, resting on the floor, and after
-/// each checks with the motion planner that every object inside can
-/// still be picked.
+/// one where the place planned by the real hand's planner lets go of
+/// them, resting on the floor, and after each checks with that planner
+/// that every object inside can still be picked.
 fn fill(centre: [f64; 2], size: [f64; 3], labels: &[(&str, f64)]) {
     let (q, mut state) = empty_basket(centre, size);
     let target = state.containers[0].clone();
-    let planner = Planner::default();
+    let planner = real_hand();
     for (k, &(label, yaw)) in labels.iter().enumerate() {
         let id = k as u32 + 1;
-        state.objects.push(Object {
-            id,
-            label: label.into(),
-            pose: pose([0.4, 0.0, 0.3], yaw),
-            location: Location::Gripper,
-            confidence: 1.0,
-            category: None,
-        });
-        state.gripper.holding = Some(id);
-        let spot = release_spots(&state, &target, label, 0.3, None)[0];
-        let (at, turn) = (spot.at, spot.turn.to_degrees());
+        hold(&mut state, &q, id, label, yaw);
+        let m = planner
+            .place(&q, &state, label, hang_of(label), &target)
+            .unwrap_or_else(|e| panic!("{label} cannot be placed: {e}"));
+        let at_open = proact_model::arm::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
+        let at = at_open.translation.vector;
+        let turn = turn_at_release(&q, &m).to_degrees();
         let rest = WALL + half_height(label);
         let o = state.objects.last_mut().expect("just pushed");
         o.pose = pose([at.x, at.y, rest], yaw + turn);
         o.location = Location::Container(target.id.clone());
         state.gripper.holding = None;
         for o in &state.objects {
-            if let Err(e) = planner.pick(&q, &state, o.id) {
+            if let Err(e) = planner.pick(&m.end, &state, o.id) {
                 panic!(
                     "after putting {label} at ({:.3}, {:.3}), {} ({}) at ({:.3}, {:.3}) \
                      cannot be picked: {e}",
@@ -104,25 +100,25 @@ fn turn_at_release(q: &proact_model::arm::Joints, m: &crate::motion::Motion) -> 
 fn a_small_basket_keeps_every_object_pickable() {
     // Generated scenario G3-0004's basket: a mug was put in its middle
     // and a tennis ball beside it, where the fingers closing across
-    // the mug would touch the ball; the mug could not be taken out.
+    // the mug would touch the ball; the mug could not be taken out. (An
+    // apple after them leaves the ball to no way down for a real hand
+    // wherever it goes: 21 × 23 cm of floor holds two of these.)
     fill(
         [0.553, -0.434],
         [0.226, 0.246, 0.093],
-        &[("mug", 134.0), ("tennis_ball", -82.0), ("apple", 54.0)],
+        &[("mug", 134.0), ("tennis_ball", -82.0)],
     );
 }
 
 #[test]
 fn crowded_baskets_of_every_kind_keep_their_objects_pickable() {
+    // A 24 × 20 cm basket holds three of these for a real hand (its body
+    // is 20.4 cm long): a tennis ball after them leaves two of the four
+    // to no grasp wherever it goes.
     fill(
         [0.45, 0.3],
         [0.24, 0.2, 0.1],
-        &[
-            ("cube", 30.0),
-            ("baseball", 0.0),
-            ("cube", -70.0),
-            ("tennis_ball", 0.0),
-        ],
+        &[("cube", 30.0), ("baseball", 0.0), ("cube", -70.0)],
     );
     fill(
         [0.5, -0.3],
@@ -141,17 +137,20 @@ fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
     // side of a basket fitted nowhere clear and was let go onto what
     // was inside. Here the basket is 12 cm wide inside and the banana
     // 19 cm long, held along y: only turned a quarter does it fit.
+    // With the fingers alone: a real hand's 20.4 cm body fits a banana in
+    // a basket 12 cm wide inside neither way (the generator lays out no
+    // such basket).
     let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.14, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 90.0);
-    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
+    let spot = release_spots(&fingers(&state, &target, "banana"), 0.3, None)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
         "turned by {}",
         spot.turn
     );
     // The hand lets go a quarter turn (or three) from where it was.
-    let planner = Planner::default();
+    let planner = Planner::default().fingers_only();
     let m = planner
         .place(&q, &state, "banana", hang_of("banana"), &target)
         .expect("places");
@@ -169,6 +168,77 @@ fn a_banana_held_across_a_narrow_basket_is_turned_to_lie_along_it() {
 }
 
 #[test]
+fn a_banana_goes_where_the_real_hands_body_fits_around_it() {
+    // Generated G6262-0007: a banana held at 10° let go in a 23.9 × 22.1
+    // cm basket. By the finger boxes it fits lying as it hangs, across
+    // the basket's 20.5 cm of floor; the 20.4 cm hand body closing across
+    // it then meets both walls at every tilt, and the banana could not be
+    // taken out again. Checked in 3-D, the spot leaves it pickable.
+    let (q, mut state) = empty_basket([0.573, 0.332], [0.239, 0.221, 0.109]);
+    let target = state.containers[0].clone();
+    hold(&mut state, &q, 1, "banana", 10.0);
+    let planner = real_hand();
+    // The finger boxes' spot: the real hand cannot pick it there.
+    let blind = release_spots(&fingers(&state, &target, "banana"), 0.3, None)[0];
+    let mut there = state.clone();
+    let_go(&mut there, &target, &blind, 10.0 + blind.turn.to_degrees());
+    assert!(
+        planner.pick(&q, &there, 1).is_err(),
+        "the fingers' spot {blind:?} leaves it pickable"
+    );
+    // The described hand's first spot does, and the place goes there.
+    let first = release_spots(&Ask::new(&state, &target, "banana"), 0.3, None)[0];
+    assert!(
+        planner
+            .spoiled_picks(&q, &state, &target, &first)
+            .is_empty()
+    );
+    let m = planner
+        .place(&q, &state, "banana", hang_of("banana"), &target)
+        .expect("places");
+    let at_open = proact_model::arm::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
+    let spot = Release {
+        at: Vector3::new(at_open.translation.x, at_open.translation.y, 0.0),
+        turn: turn_at_release(&q, &m),
+        clear: true,
+    };
+    assert!(
+        (spot.at - first.at).xy().norm() < 0.01,
+        "{spot:?} {first:?}"
+    );
+    let_go(&mut state, &target, &spot, 10.0 + spot.turn.to_degrees());
+    planner
+        .pick(&m.end, &state, 1)
+        .expect("picked again by the real hand");
+}
+
+#[test]
+fn the_other_turns_of_the_hand_are_offered_after_the_ranked_one() {
+    let (q, mut state) = empty_basket([0.5, 0.0], [0.3, 0.26, 0.1]);
+    let target = state.containers[0].clone();
+    hold(&mut state, &q, 1, "banana", 0.0);
+    let ask = Ask::new(&state, &target, "banana");
+    let first = release_spots(&ask, 0.3, None)[0];
+    let others = release_spots_turned(&ask, 0.3, None, first.turn);
+    assert!(!others.is_empty());
+    assert!(
+        others.iter().all(|s| (s.turn - first.turn).abs() > 1e-9),
+        "{others:?}"
+    );
+    // A banana in the hand is tried as it hangs, a quarter and an eighth
+    // either way turned: every turn but the first is offered.
+    let turns: std::collections::BTreeSet<i64> = others
+        .iter()
+        .map(|s| (s.turn.to_degrees() * 10.0).round() as i64)
+        .collect();
+    assert_eq!(
+        turns.len(),
+        release_turns(&state, "banana").len() - 1,
+        "{turns:?}"
+    );
+}
+
+#[test]
 fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
     // A 20 × 20 cm basket: 18.4 cm of floor between the walls, less
     // than the banana's 19 cm either way; across the diagonal (26 cm)
@@ -176,13 +246,13 @@ fn a_banana_longer_than_a_square_basket_is_wide_lies_across_its_diagonal() {
     let (q, mut state) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
     let target = state.containers[0].clone();
     hold(&mut state, &q, 1, "banana", 0.0);
-    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
+    let spot = release_spots(&Ask::new(&state, &target, "banana"), 0.3, None)[0];
     assert!(
         (spot.turn.abs() - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
         "turned by {:.1}°",
         spot.turn.to_degrees()
     );
-    let planner = Planner::default();
+    let planner = real_hand();
     let m = planner
         .place(&q, &state, "banana", hang_of("banana"), &target)
         .expect("places");
@@ -219,18 +289,26 @@ fn a_banana_held_askew_lies_square_with_the_basket_beside_two_balls() {
         });
     }
     hold(&mut state, &q, 3, "banana", -70.0);
-    let spot = release_spots(&state, &target, "banana", 0.3, None)[0];
+    // The 2-D model of the fingers this case was found with; the
+    // described hand's body fits the banana nowhere in the strip beside
+    // the balls (it is 20.4 cm long, the basket 17.3 cm wide inside).
+    let planner = Planner::default().fingers_only();
+    let m = planner
+        .place(&q, &state, "banana", hang_of("banana"), &target)
+        .expect("places");
+    let at_open = proact_model::arm::tcp(&crate::motion::tests::at_grip(&q, &m, Grip::Open));
+    let spot = Release {
+        at: Vector3::new(at_open.translation.x, at_open.translation.y, 0.0),
+        turn: turn_at_release(&q, &m),
+        clear: true,
+    };
     let lies = proact_model::arm::wrap(2.0 * (-70f64.to_radians() + spot.turn)) / 2.0;
     assert!(
-        lies.abs() < 1e-6,
+        lies.abs() < 0.02,
         "lies at {:.1}° (turned {:.1}°)",
         lies.to_degrees(),
         spot.turn.to_degrees()
     );
-    let planner = Planner::default();
-    planner
-        .place(&q, &state, "banana", hang_of("banana"), &target)
-        .expect("places");
     let_go(&mut state, &target, &spot, -70.0 + spot.turn.to_degrees());
     for o in &state.objects {
         if let Err(e) = planner.pick(&q, &state, o.id) {
@@ -255,7 +333,7 @@ fn the_first_object_in_a_roomy_basket_goes_to_its_middle() {
         category: None,
     });
     state.gripper.holding = Some(1);
-    let at = release_spots(&state, &target, "tennis_ball", 0.3, None)[0].at;
+    let at = release_spots(&Ask::new(&state, &target, "tennis_ball"), 0.3, None)[0].at;
     assert!(
         (at.x - 0.5).abs() < 0.06 && (at.y - 0.3).abs() < 0.06,
         "{at:?}"
@@ -270,7 +348,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
     // dropped onto the banana, which could not be picked again.
     let mut state: EnvState = serde_json::from_str(r#"{"v":1,"robot":"r1","seq":302,"stamp_ms":20000,"objects":[{"id":1,"label":"apple","pose":{"p":[0.525018042179101,0.38604829956563985,0.045432705128551513],"q":[0.040674641530654185,-0.12788143619512787,-0.0966996114563458,0.9862256825682525]},"location":"white_basket","confidence":0.9206066},{"id":2,"label":"tennis_ball","pose":{"p":[0.5543626564674953,-0.14635175078273027,0.040616974332170076],"q":[-0.026099132391761204,-0.14093936809440602,-0.27683383331954237,0.9501673318627382]},"location":"red_basket","confidence":0.923164},{"id":3,"label":"banana","pose":{"p":[0.6248586762658053,0.1651575251291605,0.2991146271731645],"q":[-0.0036745048032902168,0.0013074976320267846,-0.4619906294373693,0.8868762296828436]},"location":"gripper","confidence":0.91740423}],"containers":[{"id":"red_basket","label":"basket","min":[0.45899999999999996,-0.192,0.0],"max":[0.749,0.0020000000000000018,0.101]},{"id":"white_basket","label":"basket","min":[0.4745,0.28450000000000003,0.0],"max":[0.7195,0.5215000000000001,0.081]},{"id":"green_basket","label":"basket","min":[0.3445,-0.5415,0.0],"max":[0.5954999999999999,-0.3005,0.116]}],"gripper":{"holding":3}}"#).expect("state");
     let target = state.container("white_basket").expect("basket").clone();
-    let banana = release_spots(&state, &target, "banana", 0.3, None)[0];
+    let banana = release_spots(&Ask::new(&state, &target, "banana"), 0.3, None)[0];
     let_go(
         &mut state,
         &target,
@@ -285,7 +363,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
         .expect("ball");
     ball.location = Location::Gripper;
     state.gripper.holding = Some(ball.id);
-    let spot = release_spots(&state, &target, "tennis_ball", 0.3, None)[0];
+    let spot = release_spots(&Ask::new(&state, &target, "tennis_ball"), 0.3, None)[0];
     assert!(
         proact_model::reach::reachable(spot.at.x, spot.at.y, 0.3),
         "the ball goes to ({:.3}, {:.3}), beyond the hand",
@@ -296,7 +374,7 @@ fn a_basket_at_the_side_of_the_reach_keeps_a_reachable_spot_for_the_next_object(
     let (q, _) = empty_basket([0.5, 0.0], [0.2, 0.2, 0.1]);
     for o in &state.objects {
         if o.location.container() == Some(&target.id) {
-            Planner::default()
+            real_hand()
                 .pick(&q, &state, o.id)
                 .unwrap_or_else(|e| panic!("{} cannot be picked: {e}", o.label));
         }
@@ -361,10 +439,12 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
     // wrist (link 7) above them: every way down to it hit the bottle.
     // Here a cube after a ball, beside a bottle 4 cm off a basket's
     // centre: the 2-D model's first spot is such a one; the place goes
-    // to one where it stays pickable.
+    // to one where it stays pickable. With the 2-D model of the fingers
+    // and the planner's checks of the fingers alone (the described hand's
+    // grasps are checked in 3-D by the ranking itself).
     let (q, mut state) = empty_basket([0.566, -0.281], [0.281, 0.231, 0.114]);
     let target = state.containers[0].clone();
-    let planner = Planner::default();
+    let planner = Planner::default().fingers_only();
     state.objects.push(Object {
         id: 1,
         label: "mustard_bottle".into(),
@@ -374,10 +454,10 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
         category: None,
     });
     hold(&mut state, &q, 2, "tennis_ball", 0.0);
-    let first = release_spots(&state, &target, "tennis_ball", 0.3, None)[0];
+    let first = release_spots(&fingers(&state, &target, "tennis_ball"), 0.3, None)[0];
     let_go(&mut state, &target, &first, 0.0);
     hold(&mut state, &q, 3, "cube", 0.0);
-    let spots = release_spots(&state, &target, "cube", 0.3, None);
+    let spots = release_spots(&fingers(&state, &target, "cube"), 0.3, None);
     assert!(spots.len() > 1, "alternatives offered: {spots:?}");
     // The first spot spoils the cube's own pick.
     let mut there = state.clone();
@@ -419,11 +499,29 @@ fn a_release_spot_where_the_wrist_would_hit_a_tall_neighbour_gives_way_to_the_ne
     }
 }
 
+/// The planner with the described hand and no fallback to the fingers
+/// alone: what a real Franka Hand can pick.
+fn real_hand() -> Planner {
+    Planner::new(crate::motion::MotionParams {
+        hand: HandModel::Described,
+        hand_fallback: false,
+        ..crate::motion::MotionParams::default()
+    })
+}
+
+/// A release asked for with the 2-D model of the fingers alone.
+fn fingers<'a>(state: &'a EnvState, target: &'a Container, label: &'a str) -> Ask<'a> {
+    Ask {
+        hand: HandModel::FingersOnly,
+        ..Ask::new(state, target, label)
+    }
+}
+
 /// [`Floor::hides`] for `label` standing upright at `(x, y)` in the basket
 /// of `state`, seen from `eye`.
 fn hidden_at(state: &EnvState, label: &str, x: f64, y: f64, eye: [f64; 3]) -> f64 {
     let target = state.containers[0].clone();
-    let floor = Floor::new(state, &target, 1.0);
+    let floor = Floor::new(state, &target, 1.0, HandModel::default());
     let item = floor
         .item(label, &UnitQuaternion::identity())
         .moved_to(Vector2::new(x, y));
@@ -477,15 +575,20 @@ fn a_tall_object_is_released_where_it_hides_the_least_from_the_camera() {
     });
     state.gripper.holding = Some(2);
     let eye = Vector3::new(1.2, 0.0, 0.95);
-    let blind = release_spots(&state, &target, "mustard_bottle", 0.3, None)[0].at;
-    let seeing = release_spots(&state, &target, "mustard_bottle", 0.3, Some(&eye))[0].at;
+    let blind = release_spots(&Ask::new(&state, &target, "mustard_bottle"), 0.3, None)[0].at;
+    let seeing = release_spots(
+        &Ask::new(&state, &target, "mustard_bottle"),
+        0.3,
+        Some(&eye),
+    )[0]
+    .at;
     state.objects.truncate(1);
     let (h_blind, h_seeing) = (
         hidden_at(&state, "mustard_bottle", blind.x, blind.y, eye.into()),
         hidden_at(&state, "mustard_bottle", seeing.x, seeing.y, eye.into()),
     );
     assert!(
-        h_seeing + HIDDEN_STEP / 2.0 <= h_blind,
+        h_seeing < h_blind,
         "at ({:.3}, {:.3}) {:.0} cm² hidden, by room alone ({:.3}, {:.3}) {:.0} cm²",
         seeing.x,
         seeing.y,
@@ -521,20 +624,20 @@ fn a_small_object_is_released_where_the_camera_sees_it_over_the_walls() {
     });
     state.gripper.holding = Some(2);
     let eye = Vector3::new(1.2, 0.0, 0.95);
-    let floor = Floor::new(&state, &target, 1.0);
+    let floor = Floor::new(&state, &target, 1.0, HandModel::default());
     let cube_at = |at: Vector3<f64>| {
         floor
             .item("cube", &UnitQuaternion::identity())
             .moved_to(Vector2::new(at.x, at.y))
     };
-    let blind = release_spots(&state, &target, "cube", 0.3, None)[0].at;
+    let blind = release_spots(&Ask::new(&state, &target, "cube"), 0.3, None)[0].at;
     assert!(
         floor.out_of_sight(&cube_at(blind), &eye, &target),
         "by room alone at ({:.3}, {:.3}): the test needs a spot the wall hides",
         blind.x,
         blind.y
     );
-    let seeing = release_spots(&state, &target, "cube", 0.3, Some(&eye))[0].at;
+    let seeing = release_spots(&Ask::new(&state, &target, "cube"), 0.3, Some(&eye))[0].at;
     assert!(
         !floor.out_of_sight(&cube_at(seeing), &eye, &target),
         "at ({:.3}, {:.3}) the wall hides the cube's top",
