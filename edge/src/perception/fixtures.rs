@@ -1,10 +1,11 @@
 //! What the camera sees of the work cell's known geometry, which is never a
 //! new object whatever a detector calls it: a container's walls (the
 //! containers are fixtures of the cell, their bounds from configuration)
-//! and the robot's own hand (its pose from the arm's kinematics). The
-//! learned model takes basket corners for apples and the white hand for a
-//! ball; the estimator refuses such detections before fitting a pose
-//! (docs/perception.md).
+//! and the robot's own hand and the link it is mounted on (their pose from
+//! the arm's kinematics). The learned model takes basket corners for
+//! apples, and the white hand, or the flange link above it where a tilted
+//! grasp turns it towards the camera, for a ball; the estimator refuses
+//! such detections before fitting a pose (docs/perception.md).
 
 use nalgebra::Point3;
 use proact_model::arm;
@@ -22,11 +23,15 @@ pub const ON_SHARE: f64 = 0.6;
 pub const ON_WALL_M: f64 = 0.006;
 
 /// The hand in the TCP frame (z towards the fingertips, y along the
-/// fingers' travel), from the robot description: the bounds of its body,
-/// and of the fingers opened wide, with [`ON_HAND_M`] to spare.
+/// fingers' travel), from the robot description: the bounds of its body
+/// with the last arm link (fixed to it by the flange), and of the fingers
+/// opened wide, with [`ON_HAND_M`] to spare.
 fn hand_body() -> ([f64; 3], [f64; 3]) {
     static B: std::sync::LazyLock<([f64; 3], [f64; 3])> = std::sync::LazyLock::new(|| {
-        arm::robot().bounds_in_tcp(|r| r == Role::Hand, arm::max_opening())
+        arm::robot().bounds_in_tcp(
+            |r| r == Role::Hand || r == Role::Link(7),
+            arm::max_opening(),
+        )
     });
     *B
 }
@@ -168,6 +173,9 @@ mod tests {
         let closed = Proprioception { tcp, grasped: true };
         assert!(!on_the_hand(&between, &closed));
         assert!(on_the_hand(&body, &closed), "the body is the body");
+        // The flange link above the hand body (8 to 20 cm above the TCP).
+        let flange = ball(Point3::new(0.5, 0.0, 0.2 + 0.14), 0.03);
+        assert!(on_the_hand(&flange, &open));
         // A ball on the table under the hand.
         assert!(!on_the_hand(
             &ball(Point3::new(0.5, 0.0, 0.037), 0.037),
