@@ -53,9 +53,11 @@ impl Planner {
     /// a baseball let go against an apple that was to leave the basket).
     /// Where every spot spoils some, the one that spoils the fewest. A spot
     /// whose motion fails (not the rise, which no spot changes) gives way
-    /// to the next too. After the ranking's own turn of the hand, the best
-    /// spots at its other turns (`placement::release_spots_turned`), then
-    /// spots away from the spoiled objects.
+    /// to the next too. After the ranking's own turn of the hand: where
+    /// the held object's own pick is spoiled, the best spots at the hand's
+    /// other turns (`placement::release_spots_turned`), then spots away
+    /// from what it stands against; where a neighbour's is, spots away from
+    /// it, then the other turns.
     pub fn place(
         &self,
         q0: &Joints,
@@ -207,14 +209,21 @@ impl Planner {
         if let Some(m) = try_spots(&spots, &mut fallback)? {
             return Ok(m);
         }
-        // The 2-D ranking's turn left a pick to the 3-D check to refuse
-        // (the hand's body against a wall): the other turns' spots.
-        if checked {
-            let turned = release_spots_turned(&ask, transit, eye.as_ref(), spots[0].turn);
-            if let Some(m) = try_spots(&turned, &mut fallback)? {
-                return Ok(m);
-            }
+        // The ranking's turn left the held object's own pick to the arm's
+        // check to refuse (or no spot's motion planned): the other turns'
+        // spots first. A neighbour's pick spoiled: the spots away from it
+        // first, the other turns after them.
+        let own_spoiled = fallback.as_ref().is_none_or(|(_, _, spoiled)| {
+            state.gripper.holding.is_some_and(|h| spoiled.contains(&h))
+        });
+        let turned = || release_spots_turned(&ask, transit, eye.as_ref(), spots[0].turn);
+        if checked
+            && own_spoiled
+            && let Some(m) = try_spots(&turned(), &mut fallback)?
+        {
+            return Ok(m);
         }
+        let mut best: Option<(usize, Motion)> = None;
         // Every spot offered spoils a pick (by the links, which the
         // ranking's footprints do not foresee): spots as far from the
         // spoiled objects as the floor has.
@@ -237,7 +246,6 @@ impl Planner {
                     .iter()
                     .any(|s| (s.at.xy() - at.xy()).norm() < ALTERNATIVES_APART)
             };
-            let mut best: Option<(usize, Motion)> = None;
             for spot in release_spots_away(&ask, transit, &away)
                 .iter()
                 .filter(|s| !tried(&s.at))
@@ -262,9 +270,15 @@ impl Planner {
                     best = Some((spoiled_here.len(), m));
                 }
             }
-            if let Some((_, m)) = best {
-                return Ok(m);
-            }
+        }
+        if checked
+            && !own_spoiled
+            && let Some(m) = try_spots(&turned(), &mut fallback)?
+        {
+            return Ok(m);
+        }
+        if let Some((_, m)) = best {
+            return Ok(m);
         }
         if let Some((_, m, _)) = fallback {
             return Ok(m);
